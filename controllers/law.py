@@ -1,0 +1,87 @@
+"""The interface every control law offers to its FMU adapter.
+
+A law declares the plant outputs it reads, the outputs it writes and its
+parameters (name, type, default, description). It is built once from the
+parameter values at the end of FMU initialization (symbolic setup happens
+then) and afterwards only evaluated.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal, Mapping, Sequence
+
+from .errors import ParameterError
+
+__all__ = ["LawParameter", "LawOutput", "Evaluation", "ControlLaw"]
+
+ParameterType = Literal["Real", "Integer", "Boolean", "String"]
+
+
+@dataclass(frozen=True)
+class LawParameter:
+    """A parameter of a control law as the FMU exposes it."""
+
+    name: str
+    type: ParameterType
+    default: Any
+    description: str
+
+
+@dataclass(frozen=True)
+class LawOutput:
+    """An output of a control law: a command or a diagnostic."""
+
+    name: str
+    description: str
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Result of one evaluation of a law.
+
+    Attributes
+    ----------
+    values : tuple of float
+        One value per declared output, all finite.
+    warning : str or None
+        A condition worth a log line (near a singularity, a limit active),
+        reported once per episode by the law itself.
+    """
+
+    values: tuple[float, ...]
+    warning: str | None = None
+
+
+class ControlLaw:
+    """Base class of the control laws: parameter handling and checks.
+
+    Subclasses set the class attributes and implement :meth:`evaluate`.
+    """
+
+    model_name: ClassVar[str]
+    description: ClassVar[str]
+    inputs: ClassVar[tuple[str, ...]]
+    input_descriptions: ClassVar[tuple[str, ...]]
+    outputs: ClassVar[tuple[LawOutput, ...]]
+    parameters: ClassVar[tuple[LawParameter, ...]]
+
+    def __init__(self, params: Mapping[str, Any]) -> None:
+        known = {p.name: p for p in self.parameters}
+        unknown = sorted(set(params) - set(known))
+        if unknown:
+            raise ParameterError(f"{self.model_name}: unknown parameter '{unknown[0]}'")
+        self.params = {name: params.get(name, p.default) for name, p in known.items()}
+        for p in self.parameters:
+            value = self.params[p.name]
+            if p.type == "Real" and not math.isfinite(float(value)):
+                raise ParameterError(f"{self.model_name}: parameter {p.name} = {value} is not finite")
+
+    @classmethod
+    def defaults(cls) -> dict[str, Any]:
+        """Return the default parameter values."""
+        return {p.name: p.default for p in cls.parameters}
+
+    def evaluate(self, t: float, y: Sequence[float]) -> Evaluation:
+        """Return the outputs for time ``t`` and plant outputs ``y``."""
+        raise NotImplementedError

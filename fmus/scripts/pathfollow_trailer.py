@@ -1,0 +1,11 @@
+"""Car pulling one trailer (thesis eqs. 4.1, 4.2) as an FMI 2.0 co-simulation FMU.
+
+pythonfmu loads this script by its module name, which is unique across
+our FMUs (two FMUs whose scripts share a name cannot load in one process).
+"""
+from fmus.adapter import PlantSlave
+from plants import TRAILER
+
+
+class Trailer(PlantSlave):
+    model = TRAILER

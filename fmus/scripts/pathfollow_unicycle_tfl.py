@@ -1,0 +1,11 @@
+"""Fixed-speed TFL of the unicycle (thesis 2.1) as an FMI 2.0 co-simulation FMU.
+
+pythonfmu loads this script by its module name, which is unique across
+our FMUs (two FMUs whose scripts share a name cannot load in one process).
+"""
+from fmus.adapter import ControllerSlave
+from controllers.tfl import UnicycleTFL as _Law
+
+
+class UnicycleTFL(ControllerSlave):
+    law = _Law

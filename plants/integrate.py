@@ -1,0 +1,78 @@
+"""Integration of a plant over one communication step with held inputs.
+
+Inside an FMU's ``do_step`` the inputs are constant; the state is advanced
+with the 8th-order Runge-Kutta method of Dormand and Prince (the main
+formula of DOP853, coefficients from SciPy) on equal substeps. The substep
+is bounded both in time and in the turn each angle makes during it, so the
+local error stays near rounding for every step size a master may choose.
+A fixed substep grid (rather than adaptive step control) keeps the result a
+smooth function of the inputs, which the master-to-reference comparisons
+rely on, and costs one Python call per stage.
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping, Sequence
+
+from scipy.integrate._ivp import dop853_coefficients as _dop853
+
+from .model import PlantModel
+
+__all__ = ["MAX_SUBSTEP", "MAX_TURN", "step_held"]
+
+MAX_SUBSTEP = 0.02
+"""Longest substep [s]."""
+MAX_TURN = 0.05
+"""Largest change of any angle state over one substep [rad]."""
+
+_STAGES = _dop853.N_STAGES
+# Rows of the Butcher tableau as (index, coefficient) pairs without the
+# zeros: the state is tiny, so plain Python beats NumPy's per-call cost.
+_A = [[(j, float(a)) for j, a in enumerate(row[:i]) if a != 0.0]
+      for i, row in enumerate(_dop853.A[:_STAGES])]
+_B = [(j, float(b)) for j, b in enumerate(_dop853.B) if b != 0.0]
+_C = [float(c) for c in _dop853.C[:_STAGES]]
+
+
+def step_held(model: PlantModel, t: float, x: Sequence[float], u: Sequence[float],
+              params: Mapping[str, float], h: float) -> list[float]:
+    """Advance the state of a plant over ``[t, t + h]`` with inputs held.
+
+    Parameters
+    ----------
+    model : PlantModel
+        The plant (its ``rhs`` and ``angle_states``).
+    t : float
+        Start time of the step.
+    x : sequence of float, shape (n,)
+        State at ``t``.
+    u : sequence of float, shape (m,)
+        Inputs, constant over the step.
+    params : mapping
+        Plant parameters.
+    h : float
+        Step size, ``h >= 0``.
+
+    Returns
+    -------
+    list of float, shape (n,)
+        State at ``t + h``.
+    """
+    x = [float(xi) for xi in x]
+    if h <= 0.0:
+        return x
+    rhs = model.rhs
+    k0 = rhs(t, x, u, params)
+    rate = max((abs(k0[i]) for i in model.angle_states), default=0.0)
+    n = max(1, math.ceil(h / MAX_SUBSTEP), math.ceil(h * rate / MAX_TURN))
+    dt = h / n
+    dim = range(len(x))
+    for step in range(n):
+        tj = t + step * dt
+        k = [k0 if step == 0 else rhs(tj, x, u, params)]
+        for s in range(1, _STAGES):
+            row = _A[s]
+            xs = [x[i] + dt * sum(a * k[j][i] for j, a in row) for i in dim]
+            k.append(rhs(tj + _C[s] * dt, xs, u, params))
+        x = [x[i] + dt * sum(b * k[j][i] for j, b in _B) for i in dim]
+    return x

@@ -1,0 +1,102 @@
+"""Description of a kinematic plant: states, inputs, parameters, dynamics.
+
+A plant is a set of pure functions in the convention of python-control's
+``nlsys`` (``updfcn(t, x, u, params)``), so that the same right-hand side
+serves :func:`scipy.integrate.solve_ivp`, :class:`control.NonlinearIOSystem`
+and the FMU adapter in :mod:`fmus`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["Parameter", "PlantModel"]
+
+# Both take a ``lib`` argument, ``math`` for numbers or ``sympy`` for symbols,
+# so one definition of the kinematics serves the plant and the controllers.
+Columns = Callable[..., tuple]
+OutputMap = Callable[..., tuple]
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A physical parameter of a plant, with its default and unit."""
+
+    name: str
+    default: float
+    description: str
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """Kinematic model ``x' = f(t, x, u, p)``, ``(px, py) = h(x, p)``.
+
+    Attributes
+    ----------
+    name : str
+        Model name, also the FMU's model name (``Unicycle``, ``Car``, ...).
+    states : tuple of str
+        State names in order; the FMU outputs them under these names and
+        takes their initial values from parameters named ``<state>0``.
+    state_descriptions : tuple of str
+        One description (with unit) per state.
+    inputs : tuple of str
+        Input names in order, ``("v", "omega")`` for every plant here.
+    input_descriptions : tuple of str
+        One description (with unit) per input.
+    parameters : tuple of Parameter
+        Physical parameters (``wheelbase``, ``hitch_length``).
+    columns : callable
+        ``columns(x, params, lib=math) -> (g_v, g_omega)``: the input vector
+        fields of the drift-free model ``x' = g_v(x) v + g_omega(x) omega``.
+    output : callable
+        ``output(x, params, lib=math) -> (px, py)``, the point that follows
+        the path.
+    angle_states : tuple of int
+        Indices of states that are angles; their rates bound the substep of
+        the integrator (positions depend on them through sin and cos).
+    """
+
+    name: str
+    states: tuple[str, ...]
+    state_descriptions: tuple[str, ...]
+    inputs: tuple[str, ...]
+    input_descriptions: tuple[str, ...]
+    parameters: tuple[Parameter, ...]
+    columns: Columns
+    output: OutputMap
+    angle_states: tuple[int, ...] = field(default=())
+
+    def default_params(self) -> dict[str, float]:
+        """Return the parameter defaults as a dict."""
+        return {p.name: p.default for p in self.parameters}
+
+    def rhs(self, t: float, x: Sequence[float], u: Sequence[float],
+            params: Mapping[str, float]) -> list[float]:
+        """Return ``f(t, x, u, p) = g_v(x) v + g_omega(x) omega``.
+
+        Parameters
+        ----------
+        t : float
+            Time (the models are time invariant).
+        x : sequence of float, shape (n,)
+            State.
+        u : sequence of float, shape (2,)
+            Input ``(v, omega)``.
+        params : mapping
+            Physical parameters.
+
+        Returns
+        -------
+        list of float, shape (n,)
+        """
+        g_v, g_omega = self.columns(x, params)
+        v, omega = u
+        return [v * a + omega * b for a, b in zip(g_v, g_omega)]
+
+    def rhs_array(self, t: float, x: np.ndarray, u: Sequence[float],
+                  params: Mapping[str, float]) -> np.ndarray:
+        """Return ``f(t, x, u, p)`` as an array (for ``solve_ivp``)."""
+        return np.asarray(self.rhs(t, x, u, params), dtype=float)

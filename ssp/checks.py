@@ -1,0 +1,68 @@
+"""``pathfollow validate``: every problem of FMUs and system descriptions.
+
+FMUs get fmpy's validation plus what masters rely on and fmpy does not
+check: declared output dependencies. System descriptions get the SSP 1.0
+XSD and the semantic checks of :mod:`ssp.validation` against the FMUs
+they reference. Problems are collected, one line each, never stopping at
+the first.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from fmus.build import BuildError, ensure_built
+
+from .errors import ArchiveError, SystemDescriptionError
+from .scenarios import SCENARIO_DIR, open_target, scenario_names
+from .validation import FmuInterface, validate_system
+
+__all__ = ["check_fmu", "check_system", "validate_paths"]
+
+
+def check_fmu(path: Path) -> list[str]:
+    """Return the problems of one FMU, each prefixed with its file name."""
+    problems = [f"{path.name}: {p}" for p in validate_fmu(str(path))]
+    if problems:
+        return problems
+    md = read_model_description(str(path), validate=False)
+    for unknown in md.outputs:
+        if unknown.dependencies is None:
+            problems.append(f"{path.name}: output '{unknown.variable.name}' declares no "
+                            "dependencies (masters must assume it depends on every input)")
+    if md.coSimulation is None:
+        problems.append(f"{path.name}: no CoSimulation interface")
+    return problems
+
+
+def check_system(path: Path, build_dir: Path) -> list[str]:
+    """Return the problems of one ``.ssd`` or ``.ssp``."""
+    try:
+        with open_target(str(path), build_dir) as target:
+            interfaces = {name: FmuInterface.from_fmu(fmu) for name, fmu in target.fmus.items()}
+            return validate_system(target.system, interfaces)
+    except (SystemDescriptionError, ArchiveError, BuildError) as error:
+        return [str(error)]
+
+
+def validate_paths(paths: Sequence[Path], build_dir: Path) -> list[str]:
+    """Validate the given files, or every scenario and FMU when none is given."""
+    problems: list[str] = []
+    if not paths:
+        for fmu in ensure_built(out_dir=build_dir).values():
+            problems += check_fmu(fmu)
+        paths = [SCENARIO_DIR / f"{name}.ssd" for name in scenario_names()]
+    for path in paths:
+        path = Path(path)
+        if not path.is_file():
+            problems.append(f"{path}: file not found")
+        elif path.suffix.lower() == ".fmu":
+            problems += check_fmu(path)
+        elif path.suffix.lower() in (".ssd", ".ssp"):
+            problems += check_system(path, build_dir)
+        else:
+            problems.append(f"{path}: not an .fmu, .ssd or .ssp file")
+    return problems

@@ -1,0 +1,196 @@
+"""The ``pathfollow`` command line (see the contract for every subcommand).
+
+Exit status: 0 success; 1 a run or a check failed; 2 bad usage or bad
+input, with one line naming the file, element and reason, never a
+traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Sequence
+
+__all__ = ["main"]
+
+DEMO_SCENARIO = "car_tfl_sine"
+"""The headline scenario ``pathfollow demo`` runs."""
+
+
+class UsageError(Exception):
+    """Bad usage or bad input: exit status 2."""
+
+
+def _parse_set(items: Sequence[str]) -> dict[tuple[str, str], str]:
+    overrides = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        component, dot, variable = name.strip().partition(".")
+        if not sep or not dot or not component or not variable:
+            raise UsageError(f"--set {item!r}: expected COMPONENT.VARIABLE=VALUE")
+        overrides[(component, variable)] = value
+    return overrides
+
+
+def _echo(record) -> None:
+    if record.status != "ok":
+        print(f"[{record.status}] {record.message}", file=sys.stderr)
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from fmus.build import build_all
+    for path in build_all(args.out):
+        print(path)
+    return 0
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from .scenarios import scenario_names, scenario_summary
+    names = scenario_names()
+    width = max(map(len, names), default=0)
+    for name in names:
+        print(f"{name:<{width}}  {scenario_summary(name)}")
+    return 0
+
+
+def _run(target_name: str, args: argparse.Namespace, csv_path: Path | None,
+         png_path: Path | None) -> int:
+    from .master import RunOptions, simulate
+    from .results import plot_result, write_csv
+    from .scenarios import controller_path, open_target
+
+    overrides = _parse_set(args.set or [])
+    options = RunOptions(step_size=args.step_size, stop_time=args.stop_time,
+                         mode=args.master, overrides=overrides)
+    with open_target(target_name, args.build_dir) as target:
+        result = simulate(target.system, target.fmus, options, echo=_echo)
+        if csv_path is not None:
+            write_csv(result, csv_path)
+            print(f"wrote {csv_path} ({len(result.rows)} rows)")
+        if png_path is not None and len(result.rows) > 1:
+            path = controller_path(target, overrides)
+            plot_result(result, path, png_path, title=Path(target_name).stem)
+            print(f"wrote {png_path}")
+    if result.error:
+        print(f"pathfollow: run stopped early: {result.error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    csv_path = args.output
+    if csv_path is None and args.plot is None:
+        csv_path = Path("results") / f"{Path(args.target).stem}.csv"
+    return _run(args.target, args, csv_path, args.plot)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    return _run(DEMO_SCENARIO, args, out / f"{DEMO_SCENARIO}.csv",
+                out / f"{DEMO_SCENARIO}.png")
+
+
+def _cmd_pack(args: argparse.Namespace) -> int:
+    from .archive import pack
+    from .scenarios import open_target
+    with open_target(args.target, args.build_dir) as target:
+        path = pack(target.system.file, target.resources, args.output)
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from .checks import validate_paths
+    problems = validate_paths(args.paths, args.build_dir)
+    for problem in problems:
+        print(problem)
+    if not problems:
+        print("no problems found")
+    return 1 if problems else 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    from fmus.build import DEFAULT_BUILD_DIR
+
+    parser = argparse.ArgumentParser(
+        prog="pathfollow",
+        description="Path-following controllers for planar mobile robots as FMI 2.0 FMUs, "
+                    "wired and run with SSP 1.0.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    build = sub.add_parser("build", help="build every FMU")
+    build.add_argument("--out", type=Path, default=DEFAULT_BUILD_DIR,
+                       help="destination folder (default fmus/build/)")
+    build.set_defaults(func=_cmd_build)
+
+    sub.add_parser("list", help="list the scenarios").set_defaults(func=_cmd_list)
+
+    def run_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--stop-time", type=float, default=None,
+                       help="stop time (default: the SSD's DefaultExperiment)")
+        p.add_argument("--step-size", type=float, default=0.01,
+                       help="communication step (default 0.01)")
+        p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                       help="override a start value, e.g. controller.v_nominal=0.8")
+        p.add_argument("--master", choices=("gauss-seidel", "jacobi"),
+                       default="gauss-seidel", help="stepping order (default gauss-seidel)")
+        p.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
+                       help=argparse.SUPPRESS)
+
+    run = sub.add_parser("run", help="run a scenario, .ssd or .ssp")
+    run.add_argument("target", help="scenario name, .ssd file or .ssp archive")
+    run_options(run)
+    run.add_argument("--output", type=Path, default=None, help="result CSV")
+    run.add_argument("--plot", type=Path, default=None, help="plot PNG")
+    run.set_defaults(func=_cmd_run)
+
+    pack = sub.add_parser("pack", help="write an SSP 1.0 archive")
+    pack.add_argument("target", help="scenario name or .ssd file")
+    pack.add_argument("--output", type=Path, required=True, help="the .ssp to write")
+    pack.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
+                      help=argparse.SUPPRESS)
+    pack.set_defaults(func=_cmd_pack)
+
+    validate = sub.add_parser("validate", help="check FMUs and SSD/SSP files")
+    validate.add_argument("paths", nargs="*", type=Path,
+                          help="files to check (default: every scenario and built FMU)")
+    validate.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
+                          help=argparse.SUPPRESS)
+    validate.set_defaults(func=_cmd_validate)
+
+    demo = sub.add_parser("demo", help=f"run the headline scenario ({DEMO_SCENARIO})")
+    run_options(demo)
+    demo.add_argument("--out", type=Path, default=Path("results"),
+                      help="folder for the CSV and PNG (default results/)")
+    demo.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; return the exit status."""
+    from controllers.errors import ExpressionError, ParameterError, PathError
+    from fmus.build import BuildError
+    from .errors import ArchiveError, SimulationError, SystemDescriptionError
+
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (UsageError, SystemDescriptionError, ArchiveError, ExpressionError, PathError,
+            ParameterError) as error:
+        print(f"pathfollow: {error}", file=sys.stderr)
+        return 2
+    except (SimulationError, BuildError) as error:
+        print(f"pathfollow: {error}", file=sys.stderr)
+        return 1
+    except OSError as error:
+        print(f"pathfollow: {error.filename or ''}: {error.strerror or error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pathfollow: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,519 @@
+"""The co-simulation master: runs a parsed SSP system of FMI 2.0 FMUs.
+
+The parsed :class:`~ssp.description.SystemDescription` stays immutable;
+everything that changes during a run lives in :class:`Simulation` and its
+:class:`Instance` objects.
+
+Stepping
+--------
+Time runs on an integer grid ``t_k = t0 + k h`` (the last step is shortened
+to end exactly at the stop time). Two orders are offered:
+
+``gauss-seidel`` (default)
+    Components step one after the other in dependency order: those whose
+    outputs do not depend on their inputs (the plants) first, then the
+    components with direct feedthrough (the controllers), which thus read
+    the plant state at the end of the step. The loop is the sampled-data
+    loop of a digital controller: ``u`` is held on ``[t_k, t_k+1)`` and
+    equals the law at ``x(t_k)``.
+``jacobi``
+    Every component steps with the inputs of the start of the step, then
+    all connections are copied at once; each connection thus adds one step
+    of delay. This is what other SSP engines do (ecos, fmpy's
+    ``simulate_ssp``), and this mode reproduces them.
+
+In both modes connected outputs are exchanged during initialization in
+dependency order, so the row at ``t0`` is consistent. Each step costs one
+``set`` and one ``get`` call per FMU and variable type.
+"""
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from ctypes import byref
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Literal, Mapping, Sequence
+
+import numpy as np
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import calloc, free
+
+from .archive import safe_extract
+from .description import Parameter, SystemDescription
+from .errors import SimulationError, SystemDescriptionError
+
+__all__ = ["Mode", "RunOptions", "LogRecord", "SimulationResult", "Instance", "Simulation",
+           "simulate", "convert_value"]
+
+Mode = Literal["gauss-seidel", "jacobi"]
+_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How to run a system.
+
+    Attributes
+    ----------
+    step_size : float
+        Communication step ``h`` [s].
+    stop_time : float or None
+        Stop time; the SSD's DefaultExperiment when None.
+    start_time : float or None
+        Start time; the SSD's DefaultExperiment (or 0) when None.
+    mode : {"gauss-seidel", "jacobi"}
+        Stepping order.
+    parameter_set : str or None
+        Name of the parameter set to apply; all bindings when None.
+    overrides : mapping
+        ``(component, variable) -> value`` applied after the bindings.
+    """
+
+    step_size: float = 0.01
+    stop_time: float | None = None
+    start_time: float | None = None
+    mode: Mode = "gauss-seidel"
+    parameter_set: str | None = None
+    overrides: Mapping[tuple[str, str], Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class LogRecord:
+    """One log message of an FMU."""
+
+    component: str
+    status: str
+    category: str
+    message: str
+
+
+@dataclass
+class SimulationResult:
+    """Recorded outputs and, if the run stopped early, why.
+
+    Attributes
+    ----------
+    columns : list of str
+        ``time`` then ``<component>.<variable>`` for every output.
+    rows : ndarray, shape (n, len(columns))
+        One row per communication point reached, from the start time.
+    error : str or None
+        Message of the failure that ended the run early, else None.
+    log : list of LogRecord
+        Every message the FMUs logged.
+    """
+
+    columns: list[str]
+    rows: np.ndarray
+    error: str | None = None
+    log: list[LogRecord] = field(default_factory=list)
+
+    def column(self, name: str) -> np.ndarray:
+        """Return one column by name (``time`` or ``component.variable``)."""
+        try:
+            return self.rows[:, self.columns.index(name)]
+        except ValueError:
+            raise KeyError(f"no column '{name}' in the result") from None
+
+
+def convert_value(text: str, type_name: str, what: str) -> Any:
+    """Convert a textual value (``--set``) to an FMU variable's type.
+
+    Parameters
+    ----------
+    text : str
+        The value as given.
+    type_name : {"Real", "Integer", "Boolean", "String"}
+        Variable type.
+    what : str
+        Name used in the error message.
+
+    Returns
+    -------
+    float, int, bool or str
+    """
+    try:
+        if type_name == "Real":
+            value = float(text)
+            if not math.isfinite(value):
+                raise ValueError
+            return value
+        if type_name == "Integer":
+            return int(text)
+        if type_name == "Boolean":
+            lowered = str(text).strip().lower()
+            if lowered in ("true", "1"):
+                return True
+            if lowered in ("false", "0"):
+                return False
+            raise ValueError
+        return str(text)
+    except ValueError:
+        raise SystemDescriptionError(f"{what}: '{text}' is not a valid {type_name}") from None
+
+
+class Instance:
+    """One running FMU of the system: its slave, value references, log."""
+
+    def __init__(self, name: str, fmu_path: Path, unpack_root: Path,
+                 log: list[LogRecord], echo: Callable[[LogRecord], None] | None) -> None:
+        self.name = name
+        self.description = read_model_description(str(fmu_path), validate=False)
+        if self.description.coSimulation is None:
+            raise SystemDescriptionError(f"{fmu_path.name}: component '{name}' is not a "
+                                         "co-simulation FMU")
+        self.variables = {v.name: v for v in self.description.modelVariables}
+        folder = Path(tempfile.mkdtemp(prefix=f"{_ascii(name)}-", dir=unpack_root))
+        safe_extract(fmu_path, folder)
+        self._log = log
+        self._echo = echo
+        self.last_error: str | None = None
+        self.slave = FMU2Slave(guid=self.description.guid, unzipDirectory=str(folder),
+                               modelIdentifier=self.description.coSimulation.modelIdentifier,
+                               instanceName=name)
+        # Keep the callbacks alive as long as the slave: ctypes does not.
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        from fmpy.logging import addLoggerProxy  # formats the C varargs for us
+        addLoggerProxy(byref(self._callbacks))
+        self.instantiated = False
+        self.feedthrough = self._has_feedthrough()
+
+    def _has_feedthrough(self) -> bool:
+        # Outputs without a dependencies attribute depend on every input.
+        for unknown in self.description.outputs:
+            if unknown.dependencies is None or unknown.dependencies:
+                return True
+        return False
+
+    def _on_log(self, env, instance_name, status, category, message) -> None:
+        record = LogRecord(self.name, _STATUS[status] if 0 <= status < 6 else str(status),
+                           (category or b"").decode("utf-8", "replace"),
+                           (message or b"").decode("utf-8", "replace"))
+        self._log.append(record)
+        if status >= 2:
+            self.last_error = record.message
+        if self._echo is not None:
+            self._echo(record)
+
+    def variable(self, name: str, where: str):
+        """Return the model variable ``name`` or raise naming ``where``."""
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise SystemDescriptionError(f"{where}: '{name}' is not a variable of component "
+                                         f"'{self.name}'") from None
+
+    def instantiate(self, start_time: float) -> None:
+        self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+        self.instantiated = True
+        self.slave.setupExperiment(startTime=start_time)
+
+    def set_values(self, values: Mapping[str, Any]) -> None:
+        """Set variables by name, one call per type."""
+        groups: dict[str, tuple[list[int], list[Any]]] = {}
+        for name, value in values.items():
+            var = self.variables[name]
+            vrs, vals = groups.setdefault(var.type, ([], []))
+            vrs.append(var.valueReference)
+            vals.append(value)
+        for type_name, (vrs, vals) in groups.items():
+            if type_name == "Real":
+                self.slave.setReal(vrs, [float(v) for v in vals])
+            elif type_name in ("Integer", "Enumeration"):
+                self.slave.setInteger(vrs, [int(v) for v in vals])
+            elif type_name == "Boolean":
+                self.slave.setBoolean(vrs, [bool(v) for v in vals])
+            else:
+                self.slave.setString(vrs, [str(v) for v in vals])
+
+    def free(self) -> None:
+        if self.instantiated:
+            try:
+                self.slave.terminate()
+            except FMICallException:
+                pass  # already failed; freeing is what matters now
+            self.slave.freeInstance()
+            self.instantiated = False
+
+
+def _ascii(text: str) -> str:
+    return "".join(c if c.isascii() and (c.isalnum() or c in "_-") else "_" for c in text)
+
+
+@dataclass(frozen=True)
+class _Link:
+    """A connection resolved to instances and value references."""
+
+    source: int          # index of the source instance
+    source_slot: int     # position of the value in the source's output vector
+    target: int
+    target_vr: int
+
+
+class Simulation:
+    """A run of one system: instances, connections, the time loop."""
+
+    def __init__(self, system: SystemDescription, fmus: Mapping[str, Path],
+                 options: RunOptions, echo: Callable[[LogRecord], None] | None = None) -> None:
+        self.system = system
+        self.options = options
+        self.log: list[LogRecord] = []
+        self._echo = echo
+        self._fmus = dict(fmus)
+        self._root: Path | None = None
+        self.instances: list[Instance] = []
+
+    # -- set-up ----------------------------------------------------------------
+    def _time_grid(self) -> tuple[float, float, int]:
+        experiment = self.system.default_experiment
+        start = self.options.start_time
+        if start is None:
+            start = experiment.start_time if experiment is not None else 0.0
+        stop = self.options.stop_time
+        if stop is None:
+            stop = experiment.stop_time if experiment is not None else None
+        if stop is None:
+            raise SystemDescriptionError(f"{self.system.file.name}: no stop time (give "
+                                         "--stop-time or a DefaultExperiment stopTime)")
+        h = self.options.step_size
+        if not (math.isfinite(h) and h > 0.0):
+            raise SystemDescriptionError(f"step size must be positive, got {h}")
+        if not (math.isfinite(stop) and stop > start):
+            raise SystemDescriptionError(f"stop time {stop} must be after the start time {start}")
+        steps = math.ceil((stop - start) / h - 1e-9)
+        return start, stop, steps
+
+    def _open(self) -> None:
+        self._root = Path(tempfile.mkdtemp(prefix="pathfollow-run-"))
+        for component in self.system.components:
+            path = self._fmus.get(component.name)
+            if path is None:
+                raise SystemDescriptionError(f"{self.system.file.name}: component "
+                                             f"'{component.name}': no FMU for source "
+                                             f"'{component.source}'")
+            self.instances.append(Instance(component.name, Path(path), self._root,
+                                           self.log, self._echo))
+        self._index = {inst.name: i for i, inst in enumerate(self.instances)}
+        # Every output of every component is recorded, one get per step.
+        self._outputs: list[list[str]] = []
+        for inst in self.instances:
+            names = [v.name for v in inst.description.modelVariables
+                     if v.causality == "output" and v.type == "Real"]
+            self._outputs.append(names)
+        self._output_vrs = [[inst.variables[n].valueReference for n in names]
+                            for inst, names in zip(self.instances, self._outputs)]
+        self._links = self._resolve_links()
+        self._order = self._dependency_order()
+
+    def _resolve_links(self) -> list[_Link]:
+        links = []
+        for c in self.system.connections:
+            if c.start_element is None or c.end_element is None:
+                raise SystemDescriptionError(f"{self.system.file.name}: connections to the "
+                                             "system's own connectors are not supported")
+            where = f"{self.system.file.name}: connection {c.start_element}.{c.start_connector}"\
+                    f" -> {c.end_element}.{c.end_connector}"
+            source = self._index[c.start_element]
+            target = self._index[c.end_element]
+            src_var = self.instances[source].variable(c.start_connector, where)
+            dst_var = self.instances[target].variable(c.end_connector, where)
+            if src_var.causality != "output" or src_var.type != "Real":
+                raise SystemDescriptionError(f"{where}: start must be a Real output")
+            if dst_var.causality != "input" or dst_var.type != "Real":
+                raise SystemDescriptionError(f"{where}: end must be a Real input")
+            slot = self._outputs[source].index(c.start_connector)
+            links.append(_Link(source, slot, target, dst_var.valueReference))
+        return links
+
+    def _dependency_order(self) -> list[int]:
+        """Order instances so feedthrough components follow their sources."""
+        n = len(self.instances)
+        needs = {i: set() for i in range(n)}
+        for link in self._links:
+            if self.instances[link.target].feedthrough and link.source != link.target:
+                needs[link.target].add(link.source)
+        order: list[int] = []
+        while len(order) < n:
+            ready = [i for i in range(n) if i not in order and needs[i] <= set(order)]
+            if not ready:
+                names = ", ".join(self.instances[i].name for i in range(n) if i not in order)
+                raise SystemDescriptionError(f"{self.system.file.name}: algebraic loop "
+                                             f"between components {names}")
+            order.append(ready[0])
+        return order
+
+    def _apply_parameters(self) -> None:
+        for inst in self.instances:
+            where = f"{self.system.file.name}: component '{inst.name}'"
+            values: dict[str, Any] = {}
+            params: dict[str, Parameter] = self.system.parameters_for(
+                inst.name, self.options.parameter_set)
+            for name, param in params.items():
+                var = inst.variable(name, f"{where}: parameter binding")
+                values[name] = convert_value(param.value, var.type, f"{inst.name}.{name}") \
+                    if isinstance(param.value, str) and var.type != "String" else param.value
+            for (component, name), value in self.options.overrides.items():
+                if component != inst.name:
+                    continue
+                var = inst.variable(name, "--set")
+                if var.causality not in ("parameter", "input"):
+                    raise SystemDescriptionError(f"--set {component}.{name}: variable has "
+                                                 f"causality {var.causality}, not parameter")
+                values[name] = convert_value(value, var.type, f"--set {component}.{name}") \
+                    if isinstance(value, str) else value
+            if values:
+                inst.set_values(values)
+        unknown = {c for c, _ in self.options.overrides} - set(self._index)
+        if unknown:
+            raise SystemDescriptionError(f"--set: no component named '{sorted(unknown)[0]}' "
+                                         f"(components: {', '.join(self._index)})")
+
+    # -- running ---------------------------------------------------------------
+    def _call(self, inst: Instance, what: str, t: float, fn: Callable[[], Any]) -> Any:
+        try:
+            return fn()
+        except FMICallException as error:
+            detail = f": {inst.last_error}" if inst.last_error else ""
+            raise SimulationError(f"component '{inst.name}': {error.function} returned "
+                                  f"{_STATUS[error.status] if 0 <= error.status < 6 else error.status}"
+                                  f" at t = {t:.6g} during {what}{detail}", component=inst.name,
+                                  time=t) from None
+
+    def _read(self, i: int, t: float) -> list[float]:
+        inst = self.instances[i]
+        return self._call(inst, "getReal", t, lambda: inst.slave.getReal(self._output_vrs[i]))
+
+    def _write_inputs(self, i: int, values: list[list[float]], t: float) -> None:
+        inst = self.instances[i]
+        vrs, vals = [], []
+        for link in self._inputs_of[i]:
+            if not values[link.source]:  # source not read yet (initial exchange)
+                continue
+            vrs.append(link.target_vr)
+            vals.append(values[link.source][link.source_slot])
+        if vrs:
+            self._call(inst, "setReal", t, lambda: inst.slave.setReal(vrs, vals))
+
+    def run(self) -> SimulationResult:
+        """Run the system from the start to the stop time.
+
+        Returns
+        -------
+        SimulationResult
+            All rows reached; ``error`` set when a component failed (the
+            rows computed before the failure are kept).
+
+        Raises
+        ------
+        SystemDescriptionError
+            When the system cannot be set up (before any row exists).
+        """
+        start, stop, steps = self._time_grid()
+        h = self.options.step_size
+        columns = ["time"]
+        rows: list[list[float]] = []
+        error = None
+        try:
+            self._open()
+            for inst in self.instances:
+                columns += [f"{inst.name}.{n}" for n in self._outputs[self._index[inst.name]]]
+            self._inputs_of = {i: [l for l in self._links if l.target == i]
+                               for i in range(len(self.instances))}
+            for inst in self.instances:
+                self._call(inst, "instantiate", start, lambda: inst.instantiate(start))
+            self._apply_parameters()
+            for inst in self.instances:
+                self._call(inst, "enterInitializationMode", start,
+                           inst.slave.enterInitializationMode)
+            values: list[list[float]] = [[] for _ in self.instances]
+            for i in self._order:  # initial exchange, sources first
+                self._write_inputs(i, values, start)
+                values[i] = self._read(i, start)
+            for i in self._order:  # close the loop: the plants get u(t0)
+                self._write_inputs(i, values, start)
+            for inst in self.instances:
+                self._call(inst, "exitInitializationMode", start,
+                           inst.slave.exitInitializationMode)
+            values = [self._read(i, start) for i in range(len(self.instances))]
+            rows.append(self._row(start, values))
+            jacobi = self.options.mode == "jacobi"
+            for k in range(steps):
+                t = start + k * h
+                t_next = min(start + (k + 1) * h, stop)
+                dt = t_next - t
+                if jacobi:
+                    snapshot = values
+                    values = list(values)
+                    for i in self._order:
+                        self._write_inputs(i, snapshot, t)
+                    for i in self._order:
+                        self._step(i, t, dt)
+                        values[i] = self._read(i, t_next)
+                else:
+                    for i in self._order:
+                        self._write_inputs(i, values, t)
+                        self._step(i, t, dt)
+                        values[i] = self._read(i, t_next)
+                rows.append(self._row(t_next, values))
+        except SimulationError as failure:
+            if not rows:
+                raise
+            error = str(failure)
+        finally:
+            self.close()
+        return SimulationResult(columns, np.array(rows, dtype=float).reshape(len(rows), -1),
+                                error, self.log)
+
+    def _step(self, i: int, t: float, h: float) -> None:
+        inst = self.instances[i]
+        self._call(inst, "doStep", t, lambda: inst.slave.doStep(t, h))
+
+    @staticmethod
+    def _row(t: float, values: list[list[float]]) -> list[float]:
+        row = [t]
+        for v in values:
+            row += v
+        return row
+
+    def close(self) -> None:
+        """Free every FMU and remove the unpack folder."""
+        for inst in self.instances:
+            try:
+                inst.free()
+            except Exception:  # noqa: BLE001 - freeing must not mask the real error
+                pass
+        self.instances = []
+        if self._root is not None:
+            shutil.rmtree(self._root, ignore_errors=True)
+            self._root = None
+
+
+def simulate(system: SystemDescription, fmus: Mapping[str, Path],
+             options: RunOptions = RunOptions(),
+             echo: Callable[[LogRecord], None] | None = None) -> SimulationResult:
+    """Run a system and return its recorded outputs.
+
+    Parameters
+    ----------
+    system : SystemDescription
+        The parsed SSD.
+    fmus : mapping
+        Component name -> FMU file.
+    options : RunOptions
+        Step size, stop time, mode, parameter set, overrides.
+    echo : callable, optional
+        Called with every FMU log record as it arrives.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    return Simulation(system, fmus, options, echo).run()

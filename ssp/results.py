@@ -1,0 +1,178 @@
+"""Result files: the contract's CSV, path-error analysis and plots."""
+from __future__ import annotations
+
+import csv
+import os
+import tempfile
+from pathlib import Path as FilePath
+from typing import Sequence
+
+import numpy as np
+
+from controllers.paths import Path
+
+from .master import SimulationResult
+
+__all__ = ["write_csv", "read_csv", "path_distance", "tangential_speed", "plot_result"]
+
+
+def write_csv(result: SimulationResult, path: str | os.PathLike) -> FilePath:
+    """Write the result as the contract's CSV (``time``, ``comp.var``, ...).
+
+    The file is written next to its destination and renamed into place, so
+    an interrupted write never leaves a truncated file behind.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        Columns and rows to write (all rows reached, also after a failure).
+    path : path-like
+        Destination file.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    path = FilePath(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".csv", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(result.columns)
+            for row in result.rows:
+                writer.writerow([repr(float(v)) for v in row])
+        os.replace(tmp, path)
+    except BaseException:
+        FilePath(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_csv(path: str | os.PathLike) -> tuple[list[str], np.ndarray]:
+    """Read a result CSV back: ``(columns, rows)``."""
+    with open(path, newline="") as handle:
+        reader = csv.reader(handle)
+        columns = next(reader)
+        rows = np.array([[float(v) for v in row] for row in reader], dtype=float)
+    return columns, rows.reshape(-1, len(columns))
+
+
+def path_distance(path: Path, px: Sequence[float], py: Sequence[float]) -> np.ndarray:
+    """Return the distance of each output point to the path.
+
+    The projection is warm-started from the previous point, as a robot's
+    controller would do, after a global search for the first point.
+
+    Parameters
+    ----------
+    path : controllers.paths.Path
+        The path.
+    px, py : sequence of float, shape (n,)
+        Output-point trajectory.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
+    distances = np.empty(len(px))
+    guess = None
+    for k, point in enumerate(zip(px, py)):
+        projection = path.project(np.asarray(point), guess)
+        distances[k] = projection.distance
+        guess = projection.l
+    return distances
+
+
+def tangential_speed(path: Path, time: Sequence[float], px: Sequence[float],
+                     py: Sequence[float]) -> np.ndarray:
+    """Return the speed along the path, d(arc length of projection)/dt.
+
+    Parameters
+    ----------
+    path : controllers.paths.Path
+        The path.
+    time, px, py : sequence of float, shape (n,)
+        Time and output-point trajectory.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Central differences of the arc length ``eta1`` of the closest point.
+    """
+    eta1 = np.empty(len(px))
+    guess = None
+    for k, point in enumerate(zip(px, py)):
+        projection = path.project(np.asarray(point), guess)
+        guess = projection.l
+        eta1[k] = path.arc_length(guess)
+    return np.gradient(eta1, np.asarray(time, dtype=float))
+
+
+def plot_result(result: SimulationResult, path: Path | None, output: str | os.PathLike,
+                title: str = "") -> FilePath:
+    """Draw the panels of thesis Fig. 2.4 and save them as PNG.
+
+    Panels: the path and the output trajectory (start marked), the
+    transversal states ``xi_i`` against time, and the speed: the commanded
+    ``v`` and the speed along the path.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A run with ``plant.px``, ``plant.py`` and controller outputs.
+    path : controllers.paths.Path or None
+        The path to draw (None: trajectory only).
+    output : path-like
+        PNG file.
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    import matplotlib
+    matplotlib.use("Agg")  # files only: the machines have no screen
+    import matplotlib.pyplot as plt
+
+    t = result.column("time")
+    px, py = result.column("plant.px"), result.column("plant.py")
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    ax = axes[0]
+    if path is not None:
+        curve = path.sample(800)
+        ax.plot(curve[:, 0], curve[:, 1], "k-", lw=1.2, label="path")
+    ax.plot(px, py, "--", color="tab:blue", label="trajectory")
+    ax.plot(px[0], py[0], "o", color="tab:blue")
+    ax.set_xlabel("y1 [m]")
+    ax.set_ylabel("y2 [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(loc="best")
+    ax.set_title("output space")
+    ax = axes[1]
+    xi = [c for c in result.columns if c.startswith("controller.xi")]
+    for name in xi:
+        ax.plot(t, result.column(name), label=name.split(".")[1])
+    ax.set_xlabel("t [s]")
+    ax.set_title("transversal states")
+    ax.legend(loc="best")
+    ax = axes[2]
+    if "controller.v" in result.columns:
+        ax.plot(t, result.column("controller.v"), label="v (command)")
+    if path is not None:
+        ax.plot(t, tangential_speed(path, t, px, py), label="speed along the path")
+    for name in ("controller.eta2",):
+        if name in result.columns:
+            ax.plot(t, result.column(name), label="eta2")
+    ax.set_xlabel("t [s]")
+    ax.set_title("speed")
+    ax.legend(loc="best")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    output = FilePath(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(output, dpi=110)
+    plt.close(fig)
+    return output
