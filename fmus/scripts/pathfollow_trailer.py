@@ -9,3 +9,9 @@ from plants import TRAILER
 
 class Trailer(PlantSlave):
     model = TRAILER
+
+    # pythonfmu 0.7 crashes the host at the second instantiation in a
+    # process unless the slave class defines a method in this very script
+    # (a base class from another module is not enough). Keep this.
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        return super().do_step(current_time, step_size)
