@@ -42,7 +42,7 @@ from plants.car import CAR
 from plants.model import PlantModel
 from plants.unicycle import UNICYCLE
 
-from .errors import ParameterError
+from .errors import ParameterError, PathError
 from .law import ControlLaw, Evaluation, LawOutput, LawParameter
 from .lie import transversal_chain
 from .paths import Path, PathSpec
@@ -155,7 +155,11 @@ class TransverseFeedbackLaw(ControlLaw):
         Evaluation
         """
         r = self.relative_degree
-        values = self._chain.function(*y)
+        try:
+            values = self._chain.function(*y)
+        except (ArithmeticError, ValueError) as error:
+            raise PathError(f"path_implicit: cannot evaluate s and its derivatives at the "
+                            f"output of state {tuple(round(v, 6) for v in y)}: {error}") from None
         xi = values[:r]
         lf_r, lg_lf, sx, sy = values[r:r + 4]
         grad_norm = math.hypot(sx, sy)

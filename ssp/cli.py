@@ -7,7 +7,6 @@ traceback.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -64,12 +63,14 @@ def _run(target_name: str, args: argparse.Namespace, csv_path: Path | None,
     options = RunOptions(step_size=args.step_size, stop_time=args.stop_time,
                          mode=args.master, overrides=overrides)
     with open_target(target_name, args.build_dir) as target:
+        # Parse the controller's path before any FMU starts: a bad
+        # expression is bad input (exit 2), not a failed run.
+        path = controller_path(target, overrides)
         result = simulate(target.system, target.fmus, options, echo=_echo)
         if csv_path is not None:
             write_csv(result, csv_path)
             print(f"wrote {csv_path} ({len(result.rows)} rows)")
         if png_path is not None and len(result.rows) > 1:
-            path = controller_path(target, overrides)
             plot_result(result, path, png_path, title=Path(target_name).stem)
             print(f"wrote {png_path}")
     if result.error:

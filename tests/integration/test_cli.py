@@ -1,0 +1,129 @@
+"""The ``pathfollow`` command: results, and bad input handled in one line.
+
+Run as a subprocess, as a user would, so that a traceback would show.
+"""
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from ssp.results import read_csv
+from ssp.scenarios import SCENARIO_DIR
+
+pytestmark = pytest.mark.integration
+
+
+def pathfollow(*args: str, cwd: Path, fmu_dir: Path) -> subprocess.CompletedProcess:
+    command = [sys.executable, "-m", "ssp.cli", *args]
+    if args and args[0] in ("run", "pack", "validate", "demo"):
+        command += ["--build-dir", str(fmu_dir)]
+    return subprocess.run(command, cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+def _temp_leftovers() -> set[str]:
+    return {p.name for p in Path(tempfile.gettempdir()).glob("pathfollow-*")}
+
+
+def test_run_writes_the_contract_csv_and_plot(tmp_path, fmu_dir):
+    done = pathfollow("run", "unicycle_tfl_circle", "--stop-time", "2", "--output", "r.csv",
+                      "--plot", "r.png", cwd=tmp_path, fmu_dir=fmu_dir)
+    assert done.returncode == 0, done.stderr
+    columns, rows = read_csv(tmp_path / "r.csv")
+    assert columns[0] == "time" and "plant.px" in columns and "controller.omega" in columns
+    assert rows.shape[0] == 201 and rows[0, 0] == 0.0 and rows[-1, 0] == pytest.approx(2.0)
+    assert (tmp_path / "r.png").stat().st_size > 10_000
+
+
+def test_list_names_every_scenario(tmp_path, fmu_dir):
+    done = pathfollow("list", cwd=tmp_path, fmu_dir=fmu_dir)
+    assert done.returncode == 0
+    names = [line.split()[0] for line in done.stdout.splitlines()]
+    assert names == sorted(p.stem for p in SCENARIO_DIR.glob("*.ssd"))
+
+
+def test_validate_scenarios_and_fmus_clean(tmp_path, fmu_dir):
+    files = [str(p) for p in sorted(SCENARIO_DIR.glob("*.ssd"))]
+    files += [str(p) for p in sorted(fmu_dir.glob("*.fmu"))]
+    done = pathfollow("validate", *files, cwd=tmp_path, fmu_dir=fmu_dir)
+    assert done.returncode == 0, done.stdout
+    assert done.stdout.strip() == "no problems found"
+
+
+def _edited_scenario(tmp_path: Path, old: str, new: str) -> Path:
+    text = (SCENARIO_DIR / "unicycle_tfl_circle.ssd").read_text()
+    assert old in text
+    path = tmp_path / "edited.ssd"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+def _evil_archive(tmp_path: Path) -> Path:
+    path = tmp_path / "evil.ssp"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("SystemStructure.ssd", (SCENARIO_DIR / "unicycle_tfl_line.ssd").read_text())
+        archive.writestr("../escaped.txt", "gotcha")
+    return path
+
+
+BAD_INPUTS = {
+    "malformed XML": (lambda d: ["run", str(_edited_scenario(d, "</ssd:Elements>", ""))],
+                      r"edited\.ssd:\d+"),
+    "unknown connector": (lambda d: ["run", str(_edited_scenario(
+        d, 'startConnector="omega" endElement="plant"', 'startConnector="omegaa" endElement="plant"'))],
+        r"omegaa"),
+    "missing FMU": (lambda d: ["run", str(_edited_scenario(d, "resources/Unicycle.fmu",
+                                                           "resources/Nowhere.fmu"))],
+                    r"Nowhere\.fmu"),
+    "hostile expression": (lambda d: ["run", "unicycle_tfl_circle", "--set",
+                                      "controller.path_x=__import__('os').system('touch pwned')"],
+                           r"path_x: .*column 1"),
+    "archive escaping its folder": (lambda d: ["run", str(_evil_archive(d))], r"\.\./escaped\.txt"),
+    "unknown scenario": (lambda d: ["run", "no_such_scenario"], r"no_such_scenario"),
+    "bad --set": (lambda d: ["run", "unicycle_tfl_circle", "--set", "x0=1"],
+                  r"COMPONENT\.VARIABLE=VALUE"),
+    "unknown variable": (lambda d: ["run", "unicycle_tfl_circle", "--set", "plant.nope=1"],
+                         r"'nope' is not a variable of component 'plant'"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_INPUTS))
+def test_bad_input_exits_2_with_one_line(tmp_path, fmu_dir, case):
+    make_args, pattern = BAD_INPUTS[case]
+    inputs = tmp_path / "inputs"
+    inputs.mkdir()
+    args = make_args(inputs)
+    work = tmp_path / "work"
+    work.mkdir()
+    before = _temp_leftovers()
+    done = pathfollow(*args, cwd=work, fmu_dir=fmu_dir)
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
+    assert re.search(pattern, lines[0]), lines[0]
+    assert list(work.iterdir()) == []                       # nothing written, no results
+    assert {p.name for p in inputs.iterdir()} <= {"edited.ssd", "evil.ssp"}
+    assert not (tmp_path / "escaped.txt").exists()
+    assert _temp_leftovers() <= before                      # temporary folders removed
+
+
+def test_failure_mid_run_keeps_the_rows_and_exits_1(tmp_path, fmu_dir):
+    """Driving off the domain of s (log of x <= 0): Discard, named, rows kept."""
+    overrides = ["controller.path_x=l", "controller.path_y=log(l)",
+                 "controller.path_implicit=y - log(x)", "controller.path_l0=0.1",
+                 "controller.path_l1=40", "controller.path_closed=false",
+                 "plant.x0=0.05", "plant.y0=-3.0", "plant.theta0=3.14159"]
+    args = ["run", "unicycle_tfl_circle", "--stop-time", "5", "--output", "r.csv"]
+    for item in overrides:
+        args += ["--set", item]
+    done = pathfollow(*args, cwd=tmp_path, fmu_dir=fmu_dir)
+    assert done.returncode == 1, done.stderr
+    assert "component 'controller'" in done.stderr and "path_implicit: cannot evaluate" in done.stderr
+    columns, rows = read_csv(tmp_path / "r.csv")
+    assert 1 < len(rows) < 501            # the rows before the failure are kept
+    assert rows[-1, columns.index("plant.x")] > 0.0

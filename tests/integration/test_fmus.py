@@ -1,0 +1,87 @@
+"""The built FMUs through FMI calls: validation, standalone runs, accuracy."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+from scipy.integrate import solve_ivp
+
+from controllers.tfl import CarTFL, UnicycleTFL
+from fmus.build import FMU_SCRIPTS
+from plants import PLANTS
+
+pytestmark = pytest.mark.integration
+
+PLANT_INPUTS = {"Unicycle": (1.0, 0.4), "Car": (1.0, 0.05), "Trailer": (0.8, 0.05)}
+PLANT_START = {"Unicycle": {"x0": 0.5, "y0": -0.2, "theta0": 0.3},
+               "Car": {"x0": 0.5, "y0": -0.2, "theta0": 0.3, "phi0": 0.1},
+               "Trailer": {"x0": 0.5, "y0": -0.2, "theta0": 0.3, "phi0": 0.1,
+                           "theta_trailer0": 0.2, "hitch_length": 0.7}}
+
+
+@pytest.mark.parametrize("model", sorted(FMU_SCRIPTS))
+def test_fmu_validates_clean(fmu_dir, model):
+    assert validate_fmu(str(fmu_dir / f"{model}.fmu")) == []
+
+
+@pytest.mark.parametrize("model", sorted(FMU_SCRIPTS))
+def test_output_dependencies_are_declared(fmu_dir, model):
+    md = read_model_description(str(fmu_dir / f"{model}.fmu"))
+    inputs = {v.name for v in md.modelVariables if v.causality == "input"}
+    for unknown in md.outputs:
+        deps = {v.name for v in unknown.dependencies}
+        if model in PLANTS:
+            assert deps == set(), unknown.variable.name  # plants: no feedthrough
+        else:
+            assert deps == inputs, unknown.variable.name
+    assert {u.variable.name for u in md.initialUnknowns} == {u.variable.name for u in md.outputs}
+
+
+@pytest.mark.parametrize("model", sorted(PLANTS))
+@pytest.mark.parametrize("h", [1e-3, 1e-2, 0.1])
+def test_plant_fmu_matches_solve_ivp_under_constant_inputs(fmu_dir, model, h):
+    plant = PLANTS[model]
+    v, omega = PLANT_INPUTS[model]
+    start = PLANT_START[model]
+    inputs = np.array([(0.0, v, omega)], dtype=[("time", float), ("v", float), ("omega", float)])
+    result = simulate_fmu(str(fmu_dir / f"{model}.fmu"), stop_time=10.0, step_size=h,
+                          output_interval=h, start_values=start, input=inputs,
+                          output=list(plant.states))
+    params = dict(plant.default_params(), **{k: v for k, v in start.items()
+                                             if k in plant.default_params()})
+    x0 = [start[f"{s}0"] for s in plant.states]
+    ref = solve_ivp(plant.rhs_array, (0.0, 10.0), x0, args=((v, omega), params),
+                    method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
+    assert result["time"][-1] == pytest.approx(10.0)
+    got = np.array([result[s][-1] for s in plant.states])
+    assert np.max(np.abs(got - ref)) < 1e-8
+
+
+@pytest.mark.parametrize("model", sorted(PLANTS))
+def test_plant_outputs_are_right_at_t0(fmu_dir, model):
+    start = PLANT_START[model]
+    result = simulate_fmu(str(fmu_dir / f"{model}.fmu"), stop_time=0.1, step_size=0.1,
+                          output_interval=0.1, start_values=start)
+    for state in PLANTS[model].states:
+        assert result[state][0] == start[f"{state}0"]
+    if model == "Trailer":
+        d1 = start["hitch_length"]
+        assert result["px"][0] == pytest.approx(start["x0"] - d1 * math.cos(start["theta_trailer0"]))
+
+
+@pytest.mark.parametrize("law", [UnicycleTFL, CarTFL])
+def test_controller_fmu_runs_standalone_and_is_right_at_t0(fmu_dir, law):
+    # Inputs held at a point off the unit circle: outputs at t = 0 equal the law.
+    state = [1.2, 0.3, 1.9] + ([0.1] if law is CarTFL else [])
+    names = list(law.inputs)
+    inputs = np.array([(0.0, *state)], dtype=[("time", float)] + [(n, float) for n in names])
+    result = simulate_fmu(str(fmu_dir / f"{law.model_name}.fmu"), stop_time=0.5,
+                          step_size=0.1, output_interval=0.1, input=inputs,
+                          output=[o.name for o in law.outputs])
+    expected = law(law.defaults()).evaluate(0.0, state).values
+    for out, value in zip(law.outputs, expected):
+        assert result[out.name][0] == pytest.approx(value, rel=1e-12, abs=1e-12), out.name
+        assert np.all(np.isfinite(result[out.name]))
