@@ -138,16 +138,27 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
 
     t = result.column("time")
     px, py = result.column("plant.px"), result.column("plant.py")
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    fig = plt.figure(figsize=(12, 8.5))
+    grid = fig.add_gridspec(2, 2, height_ratios=(1.2, 1.0))
+    axes = [fig.add_subplot(grid[0, :]), fig.add_subplot(grid[1, 0]),
+            fig.add_subplot(grid[1, 1])]
     ax = axes[0]
+    # Frame the trajectory (an open path may be far longer than the run).
+    pad = 0.15 * max(np.ptp(px), np.ptp(py), 1.0)
+    box = (px.min() - pad, px.max() + pad, py.min() - pad, py.max() + pad)
     if path is not None:
-        curve = path.sample(800)
+        curve = path.sample(4000)
+        inside = ((curve[:, 0] >= box[0]) & (curve[:, 0] <= box[1])
+                  & (curve[:, 1] >= box[2]) & (curve[:, 1] <= box[3]))
+        curve = np.where(inside[:, None], curve, np.nan)  # gaps outside the frame
         ax.plot(curve[:, 0], curve[:, 1], "k-", lw=1.2, label="path")
     ax.plot(px, py, "--", color="tab:blue", label="trajectory")
     ax.plot(px[0], py[0], "o", color="tab:blue")
+    ax.set_xlim(box[0], box[1])
+    ax.set_ylim(box[2], box[3])
     ax.set_xlabel("y1 [m]")
     ax.set_ylabel("y2 [m]")
-    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_aspect("equal", adjustable="box")
     ax.legend(loc="best")
     ax.set_title("output space")
     ax = axes[1]
