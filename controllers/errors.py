@@ -8,7 +8,7 @@ specific class.
 
 from __future__ import annotations
 
-__all__ = ["ExpressionError", "PathError"]
+__all__ = ["ExpressionError", "ParameterError", "PathError"]
 
 
 class ExpressionError(ValueError):

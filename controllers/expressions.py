@@ -124,7 +124,7 @@ def _show(ch: str) -> str:
 
 
 class _Parser:
-    """Recursive-descent parser over a token list (one per call)."""
+    """Recursive-descent parser with a lazy tokenizer (one per call)."""
 
     def __init__(self, text: str, variables: dict[str, sympy.Symbol], what: str):
         self.text = text
@@ -266,8 +266,9 @@ class _Parser:
         except (TypeError, ValueError, ArithmeticError):
             raise self.fail(f"exponent cannot be evaluated at column {op.column}", op) from None
         if not abs(value) <= MAX_EXPONENT:  # also catches nan
+            shown = f"{value.real:.6g}" if value.imag == 0 else f"of magnitude {abs(value):.6g}"
             raise self.fail(
-                f"exponent {value.real:.6g} too large at column {op.column} "
+                f"exponent {shown} too large at column {op.column} "
                 f"(|exponent| must be <= {MAX_EXPONENT})", op)
         if base.is_Rational and exponent.is_Rational and base != 0:
             # sympy computes rational powers exactly: bound the result size.

@@ -46,6 +46,7 @@ from fmpy.fmi2 import calloc, free
 from .archive import safe_extract
 from .description import Parameter, SystemDescription
 from .errors import SimulationError, SystemDescriptionError
+from .validation import FmuInterface, validate_system
 
 __all__ = ["Mode", "RunOptions", "LogRecord", "SimulationResult", "Instance", "Simulation",
            "simulate", "convert_value"]
@@ -291,8 +292,22 @@ class Simulation:
         steps = math.ceil((stop - start) / h - 1e-9)
         return start, stop, steps
 
+    def _check(self) -> None:
+        """Refuse a system with any problem before starting an FMU."""
+        interfaces = {name: FmuInterface.from_fmu(path) for name, path in self._fmus.items()
+                      if name in {c.name for c in self.system.components}}
+        problems = validate_system(self.system, interfaces)
+        if problems:
+            more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
+            raise SystemDescriptionError(problems[0] + more)
+
     def _open(self) -> None:
         self._root = Path(tempfile.mkdtemp(prefix="pathfollow-run-"))
+        if not str(self._root).isascii() or "#" in str(self._root):
+            # pythonfmu cannot instantiate FMUs unpacked under such paths.
+            raise SystemDescriptionError(f"temporary folder {self._root} has '#' or non-ASCII "
+                                         "characters, which pythonfmu cannot load FMUs from; "
+                                         "set TMPDIR to a plain path")
         for component in self.system.components:
             path = self._fmus.get(component.name)
             if path is None:
@@ -422,6 +437,7 @@ class Simulation:
         rows: list[list[float]] = []
         error = None
         try:
+            self._check()
             self._open()
             for inst in self.instances:
                 columns += [f"{inst.name}.{n}" for n in self._outputs[self._index[inst.name]]]
