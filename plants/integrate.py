@@ -1,7 +1,8 @@
 """Integration of a plant over one communication step with held inputs.
 
-Inside an FMU's ``do_step`` the inputs are constant; the state is advanced
-with the 8th-order Runge-Kutta method of Dormand and Prince (the main
+Inside an FMU's ``do_step`` the inputs are constant. Where the model has a
+closed-form solution under constant inputs (the unicycle's arcs) that is
+used. Otherwise the state is advanced with the 8th-order Runge-Kutta method of Dormand and Prince (the main
 formula of DOP853, coefficients from SciPy) on equal substeps. The substep
 is bounded both in time and in the turn each angle makes during it, so the
 local error stays near rounding for every step size a master may choose.
@@ -61,6 +62,8 @@ def step_held(model: PlantModel, t: float, x: Sequence[float], u: Sequence[float
     x = [float(xi) for xi in x]
     if h <= 0.0:
         return x
+    if model.flow is not None:  # the exact solution, where there is one
+        return model.flow(x, u, params, h)
     rhs = model.rhs
     k0 = rhs(t, x, u, params)
     rate = max((abs(k0[i]) for i in model.angle_states), default=0.0)

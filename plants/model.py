@@ -8,7 +8,7 @@ and the FMU adapter in :mod:`fmus`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -18,6 +18,7 @@ __all__ = ["Parameter", "PlantModel"]
 # so one definition of the kinematics serves the plant and the controllers.
 Columns = Callable[..., tuple]
 OutputMap = Callable[..., tuple]
+Flow = Callable[[Sequence[float], Sequence[float], Mapping[str, float], float], list]
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,10 @@ class PlantModel:
     angle_states : tuple of int
         Indices of states that are angles; their rates bound the substep of
         the integrator (positions depend on them through sin and cos).
+    flow : callable or None
+        ``flow(x, u, params, h) -> list``: the exact solution after ``h``
+        under constant inputs, where the model has one in closed form; the
+        integrator then uses it instead of Runge-Kutta.
     """
 
     name: str
@@ -68,6 +73,7 @@ class PlantModel:
     columns: Columns
     output: OutputMap
     angle_states: tuple[int, ...] = field(default=())
+    flow: Optional[Flow] = None
 
     def default_params(self) -> dict[str, float]:
         """Return the parameter defaults as a dict."""

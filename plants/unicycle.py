@@ -18,7 +18,7 @@ from typing import Mapping, Sequence
 
 from .model import PlantModel
 
-__all__ = ["UNICYCLE", "columns", "output"]
+__all__ = ["UNICYCLE", "columns", "output", "flow"]
 
 
 def columns(x: Sequence, params: Mapping[str, float],
@@ -46,6 +46,46 @@ def output(x: Sequence, params: Mapping[str, float], lib: ModuleType = math) -> 
     return x[0], x[1]
 
 
+def flow(x: Sequence[float], u: Sequence[float], params: Mapping[str, float],
+         h: float) -> list[float]:
+    """Return the exact state after ``h`` with ``(v, omega)`` held.
+
+    The unicycle then drives an arc of radius ``v / omega`` (a segment if
+    ``omega = 0``):
+
+        dx = v h (cos(theta) S - sin(theta) C),  dy = v h (sin(theta) S + cos(theta) C)
+
+    with ``a = omega h``, ``S = sin(a)/a`` and ``C = (1 - cos a)/a``, written
+    so that they stay accurate as ``a -> 0``.
+
+    Parameters
+    ----------
+    x : sequence of float, shape (3,)
+        State ``(x, y, theta)`` at the start.
+    u : sequence of float, shape (2,)
+        Held input ``(v, omega)``.
+    params : mapping
+        Unused.
+    h : float
+        Duration.
+
+    Returns
+    -------
+    list of float, shape (3,)
+    """
+    v, omega = u
+    theta = x[2]
+    a = omega * h
+    if abs(a) < 1e-4:  # series: the closed forms cancel badly here
+        a2 = a * a
+        s, c = 1.0 - a2 / 6.0 + a2 * a2 / 120.0, a / 2.0 - a * a2 / 24.0
+    else:
+        s, c = math.sin(a) / a, 2.0 * math.sin(0.5 * a) ** 2 / a
+    cos_t, sin_t = math.cos(theta), math.sin(theta)
+    return [x[0] + v * h * (cos_t * s - sin_t * c), x[1] + v * h * (sin_t * s + cos_t * c),
+            theta + a]
+
+
 UNICYCLE = PlantModel(
     name="Unicycle",
     states=("x", "y", "theta"),
@@ -56,4 +96,5 @@ UNICYCLE = PlantModel(
     columns=columns,
     output=output,
     angle_states=(2,),
+    flow=flow,
 )

@@ -7,6 +7,7 @@ traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -185,6 +186,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (SimulationError, BuildError) as error:
         print(f"pathfollow: {error}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # e.g. `pathfollow list | head`: the reader left
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except OSError as error:
         print(f"pathfollow: {error.filename or ''}: {error.strerror or error}", file=sys.stderr)
         return 2
