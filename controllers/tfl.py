@@ -212,9 +212,11 @@ class UnicycleTFL(TransverseFeedbackLaw):
     parameters = (
         *PATH_PARAMETERS,
         LawParameter("v_nominal", "Real", 1.0, "Fixed translational speed v [m/s]"),
-        LawParameter("k1", "Real", -4.0, "Transversal gain k1 < 0 in v_t = k1 xi1 + k2 xi2 "
+        # Default poles -3, -3: fast enough that the sampling error on a
+        # curving path stays small at h = 0.01 even with Jacobi's extra delay.
+        LawParameter("k1", "Real", -9.0, "Transversal gain k1 < 0 in v_t = k1 xi1 + k2 xi2 "
                      "(eq. 2.12) [1/s^2]"),
-        LawParameter("k2", "Real", -4.0, "Transversal gain k2 < 0 in v_t = k1 xi1 + k2 xi2 "
+        LawParameter("k2", "Real", -6.0, "Transversal gain k2 < 0 in v_t = k1 xi1 + k2 xi2 "
                      "(eq. 2.12) [1/s]"),
         *_POLICY_PARAMETERS,
     )

@@ -6,9 +6,10 @@ used. Otherwise the state is advanced with the 8th-order Runge-Kutta method of D
 formula of DOP853, coefficients from SciPy) on equal substeps. The substep
 is bounded both in time and in the turn each angle makes during it, so the
 local error stays near rounding for every step size a master may choose.
-A fixed substep grid (rather than adaptive step control) keeps the result a
-smooth function of the inputs, which the master-to-reference comparisons
-rely on, and costs one Python call per stage.
+The split is chosen from the rates themselves (no error estimate or
+rejected steps), which keeps the result a smooth function of the inputs,
+as the master-to-reference comparisons rely on, and costs one Python call
+per stage.
 """
 from __future__ import annotations
 
@@ -19,12 +20,14 @@ from scipy.integrate._ivp import dop853_coefficients as _dop853
 
 from .model import PlantModel
 
-__all__ = ["MAX_SUBSTEP", "MAX_TURN", "step_held"]
+__all__ = ["MAX_SUBSTEP", "MAX_TURN", "MAX_SUBSTEPS", "step_held"]
 
 MAX_SUBSTEP = 0.02
 """Longest substep [s]."""
 MAX_TURN = 0.05
 """Largest change of any angle state over one substep [rad]."""
+MAX_SUBSTEPS = 20000
+"""Substeps one step may take before the model is declared singular."""
 
 _STAGES = _dop853.N_STAGES
 # Rows of the Butcher tableau as (index, coefficient) pairs without the
@@ -58,6 +61,11 @@ def step_held(model: PlantModel, t: float, x: Sequence[float], u: Sequence[float
     -------
     list of float, shape (n,)
         State at ``t + h``.
+
+    Raises
+    ------
+    ArithmeticError
+        If the rates grow without bound within the step.
     """
     x = [float(xi) for xi in x]
     if h <= 0.0:
@@ -65,17 +73,30 @@ def step_held(model: PlantModel, t: float, x: Sequence[float], u: Sequence[float
     if model.flow is not None:  # the exact solution, where there is one
         return model.flow(x, u, params, h)
     rhs = model.rhs
-    k0 = rhs(t, x, u, params)
-    rate = max((abs(k0[i]) for i in model.angle_states), default=0.0)
-    n = max(1, math.ceil(h / MAX_SUBSTEP), math.ceil(h * rate / MAX_TURN))
-    dt = h / n
     dim = range(len(x))
-    for step in range(n):
-        tj = t + step * dt
-        k = [k0 if step == 0 else rhs(tj, x, u, params)]
+    done = 0.0
+    k0 = rhs(t, x, u, params)
+    for _ in range(MAX_SUBSTEPS):
+        # Split what remains so every substep meets both bounds at the rate
+        # seen now; the rate can grow within a step (the car's tan(phi)), so
+        # the split is chosen again after each substep.
+        remaining = h - done
+        rate = max((abs(k0[i]) for i in model.angle_states), default=0.0)
+        n = max(1, math.ceil(remaining / MAX_SUBSTEP), math.ceil(remaining * rate / MAX_TURN))
+        dt = remaining / n
+        tj = t + done
+        k = [k0]
         for s in range(1, _STAGES):
             row = _A[s]
             xs = [x[i] + dt * sum(a * k[j][i] for j, a in row) for i in dim]
             k.append(rhs(tj + _C[s] * dt, xs, u, params))
         x = [x[i] + dt * sum(b * k[j][i] for j, b in _B) for i in dim]
-    return x
+        if n == 1:
+            return x
+        done += dt
+        k0 = rhs(t + done, x, u, params)
+    # The rates grew without bound (the car's steering angle reaching
+    # +-pi/2): there is no solution to continue, only a reason to report.
+    raise ArithmeticError(f"{model.name}: the state rates grow without bound in "
+                          f"[{t:.6g}, {t + h:.6g}] (singular model, e.g. steering angle at "
+                          "+-pi/2)")

@@ -19,8 +19,11 @@ to end exactly at the stop time). Two orders are offered:
 ``jacobi``
     Every component steps with the inputs of the start of the step, then
     all connections are copied at once; each connection thus adds one step
-    of delay. This is what other SSP engines do (ecos, fmpy's
-    ``simulate_ssp``), and this mode reproduces them.
+    of delay. This is the scheme of other SSP engines: ecos's plant outputs
+    equal ours to rounding (its controller outputs, read after it refreshes
+    the inputs, are one row ahead of ours, which record the command applied
+    over the next step); fmpy's ``simulate_ssp`` runs the same loop but from
+    zero inputs, without an initial exchange and without String parameters.
 
 In both modes connected outputs are exchanged during initialization in
 dependency order, so the row at ``t0`` is consistent. Each step costs one
@@ -41,7 +44,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-from fmpy.fmi2 import calloc, free
+from fmpy.fmi2 import calloc, fmi2Real, fmi2ValueReference, free
 
 from .archive import safe_extract
 from .description import Parameter, SystemDescription
@@ -235,6 +238,19 @@ class Instance:
             else:
                 self.slave.setString(vrs, [str(v) for v in vals])
 
+    def bind(self, output_vrs: Sequence[int], input_vrs: Sequence[int]) -> None:
+        """Prepare the per-step calls: the typed C functions, fixed arrays.
+
+        The time loop then costs one C call per set, step and get, without
+        fmpy's per-call wrapper or any allocation.
+        """
+        dll = self.slave.dll  # functions typed by fmpy when it loaded them
+        self.c_get, self.c_set, self.c_step = dll.fmi2GetReal, dll.fmi2SetReal, dll.fmi2DoStep
+        self.out_vr = (fmi2ValueReference * len(output_vrs))(*output_vrs)
+        self.out = (fmi2Real * len(output_vrs))()
+        self.in_vr = (fmi2ValueReference * len(input_vrs))(*input_vrs)
+        self.inputs = (fmi2Real * len(input_vrs))()
+
     def free(self) -> None:
         if self.instantiated:
             try:
@@ -392,30 +408,74 @@ class Simulation:
                                          f"(components: {', '.join(self._index)})")
 
     # -- running ---------------------------------------------------------------
+    def _failure(self, inst: Instance, function: str, status: int, t: float,
+                 what: str) -> SimulationError:
+        label = _STATUS[status] if 0 <= status < 6 else str(status)
+        detail = f": {inst.last_error}" if inst.last_error else ""
+        return SimulationError(f"component '{inst.name}': {function} returned {label} at "
+                               f"t = {t:.6g} during {what}{detail}", component=inst.name,
+                               time=t)
+
     def _call(self, inst: Instance, what: str, t: float, fn: Callable[[], Any]) -> Any:
         try:
             return fn()
         except FMICallException as error:
-            detail = f": {inst.last_error}" if inst.last_error else ""
-            raise SimulationError(f"component '{inst.name}': {error.function} returned "
-                                  f"{_STATUS[error.status] if 0 <= error.status < 6 else error.status}"
-                                  f" at t = {t:.6g} during {what}{detail}", component=inst.name,
-                                  time=t) from None
+            raise self._failure(inst, error.function, error.status, t, what) from None
 
-    def _read(self, i: int, t: float) -> list[float]:
-        inst = self.instances[i]
-        return self._call(inst, "getReal", t, lambda: inst.slave.getReal(self._output_vrs[i]))
+    def _bind(self) -> None:
+        """Resolve every input to the (instance, slot) it reads from."""
+        self._sources: list[list[tuple[Instance, int]]] = []
+        for i, inst in enumerate(self.instances):
+            links = [l for l in self._links if l.target == i]
+            inst.bind(self._output_vrs[i], [l.target_vr for l in links])
+            self._sources.append([(self.instances[l.source], l.source_slot) for l in links])
 
-    def _write_inputs(self, i: int, values: list[list[float]], t: float) -> None:
+    def _write(self, i: int, t: float, what: str) -> None:
         inst = self.instances[i]
-        vrs, vals = [], []
-        for link in self._inputs_of[i]:
-            if not values[link.source]:  # source not read yet (initial exchange)
-                continue
-            vrs.append(link.target_vr)
-            vals.append(values[link.source][link.source_slot])
-        if vrs:
-            self._call(inst, "setReal", t, lambda: inst.slave.setReal(vrs, vals))
+        sources = self._sources[i]
+        if not sources:
+            return
+        buffer = inst.inputs
+        for j, (source, slot) in enumerate(sources):
+            buffer[j] = source.out[slot]
+        status = inst.c_set(inst.slave.component, inst.in_vr, len(sources), buffer)
+        if status > 1:
+            raise self._failure(inst, "fmi2SetReal", status, t, what)
+
+    def _read(self, i: int, t: float, what: str) -> None:
+        inst = self.instances[i]
+        status = inst.c_get(inst.slave.component, inst.out_vr, len(inst.out), inst.out)
+        if status > 1:
+            raise self._failure(inst, "fmi2GetReal", status, t, what)
+
+    def _step(self, i: int, t: float, h: float) -> None:
+        inst = self.instances[i]
+        status = inst.c_step(inst.slave.component, t, h, 1)
+        if status > 1:
+            raise self._failure(inst, "fmi2DoStep", status, t, "doStep")
+
+    def _initialize(self, start: float) -> None:
+        for inst in self.instances:
+            self._call(inst, "instantiate", start, lambda: inst.instantiate(start))
+        self._apply_parameters()
+        for inst in self.instances:
+            self._call(inst, "enterInitializationMode", start,
+                       inst.slave.enterInitializationMode)
+        # Exchange in dependency order; an input whose source has not been
+        # read yet keeps its start value until the second pass.
+        done: set[int] = set()
+        for i in self._order:
+            if all(self._index[s.name] in done for s, _ in self._sources[i]):
+                self._write(i, start, "initialization")
+            self._read(i, start, "initialization")
+            done.add(i)
+        for i in self._order:  # close the loop: the plants get u(t0)
+            self._write(i, start, "initialization")
+        for inst in self.instances:
+            self._call(inst, "exitInitializationMode", start,
+                       inst.slave.exitInitializationMode)
+        for i in range(len(self.instances)):
+            self._read(i, start, "initialization")
 
     def run(self) -> SimulationResult:
         """Run the system from the start to the stop time.
@@ -434,70 +494,59 @@ class Simulation:
         start, stop, steps = self._time_grid()
         h = self.options.step_size
         columns = ["time"]
-        rows: list[list[float]] = []
+        table = np.empty((0, 1))
+        rows = 0
         error = None
         try:
             self._check()
             self._open()
+            for i, inst in enumerate(self.instances):
+                columns += [f"{inst.name}.{n}" for n in self._outputs[i]]
+            self._bind()
+            # Column slices of each instance's outputs in the result table,
+            # and NumPy views of its output buffer to copy them from.
+            slices, views, offset = [], [], 1
             for inst in self.instances:
-                columns += [f"{inst.name}.{n}" for n in self._outputs[self._index[inst.name]]]
-            self._inputs_of = {i: [l for l in self._links if l.target == i]
-                               for i in range(len(self.instances))}
-            for inst in self.instances:
-                self._call(inst, "instantiate", start, lambda: inst.instantiate(start))
-            self._apply_parameters()
-            for inst in self.instances:
-                self._call(inst, "enterInitializationMode", start,
-                           inst.slave.enterInitializationMode)
-            values: list[list[float]] = [[] for _ in self.instances]
-            for i in self._order:  # initial exchange, sources first
-                self._write_inputs(i, values, start)
-                values[i] = self._read(i, start)
-            for i in self._order:  # close the loop: the plants get u(t0)
-                self._write_inputs(i, values, start)
-            for inst in self.instances:
-                self._call(inst, "exitInitializationMode", start,
-                           inst.slave.exitInitializationMode)
-            values = [self._read(i, start) for i in range(len(self.instances))]
-            rows.append(self._row(start, values))
+                slices.append(slice(offset, offset + len(inst.out)))
+                views.append(np.ctypeslib.as_array(inst.out) if len(inst.out) else None)
+                offset += len(inst.out)
+            table = np.empty((steps + 1, len(columns)))
+
+            def record(k: int, t: float) -> None:
+                table[k, 0] = t
+                for sl, view in zip(slices, views):
+                    if view is not None:
+                        table[k, sl] = view
+
+            self._initialize(start)
+            record(0, start)
+            rows = 1
+            order = self._order
             jacobi = self.options.mode == "jacobi"
             for k in range(steps):
                 t = start + k * h
                 t_next = min(start + (k + 1) * h, stop)
                 dt = t_next - t
-                if jacobi:
-                    snapshot = values
-                    values = list(values)
-                    for i in self._order:
-                        self._write_inputs(i, snapshot, t)
-                    for i in self._order:
+                if jacobi:  # all inputs from the start of the step, then all steps
+                    for i in order:
+                        self._write(i, t, "doStep")
+                    for i in order:
                         self._step(i, t, dt)
-                        values[i] = self._read(i, t_next)
-                else:
-                    for i in self._order:
-                        self._write_inputs(i, values, t)
+                        self._read(i, t_next, "doStep")
+                else:       # each component reads the newest outputs
+                    for i in order:
+                        self._write(i, t, "doStep")
                         self._step(i, t, dt)
-                        values[i] = self._read(i, t_next)
-                rows.append(self._row(t_next, values))
+                        self._read(i, t_next, "doStep")
+                record(k + 1, t_next)
+                rows = k + 2
         except SimulationError as failure:
-            if not rows:
+            if rows == 0:
                 raise
             error = str(failure)
         finally:
             self.close()
-        return SimulationResult(columns, np.array(rows, dtype=float).reshape(len(rows), -1),
-                                error, self.log)
-
-    def _step(self, i: int, t: float, h: float) -> None:
-        inst = self.instances[i]
-        self._call(inst, "doStep", t, lambda: inst.slave.doStep(t, h))
-
-    @staticmethod
-    def _row(t: float, values: list[list[float]]) -> list[float]:
-        row = [t]
-        for v in values:
-            row += v
-        return row
+        return SimulationResult(columns, table[:rows].copy(), error, self.log)
 
     def close(self) -> None:
         """Free every FMU and remove the unpack folder."""

@@ -1,0 +1,173 @@
+"""Lie derivatives and the transversal chain against the thesis's hand-derived forms.
+
+Unicycle at fixed speed on the unit circle (thesis section 2.1) and the car
+at fixed speed (3.29) with a general path function s (3.10). The drift and
+input fields are taken from the plant models themselves
+(``columns(..., lib=sympy)``), so these tests also pin the controllers'
+symbolic model to the plant's.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import sympy
+
+from controllers.lie import lie_derivative, transversal_chain
+from plants import CAR, UNICYCLE
+
+x1, x2, x3, x4 = sympy.symbols("x y theta phi", real=True)
+v = sympy.Symbol("v", real=True, nonzero=True)
+l = sympy.Symbol("l", positive=True)
+
+
+def unicycle_fields(speed):
+    g_v, g_omega = UNICYCLE.columns((x1, x2, x3), {}, sympy)
+    return [speed * c for c in g_v], list(g_omega)
+
+
+def car_fields(speed, wheelbase):
+    g_v, g_omega = CAR.columns((x1, x2, x3, x4), {"wheelbase": wheelbase}, sympy)
+    return [speed * c for c in g_v], list(g_omega)
+
+
+def is_zero(expr):
+    return sympy.simplify(expr) == 0
+
+
+# ---------------------------------------------------------------------------
+# lie_derivative
+# ---------------------------------------------------------------------------
+def test_lie_derivative_is_gradient_dot_field():
+    states = (x1, x2, x3)
+    expr = x1 ** 2 * sympy.sin(x3) + x2
+    field = [x2, -x1, x1 * x2]
+    expected = 2 * x1 * sympy.sin(x3) * x2 + 1 * (-x1) + x1 ** 2 * sympy.cos(x3) * x1 * x2
+    assert is_zero(lie_derivative(expr, field, states) - expected)
+
+
+def test_lie_derivative_of_constant_field_is_directional_derivative():
+    states = (x1, x2)
+    assert lie_derivative(sympy.exp(x1) * x2, [0, 1], states) == sympy.exp(x1)
+    assert lie_derivative(x1 * x2, [0, 0], states) == 0
+
+
+# ---------------------------------------------------------------------------
+# unicycle on the unit circle (thesis 2.1)
+# ---------------------------------------------------------------------------
+ALPHA_CIRCLE = x1 ** 2 + x2 ** 2 - 1
+LF_ALPHA = 2 * v * (x1 * sympy.cos(x3) + x2 * sympy.sin(x3))
+LF2_ALPHA = 2 * v ** 2
+LGLF_ALPHA = 2 * v * (x2 * sympy.cos(x3) - x1 * sympy.sin(x3))
+
+
+def test_unicycle_circle_symbolic():
+    f, g = unicycle_fields(v)
+    states = (x1, x2, x3)
+    assert lie_derivative(ALPHA_CIRCLE, g, states) == 0  # relative degree > 1
+    lf = lie_derivative(ALPHA_CIRCLE, f, states)
+    assert is_zero(lf - LF_ALPHA)
+    assert is_zero(lie_derivative(lf, f, states) - LF2_ALPHA)
+    assert is_zero(lie_derivative(lf, g, states) - LGLF_ALPHA)
+
+
+def test_unicycle_circle_chain_symbolic():
+    # The chain is compiled with modules="math": v must be a number there,
+    # so the symbolic check uses a rational speed.
+    speed = sympy.Rational(7, 10)
+    f, g = unicycle_fields(speed)
+    chain = transversal_chain(ALPHA_CIRCLE, f, g, (x1, x2, x3), 2)
+    assert len(chain.xi) == 2
+    assert is_zero(chain.xi[0] - ALPHA_CIRCLE)
+    assert is_zero(chain.xi[1] - LF_ALPHA.subs(v, speed))
+    assert is_zero(chain.lf_r - LF2_ALPHA.subs(v, speed))
+    assert is_zero(chain.lg_lf - LGLF_ALPHA.subs(v, speed))
+
+
+@pytest.mark.parametrize("speed", [1.0, -0.6])
+def test_unicycle_circle_chain_numeric(speed):
+    f, g = unicycle_fields(speed)
+    extra = (sympy.diff(ALPHA_CIRCLE, x1), x1 * x2)
+    chain = transversal_chain(ALPHA_CIRCLE, f, g, (x1, x2, x3), 2, extra=extra)
+    forms = [e.subs(v, speed) for e in (ALPHA_CIRCLE, LF_ALPHA, LF2_ALPHA, LGLF_ALPHA)]
+    exact = sympy.lambdify((x1, x2, x3), [*forms, *extra], modules="math")
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        point = rng.uniform([-2, -2, -math.pi], [2, 2, math.pi])
+        got = chain.function(*point)
+        want = exact(*point)
+        assert len(got) == 2 + 2 + len(extra)
+        np.testing.assert_allclose(np.asarray(got, dtype=float), want, rtol=1e-13, atol=1e-13)
+
+
+# ---------------------------------------------------------------------------
+# car at fixed speed (3.29), general s: (3.10) with x5 = 0
+# ---------------------------------------------------------------------------
+S = sympy.Function("s")
+ALPHA_GENERAL = S(x1, x2)
+SX, SY = sympy.diff(ALPHA_GENERAL, x1), sympy.diff(ALPHA_GENERAL, x2)
+
+
+def car_decoupling(speed, wheelbase, sx, sy):
+    """Thesis (3.10), first line, x5 = 0: (v^2/l)(s_y cos x3 - s_x sin x3) sec^2 x4."""
+    return speed ** 2 / wheelbase * (sy * sympy.cos(x3) - sx * sympy.sin(x3)) \
+        * sympy.sec(x4) ** 2
+
+
+def test_car_relative_degree_general_s():
+    f, g = car_fields(v, l)
+    states = (x1, x2, x3, x4)
+    lf = lie_derivative(ALPHA_GENERAL, f, states)
+    lf2 = lie_derivative(lf, f, states)
+    assert lie_derivative(ALPHA_GENERAL, g, states) == 0
+    assert is_zero(lie_derivative(lf, g, states))
+    assert is_zero(lf - v * (SX * sympy.cos(x3) + SY * sympy.sin(x3)))
+    assert is_zero(lie_derivative(lf2, g, states) - car_decoupling(v, l, SX, SY))
+    # Non-trivial: the decoupling term is not identically zero.
+    assert not is_zero(lie_derivative(lf2, g, states))
+
+
+CONCRETE_S = x1 ** 3 - sympy.sin(x2) + x1 * x2 / 3
+
+
+@pytest.mark.parametrize("speed, wheelbase", [(1.0, 1.0), (-0.8, 0.5)])
+def test_car_chain_concrete_s(speed, wheelbase):
+    f, g = car_fields(speed, wheelbase)
+    states = (x1, x2, x3, x4)
+    chain = transversal_chain(CONCRETE_S, f, g, states, 3)
+    sx, sy = sympy.diff(CONCRETE_S, x1), sympy.diff(CONCRETE_S, x2)
+    expected = car_decoupling(sympy.nsimplify(speed), sympy.nsimplify(wheelbase), sx, sy)
+    assert len(chain.xi) == 3
+    assert is_zero(chain.lg_lf - expected)
+    # numerically, through the compiled function
+    want = sympy.lambdify(states, expected, modules="math")
+    want_xi2 = sympy.lambdify(states, speed * (sx * sympy.cos(x3) + sy * sympy.sin(x3)),
+                              modules="math")
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        point = rng.uniform([-2, -2, -math.pi, -1.3], [2, 2, math.pi, 1.3])
+        values = chain.function(*point)
+        assert len(values) == 5
+        assert values[0] == pytest.approx(float(CONCRETE_S.subs(dict(zip(states, point)))),
+                                          rel=1e-13, abs=1e-13)
+        assert values[1] == pytest.approx(want_xi2(*point), rel=1e-12, abs=1e-12)
+        assert values[4] == pytest.approx(want(*point), rel=1e-12, abs=1e-12)
+
+
+def test_car_chain_lf3_by_finite_differences():
+    """L_f^3 alpha is the derivative of xi3 along the drift."""
+    speed, wheelbase = 0.9, 0.7
+    f, g = car_fields(speed, wheelbase)
+    states = (x1, x2, x3, x4)
+    chain = transversal_chain(CONCRETE_S, f, g, states, 3)
+    drift = sympy.lambdify(states, f, modules="math")
+    rng = np.random.default_rng(9)
+    for _ in range(20):
+        point = rng.uniform([-2, -2, -math.pi, -1.0], [2, 2, math.pi, 1.0])
+        direction = np.array(drift(*point), dtype=float)
+        eps = 1e-5
+        up = chain.function(*(point + eps * direction))[2]
+        down = chain.function(*(point - eps * direction))[2]
+        lf3 = chain.function(*point)[3]
+        assert (up - down) / (2 * eps) == pytest.approx(lf3, rel=1e-6, abs=1e-6)
