@@ -47,10 +47,14 @@ class Evaluation:
     warning : str or None
         A condition worth a log line (near a singularity, a limit active),
         reported once per episode by the law itself.
+    hold : tuple of float
+        Rates of the law's internal states, held over the next step (see
+        :meth:`ControlLaw.advance`); empty for static laws.
     """
 
     values: tuple[float, ...]
     warning: str | None = None
+    hold: tuple[float, ...] = ()
 
 
 class ControlLaw:
@@ -82,6 +86,19 @@ class ControlLaw:
         """Return the default parameter values."""
         return {p.name: p.default for p in cls.parameters}
 
-    def evaluate(self, t: float, y: Sequence[float]) -> Evaluation:
-        """Return the outputs for time ``t`` and plant outputs ``y``."""
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the law's internal states (none for static laws)."""
+        return ()
+
+    def initial_state(self) -> list[float]:
+        """Return the internal states at the start time."""
+        return []
+
+    def advance(self, z: Sequence[float], hold: Sequence[float], h: float) -> list[float]:
+        """Integrate the internal states over ``h`` with ``hold`` held."""
+        return list(z)
+
+    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = ()) -> Evaluation:
+        """Return the outputs for time ``t``, plant outputs ``y``, states ``z``."""
         raise NotImplementedError

@@ -15,6 +15,8 @@ from typing import Callable, Sequence
 
 import sympy
 
+from .expressions import differentiate
+
 __all__ = ["lie_derivative", "TransversalChain", "transversal_chain"]
 
 
@@ -35,7 +37,9 @@ def lie_derivative(expr: sympy.Expr, field: Sequence[sympy.Expr],
     -------
     sympy.Expr
     """
-    return sympy.Add(*(sympy.diff(expr, x) * fx for x, fx in zip(states, field)))
+    # differentiate() drops the DiracDelta terms of abs/min/max/step, which
+    # vanish wherever the derivative exists and which lambdify cannot print.
+    return sympy.Add(*(differentiate(expr, x) * fx for x, fx in zip(states, field) if fx != 0))
 
 
 @dataclass(frozen=True)

@@ -140,7 +140,7 @@ class TransverseFeedbackLaw(ControlLaw):
         grad = [sympy.diff(s, xs).subs(on_output), sympy.diff(s, ys).subs(on_output)]
         return transversal_chain(alpha, f, g_omega, states, self.relative_degree, extra=grad)
 
-    def evaluate(self, t: float, y: Sequence[float]) -> Evaluation:
+    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = ()) -> Evaluation:
         """Return ``(v, omega, xi1..xir, margin)`` at the plant state ``y``.
 
         Parameters
@@ -149,6 +149,8 @@ class TransverseFeedbackLaw(ControlLaw):
             Time (the law is time invariant).
         y : sequence of float
             Plant state in the order of :attr:`inputs`.
+        z : sequence of float
+            Internal states: none for this static law.
 
         Returns
         -------

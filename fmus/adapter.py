@@ -196,12 +196,16 @@ class PlantSlave(FmuAdapter):
 class ControllerSlave(FmuAdapter):
     """FMU adapter of a :class:`controllers.law.ControlLaw`.
 
-    The law is a static map of the plant outputs sampled at the current
-    communication point, so its outputs depend directly on its inputs
-    (declared in the model description). Outputs are recomputed whenever an
-    input changed, so they are right at t = 0 after initialization, and at
-    the end of each ``do_step`` for the new time. The law is built (symbolic
-    setup) when initialization ends, from the final parameter values.
+    The outputs are a map of the plant outputs sampled at the current
+    communication point (and of the law's internal states, for the dynamic
+    laws), so they depend directly on the inputs (declared in the model
+    description). Outputs are recomputed whenever an input changed, so they
+    are right at t = 0 after initialization, and at the end of each
+    ``do_step`` for the new time. A dynamic law's extension states are
+    integrated in ``do_step`` with their rate held from the previous
+    communication point, while the plant holds ``v`` and ``omega``. The law
+    is built (symbolic setup) on first use, and again if a parameter
+    changes during initialization.
     """
 
     law: ClassVar[type[ControlLaw]]
@@ -215,6 +219,8 @@ class ControllerSlave(FmuAdapter):
         self._out = [0.0] * len(law.outputs)
         self._time = 0.0
         self._instance: ControlLaw | None = None
+        self._z: list[float] = []      # the law's internal states (dynamic laws)
+        self._hold: tuple[float, ...] = ()
         self._stale = True
         self._failure: str | None = None
         for i, (name, text) in enumerate(zip(law.inputs, law.input_descriptions)):
@@ -258,7 +264,8 @@ class ControllerSlave(FmuAdapter):
         try:
             if self._instance is None:
                 self._instance = self.law(self._params)
-            result = self._instance.evaluate(self._time, self._y)
+                self._z = self._instance.initial_state()
+            result = self._instance.evaluate(self._time, self._y, self._z)
         except (ArithmeticError, ValueError) as error:
             self._failure = f"at t = {self._time:.6g}: {error}"
             self._fail("control law failed", error)
@@ -271,6 +278,7 @@ class ControllerSlave(FmuAdapter):
             self._log(self._failure, Fmi2Status.error)
             return False
         self._out = list(result.values)
+        self._hold = result.hold
         return True
 
     def exit_initialization_mode(self) -> None:
@@ -281,6 +289,9 @@ class ControllerSlave(FmuAdapter):
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._failure is not None:  # a failure seen by an output getter
             return False
+        # Internal states advance with the rates held since the last
+        # communication point; the plant meanwhile held our outputs.
+        self._z = self._instance.advance(self._z, self._hold, step_size)
         self._time = current_time + step_size
         self._stale = True
         return self._evaluate()

@@ -38,6 +38,8 @@ FMU_SCRIPTS: dict[str, Path] = {
     "Trailer": _PACKAGE_DIR / "scripts" / "pathfollow_trailer.py",
     "UnicycleTFL": _PACKAGE_DIR / "scripts" / "pathfollow_unicycle_tfl.py",
     "CarTFL": _PACKAGE_DIR / "scripts" / "pathfollow_car_tfl.py",
+    "UnicycleDTFL": _PACKAGE_DIR / "scripts" / "pathfollow_unicycle_dtfl.py",
+    "CarDTFL": _PACKAGE_DIR / "scripts" / "pathfollow_car_dtfl.py",
 }
 """Model name -> FMU script, for every FMU this package builds."""
 
