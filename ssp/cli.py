@@ -14,7 +14,7 @@ from typing import Sequence
 
 __all__ = ["main"]
 
-DEMO_SCENARIO = "car_tfl_sine"
+DEMO_SCENARIO = "car_dtfl_sine"
 """The headline scenario ``pathfollow demo`` runs."""
 
 
@@ -58,7 +58,7 @@ def _run(target_name: str, args: argparse.Namespace, csv_path: Path | None,
          png_path: Path | None) -> int:
     from .master import RunOptions, simulate
     from .results import plot_result, write_csv
-    from .scenarios import controller_path, open_target
+    from .scenarios import controller_path, controller_speed_ref, open_target
 
     overrides = _parse_set(args.set or [])
     options = RunOptions(step_size=args.step_size, stop_time=args.stop_time,
@@ -67,12 +67,14 @@ def _run(target_name: str, args: argparse.Namespace, csv_path: Path | None,
         # Parse the controller's path before any FMU starts: a bad
         # expression is bad input (exit 2), not a failed run.
         path = controller_path(target, overrides)
+        speed_ref = controller_speed_ref(target, overrides)
         result = simulate(target.system, target.fmus, options, echo=_echo)
         if csv_path is not None:
             write_csv(result, csv_path)
             print(f"wrote {csv_path} ({len(result.rows)} rows)")
         if png_path is not None and len(result.rows) > 1:
-            plot_result(result, path, png_path, title=Path(target_name).stem)
+            plot_result(result, path, png_path, title=Path(target_name).stem,
+                        speed_ref=speed_ref)
             print(f"wrote {png_path}")
     if result.error:
         print(f"pathfollow: run stopped early: {result.error}", file=sys.stderr)

@@ -5,7 +5,7 @@ import csv
 import os
 import tempfile
 from pathlib import Path as FilePath
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -109,13 +109,34 @@ def tangential_speed(path: Path, time: Sequence[float], px: Sequence[float],
     return np.gradient(eta1, np.asarray(time, dtype=float))
 
 
-def plot_result(result: SimulationResult, path: Path | None, output: str | os.PathLike,
-                title: str = "") -> FilePath:
-    """Draw the panels of thesis Fig. 2.4 and save them as PNG.
+def _draw_robots(ax, result: SimulationResult, count: int = 8) -> None:
+    """Draw the robot as a triangle (heading) at a few instants, as the thesis does."""
+    from matplotlib.patches import Polygon
 
-    Panels: the path and the output trajectory (start marked), the
-    transversal states ``xi_i`` against time, and the speed: the commanded
-    ``v`` and the speed along the path.
+    if "plant.theta" not in result.columns:
+        return
+    x, y, theta = (result.column(f"plant.{n}") for n in ("x", "y", "theta"))
+    size = 0.04 * max(np.ptp(x), np.ptp(y), 1.0)
+    for k in np.linspace(0, len(x) - 1, count).astype(int):
+        c, s_ = np.cos(theta[k]), np.sin(theta[k])
+        nose = (x[k] + 1.6 * size * c, y[k] + 1.6 * size * s_)
+        left = (x[k] - 0.6 * size * s_, y[k] + 0.6 * size * c)
+        right = (x[k] + 0.6 * size * s_, y[k] - 0.6 * size * c)
+        ax.add_patch(Polygon([nose, left, right], closed=True, fc="tab:orange", ec="k",
+                             lw=0.6, alpha=0.8, zorder=3))
+
+
+def plot_result(result: SimulationResult, path: Path | None, output: str | os.PathLike,
+                title: str = "",
+                speed_ref: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+                ) -> FilePath:
+    """Draw the panels of the thesis's figures and save them as PNG.
+
+    Fixed-speed laws (Figs. 2.4, 2.5, 3.9): the path and the output
+    trajectory with the robot drawn, the transversal states ``xi_i``, and
+    the speed (the command ``v`` and the speed along the path). Dynamic laws
+    (Figs. 2.7, 3.5-3.8) add the speed along the path ``eta2`` against its
+    reference, ``eta1`` against time, and ``eta2`` against ``eta1``.
 
     Parameters
     ----------
@@ -127,6 +148,8 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
         PNG file.
     title : str
         Figure title.
+    speed_ref : callable, optional
+        ``speed_ref(t, eta1)``, the reference of ``eta2``, drawn if given.
 
     Returns
     -------
@@ -138,11 +161,11 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
 
     t = result.column("time")
     px, py = result.column("plant.px"), result.column("plant.py")
-    fig = plt.figure(figsize=(12, 8.5))
-    grid = fig.add_gridspec(2, 2, height_ratios=(1.2, 1.0))
-    axes = [fig.add_subplot(grid[0, :]), fig.add_subplot(grid[1, 0]),
-            fig.add_subplot(grid[1, 1])]
-    ax = axes[0]
+    dynamic = "controller.eta2" in result.columns
+    rows = 3 if dynamic else 2
+    fig = plt.figure(figsize=(12, 4.2 * rows))
+    grid = fig.add_gridspec(rows, 2, height_ratios=(1.2,) + (1.0,) * (rows - 1))
+    ax = fig.add_subplot(grid[0, :])
     # Frame the trajectory (an open path may be far longer than the run).
     pad = 0.15 * max(np.ptp(px), np.ptp(py), 1.0)
     box = (px.min() - pad, px.max() + pad, py.min() - pad, py.max() + pad)
@@ -154,6 +177,7 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
         ax.plot(curve[:, 0], curve[:, 1], "k-", lw=1.2, label="path")
     ax.plot(px, py, "--", color="tab:blue", label="trajectory")
     ax.plot(px[0], py[0], "o", color="tab:blue")
+    _draw_robots(ax, result)
     ax.set_xlim(box[0], box[1])
     ax.set_ylim(box[2], box[3])
     ax.set_xlabel("y1 [m]")
@@ -161,24 +185,44 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
     ax.set_aspect("equal", adjustable="box")
     ax.legend(loc="best")
     ax.set_title("output space")
-    ax = axes[1]
-    xi = [c for c in result.columns if c.startswith("controller.xi")]
-    for name in xi:
+
+    ax = fig.add_subplot(grid[1, 0])
+    for name in (c for c in result.columns if c.startswith("controller.xi")):
         ax.plot(t, result.column(name), label=name.split(".")[1])
     ax.set_xlabel("t [s]")
     ax.set_title("transversal states")
     ax.legend(loc="best")
-    ax = axes[2]
+
+    ax = fig.add_subplot(grid[1, 1])
     if "controller.v" in result.columns:
         ax.plot(t, result.column("controller.v"), label="v (command)")
-    if path is not None:
+    if dynamic:
+        eta1, eta2 = result.column("controller.eta1"), result.column("controller.eta2")
+        ax.plot(t, eta2, label="eta2 (speed along the path)")
+        if speed_ref is not None:
+            ax.plot(t, np.broadcast_to(speed_ref(t, eta1), t.shape), "k--", lw=1,
+                    label="eta2 reference")
+    elif path is not None:
         ax.plot(t, tangential_speed(path, t, px, py), label="speed along the path")
-    for name in ("controller.eta2",):
-        if name in result.columns:
-            ax.plot(t, result.column(name), label="eta2")
     ax.set_xlabel("t [s]")
     ax.set_title("speed")
     ax.legend(loc="best")
+
+    if dynamic:
+        ax = fig.add_subplot(grid[2, 0])
+        ax.plot(t, eta1)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("eta1 [m]")
+        ax.set_title("arc length of the closest point")
+        ax = fig.add_subplot(grid[2, 1])
+        ax.plot(eta1, eta2, label="eta2")
+        if speed_ref is not None:
+            ax.plot(eta1, np.broadcast_to(speed_ref(t, eta1), t.shape), "k--", lw=1,
+                    label="reference")
+        ax.set_xlabel("eta1 [m]")
+        ax.set_ylabel("eta2 [m/s]")
+        ax.set_title("speed along the path against arc length")
+        ax.legend(loc="best")
     if title:
         fig.suptitle(title)
     fig.tight_layout()

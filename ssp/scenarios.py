@@ -15,6 +15,9 @@ from typing import Any, Iterator, Mapping
 from fmpy import read_model_description
 from lxml import etree
 
+import sympy
+
+from controllers.expressions import parse_expression
 from controllers.paths import Path, PathSpec
 from fmus.build import DEFAULT_BUILD_DIR, FMU_SCRIPTS, ensure_built
 
@@ -24,7 +27,7 @@ from .master import convert_value
 from .reader import open_system
 
 __all__ = ["SCENARIO_DIR", "Target", "scenario_names", "scenario_summary", "open_target",
-           "component_parameters", "controller_path"]
+           "component_parameters", "controller_path", "controller_speed_ref"]
 
 SCENARIO_DIR = FilePath(__file__).resolve().parent
 """The folder of the scenario ``.ssd`` files."""
@@ -140,3 +143,16 @@ def controller_path(target: Target, overrides: Mapping[tuple[str, str], Any] | N
     return Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p.get("path_implicit", ""),
                          l0=float(p["path_l0"]), l1=float(p["path_l1"]),
                          closed=bool(p["path_closed"])))
+
+
+def controller_speed_ref(target: Target, overrides: Mapping[tuple[str, str], Any] | None = None,
+                         parameter_set: str | None = None):
+    """Return ``speed_ref(t, eta1)`` of the ``controller``, vectorized, or None."""
+    if "controller" not in target.fmus:
+        return None
+    p = component_parameters(target, "controller", overrides, parameter_set)
+    if "speed_ref" not in p:
+        return None
+    t, eta1 = sympy.Symbol("t", real=True), sympy.Symbol("eta1", real=True)
+    expr = parse_expression(str(p["speed_ref"]), ["t", "eta1"], what="speed_ref")
+    return sympy.lambdify([t, eta1], expr, modules="numpy")
