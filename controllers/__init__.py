@@ -7,9 +7,15 @@ from .expressions import parse_expression
 from .law import ControlLaw, Evaluation, LawOutput, LawParameter
 from .lie import TransversalChain, lie_derivative, transversal_chain
 from .paths import Path, PathSpec, Projection
+from .dtfl import CarDTFL, DynamicTransverseLaw, UnicycleDTFL
 from .tfl import CarTFL, TransverseFeedbackLaw, UnicycleTFL
 
-__all__ = ["CarTFL", "ControlLaw", "Evaluation", "ExpressionError", "LawOutput",
+LAWS: dict[str, type[ControlLaw]] = {law.model_name: law for law in
+                                     (UnicycleTFL, CarTFL, UnicycleDTFL, CarDTFL)}
+"""The control laws by FMU model name."""
+
+__all__ = ["CarDTFL", "CarTFL", "ControlLaw", "DynamicTransverseLaw", "LAWS", "UnicycleDTFL",
+           "Evaluation", "ExpressionError", "LawOutput",
            "LawParameter", "ParameterError", "Path", "PathError", "PathSpec", "Projection",
            "TransversalChain", "TransverseFeedbackLaw", "UnicycleTFL", "lie_derivative",
            "parse_expression", "transversal_chain"]

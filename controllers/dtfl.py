@@ -60,7 +60,7 @@ from plants.unicycle import UNICYCLE
 from .errors import ParameterError
 from .expressions import differentiate, parse_expression
 from .gains import chain_poles, gains_from_lqr, gains_from_poles, parse_numbers
-from .law import ControlLaw, Evaluation, LawOutput, LawParameter
+from .law import ControlLaw, Evaluation, LawOutput, LawParameter, symbolic_work
 from .lie import lie_derivative
 from .paths import Path, PathSpec
 from .tfl import PATH_PARAMETERS
@@ -85,9 +85,10 @@ class DynamicTransverseLaw(ControlLaw):
         p = self.params
         name = self.model_name
         r = self.relative_degree
-        self.path = Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p["path_implicit"],
-                                  l0=float(p["path_l0"]), l1=float(p["path_l1"]),
-                                  closed=bool(p["path_closed"])))
+        with symbolic_work(name):
+            self.path = Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p["path_implicit"],
+                                      l0=float(p["path_l0"]), l1=float(p["path_l1"]),
+                                      closed=bool(p["path_closed"])))
         if self.path.implicit_expr is None:
             raise ParameterError(f"{name}: path_implicit is empty; this law needs the "
                                  "implicit form s(x, y) of the path")
@@ -109,9 +110,14 @@ class DynamicTransverseLaw(ControlLaw):
         self.feedforward = bool(p["feedforward"])
         self._reference = self._speed_reference(str(p["speed_ref"]))
         self._model_params = {q.name: float(p[q.name]) for q in self.plant.parameters}
-        self._law = self._derive()
-        self._warned: dict[str, bool] = {"decoupling": False, "tube": False}
+        with symbolic_work(self.model_name):
+            self._law = self._derive()
+        self._warned = {"decoupling": False, "tube": False, "state": False}
         self._guess: float | None = None
+        # Last finite diagnostics (xi, eta2..), reported while the law
+        # cannot be evaluated; NaN never leaves the law.
+        self._diagnostics: Sequence[float] = (0.0,) * (2 * self.relative_degree - 1)
+        self._eta1 = 0.0
 
     # -- set-up ---------------------------------------------------------------
     def _gains(self, kind: str, names: tuple[str, ...], order: int) -> list[float]:
@@ -181,8 +187,7 @@ class DynamicTransverseLaw(ControlLaw):
         exprs = [*xi, *eta,
                  lie_derivative(top_eta, f, states), lie_derivative(top_xi, f, states),
                  lie_derivative(top_eta, g1, states), lie_derivative(top_eta, g2, states),
-                 lie_derivative(top_xi, g1, states), lie_derivative(top_xi, g2, states),
-                 tube / arc_speed ** 2]
+                 lie_derivative(top_xi, g1, states), lie_derivative(top_xi, g2, states)]
         self.symbols = {"states": states, "f": f, "g1": g1, "g2": g2, "xi": xi, "eta": eta}
         return sympy.lambdify(states, exprs, modules="math", cse=True)
 
@@ -213,21 +218,41 @@ class DynamicTransverseLaw(ControlLaw):
         z = list(z) if len(z) else self.initial_state()
         v = self.v_nominal + z[0]
         point = self.plant.output(y, self._model_params)
-        projection = self.path.project(point, self._guess)
-        self._guess = projection.l
-        eta1 = self.path.arc_length(projection.l)
         warning = None
-        try:
-            values = self._law(*y, *z, projection.l)
-            ok = all(math.isfinite(w) for w in values)
-        except (ArithmeticError, ValueError):
-            values, ok = (), False
-        xi = values[:r] if ok else (0.0,) * r
-        eta_rest = values[r:2 * r - 1] if ok else (0.0,) * (r - 1)
-        tube = values[-1] if ok else 0.0
-        if tube < self.tube_min:
+        values: Sequence[float] = ()
+        ok = all(math.isfinite(w) for w in (*y, *z))
+        tube = 0.0
+        if ok:
+            projection = self.path.project(point, self._guess)
+            self._guess = projection.l
+            self._eta1 = self.path.arc_length(projection.l)
+            sigma, d1, d2, _ = self.path.derivatives(projection.l)
+            # 1 - kappa d: where it vanishes the closest point is not unique.
+            tube = float((d1 @ d1 + (sigma - point) @ d2) / (d1 @ d1))
+            if tube >= self.tube_min:
+                try:
+                    values = self._law(*y, *z, projection.l)
+                    ok = all(math.isfinite(w) for w in values)
+                except (ArithmeticError, ValueError):
+                    ok = False
+                if not ok and not self._warned["state"]:
+                    self._warned["state"] = True
+                    warning = ("the law cannot be evaluated here (s or its derivatives "
+                               "undefined or infinite); driving straight on at v_nominal")
+        elif not self._warned["state"]:
+            self._warned["state"] = True
+            warning = "non-finite plant or extension state; driving straight on at v_nominal"
+        if ok and values:
+            self._diagnostics = values[:2 * r - 1]  # xi, eta2.. for when it fails
+            self._warned["state"] = False
+        xi = self._diagnostics[:r]
+        eta_rest = self._diagnostics[r:]
+        eta1 = self._eta1
+        if not ok:
+            tube = min(tube, 0.0)
+        if tube < self.tube_min or not ok:
             u1, omega, margin = self._escape(y, z)
-            if not self._warned["tube"]:
+            if tube < self.tube_min and not self._warned["tube"] and warning is None:
                 self._warned["tube"] = True
                 warning = (f"closest point leaves the tubular neighbourhood (tube margin "
                            f"{tube:.3g} < tube_min {self.tube_min:g}: the robot is near a "
@@ -247,9 +272,11 @@ class DynamicTransverseLaw(ControlLaw):
                            f"inverse, |u1| <= {self.u1_max:g}, |omega| <= {self.omega_max:g}")
             elif margin > 2.0 * self.margin_warn:
                 self._warned["decoupling"] = False
-        u1 = min(max(u1, -self.u1_max), self.u1_max)
-        omega = min(max(omega, -self.omega_max), self.omega_max)
-        outputs = (v, omega, *xi, eta1, *eta_rest, margin, tube, *z)
+        u1 = min(max(u1 if math.isfinite(u1) else 0.0, -self.u1_max), self.u1_max)
+        omega = min(max(omega if math.isfinite(omega) else 0.0, -self.omega_max),
+                    self.omega_max)
+        finite = [w if math.isfinite(w) else 0.0 for w in (v, *z)]
+        outputs = (finite[0], omega, *xi, eta1, *eta_rest, margin, tube, *finite[1:])
         return Evaluation(tuple(float(o) for o in outputs), warning, hold=(u1,))
 
     # -- pieces -------------------------------------------------------------------
@@ -288,7 +315,7 @@ class DynamicTransverseLaw(ControlLaw):
         """Outside the tube: speed back to v_nominal, wheels straight, go on."""
         if self.relative_degree == 2:
             return -z[0], 0.0, 0.0
-        return -z[0] - 2.0 * z[1], -y[3], 0.0
+        return -z[0] - 2.0 * z[1], -y[3] if math.isfinite(y[3]) else 0.0, 0.0
 
 
 def _common_parameters(gains: tuple[tuple[str, float, str], ...],

@@ -48,6 +48,8 @@ import sympy
 from controllers.errors import ExpressionError
 
 __all__ = [
+    "MAX_OPERATIONS",
+    "MAX_DERIVATIVE_OPERATIONS",
     "MAX_DEPTH",
     "MAX_EXPONENT",
     "MAX_LENGTH",
@@ -68,6 +70,12 @@ MAX_EXPONENT = 64
 # bits). 2048 bits (~1e616) is far beyond any sensible literal but keeps
 # ((10**64)**64)**64-style towers from allocating huge integers.
 _MAX_POWER_BITS = 2048
+MAX_OPERATIONS = 300
+"""Largest expression a user may write, in SymPy operations (``count_ops``)."""
+MAX_DERIVATIVE_OPERATIONS = 40_000
+"""Largest derivative :func:`differentiate` returns before it refuses: the
+derivatives of a product of many factors or of deeply nested functions grow
+combinatorially, and would otherwise take minutes."""
 _MAX_SIGNIFICANT = 30
 _MAX_DECIMAL_EXPONENT = 300
 
@@ -270,11 +278,12 @@ class _Parser:
             raise self.fail(
                 f"exponent {shown} too large at column {op.column} "
                 f"(|exponent| must be <= {MAX_EXPONENT})", op)
-        if base.is_Rational and exponent.is_Rational and base != 0:
-            # sympy computes rational powers exactly: bound the result size.
-            bits = max(abs(base.p).bit_length(), base.q.bit_length())
-            if bits * abs(float(exponent)) > _MAX_POWER_BITS:
-                raise self.fail(f"power too large at column {op.column}", op)
+        # SymPy raises exact coefficients to the power (it distributes
+        # (1e299*l)**64 onto the number): bound the size of the result.
+        bits = max((max(abs(q.p).bit_length(), q.q.bit_length())
+                    for q in base.atoms(sympy.Rational) if q != 0), default=0)
+        if bits * abs(value) > _MAX_POWER_BITS:
+            raise self.fail(f"power too large at column {op.column}", op)
 
     def atom(self) -> sympy.Expr:
         tok = self.advance()
@@ -425,10 +434,15 @@ def parse_expression(
     if result.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo):
         raise ExpressionError(f"{what}: expression is undefined (division by zero or log(0)?)",
                               what=what)
+    operations = sympy.count_ops(result)
+    if operations > MAX_OPERATIONS:
+        raise ExpressionError(f"{what}: expression too large ({operations} operations, at most "
+                              f"{MAX_OPERATIONS})", what=what)
     return result
 
 
-def differentiate(expr: sympy.Expr, symbol: sympy.Symbol, order: int = 1) -> sympy.Expr:
+def differentiate(expr: sympy.Expr, symbol: sympy.Symbol, order: int = 1,
+                  what: str = "expression") -> sympy.Expr:
     """Differentiate and drop distributional terms.
 
     Derivatives of ``abs``, ``min`` and ``max`` produce ``sign`` and
@@ -444,6 +458,8 @@ def differentiate(expr: sympy.Expr, symbol: sympy.Symbol, order: int = 1) -> sym
         Variable; create it as ``sympy.Symbol(name, real=True)``.
     order : int, optional
         Derivative order (>= 1).
+    what : str, optional
+        Name of the parameter the expression came from, for the message.
 
     Returns
     -------
@@ -454,4 +470,8 @@ def differentiate(expr: sympy.Expr, symbol: sympy.Symbol, order: int = 1) -> sym
         expr = sympy.diff(expr, symbol)
         if expr.has(sympy.DiracDelta):
             expr = expr.replace(sympy.DiracDelta, lambda *args: sympy.S.Zero)
+        if expr.count_ops() > MAX_DERIVATIVE_OPERATIONS:
+            raise ExpressionError(f"{what}: expression too complex to differentiate: a "
+                                  f"derivative has more than {MAX_DERIVATIVE_OPERATIONS} "
+                                  "operations", what=what)
     return expr

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from typing import Sequence
 
-import control
 import numpy as np
 
 from .errors import ParameterError
@@ -46,6 +45,8 @@ def gains_from_poles(poles: Sequence[float]) -> list[float]:
     >>> gains_from_poles([-3, -3])
     [-9.0, -6.0]
     """
+    import control  # heavy (matplotlib, scipy.signal): only when gains are designed
+
     a, b = integrator_chain(len(poles))
     gain = control.acker(a, b, list(poles))  # u = -K z
     return [float(-k) for k in np.asarray(gain).ravel()]
@@ -63,6 +64,8 @@ def gains_from_lqr(weights: Sequence[float]) -> list[float]:
     -------
     list of float, shape (r,)
     """
+    import control  # heavy: only when gains are designed
+
     *q, r = weights
     a, b = integrator_chain(len(q))
     gain, _, _ = control.lqr(a, b, np.diag(q), np.array([[r]]))

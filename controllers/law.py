@@ -8,14 +8,33 @@ then) and afterwards only evaluated.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal, Mapping, Sequence
+from typing import Any, ClassVar, Iterator, Literal, Mapping, Sequence
 
-from .errors import ParameterError
+from .errors import ExpressionError, ParameterError, PathError
 
-__all__ = ["LawParameter", "LawOutput", "Evaluation", "ControlLaw"]
+__all__ = ["LawParameter", "LawOutput", "Evaluation", "ControlLaw", "symbolic_work"]
 
 ParameterType = Literal["Real", "Integer", "Boolean", "String"]
+
+
+@contextmanager
+def symbolic_work(what: str) -> Iterator[None]:
+    """Turn SymPy's failures on huge expressions into a ParameterError.
+
+    Printing or differentiating a pathological (but whitelisted) expression
+    can exhaust the recursion limit or Python's integer-string limit; that
+    is bad input, not a crash.
+    """
+    try:
+        yield
+    except (ParameterError, ExpressionError, PathError):
+        raise
+    except (RecursionError, ValueError, OverflowError, MemoryError) as error:
+        message = " ".join(str(error).split())[:200] or type(error).__name__
+        raise ParameterError(f"{what}: the law is too complex to derive or compile "
+                             f"({message})") from None
 
 
 @dataclass(frozen=True)

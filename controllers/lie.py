@@ -39,7 +39,9 @@ def lie_derivative(expr: sympy.Expr, field: Sequence[sympy.Expr],
     """
     # differentiate() drops the DiracDelta terms of abs/min/max/step, which
     # vanish wherever the derivative exists and which lambdify cannot print.
-    return sympy.Add(*(differentiate(expr, x) * fx for x, fx in zip(states, field) if fx != 0))
+    return sympy.Add(*(differentiate(expr, x, what="control law (from path_x, path_y, "
+                                     "path_implicit)") * fx
+                       for x, fx in zip(states, field) if fx != 0))
 
 
 @dataclass(frozen=True)

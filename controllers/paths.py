@@ -29,8 +29,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.integrate
-import scipy.optimize
 import sympy
 
 from controllers.errors import PathError
@@ -174,8 +172,8 @@ class Path:
         # Derivatives in the order (sigma, sigma', sigma'', sigma''').
         self._dx, self._dy = [sx], [sy]
         for _ in range(3):
-            self._dx.append(differentiate(self._dx[-1], l))
-            self._dy.append(differentiate(self._dy[-1], l))
+            self._dx.append(differentiate(self._dx[-1], l, what="path_x"))
+            self._dy.append(differentiate(self._dy[-1], l, what="path_y"))
         interleaved = [e for pair in zip(self._dx, self._dy) for e in pair]
         # One scalar function for all 8 numbers: called every control step.
         self._f: Callable[[float], tuple] = sympy.lambdify(l, interleaved, modules="math", cse=True)
@@ -188,9 +186,11 @@ class Path:
         if spec.implicit.strip():
             s = parse_expression(spec.implicit, ["x", "y"], what="path_implicit")
             self.implicit_expr = s
-            sxp, syp = differentiate(s, x), differentiate(s, y)
-            parts = [s, sxp, syp, differentiate(sxp, x), differentiate(sxp, y),
-                     differentiate(syp, y)]
+            sxp = differentiate(s, x, what="path_implicit")
+            syp = differentiate(s, y, what="path_implicit")
+            parts = [s, sxp, syp, differentiate(sxp, x, what="path_implicit"),
+                     differentiate(sxp, y, what="path_implicit"),
+                     differentiate(syp, y, what="path_implicit")]
             self._g = sympy.lambdify((x, y), parts, modules="math", cse=True)
             self._gvec = sympy.lambdify((x, y), parts[:3], modules="numpy")
 
@@ -366,6 +366,8 @@ class Path:
     def _quad(self, a: float, b: float) -> float:
         # Only for open curves queried outside [l0, l1] (rare).
         with warnings.catch_warnings():
+            import scipy.integrate  # rarely needed: keep it out of every FMU's start-up
+
             warnings.simplefilter("ignore", scipy.integrate.IntegrationWarning)
             val, _ = scipy.integrate.quad(self._checked_speed, a, b, epsabs=1e-14,
                                           epsrel=1e-13, limit=500)
@@ -722,6 +724,8 @@ class Path:
         if root is not None:
             options.append(self._result(root[0], px, py, root[1]))
         else:
+            import scipy.optimize  # rarely needed: keep it out of every FMU's start-up
+
             res = scipy.optimize.minimize_scalar(
                 lambda t: self._dist2(t, px, py), bounds=(a, b), method="bounded",
                 options={"xatol": tol})

@@ -43,7 +43,7 @@ from plants.model import PlantModel
 from plants.unicycle import UNICYCLE
 
 from .errors import ParameterError, PathError
-from .law import ControlLaw, Evaluation, LawOutput, LawParameter
+from .law import ControlLaw, Evaluation, LawOutput, LawParameter, symbolic_work
 from .lie import transversal_chain
 from .paths import Path, PathSpec
 
@@ -90,9 +90,10 @@ class TransverseFeedbackLaw(ControlLaw):
         super().__init__(params)
         p = self.params
         name = self.model_name
-        self.path = Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p["path_implicit"],
-                                  l0=float(p["path_l0"]), l1=float(p["path_l1"]),
-                                  closed=bool(p["path_closed"])))
+        with symbolic_work(name):
+            self.path = Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p["path_implicit"],
+                                      l0=float(p["path_l0"]), l1=float(p["path_l1"]),
+                                      closed=bool(p["path_closed"])))
         if self.path.implicit_expr is None:
             raise ParameterError(f"{name}: path_implicit is empty; this law needs the "
                                  "implicit form s(x, y) of the path")
@@ -121,7 +122,8 @@ class TransverseFeedbackLaw(ControlLaw):
             raise ParameterError(f"{name}: max_approach must lie in (0, 1), "
                                  f"got {self.max_approach:g}")
         self._approach_ratio = self.effective_gains[1] / self.effective_gains[0]
-        self._chain = self._derive()
+        with symbolic_work(self.model_name):
+            self._chain = self._derive()
         self._warned = False
 
     def _model_params(self) -> dict[str, float]:

@@ -22,7 +22,7 @@ from pythonfmu.enums import Fmi2Status
 
 from controllers.law import ControlLaw
 from plants.integrate import step_held
-from plants.model import PlantModel
+from plants.model import PlantModel, PlantParameterError
 
 __all__ = ["FmuAdapter", "PlantSlave", "ControllerSlave", "escape_log"]
 
@@ -70,9 +70,9 @@ class FmuAdapter(Fmi2Slave):
                                                  getter=getter, setter=setter))
 
     # -- model description ---------------------------------------------------
-    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:
+    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
         """Return the model description with a truthful ModelStructure."""
-        root = super().to_xml(model_options)
+        root = super().to_xml(model_options or {})
         structure = root.find("ModelStructure")
         for child in list(structure):
             structure.remove(child)
@@ -115,6 +115,7 @@ class PlantSlave(FmuAdapter):
         self._initial = {f"{s}0": 0.0 for s in model.states}
         self._u = [0.0] * len(model.inputs)
         self._x: list[float] | None = None  # None until initialization ends
+        self._invalid: str | None = None     # why the parameters cannot be used
         for i, (name, text) in enumerate(zip(model.inputs, model.input_descriptions)):
             self._add_input(name, text, setter=self._input_setter(i),
                             getter=lambda i=i: self._u[i])
@@ -166,16 +167,21 @@ class PlantSlave(FmuAdapter):
         return tuple(names)
 
     def exit_initialization_mode(self) -> None:
-        x = self._state()
-        bad = [f"{s}0" for s, v in zip(self.model.states, x) if not math.isfinite(v)]
-        bad += [name for name, v in self._params.items() if not math.isfinite(v) or v <= 0.0]
-        if bad:
-            self._log(f"parameter {bad[0]} must be finite (and positive for lengths)",
-                      Fmi2Status.error)
-            raise ValueError(f"invalid parameter {bad[0]}")
-        self._x = list(x)
+        # A Python exception here would become fmi2Fatal, after which a
+        # master may call nothing; a bad parameter fails the first step
+        # (fmi2Discard) instead, with the reason in the log.
+        try:
+            self.model.check_params({**self._initial, **self._params})
+            self._invalid = None
+        except PlantParameterError as error:
+            self._invalid = str(error)
+            self._log(self._invalid, Fmi2Status.error)
+        self._x = list(self._state())
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._invalid:
+            self._log(self._invalid, Fmi2Status.error)
+            return False
         if not all(math.isfinite(u) for u in self._u):
             self._log(f"non-finite input {dict(zip(self.model.inputs, self._u))} "
                       f"at t = {current_time:.6g}", Fmi2Status.error)
@@ -222,7 +228,8 @@ class ControllerSlave(FmuAdapter):
         self._z: list[float] = []      # the law's internal states (dynamic laws)
         self._hold: tuple[float, ...] = ()
         self._stale = True
-        self._failure: str | None = None
+        self._failure: str | None = None      # why the last evaluation failed
+        self._build_error: str | None = None  # why the law cannot be built
         for i, (name, text) in enumerate(zip(law.inputs, law.input_descriptions)):
             self._add_input(name, text, setter=self._input_setter(i),
                             getter=lambda i=i: self._y[i])
@@ -247,6 +254,8 @@ class ControllerSlave(FmuAdapter):
         def setter(value: Any) -> None:
             self._params[name] = value
             self._instance = None  # rebuilt with the new value when needed
+            self._build_error = None
+            self._failure = None
             self._stale = True
         return setter
 
@@ -260,35 +269,55 @@ class ControllerSlave(FmuAdapter):
         return self._out[i]
 
     def _evaluate(self) -> bool:
-        """Recompute the outputs; on failure keep the last finite ones."""
+        """Recompute the outputs; on failure keep the last finite ones.
+
+        A law that cannot be built is not rebuilt (nor logged again) until a
+        parameter changes; the failure is reported by the next ``do_step``.
+        """
+        self._stale = False  # also on failure: one attempt per new input
+        if self._build_error is not None:
+            return False
         try:
             if self._instance is None:
                 self._instance = self.law(self._params)
                 self._z = self._instance.initial_state()
+        except (ArithmeticError, ValueError, RecursionError) as error:
+            self._build_error = self._failure = f"invalid parameters: {error}"
+            self._log(self._failure, Fmi2Status.error)
+            return False
+        try:
             result = self._instance.evaluate(self._time, self._y, self._z)
         except (ArithmeticError, ValueError) as error:
-            self._failure = f"at t = {self._time:.6g}: {error}"
-            self._fail("control law failed", error)
+            self._failure = f"control law failed at t = {self._time:.6g}: {error}"
+            self._log(self._failure, Fmi2Status.error)
             return False
-        self._stale = False
         if result.warning:
             self._log(f"t = {self._time:.6g}: {result.warning}", Fmi2Status.warning)
         if not all(math.isfinite(v) for v in result.values):
             self._failure = f"non-finite output at t = {self._time:.6g}"
             self._log(self._failure, Fmi2Status.error)
             return False
+        self._failure = None
         self._out = list(result.values)
         self._hold = result.hold
         return True
 
     def exit_initialization_mode(self) -> None:
+        # Never raise here: a Python exception becomes fmi2Fatal, after
+        # which a master may call nothing. A failure is reported by the
+        # first do_step (fmi2Discard), its reason already in the log.
         self._stale = True
-        if not self._evaluate():
-            raise ValueError(self._failure)
+        self._evaluate()
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if self._failure is not None:  # a failure seen by an output getter
-            return False
+        if self._instance is None or self._failure is not None:
+            # Not built yet, or failed before: try again with the current
+            # parameters and inputs (a corrected parameter clears it).
+            self._stale = True
+            if not self._evaluate():
+                if self._build_error is not None:  # logged once already: repeat it
+                    self._log(self._build_error, Fmi2Status.error)
+                return False
         # Internal states advance with the rates held since the last
         # communication point; the plant meanwhile held our outputs.
         self._z = self._instance.advance(self._z, self._hold, step_size)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from typing import Mapping, Sequence
 
-from scipy.integrate._ivp import dop853_coefficients as _dop853
+import functools
 
 from .model import PlantModel
 
@@ -29,13 +29,26 @@ MAX_TURN = 0.05
 MAX_SUBSTEPS = 20000
 """Substeps one step may take before the model is declared singular."""
 
-_STAGES = _dop853.N_STAGES
-# Rows of the Butcher tableau as (index, coefficient) pairs without the
-# zeros: the state is tiny, so plain Python beats NumPy's per-call cost.
-_A = [[(j, float(a)) for j, a in enumerate(row[:i]) if a != 0.0]
-      for i, row in enumerate(_dop853.A[:_STAGES])]
-_B = [(j, float(b)) for j, b in enumerate(_dop853.B) if b != 0.0]
-_C = [float(c) for c in _dop853.C[:_STAGES]]
+_STAGES = 12  # stages of DOP853's 8th-order formula
+
+
+@functools.cache
+def _tableau() -> tuple[list, list, list]:
+    """Return DOP853's tableau as sparse rows, loaded on first use.
+
+    Rows are (index, coefficient) pairs without the zeros: the state is
+    tiny, so plain Python beats NumPy's per-call cost. Loading lazily keeps
+    ``scipy.integrate`` out of the start-up of FMUs that never need it (the
+    unicycle integrates in closed form). Constant data, so sharing it
+    between instances is harmless.
+    """
+    from scipy.integrate._ivp import dop853_coefficients as dop853
+
+    assert dop853.N_STAGES == _STAGES
+    a = [[(j, float(c)) for j, c in enumerate(row[:i]) if c != 0.0]
+         for i, row in enumerate(dop853.A[:_STAGES])]
+    b = [(j, float(c)) for j, c in enumerate(dop853.B) if c != 0.0]
+    return a, b, [float(c) for c in dop853.C[:_STAGES]]
 
 
 def step_held(model: PlantModel, t: float, x: Sequence[float], u: Sequence[float],
@@ -73,6 +86,7 @@ def step_held(model: PlantModel, t: float, x: Sequence[float], u: Sequence[float
     if model.flow is not None:  # the exact solution, where there is one
         return model.flow(x, u, params, h)
     rhs = model.rhs
+    _A, _B, _C = _tableau()
     dim = range(len(x))
     done = 0.0
     k0 = rhs(t, x, u, params)

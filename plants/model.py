@@ -7,12 +7,17 @@ and the FMU adapter in :mod:`fmus`.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["Parameter", "PlantModel"]
+__all__ = ["Parameter", "PlantModel", "PlantParameterError"]
+
+
+class PlantParameterError(ValueError):
+    """A plant parameter (initial state or length) cannot be used."""
 
 # Both take a ``lib`` argument, ``math`` for numbers or ``sympy`` for symbols,
 # so one definition of the kinematics serves the plant and the controllers.
@@ -74,6 +79,26 @@ class PlantModel:
     output: OutputMap
     angle_states: tuple[int, ...] = field(default=())
     flow: Optional[Flow] = None
+
+    def check_params(self, values: Mapping[str, float]) -> None:
+        """Raise PlantParameterError unless initial states are finite and lengths positive.
+
+        Parameters
+        ----------
+        values : mapping
+            Parameter values by name (``x0``, ..., ``wheelbase``, ...); missing
+            ones are not checked.
+        """
+        for state in self.states:
+            value = values.get(f"{state}0", 0.0)
+            if not math.isfinite(value):
+                raise PlantParameterError(f"{self.name}: parameter {state}0 = {value} is not "
+                                          "finite")
+        for p in self.parameters:
+            value = values.get(p.name, p.default)
+            if not (math.isfinite(value) and value > 0.0):
+                raise PlantParameterError(f"{self.name}: parameter {p.name} = {value} must be "
+                                          "a positive length")
 
     def default_params(self) -> dict[str, float]:
         """Return the parameter defaults as a dict."""

@@ -58,15 +58,15 @@ def _run(target_name: str, args: argparse.Namespace, csv_path: Path | None,
          png_path: Path | None) -> int:
     from .master import RunOptions, simulate
     from .results import plot_result, write_csv
-    from .scenarios import controller_path, controller_speed_ref, open_target
+    from .scenarios import controller_speed_ref, open_target, preflight
 
     overrides = _parse_set(args.set or [])
     options = RunOptions(step_size=args.step_size, stop_time=args.stop_time,
                          mode=args.master, overrides=overrides)
     with open_target(target_name, args.build_dir) as target:
-        # Parse the controller's path before any FMU starts: a bad
-        # expression is bad input (exit 2), not a failed run.
-        path = controller_path(target, overrides)
+        # Bad parameters are bad input (exit 2), not a failed run.
+        laws = preflight(target, overrides)
+        path = getattr(laws.get("controller"), "path", None)
         speed_ref = controller_speed_ref(target, overrides)
         result = simulate(target.system, target.fmus, options, echo=_echo)
         if csv_path is not None:
@@ -175,6 +175,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status."""
     from controllers.errors import ExpressionError, ParameterError, PathError
     from fmus.build import BuildError
+    from plants import PlantParameterError
     from .errors import ArchiveError, SimulationError, SystemDescriptionError
 
     parser = _parser()
@@ -182,7 +183,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.func(args)
     except (UsageError, SystemDescriptionError, ArchiveError, ExpressionError, PathError,
-            ParameterError) as error:
+            ParameterError, PlantParameterError) as error:
         print(f"pathfollow: {error}", file=sys.stderr)
         return 2
     except (SimulationError, BuildError) as error:

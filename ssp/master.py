@@ -55,6 +55,8 @@ __all__ = ["Mode", "RunOptions", "LogRecord", "SimulationResult", "Instance", "S
            "simulate", "convert_value"]
 
 Mode = Literal["gauss-seidel", "jacobi"]
+MAX_STEPS = 10_000_000
+"""Most communication steps one run may take (every row is kept in memory)."""
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 
@@ -165,29 +167,42 @@ class Instance:
     """One running FMU of the system: its slave, value references, log."""
 
     def __init__(self, name: str, fmu_path: Path, unpack_root: Path,
-                 log: list[LogRecord], echo: Callable[[LogRecord], None] | None) -> None:
+                 log: list[LogRecord], echo: Callable[[LogRecord], None] | None,
+                 registry: dict[str, "Instance"]) -> None:
         self.name = name
-        self.description = read_model_description(str(fmu_path), validate=False)
+        self.instantiated = False
+        self.last_error: str | None = None
+        self._log = log
+        self._echo = echo
+        folder = Path(tempfile.mkdtemp(prefix=f"{_ascii(name)}-", dir=unpack_root))
+        safe_extract(fmu_path, folder)  # checks every entry before reading any
+        try:
+            self.description = read_model_description(str(folder), validate=False)
+        except Exception as error:  # noqa: BLE001 - fmpy raises bare Exceptions
+            raise SystemDescriptionError(f"{fmu_path.name}: component '{name}': cannot read "
+                                         f"modelDescription.xml: {_one_line(error)}") from None
         if self.description.coSimulation is None:
             raise SystemDescriptionError(f"{fmu_path.name}: component '{name}' is not a "
                                          "co-simulation FMU")
         self.variables = {v.name: v for v in self.description.modelVariables}
-        folder = Path(tempfile.mkdtemp(prefix=f"{_ascii(name)}-", dir=unpack_root))
-        safe_extract(fmu_path, folder)
-        self._log = log
-        self._echo = echo
-        self.last_error: str | None = None
-        self.slave = FMU2Slave(guid=self.description.guid, unzipDirectory=str(folder),
-                               modelIdentifier=self.description.coSimulation.modelIdentifier,
-                               instanceName=name)
-        # Keep the callbacks alive as long as the slave: ctypes does not.
-        self._callbacks = fmi2CallbackFunctions()
+        try:
+            self.slave = FMU2Slave(guid=self.description.guid, unzipDirectory=str(folder),
+                                   modelIdentifier=self.description.coSimulation.modelIdentifier,
+                                   instanceName=name)
+        except Exception as error:  # noqa: BLE001 - e.g. "Cannot find shared library"
+            raise SystemDescriptionError(f"{fmu_path.name}: component '{name}': cannot load "
+                                         f"the FMU: {_one_line(error)}") from None
+        # fmpy's C logger proxy keeps ONE static callback per process, the
+        # one registered last; every instance's callback therefore routes
+        # the message by instance name through the shared registry.
+        registry[name] = self
+        self._registry = registry
+        self._callbacks = fmi2CallbackFunctions()  # kept alive with the slave
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         from fmpy.logging import addLoggerProxy  # formats the C varargs for us
         addLoggerProxy(byref(self._callbacks))
-        self.instantiated = False
         self.feedthrough = self._has_feedthrough()
 
     def _has_feedthrough(self) -> bool:
@@ -198,14 +213,19 @@ class Instance:
         return False
 
     def _on_log(self, env, instance_name, status, category, message) -> None:
-        record = LogRecord(self.name, _STATUS[status] if 0 <= status < 6 else str(status),
-                           (category or b"").decode("utf-8", "replace"),
-                           (message or b"").decode("utf-8", "replace"))
-        self._log.append(record)
+        name = (instance_name or b"").decode("utf-8", "replace")
+        self._registry.get(name, self).record(status, category, message)
+
+    def record(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        """Keep one FMU log message (and echo it)."""
+        entry = LogRecord(self.name, _STATUS[status] if 0 <= status < 6 else str(status),
+                          (category or b"").decode("utf-8", "replace"),
+                          (message or b"").decode("utf-8", "replace"))
+        self._log.append(entry)
         if status >= 2:
-            self.last_error = record.message
+            self.last_error = entry.message
         if self._echo is not None:
-            self._echo(record)
+            self._echo(entry)
 
     def variable(self, name: str, where: str):
         """Return the model variable ``name`` or raise naming ``where``."""
@@ -261,6 +281,10 @@ class Instance:
             self.instantiated = False
 
 
+def _one_line(error: BaseException) -> str:
+    return " ".join(str(error).split()) or type(error).__name__
+
+
 def _ascii(text: str) -> str:
     return "".join(c if c.isascii() and (c.isalnum() or c in "_-") else "_" for c in text)
 
@@ -287,6 +311,8 @@ class Simulation:
         self._fmus = dict(fmus)
         self._root: Path | None = None
         self.instances: list[Instance] = []
+        self._registry: dict[str, Instance] = {}
+        self._fatal = False  # after fmi2Fatal no FMI function may be called
 
     # -- set-up ----------------------------------------------------------------
     def _time_grid(self) -> tuple[float, float, int]:
@@ -306,6 +332,9 @@ class Simulation:
         if not (math.isfinite(stop) and stop > start):
             raise SystemDescriptionError(f"stop time {stop} must be after the start time {start}")
         steps = math.ceil((stop - start) / h - 1e-9)
+        if steps > MAX_STEPS:
+            raise SystemDescriptionError(f"{steps} steps from {start} to {stop} at step size "
+                                         f"{h} (more than {MAX_STEPS}); use a larger step")
         return start, stop, steps
 
     def _check(self) -> None:
@@ -331,7 +360,7 @@ class Simulation:
                                              f"'{component.name}': no FMU for source "
                                              f"'{component.source}'")
             self.instances.append(Instance(component.name, Path(path), self._root,
-                                           self.log, self._echo))
+                                           self.log, self._echo, self._registry))
         self._index = {inst.name: i for i, inst in enumerate(self.instances)}
         # Every output of every component is recorded, one get per step.
         self._outputs: list[list[str]] = []
@@ -410,6 +439,8 @@ class Simulation:
     # -- running ---------------------------------------------------------------
     def _failure(self, inst: Instance, function: str, status: int, t: float,
                  what: str) -> SimulationError:
+        if status >= 4:
+            self._fatal = True
         label = _STATUS[status] if 0 <= status < 6 else str(status)
         detail = f": {inst.last_error}" if inst.last_error else ""
         return SimulationError(f"component '{inst.name}': {function} returned {label} at "
@@ -549,8 +580,13 @@ class Simulation:
         return SimulationResult(columns, table[:rows].copy(), error, self.log)
 
     def close(self) -> None:
-        """Free every FMU and remove the unpack folder."""
-        for inst in self.instances:
+        """Free every FMU and remove the unpack folder.
+
+        After an fmi2Fatal the FMI standard allows no further call, to any
+        instance (with pythonfmu they share one interpreter): the instances
+        are then left to the process's end.
+        """
+        for inst in self.instances if not self._fatal else ():
             try:
                 inst.free()
             except Exception:  # noqa: BLE001 - freeing must not mask the real error

@@ -17,8 +17,10 @@ from lxml import etree
 
 import sympy
 
+from controllers import LAWS, ControlLaw
 from controllers.expressions import parse_expression
 from controllers.paths import Path, PathSpec
+from plants import PLANTS
 from fmus.build import DEFAULT_BUILD_DIR, FMU_SCRIPTS, ensure_built
 
 from .description import SystemDescription
@@ -27,7 +29,7 @@ from .master import convert_value
 from .reader import open_system
 
 __all__ = ["SCENARIO_DIR", "Target", "scenario_names", "scenario_summary", "open_target",
-           "component_parameters", "controller_path", "controller_speed_ref"]
+           "component_parameters", "controller_path", "controller_speed_ref", "preflight"]
 
 SCENARIO_DIR = FilePath(__file__).resolve().parent
 """The folder of the scenario ``.ssd`` files."""
@@ -156,3 +158,30 @@ def controller_speed_ref(target: Target, overrides: Mapping[tuple[str, str], Any
     t, eta1 = sympy.Symbol("t", real=True), sympy.Symbol("eta1", real=True)
     expr = parse_expression(str(p["speed_ref"]), ["t", "eta1"], what="speed_ref")
     return sympy.lambdify([t, eta1], expr, modules="numpy")
+
+
+def preflight(target: Target, overrides: Mapping[tuple[str, str], Any] | None = None,
+              parameter_set: str | None = None) -> dict[str, ControlLaw]:
+    """Check the parameters of our FMUs in-process, before any FMU starts.
+
+    A bad value (an expression that does not parse, gains that do not
+    stabilize, a negative wheelbase) is bad input, reported in one line;
+    inside the FMU it would only surface as a failed first step.
+
+    Returns
+    -------
+    dict
+        Component name -> the law built from its parameters, for the
+        components that run one of our control laws.
+    """
+    laws: dict[str, ControlLaw] = {}
+    for name, fmu in target.fmus.items():
+        model = read_model_description(str(fmu), validate=False).modelName
+        if model not in PLANTS and model not in LAWS:
+            continue  # not ours: the FMU checks its own parameters
+        params = component_parameters(target, name, overrides, parameter_set)
+        if model in PLANTS:
+            PLANTS[model].check_params(params)
+        else:
+            laws[name] = LAWS[model](params)
+    return laws

@@ -172,13 +172,16 @@ def test_plant_non_finite_input_fails_the_step(bad):
     assert slave._get_log_queue() is slave.log_queue
 
 
-def test_plant_invalid_parameter_fails_initialization():
+def test_plant_invalid_parameter_fails_the_first_step():
+    """No exception at exitInitializationMode (it would be fmi2Fatal): the
+    reason is logged and every step is refused (fmi2Discard)."""
     slave = make(Trailer)
     set_reals(slave, hitch_length=0.0)
-    with pytest.raises(ValueError, match="hitch_length"):
-        slave.exit_initialization_mode()
+    slave.exit_initialization_mode()
     errors = [msg for status, msg in messages(slave) if status == Fmi2Status.error]
     assert len(errors) == 1 and "hitch_length" in errors[0]
+    assert slave.do_step(0.0, 0.1) is False
+    assert "hitch_length" in messages(slave)[-1][1]
 
 
 def test_plant_instances_are_independent():
@@ -227,14 +230,20 @@ def test_controller_parameters_reach_the_law():
     assert get(slave, "v") == [0.5]
 
 
-def test_controller_invalid_expression_fails_initialization():
+def test_controller_invalid_expression_fails_the_first_step():
+    """Logged once (not once per getter), no exception, first step refused;
+    a corrected parameter clears the failure."""
     slave = make(UnicycleTFL)
-    slave.set_string([refs(slave)["path_y"]], ["__import__('os')"])
-    with pytest.raises(ValueError, match="path_y"):
-        slave.exit_initialization_mode()
+    r = refs(slave)
+    slave.set_string([r["path_y"]], ["__import__('os')"])
+    slave.exit_initialization_mode()
+    for _ in range(3):
+        get(slave, "omega")
     errors = [msg for status, msg in messages(slave) if status == Fmi2Status.error]
-    assert errors and all("path_y" in msg for msg in errors)
+    assert len(errors) == 1 and "path_y" in errors[0]
     assert slave.do_step(0.0, 0.1) is False
+    slave.set_string([r["path_y"]], ["sin(l)"])
+    assert slave.do_step(0.1, 0.1) is True
 
 
 def test_controller_warning_is_logged_once():
@@ -264,8 +273,8 @@ def test_escape_log():
 def test_controller_log_escapes_user_text():
     slave = make(UnicycleTFL)
     slave.set_string([refs(slave)["path_x"]], ["cos(l) %s%n"])
-    with pytest.raises(ValueError):
-        slave.exit_initialization_mode()
+    slave.exit_initialization_mode()
+    assert slave.do_step(0.0, 0.1) is False
     logged = [msg for _, msg in messages(slave)]
     assert logged and any("%%" in msg for msg in logged)
     for msg in logged:
