@@ -42,6 +42,7 @@ _CELLS_PER_UNIT = 64
 _MIN_CELLS = 256
 _MAX_CELLS = 16384
 _CLOSE_TOL = 1e-6  # closure of closed curves (relative to max(1, size))
+_GRADIENT_TOL = 1e-6  # smallest |grad s| on the curve relative to its largest
 _IMPLICIT_TOL = 1e-6  # |s(sigma(l))| relative to the scale of s
 _REGULAR_TOL = 1e-9  # smallest |sigma'| relative to |sigma'| two cells away
 _NEWTON_ITERS = 12
@@ -295,6 +296,14 @@ class Path:
         if abs(svals[worst]) >= _IMPLICIT_TOL * scale:
             raise PathError(f"path_implicit does not vanish on the curve: "
                             f"s(sigma({self._nodes[worst]:g})) = {svals[worst]:.6g}")
+        # Assumption 2 of the thesis: 0 is a regular value of s. Where grad s
+        # vanishes on the curve (s = (y - x)**3, say) the laws lose their
+        # relative degree and converge only algebraically.
+        flat = int(np.argmin(grad))
+        if not grad[flat] > _GRADIENT_TOL * max(1.0, float(grad.max())):
+            raise PathError(f"0 is not a regular value of path_implicit: grad s = "
+                            f"{grad[flat]:.3g} on the curve at l = {self._nodes[flat]:g} "
+                            "(use an s whose gradient does not vanish on the path)")
 
     def _build_arc_table(self) -> None:
         # Table of eq. (3.20) at the nodes of pieces on which |sigma'| is

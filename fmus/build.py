@@ -12,6 +12,7 @@ import contextlib
 import hashlib
 import io
 import logging
+import os
 import shutil
 import tempfile
 import zipfile
@@ -116,9 +117,14 @@ def build_fmu(model: str, out_dir: Path | str = DEFAULT_BUILD_DIR) -> Path:
                 raise BuildError(f"{model}: pythonfmu build failed: {error}") from error
         with zipfile.ZipFile(path, "a") as archive:
             archive.writestr(_FINGERPRINT_ENTRY, stamp)
-        partial = target.with_suffix(".fmu.partial")
-        shutil.copy2(path, partial)
-        partial.replace(target)  # atomic: a failed build never leaves half an FMU
+        fd, partial = tempfile.mkstemp(prefix=f".{model}.", suffix=".partial", dir=out_dir)
+        os.close(fd)
+        try:
+            shutil.copy2(path, partial)
+            os.replace(partial, target)  # atomic: a failed build never leaves half an FMU
+        except BaseException:
+            Path(partial).unlink(missing_ok=True)
+            raise
     return target
 
 

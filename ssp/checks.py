@@ -16,6 +16,7 @@ from fmpy.validation import validate_fmu
 
 from fmus.build import BuildError, ensure_built
 
+from .archive import extracted
 from .errors import ArchiveError, SystemDescriptionError
 from .scenarios import SCENARIO_DIR, open_target, scenario_names
 from .validation import FmuInterface, validate_system
@@ -25,10 +26,16 @@ __all__ = ["check_fmu", "check_system", "validate_paths"]
 
 def check_fmu(path: Path) -> list[str]:
     """Return the problems of one FMU, each prefixed with its file name."""
-    problems = [f"{path.name}: {p}" for p in validate_fmu(str(path))]
-    if problems:
-        return problems
-    md = read_model_description(str(path), validate=False)
+    try:
+        with extracted(path) as folder:  # refuses unsafe or oversized archives first
+            problems = [f"{path.name}: {p}" for p in validate_fmu(str(folder))]
+            if problems:
+                return problems
+            md = read_model_description(str(folder), validate=False)
+    except ArchiveError as error:
+        return [str(error)]
+    except Exception as error:  # noqa: BLE001 - fmpy raises bare Exceptions
+        return [f"{path.name}: cannot read the FMU: {' '.join(str(error).split())}"]
     for unknown in md.outputs:
         if unknown.dependencies is None:
             problems.append(f"{path.name}: output '{unknown.variable.name}' declares no "
@@ -46,6 +53,8 @@ def check_system(path: Path, build_dir: Path) -> list[str]:
             return validate_system(target.system, interfaces)
     except (SystemDescriptionError, ArchiveError, BuildError) as error:
         return [str(error)]
+    except Exception as error:  # noqa: BLE001 - a broken FMU inside: report, go on
+        return [f"{path.name}: {' '.join(str(error).split()) or type(error).__name__}"]
 
 
 def validate_paths(paths: Sequence[Path], build_dir: Path) -> list[str]:

@@ -22,6 +22,13 @@ class UsageError(Exception):
     """Bad usage or bad input: exit status 2."""
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (the contract's exit 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def _parse_set(items: Sequence[str]) -> dict[tuple[str, str], str]:
     overrides = {}
     for item in items:
@@ -98,7 +105,13 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _cmd_pack(args: argparse.Namespace) -> int:
     from .archive import pack
     from .scenarios import open_target
+    from .validation import FmuInterface, validate_system
     with open_target(args.target, args.build_dir) as target:
+        interfaces = {name: FmuInterface.from_fmu(fmu) for name, fmu in target.fmus.items()}
+        problems = validate_system(target.system, interfaces)
+        if problems:
+            more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
+            raise UsageError(problems[0] + more)
         path = pack(target.system.file, target.resources, args.output)
     print(f"wrote {path}")
     return 0
@@ -117,11 +130,12 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 def _parser() -> argparse.ArgumentParser:
     from fmus.build import DEFAULT_BUILD_DIR
 
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="pathfollow",
         description="Path-following controllers for planar mobile robots as FMI 2.0 FMUs, "
                     "wired and run with SSP 1.0.")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                parser_class=_OneLineParser)
 
     build = sub.add_parser("build", help="build every FMU")
     build.add_argument("--out", type=Path, default=DEFAULT_BUILD_DIR,

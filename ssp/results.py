@@ -35,7 +35,10 @@ def write_csv(result: SimulationResult, path: str | os.PathLike) -> FilePath:
     """
     path = FilePath(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".csv", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # as a plain open() would create it, not mkstemp's 0600
     try:
         with os.fdopen(fd, "w", newline="") as handle:
             writer = csv.writer(handle)

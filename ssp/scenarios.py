@@ -66,7 +66,7 @@ class Target:
     resources: dict[str, FilePath]
 
 
-def _resolve_fmus(system: SystemDescription, build_dir: FilePath) -> Target:
+def _resolve_fmus(system: SystemDescription, build_dir: FilePath, archive: bool) -> Target:
     fmus: dict[str, FilePath] = {}
     resources: dict[str, FilePath] = {}
     for component in system.components:
@@ -74,6 +74,9 @@ def _resolve_fmus(system: SystemDescription, build_dir: FilePath) -> Target:
         local = system.resolve(source)
         if local.is_file():
             path = local
+        elif archive:  # an .ssp is self-contained: never substitute our own build
+            raise SystemDescriptionError(f"component '{component.name}': the archive has no "
+                                         f"'{source}'", file=system.file)
         else:
             model = FilePath(source).stem
             if not source.startswith("resources/") or model not in FMU_SCRIPTS:
@@ -109,7 +112,7 @@ def open_target(target: str, build_dir: FilePath | str = DEFAULT_BUILD_DIR) -> I
     elif not path.is_file():
         raise SystemDescriptionError("file not found", file=path)
     with open_system(path) as system:
-        yield _resolve_fmus(system, FilePath(build_dir))
+        yield _resolve_fmus(system, FilePath(build_dir), path.suffix.lower() == ".ssp")
 
 
 def component_parameters(target: Target, component: str,

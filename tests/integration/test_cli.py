@@ -4,10 +4,10 @@ Run as a subprocess, as a user would, so that a traceback would show.
 """
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -19,15 +19,15 @@ from ssp.scenarios import SCENARIO_DIR
 pytestmark = pytest.mark.integration
 
 
-def pathfollow(*args: str, cwd: Path, fmu_dir: Path) -> subprocess.CompletedProcess:
+def pathfollow(*args: str, cwd: Path, fmu_dir: Path,
+               tmp: Path | None = None) -> subprocess.CompletedProcess:
+    """Run the command; with ``tmp``, as its only temporary folder (TMPDIR)."""
     command = [sys.executable, "-m", "ssp.cli", *args]
     if args and args[0] in ("run", "pack", "validate", "demo"):
         command += ["--build-dir", str(fmu_dir)]
-    return subprocess.run(command, cwd=cwd, capture_output=True, text=True, timeout=300)
-
-
-def _temp_leftovers() -> set[str]:
-    return {p.name for p in Path(tempfile.gettempdir()).glob("pathfollow-*")}
+    env = dict(os.environ, TMPDIR=str(tmp)) if tmp is not None else None
+    return subprocess.run(command, cwd=cwd, capture_output=True, text=True, timeout=300,
+                          env=env)
 
 
 def test_run_writes_the_contract_csv_and_plot(tmp_path, fmu_dir):
@@ -100,8 +100,9 @@ def test_bad_input_exits_2_with_one_line(tmp_path, fmu_dir, case):
     args = make_args(inputs)
     work = tmp_path / "work"
     work.mkdir()
-    before = _temp_leftovers()
-    done = pathfollow(*args, cwd=work, fmu_dir=fmu_dir)
+    scratch = tmp_path / "tmp"  # the run's own TMPDIR: other processes share /tmp
+    scratch.mkdir()
+    done = pathfollow(*args, cwd=work, fmu_dir=fmu_dir, tmp=scratch)
     assert done.returncode == 2, (done.stdout, done.stderr)
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
@@ -109,7 +110,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, fmu_dir, case):
     assert list(work.iterdir()) == []                       # nothing written, no results
     assert {p.name for p in inputs.iterdir()} <= {"edited.ssd", "evil.ssp"}
     assert not (tmp_path / "escaped.txt").exists()
-    assert _temp_leftovers() <= before                      # temporary folders removed
+    assert list(scratch.iterdir()) == []                    # temporary folders removed
 
 
 def test_failure_mid_run_keeps_the_rows_and_exits_1(tmp_path, fmu_dir):
@@ -127,3 +128,26 @@ def test_failure_mid_run_keeps_the_rows_and_exits_1(tmp_path, fmu_dir):
     columns, rows = read_csv(tmp_path / "r.csv")
     assert 1 < len(rows) < 501            # the rows before the failure are kept
     assert rows[-1, columns.index("plant.x")] > 0.0
+
+
+def test_plant_failure_names_the_plant_and_its_reason(tmp_path, fmu_dir):
+    """Steering started near pi/2: the plant fails its step; the message
+    carries the plant's own log line (routed to the plant, not to the
+    component instantiated last)."""
+    done = pathfollow("run", "car_tfl_sine", "--set", "plant.phi0=1.5", "--stop-time", "5",
+                      "--output", "r.csv", cwd=tmp_path, fmu_dir=fmu_dir)
+    assert done.returncode == 1, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert "component 'plant'" in last and "grow without bound" in last, last
+    columns, rows = read_csv(tmp_path / "r.csv")
+    assert len(rows) >= 2
+
+
+def test_archive_without_its_fmus_is_refused(tmp_path, fmu_dir):
+    """An .ssp is self-contained: a missing resource is not replaced by our build."""
+    path = tmp_path / "nofmu.ssp"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("SystemStructure.ssd",
+                         (SCENARIO_DIR / "unicycle_tfl_line.ssd").read_text())
+    done = pathfollow("run", str(path), cwd=tmp_path, fmu_dir=fmu_dir)
+    assert done.returncode == 2 and "resources/Unicycle.fmu" in done.stderr, done.stderr

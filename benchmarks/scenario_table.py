@@ -1,0 +1,83 @@
+"""Print the figures of every scenario: convergence, tail error, speed, margins.
+
+Usage::
+
+    python benchmarks/scenario_table.py [--step-size 0.01] [NAME ...]
+
+For each scenario (all by default) it runs our master in both modes and
+prints: the time at which the distance to the path first falls below 1e-3,
+the largest distance over the last 20 % of the run (Gauss-Seidel, and
+Jacobi as ecos runs it), for the dynamic laws the largest speed error
+|eta2 - eta2_ref| over the last 20 %, and the smallest singularity margins
+met on the way. The README's scenario table is this script's output.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path as FilePath
+
+import numpy as np
+import sympy
+
+ROOT = FilePath(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # run from a checkout without installing
+    sys.path.insert(0, str(ROOT))
+
+from controllers.expressions import parse_expression  # noqa: E402
+from ssp.master import RunOptions, simulate  # noqa: E402
+from ssp.results import path_distance  # noqa: E402
+from ssp.scenarios import (component_parameters, controller_path, open_target,  # noqa: E402
+                           scenario_names)
+
+
+def figures(name: str, h: float) -> dict[str, float]:
+    """Run one scenario in both modes; return its figures."""
+    out: dict[str, float] = {}
+    for mode in ("gauss-seidel", "jacobi"):
+        with open_target(name) as target:
+            result = simulate(target.system, target.fmus, RunOptions(step_size=h, mode=mode))
+            path = controller_path(target)
+            params = component_parameters(target, "controller")
+        if result.error:
+            raise SystemExit(f"{name} ({mode}): {result.error}")
+        t = result.column("time")
+        d = path_distance(path, result.column("plant.px"), result.column("plant.py"))
+        tail = slice(int(0.8 * (len(t) - 1)), None)
+        out[f"tail {mode}"] = float(d[tail].max())
+        if mode == "jacobi":
+            continue
+        reached = np.flatnonzero(d < 1e-3)
+        out["reach"] = float(t[reached[0]]) if reached.size else float("nan")
+        out["margin"] = float(result.column("controller.margin").min())
+        if "controller.tube_margin" in result.columns:
+            out["tube"] = float(result.column("controller.tube_margin").min())
+        if "speed_ref" in params:
+            ref = sympy.lambdify(sympy.symbols("t eta1", real=True),
+                                 parse_expression(params["speed_ref"], ["t", "eta1"]), "numpy")
+            eta1 = result.column("controller.eta1")
+            error = np.abs(result.column("controller.eta2")
+                           - np.broadcast_to(ref(t, eta1), t.shape))
+            out["speed"] = float(error[tail].max())
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("names", nargs="*", help="scenarios (default: all)")
+    parser.add_argument("--step-size", type=float, default=0.01)
+    args = parser.parse_args()
+    print(f"step size {args.step_size}; distances in m, speed errors in m/s, margins in [0, 1]")
+    print("| scenario | distance < 1e-3 after | max distance, last 20 % | (jacobi) "
+          "| speed error, last 20 % | smallest margin | smallest tube margin |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for name in args.names or scenario_names():
+        f = figures(name, args.step_size)
+        speed = f"{f['speed']:.1e}" if "speed" in f else "-"
+        tube = f"{f['tube']:.2f}" if "tube" in f else "-"
+        print(f"| `{name}` | {f['reach']:.1f} s | {f['tail gauss-seidel']:.1e} "
+              f"| {f['tail jacobi']:.1e} | {speed} | {f['margin']:.2f} | {tube} |")
+
+
+if __name__ == "__main__":
+    main()
