@@ -1,8 +1,10 @@
 """Build the FMUs of this package with pythonfmu.
 
 Each FMU carries its own copy of the :mod:`plants`, :mod:`controllers` and
-:mod:`fmus` sources in its resources, so it runs in any FMI host whose
-Python has numpy, scipy and sympy. A fingerprint of those sources is
+:mod:`fmus` sources in its resources, under a package name unique to the
+sources' version (:func:`runtime_package`), so it runs in any FMI host
+whose Python has numpy, scipy and sympy, beside other versions of itself
+and beside the host's own packages. A fingerprint of those sources is
 stored in every FMU; :func:`ensure_built` rebuilds an FMU only when its
 fingerprint differs (the FMU is stale) or it is missing.
 """
@@ -13,6 +15,7 @@ import hashlib
 import io
 import logging
 import os
+import re
 import shutil
 import tempfile
 import zipfile
@@ -23,7 +26,7 @@ import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
 __all__ = ["FMU_SCRIPTS", "DEFAULT_BUILD_DIR", "BuildError", "build_fmu", "build_all",
-           "ensure_built", "fingerprint"]
+           "ensure_built", "fingerprint", "runtime_package"]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 _ROOT = _PACKAGE_DIR.parent
@@ -66,19 +69,37 @@ def fingerprint() -> str:
     return digest.hexdigest()
 
 
-def _stage(folder: Path) -> list[Path]:
-    """Copy the embedded packages (Python sources only) into ``folder``."""
-    staged = []
-    for package in _SOURCES:
-        target = folder / package
-        for path in _source_files():
-            rel = path.relative_to(_ROOT)
-            if rel.parts[0] != package or "scripts" in rel.parts:
-                continue
-            (folder / rel).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(path, folder / rel)
-        staged.append(target)
-    return staged
+_ABSOLUTE_IMPORT = re.compile(r"^(\s*)from (plants|controllers|fmus)\b", re.MULTILINE)
+
+
+def runtime_package(stamp: str) -> str:
+    """Return the name under which an FMU embeds our sources.
+
+    The name is unique per version of the sources: FMUs of different
+    versions, and a host's own packages called ``plants`` or
+    ``controllers``, can then share one Python process without one
+    silently running the other's code.
+    """
+    return f"pathfollow_rt_{stamp[:12]}"
+
+
+def _rewrite(text: str, package: str) -> str:
+    # ``from plants.x import y`` -> ``from pathfollow_rt_<id>.plants.x import y``
+    return _ABSOLUTE_IMPORT.sub(rf"\1from {package}.\2", text)
+
+
+def _stage(folder: Path, package: str) -> Path:
+    """Copy the runtime sources into ``folder/<package>``, imports rewritten."""
+    root = folder / package
+    root.mkdir(parents=True)
+    (root / "__init__.py").write_text('"""pathfollow-fmu runtime embedded in an FMU."""\n')
+    for path in _source_files():
+        rel = path.relative_to(_ROOT)
+        if "scripts" in rel.parts or rel == Path("fmus", "build.py"):
+            continue  # the scripts are staged one by one; the build is not runtime
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text(_rewrite(path.read_text(), package))
+    return root
 
 
 def build_fmu(model: str, out_dir: Path | str = DEFAULT_BUILD_DIR) -> Path:
@@ -104,14 +125,18 @@ def build_fmu(model: str, out_dir: Path | str = DEFAULT_BUILD_DIR) -> Path:
     stamp = fingerprint()
     with tempfile.TemporaryDirectory(prefix="pathfollow-build-") as tmp:
         tmp = Path(tmp)
-        staged = _stage(tmp / "stage")
+        package = runtime_package(stamp)
+        staged = _stage(tmp / "stage", package)
+        # The script's module name is unique per version too: pythonfmu
+        # imports it by name, and a cached module of another version would win.
+        script = tmp / "stage" / f"{FMU_SCRIPTS[model].stem}_{stamp[:12]}.py"
+        script.write_text(_rewrite(FMU_SCRIPTS[model].read_text(), package))
         built = tmp / "out"
         built.mkdir()
         # pythonfmu logs and prints while building; keep the user's console clean.
         with contextlib.redirect_stdout(io.StringIO()):
             try:
-                path = FmuBuilder.build_FMU(FMU_SCRIPTS[model], dest=built,
-                                            project_files=staged,
+                path = FmuBuilder.build_FMU(script, dest=built, project_files=[staged],
                                             needsExecutionTool="false")
             except Exception as error:  # pythonfmu raises bare Exceptions
                 raise BuildError(f"{model}: pythonfmu build failed: {error}") from error

@@ -85,3 +85,25 @@ def test_controller_fmu_runs_standalone_and_is_right_at_t0(fmu_dir, law):
     for out, value in zip(law.outputs, expected):
         assert result[out.name][0] == pytest.approx(value, rel=1e-12, abs=1e-12), out.name
         assert np.all(np.isfinite(result[out.name]))
+
+
+def test_fmus_run_their_own_embedded_sources(fmu_dir, tmp_path):
+    """In a fresh process, an FMU imports its embedded copy under a versioned
+    name, never the host's ``plants``/``controllers`` (which may be another
+    version, or a user's package of the same name)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from fmpy import simulate_fmu\n"
+        f"simulate_fmu({str(fmu_dir / 'CarTFL.fmu')!r}, stop_time=0.2, step_size=0.1)\n"
+        "ours = [m for m in sys.modules if m.split('.')[0] in ('plants', 'controllers', 'fmus')]\n"
+        "runtime = [m for m in sys.modules if m.startswith('pathfollow_rt_')]\n"
+        "print(len(ours), len(runtime), sys.modules[runtime[0]].__file__)\n")
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    ours, runtime, location = done.stdout.split()
+    assert ours == "0" and int(runtime) > 5
+    assert "/resources/pathfollow_rt_" in location
