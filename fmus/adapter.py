@@ -268,8 +268,14 @@ class ControllerSlave(FmuAdapter):
             self._evaluate()
         return self._out[i]
 
-    def _evaluate(self) -> bool:
+    def _evaluate(self, at_step: bool = False) -> bool:
         """Recompute the outputs; on failure keep the last finite ones.
+
+        ``at_step``: this is the evaluation at a communication point (the
+        end of ``do_step`` or of initialization); only it sets the rate held
+        over the next step. An output read after the master set new inputs
+        updates the outputs (feedthrough) but not that rate, so the result
+        of ``do_step`` never depends on whether outputs were read (FMI).
 
         A law that cannot be built is not rebuilt (nor logged again) until a
         parameter changes; the failure is reported by the next ``do_step``.
@@ -299,7 +305,8 @@ class ControllerSlave(FmuAdapter):
             return False
         self._failure = None
         self._out = list(result.values)
-        self._hold = result.hold
+        if at_step:
+            self._hold = result.hold
         return True
 
     def exit_initialization_mode(self) -> None:
@@ -307,14 +314,14 @@ class ControllerSlave(FmuAdapter):
         # which a master may call nothing. A failure is reported by the
         # first do_step (fmi2Discard), its reason already in the log.
         self._stale = True
-        self._evaluate()
+        self._evaluate(at_step=True)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._instance is None or self._failure is not None:
             # Not built yet, or failed before: try again with the current
             # parameters and inputs (a corrected parameter clears it).
             self._stale = True
-            if not self._evaluate():
+            if not self._evaluate(at_step=True):
                 if self._build_error is not None:  # logged once already: repeat it
                     self._log(self._build_error, Fmi2Status.error)
                 return False
@@ -323,4 +330,4 @@ class ControllerSlave(FmuAdapter):
         self._z = self._instance.advance(self._z, self._hold, step_size)
         self._time = current_time + step_size
         self._stale = True
-        return self._evaluate()
+        return self._evaluate(at_step=True)
