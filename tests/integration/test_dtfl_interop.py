@@ -1,0 +1,677 @@
+"""The DTFL scenarios as packed ``.ssp`` archives in ecos (ecospy) and fmpy.
+
+Every DTFL scenario is packed with :func:`ssp.archive.pack` and run by our
+master in ``jacobi`` mode, by ecos and by ``fmpy.ssp.simulation.simulate_ssp``
+at ``h = 0.01`` up to the SSD's stop time (the helpers are copies of those
+in ``test_interop.py``, whose notes on both engines apply here too).
+
+The controllers are dynamic: each ``doStep`` advances the extension states
+``zeta`` with the rate ``u1`` (``Evaluation.hold``) of the controller's
+evaluation at the previous communication point (the end of the previous
+``doStep`` or of initialization), made with the inputs set for that step.
+An output read after the master sets new inputs refreshes the outputs
+(feedthrough) but not that rate (``fmus/adapter.py``, ``at_step``), so
+``doStep`` never depends on whether outputs were read:
+
+our jacobi master
+    sets the inputs ``x_k`` and steps: ``zeta`` advances over ``[t_k, t_k+1]``
+    with ``u1 = law(t_k, x_k-1, zeta_k)``, from the same evaluation as the
+    ``v`` and ``omega`` the plant holds;
+ecos
+    the same loop, plus a refresh (its controller rows show
+    ``law(t_k, x_k, zeta_k)``); it accumulates time (``t += h``:
+    9.99999999999983 at row 1000), so a reference ``step(t - 10)`` switches
+    one row later than on our grid ``k h``: the two are compared up to that
+    row;
+fmpy ``simulate_ssp``
+    the same loop from zero connectors (the controller first evaluates at
+    the origin, the centre of its default unit circle: tube margin 0) and
+    without String parameters (``speed_ref`` "1", the path ``(cos l, sin l)``
+    over the scenario's ``[path_l0, path_l1]``, default gains).
+
+Before commit fdb32ba a read after ``fmi2SetReal`` replaced the held rate:
+ecos's plant outputs then departed from ours from row 3 on (largest gap in
+(px, py) 0.022 circle, 0.45 sine, 0.24 decay, 0.065 pathspeed, 0.0074
+poly); ``test_controller_fmu_state_does_not_depend_on_output_reads`` and
+``test_ecos_plant_outputs_equal_our_jacobi_run`` guard against that. The
+other tests pin each engine's loop exactly by reproducing it in-process.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path as FilePath
+from typing import Any, Iterator
+
+import numpy as np
+import pytest
+
+from controllers.dtfl import CarDTFL, UnicycleDTFL
+from controllers.paths import Path, PathSpec
+from plants import PLANTS, step_held
+from ssp.archive import pack
+from ssp.master import RunOptions, SimulationResult, simulate
+from ssp.results import path_distance
+from ssp.scenarios import component_parameters, controller_path, open_target
+
+pytestmark = pytest.mark.integration
+
+H = 0.01
+SCENARIOS = ("unicycle_dtfl_circle", "car_dtfl_sine", "car_dtfl_sine_decay",
+             "car_dtfl_sine_pathspeed", "car_dtfl_poly")
+# References with a step at t = 10, which ecos's accumulated time sees one
+# row late: the engines are compared up to that row.
+STEP_AT = {"unicycle_dtfl_circle": 10.0, "car_dtfl_sine": 10.0}
+# The issue's bounds on the tail distance (test_dtfl.py); ecos and our jacobi
+# loops carry one more step of delay than the Gauss-Seidel default.
+TAIL_LIMITS = {"unicycle_dtfl_circle": 1e-6, "car_dtfl_sine": 2e-3,
+               "car_dtfl_sine_decay": 2e-3, "car_dtfl_sine_pathspeed": 5e-3,
+               "car_dtfl_poly": 1e-6}
+LAWS = {"UnicycleDTFL": UnicycleDTFL, "CarDTFL": CarDTFL}
+# The controller FMU's default path, which simulate_ssp cannot change.
+UNIT_CIRCLE = Path(PathSpec(x="cos(l)", y="sin(l)", implicit="x**2 + y**2 - 1",
+                            l0=0.0, l1=2 * math.pi, closed=True))
+ECOSPY_MISSING = ("ecospy is not importable ({error}); install the test extra with "
+                  "pip install -e '.[test]' (and Debian's libtbb12): the interoperability "
+                  "tests must run, they are never skipped")
+
+
+def _ecos_class():
+    """Return ``ecospy.EcosSimulation``, or fail the test (never skip)."""
+    try:
+        from ecospy import EcosSimulation
+    except Exception as error:  # noqa: BLE001 - ImportError or a broken native library
+        problem = f"{type(error).__name__}: {error}"
+    else:
+        return EcosSimulation
+    pytest.fail(ECOSPY_MISSING.format(error=problem), pytrace=False)
+
+
+@contextlib.contextmanager
+def _environment(name: str, value: str) -> Iterator[None]:
+    """Set an environment variable (also for native code) for a while."""
+    old = os.environ.get(name)
+    os.environ[name] = value
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ[name]
+        else:
+            os.environ[name] = old
+
+
+# -- the three engines ---------------------------------------------------------
+
+@dataclass
+class Table:
+    """Recorded rows of one engine, columns named ``component.variable``."""
+
+    columns: list[str]
+    rows: np.ndarray
+
+    def column(self, name: str) -> np.ndarray:
+        return self.rows[:, self.columns.index(name)]
+
+
+def run_ecos(ssp: FilePath, columns: list[str], steps: int, tmp: FilePath,
+             parameter_set: str | None = "scenario") -> Table:
+    """Run an .ssp in ecos for ``steps`` steps of ``H``; row 0 is after init."""
+    EcosSimulation = _ecos_class()
+    ids = [c.replace(".", "::", 1) for c in columns if c != "time"]
+    rows = []
+    with _environment("TMPDIR", str(tmp)):  # ecos leaves ecos_ssp_<uuid> there
+        with EcosSimulation(H, ssp_path=str(ssp)) as sim:
+            assert sim.init(parameter_set=parameter_set), "ecos init failed"
+            rows.append([sim.get_time(), *(sim.get_real(i) for i in ids)])
+            for _ in range(steps):  # step_until() may stop one step short
+                sim.step()
+                rows.append([sim.get_time(), *(sim.get_real(i) for i in ids)])
+            sim.terminate()
+    return Table(["time", *(c for c in columns if c != "time")], np.array(rows, dtype=float))
+
+
+def fmpy_parameter_set(ssp: FilePath, set_name: str = "scenario"):
+    """The qualified ParameterSet ``simulate_ssp`` needs, built from the SSD.
+
+    Component-level sets get their names qualified (``plant.x0``); String
+    parameters are dropped (``simulate_ssp`` raises on them) and Boolean
+    literals converted (it would turn ``"false"`` into True).
+    """
+    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
+
+    ssd = read_ssd(str(ssp))
+    out = ParameterSet(name=set_name)
+
+    def add(prefix: str, bindings) -> None:
+        for binding in bindings:
+            for values in binding.parameterValues:
+                if values.name != set_name:
+                    continue
+                for p in values.parameters:
+                    if p.type == "String":
+                        continue
+                    value = p.value
+                    if p.type == "Boolean":
+                        value = value.strip().lower() in ("true", "1")
+                    out.parameters.append(Parameter(name=prefix + p.name, type=p.type,
+                                                    value=value))
+
+    add("", ssd.system.parameterBindings)  # already qualified
+    for element in ssd.system.elements:
+        add(element.name + ".", element.parameterBindings)
+    return out
+
+
+def run_fmpy(ssp: FilePath, steps: int) -> np.ndarray:
+    """Run an .ssp with ``simulate_ssp`` for exactly ``steps`` steps of ``H``."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    # it accumulates time (t += h) and loops while t < stop: stop half a step early
+    return simulate_ssp(str(ssp), start_time=0.0, stop_time=(steps - 0.5) * H, step_size=H,
+                        parameter_set=fmpy_parameter_set(ssp))
+
+
+@dataclass
+class Scenario:
+    """One packed scenario and its runs (each computed once, on demand)."""
+
+    name: str
+    ssp: FilePath
+    folder: FilePath
+    fmu_dir: FilePath
+    stop_time: float
+    plant_params: dict[str, Any]
+    law_params: dict[str, Any]
+    plant_model: str
+    law_model: str
+    path: Path
+    _ours: SimulationResult | None = None
+    _ecos: Table | None = None
+    _fmpy: np.ndarray | None = None
+
+    @property
+    def steps(self) -> int:
+        return round(self.stop_time / H)
+
+    @property
+    def compared_rows(self) -> slice:
+        """Rows the engines share: up to the reference step, if any."""
+        if self.name in STEP_AT:
+            return slice(0, round(STEP_AT[self.name] / H) + 1)
+        return slice(0, self.steps + 1)
+
+    @property
+    def ours(self) -> SimulationResult:
+        if self._ours is None:
+            with open_target(str(self.ssp), self.fmu_dir) as target:
+                self._ours = simulate(target.system, target.fmus,
+                                      RunOptions(step_size=H, mode="jacobi"))
+            assert self._ours.error is None, self._ours.error
+            assert len(self._ours.rows) == self.steps + 1
+        return self._ours
+
+    @property
+    def ecos(self) -> Table:
+        if self._ecos is None:
+            self._ecos = run_ecos(self.ssp, self.ours.columns, self.steps, self.folder)
+        return self._ecos
+
+    @property
+    def fmpy(self) -> np.ndarray:
+        if self._fmpy is None:
+            self._fmpy = run_fmpy(self.ssp, self.steps)
+        return self._fmpy
+
+    @property
+    def plant_states(self) -> tuple[str, ...]:
+        return PLANTS[self.plant_model].states
+
+    @property
+    def plant_columns(self) -> list[str]:
+        return [f"plant.{s}" for s in (*self.plant_states, "px", "py")]
+
+    @property
+    def controller_columns(self) -> list[str]:
+        return [c for c in self.ours.columns if c.startswith("controller.")]
+
+    @property
+    def zeta_columns(self) -> list[str]:
+        return [c for c in self.controller_columns if c.startswith("controller.zeta")]
+
+
+@pytest.fixture(scope="module")
+def scenarios(fmu_dir, tmp_path_factory):
+    """Scenario name -> :class:`Scenario`, packed into a pytest folder once."""
+    cache: dict[str, Scenario] = {}
+
+    def get(name: str) -> Scenario:
+        if name not in cache:
+            folder = tmp_path_factory.mktemp(name)
+            with open_target(name, fmu_dir) as target:
+                ssp = pack(target.system.file, target.resources, folder / f"{name}.ssp")
+                models = {c.name: FilePath(c.source).stem for c in target.system.components}
+                cache[name] = Scenario(
+                    name=name, ssp=ssp, folder=folder, fmu_dir=fmu_dir,
+                    stop_time=target.system.default_experiment.stop_time,
+                    plant_params=component_parameters(target, "plant"),
+                    law_params=component_parameters(target, "controller"),
+                    plant_model=models["plant"], law_model=models["controller"],
+                    path=controller_path(target))
+        return cache[name]
+
+    return get
+
+
+# -- the engines' loops, in-process ---------------------------------------------------
+
+@dataclass
+class Loop:
+    """Plant states, extension states and controller outputs of a loop."""
+
+    states: np.ndarray    # (rows, n)
+    zeta: np.ndarray      # (rows, r - 1)
+    outputs: np.ndarray   # (rows, number of law outputs)
+    failure: str | None = None
+
+
+def sampled_loop(s: Scenario, steps: int, *, refresh: bool, accumulate: bool,
+                 zero_start: bool = False, string_defaults: bool = False) -> Loop:
+    """Reproduce an engine's Jacobi loop in-process, without FMUs.
+
+    The plant holds over ``[t_k, t_k+1]`` the controller outputs of the end
+    of the previous step; the controller's ``doStep`` advances ``zeta`` with
+    the rate of that same evaluation, then evaluates at the new time with
+    the inputs of the step (``x_k``): the outputs and the rate for the next
+    step. ``refresh``: the engine records the controller read again with the
+    inputs ``x_k+1`` (ecos), which changes neither. ``accumulate``: time is
+    ``t += h`` (ecos, fmpy). ``zero_start``: every connector starts at 0.0
+    and the first row is the state after the first step (fmpy).
+    ``string_defaults``: String parameters keep the FMU defaults (fmpy).
+    Rows: the states at every communication point and the controller
+    outputs the engine records there.
+    """
+    plant = PLANTS[s.plant_model]
+    law_class = LAWS[s.law_model]
+    law_params = dict(s.law_params)
+    if string_defaults:
+        defaults = law_class.defaults()
+        law_params = {name: (defaults[name] if isinstance(defaults[name], str) else value)
+                      for name, value in law_params.items()}
+    law = law_class(law_params)
+    physical = {p.name: s.plant_params[p.name] for p in plant.parameters}
+    x = [float(s.plant_params[f"{v}0"]) for v in plant.states]
+    z = law.initial_state()
+    y = [0.0] * len(law.inputs) if zero_start else list(x)
+    first = law.evaluate(0.0, y, z)
+    hold, u = first.hold, ([0.0, 0.0] if zero_start else list(first.values[:2]))
+    states, zetas, outputs = ([], [], []) if zero_start else ([x], [z], [first.values])
+    t = 0.0
+    failure = None
+    for k in range(steps):
+        t_next = t + H if accumulate else (k + 1) * H
+        try:
+            x_next = step_held(plant, t, x, u, physical, H)
+        except ArithmeticError as error:
+            failure = f"t = {t:.6g}: {error}"
+            break
+        z = law.advance(z, hold, H)
+        evaluation = law.evaluate(t_next, y, z)
+        u, hold, recorded = list(evaluation.values[:2]), evaluation.hold, evaluation.values
+        if refresh:
+            recorded = law.evaluate(t_next, x_next, z).values
+        x, y, t = x_next, list(x_next), t_next
+        states.append(x)
+        zetas.append(z)
+        outputs.append(recorded)
+    return Loop(np.array(states), np.array(zetas), np.array(outputs), failure)
+
+
+def ecos_loop(s: Scenario, accumulate: bool = True) -> Loop:
+    return sampled_loop(s, s.steps, refresh=True, accumulate=accumulate)
+
+
+def fmpy_loop(s: Scenario) -> Loop:
+    return sampled_loop(s, s.steps, refresh=False, accumulate=True, zero_start=True,
+                        string_defaults=True)
+
+
+def zeta_after_steps(fmu: FilePath, folder: FilePath, read: bool) -> list[float]:
+    """zeta1 of UnicycleDTFL after three fmi2DoStep calls with changing inputs,
+    with or without an fmi2GetReal(omega) after each fmi2SetReal."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    inputs = [vr["x"], vr["y"], vr["theta"]]
+    unzipped = extract(str(fmu), unzipdir=str(folder / f"read-{read}"))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="c")
+    slave.instantiate()
+    try:
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.setReal(inputs, [1.2, 0.3, 1.9])
+        slave.exitInitializationMode()
+        zeta = []
+        for k, y in enumerate([(1.21, 0.31, 1.95), (1.22, 0.33, 2.0), (1.23, 0.36, 2.05)]):
+            slave.setReal(inputs, list(y))
+            if read:
+                slave.getReal([vr["omega"]])
+            slave.doStep(currentCommunicationPoint=k * 0.1, communicationStepSize=0.1)
+            zeta.append(slave.getReal([vr["zeta1"]])[0])
+        slave.terminate()
+    finally:
+        slave.freeInstance()
+        shutil.rmtree(unzipped, ignore_errors=True)
+    return zeta
+
+
+def table_states(table, s: Scenario) -> np.ndarray:
+    return np.column_stack([table.column(f"plant.{v}") for v in s.plant_states])
+
+
+# -- ecos ------------------------------------------------------------------------
+
+def test_ecospy_is_installed():
+    """ecospy must be importable: a missing engine fails, it does not skip."""
+    assert _ecos_class().__name__ == "EcosSimulation"
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_ecos_plant_outputs_equal_our_jacobi_run(scenarios, name):
+    """ecos's plant outputs, extension states and speed v equal our jacobi
+    master's to 1e-9 at every row (up to the reference step for the two
+    step references, see STEP_AT; measured below 5e-13), t = 0 included.
+
+    Before the adapter held only the rate of its communication-point
+    evaluations (fdb32ba), ecos's refresh replaced it and the runs parted
+    from row 3 on (plant gaps 0.059 circle, 0.45 sine, 0.24 decay, 0.067
+    pathspeed, 0.013 poly).
+    """
+    s = scenarios(name)
+    ours, ecos = s.ours, s.ecos
+    assert ecos.rows.shape == (s.steps + 1, len(ours.columns))
+    assert np.all(np.isfinite(ecos.rows))  # ecos would not report an FMU failure
+    np.testing.assert_allclose(ecos.column("time"), ours.column("time"), rtol=0, atol=1e-9)
+    rows = s.compared_rows
+    for column in (*s.plant_columns, *s.zeta_columns, "controller.v"):
+        gap = np.abs(ecos.column(column)[rows] - ours.column(column)[rows])
+        assert gap[0] == 0.0, column  # both start from the bound x0, y0, ... and zeta_0
+        assert gap.max() < 1e-9, (f"{name}: {column} differs by {gap.max():.3g} (first at "
+                                  f"row {int(np.argmax(gap >= 1e-9))}): does a read after "
+                                  "fmi2SetReal change the rate the controller holds?")
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_ecos_equals_its_loop_reproduced_in_process(scenarios, name):
+    """ecos's plant states, extension states and every controller output
+    equal, to 1e-9 on every row, the in-process loop with ecos's refresh
+    (its controller row k is the law at its own row k: t_k, x_k, zeta_k)
+    and time accumulated as t += h (measured: bit-identical). The
+    ``ecos[k] == ours[k + 1]`` shift of the static laws does not carry over
+    (zeta and t advance in between): measured > 1e-3 in omega."""
+    s = scenarios(name)
+    ecos = s.ecos
+    loop = ecos_loop(s)
+    assert loop.failure is None
+    assert np.abs(table_states(ecos, s) - loop.states).max() < 1e-9
+    zeta = np.column_stack([ecos.column(c) for c in s.zeta_columns])
+    assert np.abs(zeta - loop.zeta).max() < 1e-9
+    law = LAWS[s.law_model]
+    for i, out in enumerate(law.outputs):
+        gap = np.abs(ecos.column(f"controller.{out.name}") - loop.outputs[:, i])
+        assert gap.max() < 1e-9, (out.name, gap.max(), int(gap.argmax()))
+    if s.name == "car_dtfl_sine":  # no row shift between the two engines either
+        shifted = np.abs(ecos.column("controller.omega")[:-1] -
+                         s.ours.column("controller.omega")[1:])
+        assert shifted.max() > 1e-3
+
+
+@pytest.mark.parametrize("name", sorted(STEP_AT))
+def test_ecos_sees_a_reference_step_one_row_late(scenarios, name):
+    """ecos accumulates time: 9.99999999999983 at row 1000, so step(t - 10)
+    switches one row after our grid's t = 10. The in-process ecos loop on
+    the grid k h equals ecos to 1e-9 up to row 1000 and departs right after
+    (measured 1.0e-2 circle, 5.0e-3 sine, by the end)."""
+    s = scenarios(name)
+    ecos = s.ecos
+    k = round(STEP_AT[name] / H)
+    assert ecos.column("time")[k] < STEP_AT[name] <= s.ours.column("time")[k]
+    on_grid = ecos_loop(s, accumulate=False)
+    gap = np.abs(table_states(ecos, s) - on_grid.states).max(axis=1)
+    assert gap[:k + 1].max() < 1e-9
+    assert gap[k + 1] > 0.0 and gap.max() > 1e-3, gap.max()
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_our_jacobi_controller_rows_are_the_law_at_the_inputs_of_the_step(scenarios, name):
+    """Our row k + 1 of the controller is the law at t_k+1 with the plant
+    state of row k (the inputs of the step) and zeta of row k + 1, to 1e-9:
+    the command the plant holds over [t_k+1, t_k+2] (row 0 = law(x_0))."""
+    s = scenarios(name)
+    ours = s.ours
+    law = LAWS[s.law_model](s.law_params)
+    states = table_states(ours, s)
+    zeta = np.column_stack([ours.column(c) for c in s.zeta_columns])
+    t = ours.column("time")
+    got = np.column_stack([ours.column(f"controller.{o.name}") for o in law.outputs])
+    expected = [law.evaluate(0.0, list(states[0]), list(zeta[0])).values]
+    for k in range(s.steps):
+        expected.append(law.evaluate(t[k + 1], list(states[k]), list(zeta[k + 1])).values)
+    assert np.abs(got - np.array(expected)).max() < 1e-9
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_ecos_run_converges_onto_the_path(scenarios, name):
+    """At the SSD stop time ecos's robot is on the scenario's path: the tail
+    distance meets the bounds (1e-6 circle and quartic; 2e-3 sinusoids,
+    5e-3 for the 2 m/s pathspeed run, whose Jacobi delay doubles the
+    Gauss-Seidel ripple of 1.25e-3)."""
+    s = scenarios(name)
+    ecos = s.ecos
+    assert ecos.column("time")[-1] == pytest.approx(s.stop_time, abs=1e-9)
+    d = path_distance(s.path, ecos.column("plant.px"), ecos.column("plant.py"))
+    tail = d[int(0.8 * (len(d) - 1)):]
+    assert tail.max() < TAIL_LIMITS[name], tail.max()
+
+
+def test_controller_fmu_state_does_not_depend_on_output_reads(fmu_dir, tmp_path):
+    """FMI: the result of fmi2DoStep must not depend on whether the master
+    read an output after fmi2SetReal. Same UnicycleDTFL calls twice, the
+    second time with one fmi2GetReal(omega) after each fmi2SetReal.
+
+    Before fdb32ba zeta1 after the first step was 0.029232 without the read
+    and 0.031609 with it.
+    """
+    fmu = fmu_dir / "UnicycleDTFL.fmu"
+    without, with_read = (zeta_after_steps(fmu, tmp_path, read) for read in (False, True))
+    assert without == pytest.approx(with_read, abs=1e-12), (without, with_read)
+
+
+# -- fmpy simulate_ssp -------------------------------------------------------------
+
+RUNS_TO_THE_END = ("unicycle_dtfl_circle", "car_dtfl_sine_decay", "car_dtfl_sine_pathspeed",
+                   "car_dtfl_poly")
+
+
+@pytest.mark.parametrize("name", RUNS_TO_THE_END)
+def test_fmpy_runs_to_the_end_from_zero_connectors(scenarios, name):
+    """simulate_ssp runs the packed .ssp to the end with the converted set:
+    n rows labelled with the step start (accumulated, within 1e-9 of k h)
+    holding the values at t + h; row 0 holds the plant at its bound start
+    (the first step held v = omega = 0) and the controller's first step
+    still saw the zero connectors: the origin, the centre of its default
+    unit circle, so tube margin 0 and the escape (v = v_nominal, omega = 0)."""
+    s = scenarios(name)
+    r = s.fmpy
+    assert len(r) == s.steps
+    np.testing.assert_allclose(r["time"], np.arange(s.steps) * H, rtol=0, atol=1e-9)
+    for v in s.plant_states:
+        assert r[f"plant.{v}"][0] == s.plant_params[f"{v}0"]
+    assert abs(r["controller.tube_margin"][0]) < 1e-12  # the centre: 1 - kappa d = 0
+    assert r["controller.v"][0] == s.law_params["v_nominal"]
+    assert r["controller.omega"][0] == 0.0
+    assert r["controller.tube_margin"][1] > 0.05  # row 1 sees the bound start
+    for column in r.dtype.names:
+        assert np.all(np.isfinite(r[column])), column
+
+
+@pytest.mark.parametrize("name", RUNS_TO_THE_END)
+def test_fmpy_equals_its_loop_reproduced_in_process(scenarios, name):
+    """Why simulate_ssp differs from us: its plant states, extension states
+    and controller outputs equal, to 1e-9, the in-process loop with zero
+    initial connectors, no refresh, accumulated time and the String
+    parameters at the FMU defaults (measured: bit-identical)."""
+    s = scenarios(name)
+    r = s.fmpy
+    loop = fmpy_loop(s)
+    assert loop.failure is None
+    for i, v in enumerate(s.plant_states):
+        gap = np.abs(r[f"plant.{v}"] - loop.states[:, i])
+        assert gap.max() < 1e-9, (v, gap.max(), int(gap.argmax()))
+    law = LAWS[s.law_model]
+    for i, out in enumerate(law.outputs):
+        gap = np.abs(r[f"controller.{out.name}"] - loop.outputs[:, i])
+        assert gap.max() < 1e-9, (out.name, gap.max(), int(gap.argmax()))
+
+
+def test_fmpy_on_the_circle_tracks_the_default_speed_reference(scenarios):
+    """unicycle_dtfl_circle: the path is the controller's default, but
+    speed_ref is dropped, so the robot runs counter-clockwise at the default
+    eta2_ref = 1 instead of clockwise at -0.5 then -1.5: over the tail
+    |eta2 - 1| < 1e-6 (measured 1.2e-7; ours: |eta2 + 1.5| < 3e-3, the pole
+    e^-(t - 10)),
+    both on the circle (distance < 1e-9; measured 2e-15)."""
+    s = scenarios("unicycle_dtfl_circle")
+    r, ours = s.fmpy, s.ours
+    tail = slice(int(0.8 * len(r)), None)
+    assert np.abs(r["controller.eta2"][tail] - 1.0).max() < 1e-6
+    assert np.all(np.diff(r["controller.eta1"][tail]) > 0)
+    assert np.abs(ours.column("controller.eta2")[-len(r) // 5:] + 1.5).max() < 3e-3
+    assert path_distance(UNIT_CIRCLE, r["plant.px"][tail], r["plant.py"][tail]).max() < 1e-9
+    d = path_distance(s.path, ours.column("plant.px"), ours.column("plant.py"))
+    assert d[-len(r) // 5:].max() < 1e-9
+
+
+@pytest.mark.parametrize("name, tail_bound, arc", [
+    ("car_dtfl_sine_pathspeed", 1e-9, None),  # measured 1.9e-11; eta1 ends at 51.8 of 70
+    ("car_dtfl_sine_decay", 1e-2, 50.0),      # measured 5.4e-3; one jump, at 35.07 s
+    ("car_dtfl_poly", 1e-2, 5.0),             # measured 5.4e-3; jumps every 6.3 s
+])
+def test_fmpy_follows_an_arc_of_the_default_unit_circle(scenarios, name, tail_bound, arc):
+    """The car scenarios under simulate_ssp: path_x, path_y, path_implicit
+    and speed_ref are Strings, so the controller follows (cos l, sin l) at
+    eta2_ref = 1 over the scenario's open [path_l0, path_l1]: an arc of
+    length 70 (pathspeed), 50 (decay: 8 laps on top of each other) or 5
+    (poly). pathspeed never reaches its end: over the tail it runs on the
+    circle at eta2 = 1 (to 1e-5, measured 1.6e-6, still decaying). decay
+    and poly do: eta1 stops at the arc's length, then the closest point
+    jumps back (by 11.0 m; by 4.71 m, about
+    3/4 of a lap, four times), the chains restart and the robot settles
+    again; over the tail the distance to the circle stays below 1e-2 and
+    |eta2 - 1| has a median below 1e-2 (measured 2.2e-3, 3.6e-3). In every
+    case the robot ends far from the scenario's path (largest distance of
+    every 25th tail row, each by a global projection, > 0.5: the circle
+    crosses y = cos x), while our run ends on it."""
+    s = scenarios(name)
+    r, ours = s.fmpy, s.ours
+    tail = slice(int(0.8 * len(r)), None)
+    px, py = r["plant.px"], r["plant.py"]
+    eta1, eta2 = r["controller.eta1"], r["controller.eta2"]
+    assert path_distance(UNIT_CIRCLE, px[tail], py[tail]).max() < tail_bound
+    if arc is None:
+        assert np.abs(eta2[tail] - 1.0).max() < 1e-5
+        assert np.diff(eta1[tail]).min() > 0.0 and eta1.max() < 70.0
+    else:
+        assert eta1.max() == pytest.approx(arc, abs=1e-9)
+        assert np.diff(eta1).min() < -4.0
+        assert np.median(np.abs(eta2[tail] - 1.0)) < 1e-2
+    far = max(path_distance(s.path, px[i:i + 1], py[i:i + 1])[0]
+              for i in range(int(0.8 * len(r)), len(r), 25))
+    assert far > 0.5, far
+    d = path_distance(s.path, ours.column("plant.px")[-1:], ours.column("plant.py")[-1:])
+    assert d[0] < TAIL_LIMITS[name]
+
+
+def test_fmpy_stops_car_dtfl_sine_at_the_steering_singularity(scenarios, tmp_path,
+                                                               monkeypatch):
+    """car_dtfl_sine under simulate_ssp does not reach the end: from the zero
+    start on the default path (an open arc of the unit circle over
+    [-40, 10], 8 laps on top of each other) the closest point jumps between
+    laps and to the arc's end, the speed collapses (v = 0.027 m/s,
+    decoupling margin 0) and the steering runs to -pi/2, where the car model
+    is singular: the plant's doStep returns discard at t = 3.38 and
+    simulate_ssp raises; the in-process loop stops at the same step for the
+    same reason. (Nothing in the law keeps |phi| away from pi/2.)"""
+    from fmpy.fmi1 import FMICallException
+    import tempfile
+
+    s = scenarios("car_dtfl_sine")
+    loop = fmpy_loop(s)
+    assert loop.failure is not None and "grow without bound" in loop.failure
+    assert len(loop.states) == 338  # rows t_1 .. t_338: the step from 3.38 failed
+    assert abs(loop.states[-1, 3]) > 1.5706  # phi
+    assert loop.outputs[-1, 0] < 0.03  # v
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # it raises before cleaning up
+    with pytest.raises(FMICallException, match="fmi2DoStep failed with status 2"):
+        run_fmpy(s.ssp, s.steps)
+
+
+def test_fmpy_cannot_set_string_parameters(scenarios, tmp_path, monkeypatch):
+    """Why the converter drops Strings: simulate_ssp raises on them."""
+    import tempfile
+
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import Parameter, ParameterSet
+
+    s = scenarios("car_dtfl_poly")
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    strings = ParameterSet(name="scenario", parameters=[
+        Parameter(name="controller.speed_ref", type="String", value="0.5")])
+    with pytest.raises(Exception, match="Unsupported type: String"):
+        simulate_ssp(str(s.ssp), stop_time=2 * H, step_size=H, parameter_set=strings)
+
+
+# -- the controller FMUs on their own ------------------------------------------------
+
+@pytest.mark.parametrize("model", ["UnicycleDTFL", "CarDTFL"])
+def test_dtfl_fmu_validates_clean(fmu_dir, model):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(fmu_dir / f"{model}.fmu")) == []
+
+
+@pytest.mark.parametrize("law", [UnicycleDTFL, CarDTFL])
+def test_dtfl_fmu_runs_standalone_with_held_inputs(fmu_dir, law):
+    """simulate_fmu with the inputs held at a point off the default unit
+    circle: every output finite at every row, row 0 the law at t = 0, and
+    row k the law at t_k with zeta advanced k times by the held rate (to
+    1e-9): the robot does not move, so the speed keeps changing."""
+    from fmpy import simulate_fmu
+
+    state = [1.2, 0.3, 1.9] + ([0.1] if law is CarDTFL else [])
+    names = list(law.inputs)
+    inputs = np.array([(0.0, *state)], dtype=[("time", float)] + [(n, float) for n in names])
+    h, stop = 0.1, 1.0
+    result = simulate_fmu(str(fmu_dir / f"{law.model_name}.fmu"), stop_time=stop,
+                          step_size=h, output_interval=h, input=inputs,
+                          output=[o.name for o in law.outputs])
+    assert len(result) == round(stop / h) + 1
+    instance = law(law.defaults())
+    z = instance.initial_state()
+    evaluation = instance.evaluate(0.0, state, z)
+    expected = [evaluation.values]
+    for k in range(round(stop / h)):
+        z = instance.advance(z, evaluation.hold, h)
+        evaluation = instance.evaluate((k + 1) * h, state, z)
+        expected.append(evaluation.values)
+    expected = np.array(expected)
+    for i, out in enumerate(law.outputs):
+        assert np.all(np.isfinite(result[out.name])), out.name
+        assert np.abs(result[out.name] - expected[:, i]).max() < 1e-9, out.name
+    assert result["zeta1"][-1] != result["zeta1"][0]
