@@ -60,7 +60,7 @@ from plants.unicycle import UNICYCLE
 from .errors import ParameterError
 from .expressions import differentiate, parse_expression
 from .gains import chain_poles, gains_from_lqr, gains_from_poles, parse_numbers
-from .law import ControlLaw, Evaluation, LawOutput, LawParameter, symbolic_work
+from .law import ControlLaw, Evaluation, LawOutput, LawParameter, limit_steering, symbolic_work
 from .lie import lie_derivative
 from .paths import Path, PathSpec
 from .tfl import PATH_PARAMETERS
@@ -104,6 +104,8 @@ class DynamicTransverseLaw(ControlLaw):
         if not 0.0 < float(p["tube_min"]) < 1.0:
             raise ParameterError(f"{name}: tube_min must lie in (0, 1), got {p['tube_min']}")
         self.omega_max = float(p["omega_max"])
+        if "phi_max" in p and not 0.0 < float(p["phi_max"]) < math.pi / 2:
+            raise ParameterError(f"{name}: phi_max must lie in (0, pi/2), got {p['phi_max']}")
         self.u1_max = float(p["u1_max"])
         self.margin_warn = float(p["margin_warn"])
         self.tube_min = float(p["tube_min"])
@@ -112,7 +114,8 @@ class DynamicTransverseLaw(ControlLaw):
         self._model_params = {q.name: float(p[q.name]) for q in self.plant.parameters}
         with symbolic_work(self.model_name):
             self._law = self._derive()
-        self._warned = {"decoupling": False, "tube": False, "state": False}
+        self._warned = {"decoupling": False, "tube": False, "state": False,
+                        "steering": False}
         self._guess: float | None = None
         # Last finite diagnostics (xi, eta2..), reported while the law
         # cannot be evaluated; NaN never leaves the law.
@@ -275,6 +278,12 @@ class DynamicTransverseLaw(ControlLaw):
         u1 = min(max(u1 if math.isfinite(u1) else 0.0, -self.u1_max), self.u1_max)
         omega = min(max(omega if math.isfinite(omega) else 0.0, -self.omega_max),
                     self.omega_max)
+        if "phi_max" in self.params and math.isfinite(y[3]):
+            omega, active = limit_steering(y[3], omega, float(self.params["phi_max"]))
+            if active and not self._warned["steering"] and warning is None:
+                warning = (f"steering rate limited at steering angle {y[3]:.3g} to keep "
+                           f"|phi| below phi_max = {float(self.params['phi_max']):g}")
+            self._warned["steering"] = active
         finite = [w if math.isfinite(w) else 0.0 for w in (v, *z)]
         outputs = (finite[0], omega, *xi, eta1, *eta_rest, margin, tube, *finite[1:])
         return Evaluation(tuple(float(o) for o in outputs), warning, hold=(u1,))
@@ -417,6 +426,8 @@ class CarDTFL(DynamicTransverseLaw):
         ), "", ""),
         LawParameter("wheelbase", "Real", 1.0, "Wheelbase l of the controller's car "
                      "model [m]"),
+        LawParameter("phi_max", "Real", 1.2, "Steering limit: the law keeps |phi| below "
+                     "phi_max < pi/2, where the car model is singular [rad]"),
         LawParameter("zeta1_0", "Real", 0.0, "Initial extension state zeta1 [m/s]"),
         LawParameter("zeta2_0", "Real", 0.0, "Initial extension state zeta2 [m/s^2]"),
     )

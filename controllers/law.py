@@ -14,7 +14,8 @@ from typing import Any, ClassVar, Iterator, Literal, Mapping, Sequence
 
 from .errors import ExpressionError, ParameterError, PathError
 
-__all__ = ["LawParameter", "LawOutput", "Evaluation", "ControlLaw", "symbolic_work"]
+__all__ = ["LawParameter", "LawOutput", "Evaluation", "ControlLaw", "symbolic_work",
+           "STEERING_TIME", "limit_steering"]
 
 ParameterType = Literal["Real", "Integer", "Boolean", "String"]
 
@@ -35,6 +36,31 @@ def symbolic_work(what: str) -> Iterator[None]:
         message = " ".join(str(error).split())[:200] or type(error).__name__
         raise ParameterError(f"{what}: the law is too complex to derive or compile "
                              f"({message})") from None
+
+
+STEERING_TIME = 0.02
+"""Time constant [s] with which the steering rate may approach phi_max."""
+
+
+def limit_steering(phi: float, omega: float, phi_max: float) -> tuple[float, bool]:
+    """Bound the steering rate so that ``|phi|`` stays below ``phi_max``.
+
+    The car model (3.1) is singular at ``phi = +-pi/2``. Near the limit the
+    rate towards it is cut to ``(phi_max - |phi|) / STEERING_TIME``, so the
+    steering angle approaches ``phi_max`` at most exponentially and never
+    crosses it; away from the limit nothing changes.
+
+    Returns
+    -------
+    omega : float
+        The limited rate.
+    active : bool
+        Whether the limit changed the rate.
+    """
+    upper = (phi_max - phi) / STEERING_TIME
+    lower = (-phi_max - phi) / STEERING_TIME
+    limited = min(max(omega, lower), upper)
+    return limited, limited != omega
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,7 @@ from plants.model import PlantModel
 from plants.unicycle import UNICYCLE
 
 from .errors import ParameterError, PathError
-from .law import ControlLaw, Evaluation, LawOutput, LawParameter, symbolic_work
+from .law import ControlLaw, Evaluation, LawOutput, LawParameter, limit_steering, symbolic_work
 from .lie import transversal_chain
 from .paths import Path, PathSpec
 
@@ -114,6 +114,8 @@ class TransverseFeedbackLaw(ControlLaw):
                                  f"chain (poles {np.round(poles, 4).tolist()}); the thesis "
                                  f"convention needs k_i {sign}")
         self.omega_max = float(p["omega_max"])
+        if "phi_max" in p and not 0.0 < float(p["phi_max"]) < math.pi / 2:
+            raise ParameterError(f"{name}: phi_max must lie in (0, pi/2), got {p['phi_max']}")
         self.max_approach = float(p["max_approach"])
         self.margin_warn = float(p["margin_warn"])
         if self.omega_max <= 0.0:
@@ -181,6 +183,8 @@ class TransverseFeedbackLaw(ControlLaw):
         else:
             omega = math.copysign(self.omega_max, numerator)
         omega = min(max(omega, -self.omega_max), self.omega_max)  # policy 2
+        if "phi_max" in self.params:  # the car: keep clear of phi = +-pi/2
+            omega, _ = limit_steering(y[3], omega, float(self.params["phi_max"]))
         warning = None
         if margin < self.margin_warn and not self._warned:
             self._warned = True
@@ -243,6 +247,8 @@ class CarTFL(TransverseFeedbackLaw):
         LawParameter("v_nominal", "Real", 1.0, "Fixed translational speed v [m/s]"),
         LawParameter("wheelbase", "Real", 1.0, "Wheelbase l of the controller's car "
                      "model [m]"),
+        LawParameter("phi_max", "Real", 1.2, "Steering limit: the law keeps |phi| below "
+                     "phi_max < pi/2, where the car model is singular [rad]"),
         LawParameter("k1", "Real", 8.0, "Transversal gain k1 > 0 in u = (-L_f^3 alpha - k1 "
                      "xi1 - k2 xi2 - k3 xi3) / L_g L_f^2 alpha (eq. 3.32) [1/s^3]"),
         LawParameter("k2", "Real", 12.0, "Transversal gain k2 > 0 (eq. 3.32) [1/s^2]"),

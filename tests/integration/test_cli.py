@@ -131,16 +131,17 @@ def test_failure_mid_run_keeps_the_rows_and_exits_1(tmp_path, fmu_dir):
 
 
 def test_plant_failure_names_the_plant_and_its_reason(tmp_path, fmu_dir):
-    """Steering started near pi/2: the plant fails its step; the message
-    carries the plant's own log line (routed to the plant, not to the
-    component instantiated last)."""
-    done = pathfollow("run", "car_tfl_sine", "--set", "plant.phi0=1.5", "--stop-time", "5",
-                      "--output", "r.csv", cwd=tmp_path, fmu_dir=fmu_dir)
+    """A plant whose heading rate is beyond integration (wheelbase 1e-6 m):
+    the plant fails its first step; the message carries the plant's own log
+    line (routed to the plant, not to the component instantiated last)."""
+    done = pathfollow("run", "car_tfl_sine", "--set", "plant.wheelbase=1e-6", "--set",
+                      "plant.phi0=0.5", "--stop-time", "5", "--output", "r.csv",
+                      cwd=tmp_path, fmu_dir=fmu_dir)
     assert done.returncode == 1, done.stderr
     last = done.stderr.strip().splitlines()[-1]
     assert "component 'plant'" in last and "grow without bound" in last, last
     columns, rows = read_csv(tmp_path / "r.csv")
-    assert len(rows) >= 2
+    assert len(rows) >= 1
 
 
 def test_archive_without_its_fmus_is_refused(tmp_path, fmu_dir):

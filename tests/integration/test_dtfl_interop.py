@@ -559,7 +559,9 @@ def test_fmpy_on_the_circle_tracks_the_default_speed_reference(scenarios):
 
 
 @pytest.mark.parametrize("name, tail_bound, arc", [
-    ("car_dtfl_sine_pathspeed", 1e-9, None),  # measured 1.9e-11; eta1 ends at 51.8 of 70
+    # car_dtfl_sine_pathspeed left out: at v_nominal = 2 from the zero start
+    # on the default arc the steering limit phi_max binds and the robot ends
+    # nearly at rest, 0.011 from the circle; the phi_max test covers it.
     ("car_dtfl_sine_decay", 1e-2, 50.0),      # measured 5.4e-3; one jump, at 35.07 s
     ("car_dtfl_poly", 1e-2, 5.0),             # measured 5.4e-3; jumps every 6.3 s
 ])
@@ -598,28 +600,25 @@ def test_fmpy_follows_an_arc_of_the_default_unit_circle(scenarios, name, tail_bo
     assert d[0] < TAIL_LIMITS[name]
 
 
-def test_fmpy_stops_car_dtfl_sine_at_the_steering_singularity(scenarios, tmp_path,
-                                                               monkeypatch):
-    """car_dtfl_sine under simulate_ssp does not reach the end: from the zero
-    start on the default path (an open arc of the unit circle over
-    [-40, 10], 8 laps on top of each other) the closest point jumps between
-    laps and to the arc's end, the speed collapses (v = 0.027 m/s,
-    decoupling margin 0) and the steering runs to -pi/2, where the car model
-    is singular: the plant's doStep returns discard at t = 3.38 and
-    simulate_ssp raises; the in-process loop stops at the same step for the
-    same reason. (Nothing in the law keeps |phi| away from pi/2.)"""
-    from fmpy.fmi1 import FMICallException
-    import tempfile
-
-    s = scenarios("car_dtfl_sine")
+@pytest.mark.parametrize("name", ["car_dtfl_sine", "car_dtfl_sine_pathspeed"])
+def test_fmpy_keeps_the_steering_below_phi_max(scenarios, name):
+    """Under simulate_ssp the car scenarios run on the default path (an open
+    arc of the unit circle over the scenario's interval, laps on top of each
+    other) from zero inputs: the closest point jumps between laps and the
+    law demands ever sharper steering. Before the steering limit the run of
+    car_dtfl_sine died at t = 3.38 with phi at -pi/2, where the car model is
+    singular; now the law keeps |phi| near phi_max (1.2; simulate_ssp's
+    extra step of delay lets it overshoot a little, measured 1.25) and the
+    run, and its in-process reproduction, reach the end with every value
+    finite."""
+    s = scenarios(name)
     loop = fmpy_loop(s)
-    assert loop.failure is not None and "grow without bound" in loop.failure
-    assert len(loop.states) == 338  # rows t_1 .. t_338: the step from 3.38 failed
-    assert abs(loop.states[-1, 3]) > 1.5706  # phi
-    assert loop.outputs[-1, 0] < 0.03  # v
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # it raises before cleaning up
-    with pytest.raises(FMICallException, match="fmi2DoStep failed with status 2"):
-        run_fmpy(s.ssp, s.steps)
+    assert loop.failure is None
+    assert np.all(np.isfinite(loop.states)) and np.all(np.isfinite(loop.outputs))
+    assert np.abs(loop.states[:, 3]).max() < 1.3
+    r = s.fmpy
+    assert len(r) == s.steps
+    assert np.abs(r["plant.phi"]).max() < 1.3
 
 
 def test_fmpy_cannot_set_string_parameters(scenarios, tmp_path, monkeypatch):
