@@ -229,9 +229,10 @@ class DynamicTransverseLaw(ControlLaw):
             projection = self.path.project(point, self._guess)
             self._guess = projection.l
             self._eta1 = self.path.arc_length(projection.l)
-            sigma, d1, d2, _ = self.path.derivatives(projection.l)
             # 1 - kappa d: where it vanishes the closest point is not unique.
-            tube = float((d1 @ d1 + (sigma - point) @ d2) / (d1 @ d1))
+            sx, sy, dx, dy, ddx, ddy, _, _ = self.path._eval(projection.l)
+            speed2 = dx * dx + dy * dy
+            tube = (speed2 + (sx - point[0]) * ddx + (sy - point[1]) * ddy) / speed2
             if tube >= self.tube_min:
                 try:
                     values = self._law(*y, *z, projection.l)
@@ -340,10 +341,10 @@ def _common_parameters(gains: tuple[tuple[str, float, str], ...],
         *(LawParameter(n, "Real", d, text) for n, d, text in gains),
         LawParameter("transversal_poles", "String", transversal_poles,
                      "If not empty: comma-separated poles of the transversal chain; "
-                     "overrides the transversal gains (control.acker)"),
+                     "overrides the transversal gains (Ackermann, closed form)"),
         LawParameter("tangential_poles", "String", tangential_poles,
                      "If not empty: comma-separated poles of the tangential chain; "
-                     "overrides the tangential gains (control.acker)"),
+                     "overrides the tangential gains (Ackermann, closed form)"),
         LawParameter("transversal_lqr", "String", "",
                      "If not empty (and no poles given): LQR weights q1, ..., qr, r of "
                      "the transversal chain (control.lqr)"),

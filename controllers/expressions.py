@@ -442,7 +442,8 @@ def parse_expression(
 
 
 def differentiate(expr: sympy.Expr, symbol: sympy.Symbol, order: int = 1,
-                  what: str = "expression") -> sympy.Expr:
+                  what: str = "expression",
+                  budget: int | None = MAX_DERIVATIVE_OPERATIONS) -> sympy.Expr:
     """Differentiate and drop distributional terms.
 
     Derivatives of ``abs``, ``min`` and ``max`` produce ``sign`` and
@@ -460,6 +461,10 @@ def differentiate(expr: sympy.Expr, symbol: sympy.Symbol, order: int = 1,
         Derivative order (>= 1).
     what : str, optional
         Name of the parameter the expression came from, for the message.
+    budget : int or None, optional
+        Largest derivative (in ``count_ops``) accepted; None skips the
+        check (it costs as much as the derivative itself), for expressions
+        built from ones already checked.
 
     Returns
     -------
@@ -470,8 +475,8 @@ def differentiate(expr: sympy.Expr, symbol: sympy.Symbol, order: int = 1,
         expr = sympy.diff(expr, symbol)
         if expr.has(sympy.DiracDelta):
             expr = expr.replace(sympy.DiracDelta, lambda *args: sympy.S.Zero)
-        if expr.count_ops() > MAX_DERIVATIVE_OPERATIONS:
+        if budget is not None and expr.count_ops() > budget:
             raise ExpressionError(f"{what}: expression too complex to differentiate: a "
-                                  f"derivative has more than {MAX_DERIVATIVE_OPERATIONS} "
+                                  f"derivative has more than {budget} "
                                   "operations", what=what)
     return expr

@@ -29,11 +29,18 @@ def integrator_chain(order: int) -> tuple[np.ndarray, np.ndarray]:
 def gains_from_poles(poles: Sequence[float]) -> list[float]:
     """Return ``k`` with ``w = k . z`` placing the chain's poles.
 
+    For a chain of integrators the closed loop ``A + B k`` is a companion
+    matrix, so Ackermann's formula reduces to the characteristic
+    polynomial: ``s^r - k_r s^{r-1} - ... - k_1 = prod (s - p_i)``. That is
+    computed directly (``numpy.poly``), which equals ``control.acker`` (the
+    tests check it) without importing python-control, whose import costs
+    more than a second of every FMU's start-up.
+
     Parameters
     ----------
     poles : sequence of float, shape (r,)
-        Desired closed-loop poles, real and negative (repeated poles are
-        allowed: Ackermann's formula via :func:`control.acker`).
+        Desired closed-loop poles (repeated poles are allowed); complex
+        ones must come in conjugate pairs.
 
     Returns
     -------
@@ -45,11 +52,10 @@ def gains_from_poles(poles: Sequence[float]) -> list[float]:
     >>> gains_from_poles([-3, -3])
     [-9.0, -6.0]
     """
-    import control  # heavy (matplotlib, scipy.signal): only when gains are designed
-
-    a, b = integrator_chain(len(poles))
-    gain = control.acker(a, b, list(poles))  # u = -K z
-    return [float(-k) for k in np.asarray(gain).ravel()]
+    coefficients = np.real_if_close(np.poly(list(poles)))  # 1, c_{r-1}, ..., c_0
+    if np.iscomplexobj(coefficients):
+        raise ParameterError(f"poles {list(poles)}: complex poles must come in conjugate pairs")
+    return [float(-c) for c in coefficients[:0:-1]]
 
 
 def gains_from_lqr(weights: Sequence[float]) -> list[float]:

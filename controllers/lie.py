@@ -39,8 +39,10 @@ def lie_derivative(expr: sympy.Expr, field: Sequence[sympy.Expr],
     """
     # differentiate() drops the DiracDelta terms of abs/min/max/step, which
     # vanish wherever the derivative exists and which lambdify cannot print.
-    return sympy.Add(*(differentiate(expr, x, what="control law (from path_x, path_y, "
-                                     "path_implicit)") * fx
+    # The path's expressions were size-checked when the Path was built; the
+    # chains grow from them polynomially, so no budget here (it would cost
+    # as much as the derivatives).
+    return sympy.Add(*(differentiate(expr, x, budget=None) * fx
                        for x, fx in zip(states, field) if fx != 0))
 
 

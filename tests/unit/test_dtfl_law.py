@@ -842,3 +842,15 @@ def test_without_feedforward_the_tangential_law_is_the_thesis(laws, cls):
         assert d_eta[-1] == pytest.approx(plain, abs=1e-6 * (1 + abs(plain)))
         # and that is not what the feedforward law would ask for
         assert abs(tangential_law(law, ref, t, eta) - plain) > 1e-3
+
+
+@pytest.mark.parametrize("poles", [[-3, -3], [-2, -2, -2], [-1, -4, -7], [-1 + 2j, -1 - 2j, -5]])
+def test_gains_from_poles_equal_control_acker(poles):
+    """The closed form for the integrator chain is Ackermann's formula."""
+    import control
+
+    from controllers.gains import gains_from_poles, integrator_chain
+
+    a, b = integrator_chain(len(poles))
+    expected = [-float(k) for k in np.asarray(control.acker(a, b, poles)).ravel()]
+    assert gains_from_poles(poles) == pytest.approx(expected, rel=1e-12, abs=1e-12)
