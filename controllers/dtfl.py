@@ -292,7 +292,11 @@ class DynamicTransverseLaw(ControlLaw):
     # -- pieces -------------------------------------------------------------------
     def _tangential(self, t: float, eta1: float, eta_rest: Sequence[float]) -> float:
         """Tangential law (2.24, 3.18 with k4 = 0), with optional feedforward."""
-        ref, d_t, d_e, d_tt, d_te, d_ee = self._reference(t, eta1)
+        try:
+            ref, d_t, d_e, d_tt, d_te, d_ee = self._reference(t, eta1)
+        except (ArithmeticError, ValueError) as error:
+            raise ParameterError(f"speed_ref: cannot evaluate at t = {t:.6g}, eta1 = "
+                                 f"{eta1:.6g}: {error}") from None
         eta2 = eta_rest[0]
         ref_rate = d_t + d_e * eta2                        # d/dt eta2_ref(t, eta1(t))
         k = self.k_tangential
