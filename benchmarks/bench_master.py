@@ -54,38 +54,12 @@ from controllers.tfl import UnicycleTFL  # noqa: E402
 from fmus.build import ensure_built  # noqa: E402
 from plants import PLANTS, step_held  # noqa: E402
 from ssp.archive import pack  # noqa: E402
+from ssp.interop import run_ecos, run_simulate_ssp  # noqa: E402
 from ssp.master import RunOptions, simulate  # noqa: E402
 from ssp.scenarios import component_parameters, open_target  # noqa: E402
 
 SCENARIO = "unicycle_tfl_circle"
 WARMUP_STEPS = 200
-
-
-def fmpy_parameter_set(ssp: FilePath, set_name: str = "scenario"):
-    """The qualified ParameterSet simulate_ssp needs (no Strings, real Booleans)."""
-    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
-
-    ssd = read_ssd(str(ssp))
-    out = ParameterSet(name=set_name)
-
-    def add(prefix: str, bindings) -> None:
-        for binding in bindings:
-            for values in binding.parameterValues:
-                if values.name != set_name:
-                    continue
-                for p in values.parameters:
-                    if p.type == "String":
-                        continue
-                    value = p.value
-                    if p.type == "Boolean":
-                        value = value.strip().lower() in ("true", "1")
-                    out.parameters.append(Parameter(name=prefix + p.name, type=p.type,
-                                                    value=value))
-
-    add("", ssd.system.parameterBindings)
-    for element in ssd.system.elements:
-        add(element.name + ".", element.parameterBindings)
-    return out
 
 
 class Bench:
@@ -113,41 +87,16 @@ class Bench:
         return run
 
     def fmpy(self, steps: int) -> np.ndarray:
-        from fmpy.ssp.simulation import simulate_ssp
-
-        r = simulate_ssp(str(self.ssp), start_time=0.0, stop_time=(steps - 0.5) * self.h,
-                         step_size=self.h, parameter_set=fmpy_parameter_set(self.ssp))
+        r = run_simulate_ssp(self.ssp, steps, self.h)
         if len(r) != steps:
             raise RuntimeError(f"simulate_ssp returned {len(r)} rows, not {steps}")
         return np.array([r[f"plant.{v}"][-1] for v in ("x", "y", "theta")])
 
     def ecos(self, record: bool) -> Callable[[int], np.ndarray]:
-        from ecospy import EcosSimulation
-
-        ids = [c.replace(".", "::", 1) for c in self.columns[1:]]
-
         def run(steps: int) -> np.ndarray:
-            old = os.environ.get("TMPDIR")
-            os.environ["TMPDIR"] = str(self.work)  # ecos leaves ecos_ssp_<uuid> there
-            try:
-                with EcosSimulation(self.h, ssp_path=str(self.ssp)) as sim:
-                    if not sim.init(parameter_set="scenario"):
-                        raise RuntimeError("ecos init failed")
-                    rows = [[sim.get_time(), *(sim.get_real(i) for i in ids)]]
-                    if record:
-                        for _ in range(steps):
-                            sim.step()
-                            rows.append([sim.get_time(), *(sim.get_real(i) for i in ids)])
-                    else:
-                        sim.step(steps)
-                    state = [sim.get_real(f"plant::{v}") for v in ("x", "y", "theta")]
-                    sim.terminate()
-            finally:
-                if old is None:
-                    del os.environ["TMPDIR"]
-                else:
-                    os.environ["TMPDIR"] = old
-            return np.array(state)
+            columns, rows = run_ecos(self.ssp, self.columns, steps, self.h, self.work,
+                                     record=record)
+            return np.array([rows[-1, columns.index(f"plant.{v}")] for v in ("x", "y", "theta")])
         return run
 
     def floor(self, steps: int) -> np.ndarray:

@@ -62,8 +62,7 @@ from .expressions import differentiate, parse_expression
 from .gains import chain_poles, gains_from_lqr, gains_from_poles, parse_numbers
 from .law import ControlLaw, Evaluation, LawOutput, LawParameter, limit_steering, symbolic_work
 from .lie import lie_derivative
-from .paths import Path, PathSpec
-from .tfl import PATH_PARAMETERS
+from .tfl import PATH_PARAMETERS, path_from_params
 
 __all__ = ["DynamicTransverseLaw", "UnicycleDTFL", "CarDTFL"]
 
@@ -85,13 +84,7 @@ class DynamicTransverseLaw(ControlLaw):
         p = self.params
         name = self.model_name
         r = self.relative_degree
-        with symbolic_work(name):
-            self.path = Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p["path_implicit"],
-                                      l0=float(p["path_l0"]), l1=float(p["path_l1"]),
-                                      closed=bool(p["path_closed"])))
-        if self.path.implicit_expr is None:
-            raise ParameterError(f"{name}: path_implicit is empty; this law needs the "
-                                 "implicit form s(x, y) of the path")
+        self.path = path_from_params(p, name)
         self.v_nominal = float(p["v_nominal"])
         if self.v_nominal == 0.0:
             raise ParameterError(f"{name}: v_nominal must be nonzero (D is singular at "

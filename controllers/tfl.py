@@ -47,7 +47,8 @@ from .law import ControlLaw, Evaluation, LawOutput, LawParameter, limit_steering
 from .lie import transversal_chain
 from .paths import Path, PathSpec
 
-__all__ = ["PATH_PARAMETERS", "TransverseFeedbackLaw", "UnicycleTFL", "CarTFL"]
+__all__ = ["PATH_PARAMETERS", "path_from_params", "TransverseFeedbackLaw", "UnicycleTFL",
+           "CarTFL"]
 
 PATH_PARAMETERS = (
     LawParameter("path_x", "String", "cos(l)", "sigma1(l): x coordinate of the path, "
@@ -73,6 +74,31 @@ _POLICY_PARAMETERS = (
 )
 
 
+def path_from_params(p: Mapping[str, Any], name: str) -> Path:
+    """Build the path of a law from its ``path_*`` parameters.
+
+    Parameters
+    ----------
+    p : mapping
+        The law's parameters (:data:`PATH_PARAMETERS` among them).
+    name : str
+        The law's model name, for messages.
+
+    Returns
+    -------
+    controllers.paths.Path
+        With its implicit form, which these laws need.
+    """
+    with symbolic_work(name):
+        path = Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p["path_implicit"],
+                             l0=float(p["path_l0"]), l1=float(p["path_l1"]),
+                             closed=bool(p["path_closed"])))
+    if path.implicit_expr is None:
+        raise ParameterError(f"{name}: path_implicit is empty; this law needs the "
+                             "implicit form s(x, y) of the path")
+    return path
+
+
 class TransverseFeedbackLaw(ControlLaw):
     """Fixed-speed TFL for a plant with heading state ``theta`` (index 2).
 
@@ -90,13 +116,7 @@ class TransverseFeedbackLaw(ControlLaw):
         super().__init__(params)
         p = self.params
         name = self.model_name
-        with symbolic_work(name):
-            self.path = Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p["path_implicit"],
-                                      l0=float(p["path_l0"]), l1=float(p["path_l1"]),
-                                      closed=bool(p["path_closed"])))
-        if self.path.implicit_expr is None:
-            raise ParameterError(f"{name}: path_implicit is empty; this law needs the "
-                                 "implicit form s(x, y) of the path")
+        self.path = path_from_params(p, name)
         self.v = float(p["v_nominal"])
         if self.v == 0.0:
             raise ParameterError(f"{name}: v_nominal must be nonzero (the relative degree "

@@ -1,20 +1,37 @@
 """Helpers for the integration tests: run scenarios, closed-loop references."""
 from __future__ import annotations
 
-from pathlib import Path
+import math
+from dataclasses import dataclass
+from pathlib import Path as FilePath
 from typing import Any
 
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 
 from controllers.law import ControlLaw
+from controllers.paths import Path, PathSpec
+from ssp import interop
 from plants.model import PlantModel
 from ssp.master import RunOptions, SimulationResult, simulate
 from ssp.results import path_distance
 from ssp.scenarios import component_parameters, controller_path, open_target
 
 
-def run(name: str, fmu_dir: Path, **options: Any) -> tuple[SimulationResult, Any]:
+# The unit circle as the controller's path, for the car scenarios' --set.
+CIRCLE_FOR_CAR = {("controller", "path_x"): "cos(l)", ("controller", "path_y"): "sin(l)",
+                  ("controller", "path_implicit"): "x**2 + y**2 - 1",
+                  ("controller", "path_l0"): "0", ("controller", "path_l1"): repr(2 * math.pi),
+                  ("controller", "path_closed"): "true"}
+
+
+def start(**values: float) -> dict:
+    """Overrides of the plant's initial states, ``start(x0=1.0, ...)``."""
+    return {("plant", name): repr(value) for name, value in values.items()}
+
+
+def run(name: str, fmu_dir: FilePath, **options: Any) -> tuple[SimulationResult, Any]:
     """Run a scenario with our master; return the result and its path."""
     overrides = options.pop("overrides", {})
     with open_target(name, fmu_dir) as target:
@@ -28,7 +45,7 @@ def distances(result: SimulationResult, path) -> np.ndarray:
     return path_distance(path, result.column("plant.px"), result.column("plant.py"))
 
 
-def scenario_setup(name: str, fmu_dir: Path, overrides=None) -> tuple[dict, dict]:
+def scenario_setup(name: str, fmu_dir: FilePath, overrides=None) -> tuple[dict, dict]:
     """Return the plant and controller parameters a scenario runs with."""
     with open_target(name, fmu_dir) as target:
         return (component_parameters(target, "plant", overrides),
@@ -59,3 +76,44 @@ def closed_loop_reference(plant: PlantModel, law_class: type[ControlLaw], plant_
                     rtol=1e-11, atol=1e-12)
     assert sol.success, sol.message
     return sol.y.T
+
+
+# -- other SSP engines (ecos, fmpy's simulate_ssp) ----------------------------
+
+ECOSPY_MISSING = ("ecospy is not importable ({error}); install the test extra with "
+                  "pip install -e '.[test]' (and Debian's libtbb12): the interoperability "
+                  "tests must run, they are never skipped")
+
+# The controller FMUs' default path, which simulate_ssp cannot change (it
+# cannot set String parameters).
+UNIT_CIRCLE = Path(PathSpec(x="cos(l)", y="sin(l)", implicit="x**2 + y**2 - 1",
+                            l0=0.0, l1=2 * math.pi, closed=True))
+
+
+@dataclass
+class Table:
+    """Recorded rows of one engine, columns named ``component.variable``."""
+
+    columns: list[str]
+    rows: np.ndarray
+
+    def column(self, name: str) -> np.ndarray:
+        return self.rows[:, self.columns.index(name)]
+
+
+def ecos_class():
+    """Return ``ecospy.EcosSimulation``, or fail the test (never skip)."""
+    try:
+        from ecospy import EcosSimulation
+    except Exception as error:  # noqa: BLE001 - ImportError or a broken native library
+        pytest.fail(ECOSPY_MISSING.format(error=f"{type(error).__name__}: {error}"),
+                    pytrace=False)
+    return EcosSimulation
+
+
+def run_ecos(ssp, columns, steps: int, h: float, tmp, parameter_set: str | None = "scenario"
+             ) -> Table:
+    """Run an .ssp in ecos (row 0 after init); fail, never skip, without ecospy."""
+    ecos_class()
+    names, rows = interop.run_ecos(ssp, columns, steps, h, tmp, parameter_set)
+    return Table(names, rows)

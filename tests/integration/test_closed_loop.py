@@ -14,19 +14,10 @@ import pytest
 from controllers.tfl import CarTFL, UnicycleTFL
 from plants import CAR, UNICYCLE
 from ssp.results import path_distance
-from support import closed_loop_reference, distances, run, scenario_setup
+from support import (CIRCLE_FOR_CAR, closed_loop_reference, distances, run, scenario_setup,
+                     start)
 
 pytestmark = pytest.mark.integration
-
-CIRCLE_FOR_CAR = {("controller", "path_x"): "cos(l)", ("controller", "path_y"): "sin(l)",
-                  ("controller", "path_implicit"): "x**2 + y**2 - 1",
-                  ("controller", "path_l0"): "0", ("controller", "path_l1"): repr(2 * math.pi),
-                  ("controller", "path_closed"): "true"}
-
-
-def start(**values: float) -> dict:
-    return {("plant", name): repr(value) for name, value in values.items()}
-
 
 @pytest.mark.parametrize("name, overrides", [
     ("unicycle_tfl_circle", start(x0=1.0, y0=0.0, theta0=math.pi / 2)),

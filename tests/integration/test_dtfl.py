@@ -42,21 +42,11 @@ from controllers.expressions import parse_expression
 from plants import CAR, UNICYCLE
 from plants.model import PlantModel
 from ssp.results import path_distance
-from support import distances, run, scenario_setup
+from support import CIRCLE_FOR_CAR, distances, run, scenario_setup, start
 
 pytestmark = pytest.mark.integration
 
 OMEGA_MAX = 10.0  # the laws' default limit, used by every scenario
-
-CIRCLE_FOR_CAR = {("controller", "path_x"): "cos(l)", ("controller", "path_y"): "sin(l)",
-                  ("controller", "path_implicit"): "x**2 + y**2 - 1",
-                  ("controller", "path_l0"): "0", ("controller", "path_l1"): repr(2 * math.pi),
-                  ("controller", "path_closed"): "true"}
-
-
-def start(**values: float) -> dict:
-    return {("plant", name): repr(value) for name, value in values.items()}
-
 
 def controller(**values) -> dict:
     return {("controller", name): value if isinstance(value, str) else repr(value)

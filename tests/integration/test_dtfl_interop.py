@@ -38,23 +38,22 @@ other tests pin each engine's loop exactly by reproducing it in-process.
 """
 from __future__ import annotations
 
-import contextlib
-import math
-import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path as FilePath
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import pytest
 
 from controllers.dtfl import CarDTFL, UnicycleDTFL
-from controllers.paths import Path, PathSpec
+from controllers.paths import Path
 from plants import PLANTS, step_held
 from ssp.archive import pack
 from ssp.master import RunOptions, SimulationResult, simulate
 from ssp.results import path_distance
+from support import UNIT_CIRCLE, Table, ecos_class, run_ecos
+from ssp.interop import run_simulate_ssp
 from ssp.scenarios import component_parameters, controller_path, open_target
 
 pytestmark = pytest.mark.integration
@@ -71,110 +70,6 @@ TAIL_LIMITS = {"unicycle_dtfl_circle": 1e-6, "car_dtfl_sine": 2e-3,
                "car_dtfl_sine_decay": 2e-3, "car_dtfl_sine_pathspeed": 5e-3,
                "car_dtfl_poly": 1e-6}
 LAWS = {"UnicycleDTFL": UnicycleDTFL, "CarDTFL": CarDTFL}
-# The controller FMU's default path, which simulate_ssp cannot change.
-UNIT_CIRCLE = Path(PathSpec(x="cos(l)", y="sin(l)", implicit="x**2 + y**2 - 1",
-                            l0=0.0, l1=2 * math.pi, closed=True))
-ECOSPY_MISSING = ("ecospy is not importable ({error}); install the test extra with "
-                  "pip install -e '.[test]' (and Debian's libtbb12): the interoperability "
-                  "tests must run, they are never skipped")
-
-
-def _ecos_class():
-    """Return ``ecospy.EcosSimulation``, or fail the test (never skip)."""
-    try:
-        from ecospy import EcosSimulation
-    except Exception as error:  # noqa: BLE001 - ImportError or a broken native library
-        problem = f"{type(error).__name__}: {error}"
-    else:
-        return EcosSimulation
-    pytest.fail(ECOSPY_MISSING.format(error=problem), pytrace=False)
-
-
-@contextlib.contextmanager
-def _environment(name: str, value: str) -> Iterator[None]:
-    """Set an environment variable (also for native code) for a while."""
-    old = os.environ.get(name)
-    os.environ[name] = value
-    try:
-        yield
-    finally:
-        if old is None:
-            del os.environ[name]
-        else:
-            os.environ[name] = old
-
-
-# -- the three engines ---------------------------------------------------------
-
-@dataclass
-class Table:
-    """Recorded rows of one engine, columns named ``component.variable``."""
-
-    columns: list[str]
-    rows: np.ndarray
-
-    def column(self, name: str) -> np.ndarray:
-        return self.rows[:, self.columns.index(name)]
-
-
-def run_ecos(ssp: FilePath, columns: list[str], steps: int, tmp: FilePath,
-             parameter_set: str | None = "scenario") -> Table:
-    """Run an .ssp in ecos for ``steps`` steps of ``H``; row 0 is after init."""
-    EcosSimulation = _ecos_class()
-    ids = [c.replace(".", "::", 1) for c in columns if c != "time"]
-    rows = []
-    with _environment("TMPDIR", str(tmp)):  # ecos leaves ecos_ssp_<uuid> there
-        with EcosSimulation(H, ssp_path=str(ssp)) as sim:
-            assert sim.init(parameter_set=parameter_set), "ecos init failed"
-            rows.append([sim.get_time(), *(sim.get_real(i) for i in ids)])
-            for _ in range(steps):  # step_until() may stop one step short
-                sim.step()
-                rows.append([sim.get_time(), *(sim.get_real(i) for i in ids)])
-            sim.terminate()
-    return Table(["time", *(c for c in columns if c != "time")], np.array(rows, dtype=float))
-
-
-def fmpy_parameter_set(ssp: FilePath, set_name: str = "scenario"):
-    """The qualified ParameterSet ``simulate_ssp`` needs, built from the SSD.
-
-    Component-level sets get their names qualified (``plant.x0``); String
-    parameters are dropped (``simulate_ssp`` raises on them) and Boolean
-    literals converted (it would turn ``"false"`` into True).
-    """
-    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
-
-    ssd = read_ssd(str(ssp))
-    out = ParameterSet(name=set_name)
-
-    def add(prefix: str, bindings) -> None:
-        for binding in bindings:
-            for values in binding.parameterValues:
-                if values.name != set_name:
-                    continue
-                for p in values.parameters:
-                    if p.type == "String":
-                        continue
-                    value = p.value
-                    if p.type == "Boolean":
-                        value = value.strip().lower() in ("true", "1")
-                    out.parameters.append(Parameter(name=prefix + p.name, type=p.type,
-                                                    value=value))
-
-    add("", ssd.system.parameterBindings)  # already qualified
-    for element in ssd.system.elements:
-        add(element.name + ".", element.parameterBindings)
-    return out
-
-
-def run_fmpy(ssp: FilePath, steps: int) -> np.ndarray:
-    """Run an .ssp with ``simulate_ssp`` for exactly ``steps`` steps of ``H``."""
-    from fmpy.ssp.simulation import simulate_ssp
-
-    # it accumulates time (t += h) and loops while t < stop: stop half a step early
-    return simulate_ssp(str(ssp), start_time=0.0, stop_time=(steps - 0.5) * H, step_size=H,
-                        parameter_set=fmpy_parameter_set(ssp))
-
-
 @dataclass
 class Scenario:
     """One packed scenario and its runs (each computed once, on demand)."""
@@ -217,13 +112,13 @@ class Scenario:
     @property
     def ecos(self) -> Table:
         if self._ecos is None:
-            self._ecos = run_ecos(self.ssp, self.ours.columns, self.steps, self.folder)
+            self._ecos = run_ecos(self.ssp, self.ours.columns, self.steps, H, self.folder)
         return self._ecos
 
     @property
     def fmpy(self) -> np.ndarray:
         if self._fmpy is None:
-            self._fmpy = run_fmpy(self.ssp, self.steps)
+            self._fmpy = run_simulate_ssp(self.ssp, self.steps, H)
         return self._fmpy
 
     @property
@@ -379,7 +274,7 @@ def table_states(table, s: Scenario) -> np.ndarray:
 
 def test_ecospy_is_installed():
     """ecospy must be importable: a missing engine fails, it does not skip."""
-    assert _ecos_class().__name__ == "EcosSimulation"
+    assert ecos_class().__name__ == "EcosSimulation"
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
