@@ -277,7 +277,10 @@ class Instance:
                 self.slave.terminate()
             except FMICallException:
                 pass  # already failed; freeing is what matters now
-            self.slave.freeInstance()
+            # Free the instance but keep the shared library loaded: unloading
+            # pythonfmu's library while the interpreter still holds objects
+            # it created corrupts the heap at exit (seen after a Discard).
+            self.slave.fmi2FreeInstance(self.slave.component)
             self.instantiated = False
 
 
