@@ -487,11 +487,12 @@ def replay_split(scenario: Scenario, records) -> list[tuple[str, float, str]]:
         point = scenario.plant.output(y, law._model_params)
         proj = path.project(point, guess)
         eta1 = path.arc_length(proj.l)
-        values = law._law(*y, *z, proj.l)
+        jet = law._jet(point[0], point[1], proj.l)
+        values = law._law(*y, *z, proj.l, *jet)
         b_pi, b_alpha, d11, d12, d21, d22 = values[2 * r - 1:2 * r + 5]
         w = (law._tangential(t, eta1, values[r:2 * r - 1]) - b_pi,
              sum(k * e for k, e in zip(law.k_transversal, values[:r])) - b_alpha)
-        inputs.append((point, proj.l, eta1, values, ((d11, d12), (d21, d22)), w))
+        inputs.append((point, proj.l, eta1, values, ((d11, d12), (d21, d22)), w, jet))
     by_rec = dict(zip((id(rec) for rec in rows), inputs))
 
     def full(rec):
@@ -504,8 +505,13 @@ def replay_split(scenario: Scenario, records) -> list[tuple[str, float, str]]:
     def arc(rec):
         path.arc_length(by_rec[id(rec)][1])
 
+    def jet(rec):
+        v = by_rec[id(rec)]
+        law._jet(v[0][0], v[0][1], v[1])
+
     def lambdified(rec):
-        law._law(*rec[1], *rec[2], by_rec[id(rec)][1])
+        v = by_rec[id(rec)]
+        law._law(*rec[1], *rec[2], v[1], *v[6])
 
     def tangential(rec):
         v = by_rec[id(rec)]
@@ -550,6 +556,8 @@ def replay_split(scenario: Scenario, records) -> list[tuple[str, float, str]]:
                f"lambdified); {fallbacks} fell back to the global search"),
               ("arc length  Path.arc_length", each(arc),
                f"{speeds:.1f} |sigma'| per call (8-point Gauss)"),
+              ("jet of s", each(jet), f"{len(law._jet(0.0, 0.0, 0.0))} partials of the "
+               f"implicit form ({law.form.name})"),
               ("lambdified law  (13 values)", each(lambdified), ""),
               ("tangential law", each(tangential), "speed_ref lambdified + feedforward"),
               ("2x2 solve", each(solve), "")]

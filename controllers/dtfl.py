@@ -57,11 +57,11 @@ from plants.car import CAR
 from plants.model import PlantModel
 from plants.unicycle import UNICYCLE
 
-from .errors import ParameterError
+from .errors import ParameterError, PathError
 from .expressions import differentiate, parse_expression
 from .gains import chain_poles, gains_from_lqr, gains_from_poles, parse_numbers
 from .law import ControlLaw, Evaluation, LawOutput, LawParameter, limit_steering, symbolic_work
-from .lie import lie_derivative
+from .lie import closest_point_rate, compile_with_jet, lie_derivative, opaque_output
 from .tfl import PATH_PARAMETERS, path_from_params
 
 __all__ = ["DynamicTransverseLaw", "UnicycleDTFL", "CarDTFL"]
@@ -84,7 +84,7 @@ class DynamicTransverseLaw(ControlLaw):
         p = self.params
         name = self.model_name
         r = self.relative_degree
-        self.path = path_from_params(p, name)
+        self.path, self.form = path_from_params(p, name)
         self.v_nominal = float(p["v_nominal"])
         if self.v_nominal == 0.0:
             raise ParameterError(f"{name}: v_nominal must be nonzero (D is singular at "
@@ -156,27 +156,27 @@ class DynamicTransverseLaw(ControlLaw):
         zeta = sympy.symbols([f"zeta{i + 1}" for i in range(r - 1)], real=True)
         lam = path.l_symbol
         g_v, g_omega = self.plant.columns(x, self._model_params, sympy)
-        px, py = self.plant.output(x, self._model_params, sympy)
+        output = self.plant.output(x, self._model_params, sympy)
         speed = self.v_nominal + zeta[0]
         drift_x = [speed * c for c in g_v]
         # Extension (2.13, 3.5): zeta1' = zeta2, ..., zeta_{r-1}' = u1.
         drift_zeta = [*zeta[1:], 0]
-        sigma = path.sigma_expr
-        d1 = [differentiate(c, lam) for c in sigma]
-        d2 = [differentiate(c, lam) for c in d1]
-        y_rate = [sum(differentiate(h, xi) * fi for xi, fi in zip(x, drift_x)) for h in (px, py)]
-        tube = d1[0] ** 2 + d1[1] ** 2 + (sigma[0] - px) * d2[0] + (sigma[1] - py) * d2[1]
-        lam_rate = (d1[0] * y_rate[0] + d1[1] * y_rate[1]) / tube
+        y_rate = [lie_derivative(h, drift_x, x) for h in output]
+        lam_rate, _ = closest_point_rate(path.sigma_expr, lam, output, y_rate)
         states = [*x, *zeta, lam]
         f = [*drift_x, *drift_zeta, lam_rate]
         g1 = [0] * len(x) + [0] * (r - 2) + [1, 0]
         g2 = [*g_omega, *([0] * (r - 1)), 0]
-        alpha = path.implicit_expr.subs({path.x_symbol: px, path.y_symbol: py})
+        opaque = opaque_output(output, states, (f, g1, g2),
+                               lam if self.form.uses_projection else None)
+        f, g1, g2 = opaque.fields
+        states = opaque.states
+        d1 = [differentiate(c, lam) for c in path.sigma_expr]
         arc_speed = sympy.sqrt(d1[0] ** 2 + d1[1] ** 2)
         eta = [arc_speed * lam_rate]                      # eta2 = d(eta1)/dt, cf. (3.21)
         for _ in range(r - 2):
             eta.append(lie_derivative(eta[-1], f, states))
-        xi = [alpha]
+        xi = [opaque.alpha]
         for _ in range(r - 1):
             xi.append(lie_derivative(xi[-1], f, states))
         top_eta, top_xi = (eta[-1], xi[-1])
@@ -185,7 +185,9 @@ class DynamicTransverseLaw(ControlLaw):
                  lie_derivative(top_eta, g1, states), lie_derivative(top_eta, g2, states),
                  lie_derivative(top_xi, g1, states), lie_derivative(top_xi, g2, states)]
         self.symbols = {"states": states, "f": f, "g1": g1, "g2": g2, "xi": xi, "eta": eta}
-        return sympy.lambdify(states, exprs, modules="math", cse=True)
+        function, jet = compile_with_jet(exprs, [*x, *zeta, lam], opaque.alpha)
+        self._jet = self.form.jet_function(jet)
+        return function
 
     # -- interface --------------------------------------------------------------
     @property
@@ -222,15 +224,13 @@ class DynamicTransverseLaw(ControlLaw):
             projection = self.path.project(point, self._guess)
             self._guess = projection.l
             self._eta1 = self.path.arc_length(projection.l)
-            # 1 - kappa d: where it vanishes the closest point is not unique.
-            sx, sy, dx, dy, ddx, ddy, _, _ = self.path._eval(projection.l)
-            speed2 = dx * dx + dy * dy
-            tube = (speed2 + (sx - point[0]) * ddx + (sy - point[1]) * ddy) / speed2
+            tube = self.path.tube_margin(projection.l, point)
             if tube >= self.tube_min:
                 try:
-                    values = self._law(*y, *z, projection.l)
+                    jet = self._jet(point[0], point[1], projection.l)
+                    values = self._law(*y, *z, projection.l, *jet)
                     ok = all(math.isfinite(w) for w in values)
-                except (ArithmeticError, ValueError):
+                except (ArithmeticError, ValueError, PathError):
                     ok = False
                 if not ok and not self._warned["state"]:
                     self._warned["state"] = True

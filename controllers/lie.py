@@ -14,10 +14,15 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import sympy
+from sympy.core.function import AppliedUndef
 
 from .expressions import differentiate
 
-__all__ = ["lie_derivative", "TransversalChain", "transversal_chain"]
+__all__ = ["lie_derivative", "TransversalChain", "transversal_chain", "OpaqueOutput",
+           "opaque_output", "closest_point_rate", "compile_with_jet"]
+
+Index = tuple[int, int, int]
+"""Orders ``(i, j, k)`` of a partial derivative d^(i+j+k) s / dx^i dy^j dl^k."""
 
 
 def lie_derivative(expr: sympy.Expr, field: Sequence[sympy.Expr],
@@ -47,6 +52,121 @@ def lie_derivative(expr: sympy.Expr, field: Sequence[sympy.Expr],
 
 
 @dataclass(frozen=True)
+class OpaqueOutput:
+    """The transversal output ``alpha = s(h(x)[, lambda])`` with ``s`` opaque.
+
+    The laws are derived once for *any* implicit form: ``s`` is an
+    undefined SymPy function of the output point ``(X, Y) = h(x)`` and, for
+    forms built on the closest point, of its parameter ``lambda``. The
+    output point joins the state (``X' = L_f h1`` and so on) so that the
+    Lie derivatives of ``s`` are plain partial derivatives, which the
+    compiled chain takes as arguments (the *jet* of ``s``); the form
+    supplies them numerically at each step (:mod:`controllers.implicit_forms`).
+
+    Attributes
+    ----------
+    alpha : sympy.Expr
+        ``s(X, Y)`` or ``s(X, Y, lambda)``.
+    states : tuple of sympy.Symbol
+        The state with ``X, Y`` appended.
+    fields : tuple of tuple of sympy.Expr
+        The vector fields (drift first, then the input fields) there.
+    """
+
+    alpha: sympy.Expr
+    states: tuple[sympy.Symbol, ...]
+    fields: tuple[tuple[sympy.Expr, ...], ...]
+
+
+def opaque_output(output: Sequence[sympy.Expr], states: Sequence[sympy.Symbol],
+                  fields: Sequence[Sequence[sympy.Expr]],
+                  lam: sympy.Symbol | None = None) -> OpaqueOutput:
+    """Append the output point to the state and return ``s(X, Y[, lambda])``.
+
+    Parameters
+    ----------
+    output : sequence of sympy.Expr, shape (2,)
+        ``h(x)``, the point that follows the path.
+    states : sequence of sympy.Symbol
+        State symbols (``lambda``, if used, already among them).
+    fields : sequence of vector fields
+        Drift and input fields on ``states``.
+    lam : sympy.Symbol, optional
+        The closest-point parameter, for forms that depend on it.
+
+    Returns
+    -------
+    OpaqueOutput
+    """
+    point = sympy.symbols("X_out Y_out", real=True)
+    variables = (*point, lam) if lam is not None else point
+    alpha = sympy.Function("s")(*variables)
+    augmented = tuple((*field, *(lie_derivative(h, field, states) for h in output))
+                      for field in fields)
+    return OpaqueOutput(alpha, (*states, *point), augmented)
+
+
+def closest_point_rate(sigma: Sequence[sympy.Expr], lam: sympy.Symbol,
+                       point: Sequence[sympy.Expr], point_rate: Sequence[sympy.Expr]
+                       ) -> tuple[sympy.Expr, sympy.Expr]:
+    """Exact rate of the closest-point parameter and the tube term.
+
+    Differentiating ``(sigma(lambda) - y) . sigma'(lambda) = 0`` in time
+    (implicit function theorem) gives
+
+        lambda' = sigma' . y' / (|sigma'|^2 + (sigma - y) . sigma'')
+
+    which is exact in the whole tubular neighbourhood (the thesis's
+    ``sigma'^T y' / |sigma'|^2`` only on the path).
+
+    Returns
+    -------
+    rate : sympy.Expr
+        ``lambda'``.
+    tube : sympy.Expr
+        The denominator; it vanishes at the centres of curvature.
+    """
+    d1 = [differentiate(c, lam) for c in sigma]
+    d2 = [differentiate(c, lam) for c in d1]
+    tube = (d1[0] ** 2 + d1[1] ** 2 + (sigma[0] - point[0]) * d2[0]
+            + (sigma[1] - point[1]) * d2[1])
+    return (d1[0] * point_rate[0] + d1[1] * point_rate[1]) / tube, tube
+
+
+def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
+                     alpha: sympy.Expr) -> tuple[Callable[..., tuple], tuple[Index, ...]]:
+    """Compile expressions of the opaque ``s`` into ``function(*args, *jet)``.
+
+    Every ``s`` and partial derivative of ``s`` in ``exprs`` becomes one
+    argument after ``args``; the second result lists their orders, so the
+    caller asks the implicit form for exactly that jet.
+    """
+    if not isinstance(alpha, AppliedUndef):  # a concrete s: nothing to supply
+        function = sympy.lambdify(list(args), list(exprs), modules="math", cse=True)
+        return function, ()
+    variables = alpha.args
+    found = {alpha}
+    for e in exprs:
+        found |= {d for d in e.atoms(sympy.Derivative) if d.expr == alpha}
+
+    def orders(term: sympy.Expr) -> Index:
+        if term == alpha:
+            return (0, 0, 0)
+        count = dict(term.variable_count)
+        padded = [count.get(v, 0) for v in variables] + [0] * (3 - len(variables))
+        return (padded[0], padded[1], padded[2])
+
+    terms = sorted(found, key=lambda t: (sum(orders(t)), orders(t)))
+    indices = tuple(orders(t) for t in terms)
+    jet = sympy.symbols([f"s_{i}{j}{k}" for i, j, k in indices], real=True)
+    mapping = dict(zip(terms, jet))
+    replaced = [sympy.sympify(e).xreplace(mapping) for e in exprs]
+    # cse shares the many common subterms of the nested derivatives.
+    function = sympy.lambdify([*args, *jet], replaced, modules="math", cse=True)
+    return function, indices
+
+
+@dataclass(frozen=True)
 class TransversalChain:
     """Symbolic transversal chain of ``alpha`` and its compiled form.
 
@@ -61,7 +181,9 @@ class TransversalChain:
     extra : tuple of sympy.Expr
         Further expressions compiled alongside (diagnostics).
     function : callable
-        ``function(*states) -> tuple`` of ``xi..., lf_r, lg_lf, extra...``.
+        ``function(*args, *jet) -> tuple`` of ``xi..., lf_r, lg_lf, extra...``.
+    jet : tuple of Index
+        The partial derivatives of ``s`` that ``function`` takes after ``args``.
     """
 
     xi: tuple[sympy.Expr, ...]
@@ -69,17 +191,20 @@ class TransversalChain:
     lg_lf: sympy.Expr
     extra: tuple[sympy.Expr, ...]
     function: Callable[..., tuple]
+    jet: tuple[Index, ...]
 
 
 def transversal_chain(alpha: sympy.Expr, f: Sequence[sympy.Expr], g: Sequence[sympy.Expr],
                       states: Sequence[sympy.Symbol], relative_degree: int,
-                      extra: Sequence[sympy.Expr] = ()) -> TransversalChain:
+                      extra: Sequence[sympy.Expr] = (),
+                      args: Sequence[sympy.Symbol] | None = None) -> TransversalChain:
     """Derive and compile the transversal chain of ``alpha``.
 
     Parameters
     ----------
     alpha : sympy.Expr
-        Transversal output ``s(h(x))``.
+        Transversal output: a concrete ``s(h(x))``, or the opaque
+        ``s(X, Y[, lambda])`` of :func:`opaque_output`.
     f, g : sequence of sympy.Expr, shape (n,)
         Drift and input vector fields.
     states : sequence of sympy.Symbol, shape (n,)
@@ -89,6 +214,9 @@ def transversal_chain(alpha: sympy.Expr, f: Sequence[sympy.Expr], g: Sequence[sy
         holds identically for the models of this package).
     extra : sequence of sympy.Expr
         Expressions compiled into the same function (diagnostics).
+    args : sequence of sympy.Symbol, optional
+        Numeric arguments of the compiled function before the jet
+        (default: ``states``).
 
     Returns
     -------
@@ -103,7 +231,6 @@ def transversal_chain(alpha: sympy.Expr, f: Sequence[sympy.Expr], g: Sequence[sy
         xi.append(lie_derivative(xi[-1], f, states))
     lf_r = lie_derivative(xi[-1], f, states)
     lg_lf = lie_derivative(xi[-1], g, states)
-    exprs = [*xi, lf_r, lg_lf, *extra]
-    # cse shares the many common subterms of the nested derivatives.
-    function = sympy.lambdify(list(states), exprs, modules="math", cse=True)
-    return TransversalChain(tuple(xi), lf_r, lg_lf, tuple(extra), function)
+    function, jet = compile_with_jet([*xi, lf_r, lg_lf, *extra],
+                                     states if args is None else args, alpha)
+    return TransversalChain(tuple(xi), lf_r, lg_lf, tuple(extra), function, jet)

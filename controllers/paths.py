@@ -515,6 +515,22 @@ class Path:
         s, sx, sy, sxx, sxy, syy = self.implicit_raw(float(x), float(y))
         return s, np.array((sx, sy)), np.array(((sxx, sxy), (sxy, syy)))
 
+    def points(self, ls: np.ndarray) -> np.ndarray:
+        """Return sigma at many parameters (not wrapped), shape (2, len(ls))."""
+        return self._vector_sigma(np.asarray(ls, dtype=float).reshape(-1))[:2]
+
+    def tube_margin(self, l: float, p: Sequence[float] | np.ndarray) -> float:
+        """Return ``1 - kappa d`` at the closest point ``sigma(l)`` of ``p``.
+
+        ``(|sigma'|^2 + (sigma - p) . sigma'') / |sigma'|^2``: 1 on the path,
+        0 at the centre of curvature of ``sigma(l)``, where the closest point
+        stops being unique and its rate (see
+        :func:`controllers.lie.closest_point_rate`) is infinite.
+        """
+        sx, sy, dx, dy, ddx, ddy = self._eval(float(l))[:6]
+        speed2 = dx * dx + dy * dy
+        return (speed2 + (sx - float(p[0])) * ddx + (sy - float(p[1])) * ddy) / speed2
+
     def arc_speed(self, l: float) -> float:
         """Return |sigma'(l)|, the derivative of eq. (3.20)."""
         v = self._eval(float(l))

@@ -44,7 +44,8 @@ from plants.unicycle import UNICYCLE
 
 from .errors import ParameterError, PathError
 from .law import ControlLaw, Evaluation, LawOutput, LawParameter, limit_steering, symbolic_work
-from .lie import transversal_chain
+from .implicit_forms import IMPLICIT_METHODS, ImplicitForm, implicit_form
+from .lie import closest_point_rate, lie_derivative, opaque_output, transversal_chain
 from .paths import Path, PathSpec
 
 __all__ = ["PATH_PARAMETERS", "path_from_params", "TransverseFeedbackLaw", "UnicycleTFL",
@@ -56,11 +57,22 @@ PATH_PARAMETERS = (
     LawParameter("path_y", "String", "sin(l)", "sigma2(l): y coordinate of the path, "
                  "an expression in l"),
     LawParameter("path_implicit", "String", "x**2 + y**2 - 1",
-                 "s(x, y): implicit form, the path is its zero level set"),
+                 "s(x, y): implicit form, the path is its zero level set; empty: derived "
+                 "from path_x, path_y by path_implicit_method"),
     LawParameter("path_l0", "Real", 0.0, "Start of the parameter interval"),
     LawParameter("path_l1", "Real", 2 * math.pi, "End of the parameter interval"),
     LawParameter("path_closed", "Boolean", True,
                  "The path is closed with period path_l1 - path_l0"),
+    LawParameter("path_implicit_method", "String", "distance",
+                 "How an empty path_implicit is derived: distance (signed distance through "
+                 "the closest point, exact), chebyshev, bernstein-lsq or bernstein "
+                 "(piecewise polynomial approximation and Sylvester resultant, chapter 5)"),
+    LawParameter("path_implicit_pieces", "Integer", 0,
+                 "Pieces of the polynomial approximation (0: as few as the tolerance "
+                 "allows at a moderate degree)"),
+    LawParameter("path_implicit_tol", "Real", 1e-3,
+                 "Tolerance of the polynomial approximation: sup of |sigma - p| per "
+                 "piece [m]"),
 )
 """Path parameters shared by every path-following law (contract)."""
 
@@ -71,11 +83,14 @@ _POLICY_PARAMETERS = (
                  "law asks for, in (0, 1) [-]"),
     LawParameter("margin_warn", "Real", 0.05,
                  "Log a warning when the singularity margin falls below this [-]"),
+    LawParameter("tube_min", "Real", 0.05,
+                 "Forms built on the closest point: tube margin 1 - kappa d below which "
+                 "it is not trusted and the robot drives straight on [-]"),
 )
 
 
-def path_from_params(p: Mapping[str, Any], name: str) -> Path:
-    """Build the path of a law from its ``path_*`` parameters.
+def path_from_params(p: Mapping[str, Any], name: str) -> tuple[Path, ImplicitForm]:
+    """Build the path of a law and its implicit form from the ``path_*`` parameters.
 
     Parameters
     ----------
@@ -86,17 +101,26 @@ def path_from_params(p: Mapping[str, Any], name: str) -> Path:
 
     Returns
     -------
-    controllers.paths.Path
-        With its implicit form, which these laws need.
+    path : controllers.paths.Path
+    form : controllers.implicit_forms.ImplicitForm
+        ``path_implicit`` if given, else derived by ``path_implicit_method``.
     """
+    method = str(p["path_implicit_method"]).strip()
+    if method not in IMPLICIT_METHODS:
+        raise ParameterError(f"{name}: path_implicit_method must be one of "
+                             f"{', '.join(IMPLICIT_METHODS)}, got {method!r}")
+    pieces, tol = p["path_implicit_pieces"], float(p["path_implicit_tol"])
+    if isinstance(pieces, bool) or int(pieces) != pieces or not 0 <= int(pieces) <= 256:
+        raise ParameterError(f"{name}: path_implicit_pieces must be an integer in "
+                             f"[0, 256], got {pieces!r}")
+    if not (math.isfinite(tol) and tol > 0.0):
+        raise ParameterError(f"{name}: path_implicit_tol must be positive, got {tol:g}")
     with symbolic_work(name):
         path = Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p["path_implicit"],
                              l0=float(p["path_l0"]), l1=float(p["path_l1"]),
                              closed=bool(p["path_closed"])))
-    if path.implicit_expr is None:
-        raise ParameterError(f"{name}: path_implicit is empty; this law needs the "
-                             "implicit form s(x, y) of the path")
-    return path
+        form = implicit_form(path, method, int(pieces), tol)
+    return path, form
 
 
 class TransverseFeedbackLaw(ControlLaw):
@@ -116,7 +140,7 @@ class TransverseFeedbackLaw(ControlLaw):
         super().__init__(params)
         p = self.params
         name = self.model_name
-        self.path = path_from_params(p, name)
+        self.path, self.form = path_from_params(p, name)
         self.v = float(p["v_nominal"])
         if self.v == 0.0:
             raise ParameterError(f"{name}: v_nominal must be nonzero (the relative degree "
@@ -138,6 +162,9 @@ class TransverseFeedbackLaw(ControlLaw):
             raise ParameterError(f"{name}: phi_max must lie in (0, pi/2), got {p['phi_max']}")
         self.max_approach = float(p["max_approach"])
         self.margin_warn = float(p["margin_warn"])
+        self.tube_min = float(p["tube_min"])
+        if not 0.0 < self.tube_min < 1.0:
+            raise ParameterError(f"{name}: tube_min must lie in (0, 1), got {self.tube_min:g}")
         if self.omega_max <= 0.0:
             raise ParameterError(f"{name}: omega_max must be positive, got {self.omega_max:g}")
         if not 0.0 < self.max_approach < 1.0:
@@ -147,6 +174,9 @@ class TransverseFeedbackLaw(ControlLaw):
         with symbolic_work(self.model_name):
             self._chain = self._derive()
         self._warned = False
+        self._tube_warned = False
+        self._guess: float | None = None
+        self._last_xi: tuple[float, ...] = (0.0,) * self.relative_degree
 
     def _model_params(self) -> dict[str, float]:
         return {q.name: float(self.params[q.name]) for q in self.plant.parameters}
@@ -156,13 +186,25 @@ class TransverseFeedbackLaw(ControlLaw):
         model_params = self._model_params()
         g_v, g_omega = self.plant.columns(states, model_params, sympy)
         f = [self.v * c for c in g_v]
-        px, py = self.plant.output(states, model_params, sympy)
-        s = self.path.implicit_expr
-        xs, ys = self.path.x_symbol, self.path.y_symbol
-        on_output = {xs: px, ys: py}
-        alpha = s.subs(on_output)
-        grad = [sympy.diff(s, xs).subs(on_output), sympy.diff(s, ys).subs(on_output)]
-        return transversal_chain(alpha, f, g_omega, states, self.relative_degree, extra=grad)
+        output = self.plant.output(states, model_params, sympy)
+        args, lam = list(states), None
+        states, g = list(states), list(g_omega)
+        if self.form.uses_projection:
+            # The form reads the closest point: lambda joins the state.
+            lam = self.path.l_symbol
+            rates = [[lie_derivative(h, field, states) for h in output] for field in (f, g)]
+            f.append(closest_point_rate(self.path.sigma_expr, lam, output, rates[0])[0])
+            g.append(closest_point_rate(self.path.sigma_expr, lam, output, rates[1])[0])
+            states.append(lam)
+            args.append(lam)
+        opaque = opaque_output(output, states, (f, g), lam)
+        x_out, y_out = opaque.alpha.args[:2]
+        grad = [sympy.diff(opaque.alpha, x_out), sympy.diff(opaque.alpha, y_out)]
+        f, g = opaque.fields
+        chain = transversal_chain(opaque.alpha, f, g, opaque.states, self.relative_degree,
+                                  extra=grad, args=args)
+        self._jet = self.form.jet_function(chain.jet)
+        return chain
 
     def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = ()) -> Evaluation:
         """Return ``(v, omega, xi1..xir, margin)`` at the plant state ``y``.
@@ -181,12 +223,24 @@ class TransverseFeedbackLaw(ControlLaw):
         Evaluation
         """
         r = self.relative_degree
+        point = self.plant.output(y, self._model_params())
+        lam: tuple[float, ...] = ()
+        if self.form.uses_projection:
+            projection = self.path.project(point, self._guess)
+            self._guess = projection.l
+            lam = (projection.l,)
+            tube = self.path.tube_margin(projection.l, point)
+            if tube < self.tube_min:
+                return self._escape(y, tube)
+            self._tube_warned = False
         try:
-            values = self._chain.function(*y)
+            jet = self._jet(point[0], point[1], lam[0] if lam else 0.0)
+            values = self._chain.function(*y, *lam, *jet)
         except (ArithmeticError, ValueError) as error:
-            raise PathError(f"path_implicit: cannot evaluate s and its derivatives at the "
+            raise PathError(f"{self.form.name}: cannot evaluate s and its derivatives at the "
                             f"output of state {tuple(round(v, 6) for v in y)}: {error}") from None
         xi = values[:r]
+        self._last_xi = tuple(xi)
         lf_r, lg_lf, sx, sy = values[r:r + 4]
         grad_norm = math.hypot(sx, sy)
         theta = y[2]
@@ -214,6 +268,18 @@ class TransverseFeedbackLaw(ControlLaw):
         elif margin > 2.0 * self.margin_warn:
             self._warned = False
         return Evaluation((self.v, omega, *xi, margin), warning)
+
+
+    def _escape(self, y: Sequence[float], tube: float) -> Evaluation:
+        """Near a centre of curvature the closest point is not unique: drive on."""
+        omega = -y[3] if len(y) > 3 else 0.0  # car: straighten the wheels
+        omega = min(max(omega, -self.omega_max), self.omega_max)
+        warning = None
+        if not self._tube_warned:
+            self._tube_warned = True
+            warning = (f"closest point leaves the tubular neighbourhood (tube margin "
+                       f"{tube:.3g} < tube_min {self.tube_min:g}); driving straight on")
+        return Evaluation((self.v, omega, *self._last_xi, 0.0), warning)
 
 
 def _outputs(r: int, omega_text: str) -> tuple[LawOutput, ...]:

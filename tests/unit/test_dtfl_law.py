@@ -244,14 +244,19 @@ def symbolic_model(law):
     """
     s = law.symbols
     st, top_eta, top_xi = s["states"], s["eta"][-1], s["xi"][-1]
+    # The law's chains hold s opaque, s(X_out, Y_out) with the output point
+    # appended to the state; put the path's s(x, y) in.
+    alpha = s["xi"][0]
+    concrete = law.form.expr.subs(dict(zip(law.form.variables[:2], alpha.args[:2])))
     exprs = [lie_derivative(top_eta, s["g1"], st), lie_derivative(top_eta, s["g2"], st),
              lie_derivative(top_xi, s["g1"], st), lie_derivative(top_xi, s["g2"], st),
-             lie_derivative(top_eta, s["f"], st), s["f"][-1], *s["eta"], *s["xi"]]
+             lie_derivative(top_eta, s["f"], st), s["f"][len(st) - 3], *s["eta"], *s["xi"]]
+    exprs = [sympy.sympify(e).subs(alpha, concrete).doit() for e in exprs]
     function = sympy.lambdify(st, exprs, modules="math", cse=True)
     r = law.relative_degree
 
     def model(x, zeta, lam):
-        v = function(*x, *zeta, lam)
+        v = function(*x, *zeta, lam, x[0], x[1])  # the output point is (x, y)
         return {"D": np.array(v[:4]).reshape(2, 2), "Lf_r_pi": v[4], "lam_rate": v[5],
                 "eta": np.array(v[6:5 + r]), "xi": np.array(v[5 + r:5 + 2 * r])}
     return model

@@ -1,0 +1,171 @@
+"""Implicit forms of a path: given, or derived from its parametric form.
+
+The transverse laws need ``s`` with the path as its zero level set
+(Problem 1 of thesis chapter 5) and its partial derivatives up to the
+relative degree. The laws are derived once with ``s`` opaque
+(:func:`controllers.lie.opaque_output`) and ask their form for the *jet*
+they need: the values of ``s`` and of the partial derivatives they use,
+at the output point ``(x, y)`` and, for forms built on the closest point,
+its parameter ``l``. Three kinds of form:
+
+``ExpressionForm``
+    ``s`` written by the user (``path_implicit``), differentiated
+    symbolically.
+:func:`distance_form`
+    The signed distance through the closest point,
+    ``s(x, y, l) = ((x, y) - sigma(l)) . n(l)`` with ``n`` the unit left
+    normal and ``l = lambda*(x, y)``: exact, no approximation, smooth in
+    the whole tubular neighbourhood, ``|grad s| = 1`` (beyond the thesis).
+:class:`~controllers.implicitization.PiecewiseImplicit`
+    Chapter 5: each piece of a polynomial approximation of ``sigma``
+    implicitized by the Sylvester resultant, the pieces blended over
+    overlaps in ``l`` so that the transversal states do not jump.
+
+:func:`implicit_form` chooses among them from the law's parameters.
+"""
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import sympy
+
+from .errors import PathError
+from .expressions import differentiate
+from .lie import Index
+from .paths import Path
+
+__all__ = ["ImplicitForm", "ExpressionForm", "distance_form", "implicit_form",
+           "IMPLICIT_METHODS"]
+
+JetFunction = Callable[[float, float, float], tuple[float, ...]]
+
+IMPLICIT_METHODS = ("distance", "chebyshev", "bernstein-lsq", "bernstein")
+"""Values of ``path_implicit_method``: how an empty ``path_implicit`` is derived."""
+
+_EVAL_ERRORS = (ValueError, ZeroDivisionError, OverflowError, TypeError)
+
+
+class ImplicitForm:
+    """An implicit form ``s(x, y[, l])`` that supplies its own jet.
+
+    Attributes
+    ----------
+    name : str
+        What it is, for messages and logs.
+    uses_projection : bool
+        Whether ``s`` depends on the closest-point parameter ``l`` (then
+        the law carries ``l`` as a state with its exact rate).
+    """
+
+    name: str = "implicit form"
+    uses_projection: bool = False
+
+    def jet_function(self, indices: Sequence[Index]) -> JetFunction:
+        """Return ``f(x, y, l) -> values`` of the partials ``indices``.
+
+        Parameters
+        ----------
+        indices : sequence of (i, j, k)
+            Orders of ``d^(i+j+k) s / dx^i dy^j dl^k``; ``k > 0`` only for
+            forms that use the projection.
+        """
+        raise NotImplementedError
+
+
+class ExpressionForm(ImplicitForm):
+    """A symbolic ``s(x, y)`` or ``s(x, y, l)``, differentiated by SymPy.
+
+    Parameters
+    ----------
+    expr : sympy.Expr
+        The form.
+    x, y : sympy.Symbol
+        Its point variables.
+    l : sympy.Symbol, optional
+        Its closest-point variable, if it has one.
+    name : str
+        For messages (``path_implicit`` for the user's expression).
+    """
+
+    def __init__(self, expr: sympy.Expr, x: sympy.Symbol, y: sympy.Symbol,
+                 l: sympy.Symbol | None = None, name: str = "path_implicit") -> None:
+        self.expr = expr
+        self.variables = (x, y, l)
+        self.uses_projection = l is not None
+        self.name = name
+
+    def jet_function(self, indices: Sequence[Index]) -> JetFunction:
+        x, y, l = self.variables
+        parts = []
+        for index in indices:
+            term = self.expr
+            for variable, order in zip((x, y, l), index):
+                if order:
+                    if variable is None:
+                        raise ValueError(f"{self.name} does not depend on the projection")
+                    term = differentiate(term, variable, order, what=self.name, budget=None)
+            parts.append(term)
+        lam = l if l is not None else sympy.Dummy("l")
+        compiled = sympy.lambdify([x, y, lam], parts, modules="math", cse=True)
+        name = self.name
+
+        def jet(px: float, py: float, pl: float) -> tuple[float, ...]:
+            try:
+                return tuple(compiled(px, py, pl))
+            except _EVAL_ERRORS as error:
+                raise PathError(f"{name}: cannot evaluate s and its derivatives at "
+                                f"(x, y) = ({px:.6g}, {py:.6g}): {error}") from None
+        return jet
+
+
+def distance_form(path: Path) -> ExpressionForm:
+    """The signed distance to ``path`` through its closest point.
+
+    ``s(x, y, l) = ((x, y) - sigma(l)) . (-sigma2'(l), sigma1'(l)) / |sigma'(l)|``,
+    evaluated at ``l = lambda*(x, y)``: positive to the left of the
+    direction of travel. At the closest point ``ds/dl = 0``, so its
+    gradient is the unit normal and the transversal states are the
+    distance and its time derivatives.
+
+    Parameters
+    ----------
+    path : Path
+        Any regular curve (closed or open, any speed).
+
+    Returns
+    -------
+    ExpressionForm
+        With ``uses_projection`` true.
+    """
+    l, x, y = path.l_symbol, path.x_symbol, path.y_symbol
+    s1, s2 = path.sigma_expr
+    d1, d2 = differentiate(s1, l), differentiate(s2, l)
+    expr = ((x - s1) * (-d2) + (y - s2) * d1) / sympy.sqrt(d1 ** 2 + d2 ** 2)
+    return ExpressionForm(expr, x, y, l, name="signed distance")
+
+
+def implicit_form(path: Path, method: str = "distance", pieces: int = 0,
+                  tol: float = 1e-3) -> ImplicitForm:
+    """The implicit form a law uses: the user's, or one derived from ``path``.
+
+    Parameters
+    ----------
+    path : Path
+        With or without ``implicit_expr``.
+    method : str
+        For an empty ``path_implicit``: one of :data:`IMPLICIT_METHODS`.
+    pieces : int
+        Pieces of the polynomial approximation (0: chosen automatically).
+    tol : float
+        Approximation tolerance of the polynomial methods [m].
+
+    Returns
+    -------
+    ImplicitForm
+    """
+    if path.implicit_expr is not None:
+        return ExpressionForm(path.implicit_expr, path.x_symbol, path.y_symbol)
+    if method == "distance":
+        return distance_form(path)
+    from .implicitization import piecewise_implicit  # numpy-heavy; only when asked
+    return piecewise_implicit(path, method=method, pieces=pieces, tol=tol)
