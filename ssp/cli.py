@@ -7,6 +7,7 @@ traceback.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
@@ -127,6 +128,66 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 1 if problems else 0
 
 
+IMPLICITIZE_METHODS = ("bernstein", "bernstein-lsq", "chebyshev")
+"""``controllers.approximation.METHODS``, spelt out for the help text (a test keeps them equal)."""
+
+IMPLICIT_MAX_DEGREE = 12
+"""Highest piece degree ``implicitize --implicit`` prints the resultant of (its text
+has ~degree^2/2 terms, and is expanded symbolically)."""
+
+
+def _number(text: str, what: str) -> float:
+    """A number or constant expression such as ``4*pi`` (parsed, never eval'd)."""
+    from controllers.errors import ParameterError
+    from controllers.expressions import parse_expression
+    value = complex(parse_expression(text, [], what=what).evalf())
+    if value.imag != 0 or not math.isfinite(value.real):
+        raise ParameterError(f"{what}: {text!r} is not a finite real number")
+    return value.real
+
+
+def _cmd_implicitize(args: argparse.Namespace) -> int:
+    import json
+
+    from controllers.approximation import approximate, plot_approximation
+    l0 = _number(args.interval[0], "interval L0")
+    l1 = _number(args.interval[1], "interval L1")
+    approx = approximate(args.x, args.y, l0, l1, pieces=args.pieces, tol=args.tol,
+                         method=args.method, max_degree=args.max_degree,
+                         samples=args.samples)
+    implicit: list[str] = []
+    if args.implicit:
+        from controllers.implicitization import implicit_polynomial
+        for i, piece in enumerate(approx.pieces, 1):
+            if piece.degree > IMPLICIT_MAX_DEGREE:
+                raise UsageError(
+                    f"--implicit: piece {i} [{piece.l0:.6g}, {piece.l1:.6g}] has degree "
+                    f"{piece.degree}; the resultant is printed up to degree "
+                    f"{IMPLICIT_MAX_DEGREE} (try --method chebyshev or more --pieces)")
+            implicit.append(implicit_polynomial(piece).text())
+    if args.plot is not None:  # before any output: a failure leaves none behind
+        plot_approximation(approx, (args.x, args.y), args.plot)
+    if args.json:
+        document = approx.to_json()
+        for entry, text in zip(document["pieces"], implicit):
+            entry["implicit"] = text
+        print(json.dumps(document))
+    else:
+        rows = [(str(i), f"[{p.l0:.6g}, {p.l1:.6g}]", str(p.degree), f"{p.error:.6g}",
+                 p.method, f"{approx.tol:g}") for i, p in enumerate(approx.pieces, 1)]
+        header = ("piece", "interval", "degree", "error", "method", "tol")
+        widths = [max(len(r[k]) for r in [header, *rows]) for k in range(len(header))]
+        for row in [header, *rows]:
+            print("  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip())
+        print(f"max error {approx.max_error:.6g} over {len(approx.pieces)} pieces")
+        for i, text in enumerate(implicit, 1):
+            print(f"piece {i}: {text}")
+    if args.plot is not None:
+        # stdout stays exactly the JSON document with --json
+        print(f"wrote {args.plot}", file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     from fmus.build import DEFAULT_BUILD_DIR
 
@@ -182,6 +243,37 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", type=Path, default=Path("results"),
                       help="folder for the CSV and PNG (default results/)")
     demo.set_defaults(func=_cmd_demo)
+
+    implicitize = sub.add_parser(
+        "implicitize", help="approximate a curve piecewise by polynomials (chapter 5)",
+        description="Approximate sigma(l) = (X, Y) on [L0, L1] by one polynomial per equal "
+                    "piece, its degree raised from 1 until the largest distance "
+                    "|sigma(l) - p(l)| on the piece is below EPS. Expressions starting with "
+                    "'-' need the --x=EXPR form, a negative bound parentheses: (-pi).")
+    implicitize.add_argument("--x", required=True, metavar="EXPR", help="sigma1(l)")
+    implicitize.add_argument("--y", required=True, metavar="EXPR", help="sigma2(l)")
+    implicitize.add_argument("--interval", required=True, nargs=2, metavar=("L0", "L1"),
+                             help="parameter interval: numbers or expressions like 4*pi")
+    implicitize.add_argument("--pieces", type=int, default=1,
+                             help="number of equal pieces (default 1)")
+    implicitize.add_argument("--tol", type=float, default=0.05, metavar="EPS",
+                             help="tolerance on the Euclidean error (default 0.05)")
+    # Checked by approximate() (exit 2 naming the methods): importing
+    # controllers here would slow every subcommand's start by ~0.5 s.
+    implicitize.add_argument("--method", default="bernstein",
+                             metavar="{" + ",".join(IMPLICITIZE_METHODS) + "}",
+                             help="approximant (default bernstein: the thesis's Algorithm 2)")
+    implicitize.add_argument("--samples", type=int, default=2001,
+                             help="grid points per piece for the error (default 2001)")
+    implicitize.add_argument("--max-degree", type=int, default=200,
+                             help="highest degree tried per piece (default 200)")
+    implicitize.add_argument("--json", action="store_true",
+                             help='print {"pieces": [{"l0", "l1", "degree", "error"}, ...]}')
+    implicitize.add_argument("--plot", type=Path, default=None, metavar="PNG",
+                             help="draw curve, approximation and partition points")
+    implicitize.add_argument("--implicit", action="store_true",
+                             help="also print each piece's resultant s(x, y) = 0 (5.18)")
+    implicitize.set_defaults(func=_cmd_implicitize)
     return parser
 
 

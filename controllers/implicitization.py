@@ -1,0 +1,482 @@
+"""Implicitization by the Sylvester resultant (thesis 5.4.2) and its use in the laws.
+
+A polynomial piece ``p(u) = (a(u), b(u))`` of an approximation
+(:mod:`controllers.approximation`) is turned into an implicit polynomial
+``s(x, y) = Res_u(a(u) - x, b(u) - y)``: the determinant of the Sylvester
+matrix (5.18), which vanishes exactly where the two polynomials in ``u``
+have a common root, i.e. on the polynomial curve (5.19)-(5.21). Its degree
+is ``max(deg a, deg b)`` in ``(x, y)``.
+
+Numerically the determinant is never expanded symbolically (the thesis's
+Maple step): ``s`` is a polynomial of degree ``deg b`` in ``x`` and
+``deg a`` in ``y``, so its values on a tensor grid of Chebyshev points
+determine it exactly, and it is stored in the tensor Chebyshev basis of a
+box around the piece (well conditioned, cheap derivatives). Each piece is
+normalized so that ``|grad s| = 1`` at its middle, with ``grad s``
+pointing to the left of the direction of travel, so that neighbouring
+pieces agree to first order.
+
+:class:`PiecewiseImplicit` blends the pieces into one implicit form for
+the laws: near a break point ``b`` between pieces ``i`` and ``i + 1``,
+``s = (1 - w) s_i + w s_{i+1}`` with ``w`` a C^3 smoothstep of the
+closest-point parameter over ``[b - delta, b + delta]``; each piece is
+approximated on its interval widened by ``delta``, so both are accurate
+there. ``s`` is then C^3 in ``(x, y, lambda)`` and the transversal states
+do not jump at break points.
+
+Where it breaks (checked when the form is built, reported as a
+``PathError`` naming the piece): the residual ``|s(sigma(l))|`` grows
+with the degree (the power-basis coefficients of a degree-N piece, and
+the determinant of a 2N x 2N matrix, lose digits: at Bernstein degrees
+near 100 nothing is left), ``grad s`` vanishes at singular points of the
+polynomial curve, and the zero set of the resultant holds the *whole*
+polynomial curve, ``u`` outside the piece included, which may pass near
+the path (a spurious branch inside the tube).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from numpy.polynomial import chebyshev as cheb
+
+from .approximation import Piece, approximate_curve
+from .errors import PathError
+from .implicit_forms import ImplicitForm, JetFunction
+from .lie import Index
+from .paths import Path
+
+ArrayLike = np.ndarray | Sequence[float] | float
+
+__all__ = ["sylvester_matrix", "ImplicitPolynomial", "implicit_polynomial",
+           "PiecewiseImplicit", "piecewise_implicit", "AUTO_DEGREE", "OVERLAP"]
+
+AUTO_DEGREE = 8
+"""Largest degree of ``s`` per piece when the law chooses the number of pieces."""
+MAX_DEGREE = 200
+"""Largest degree of the approximation per piece."""
+OVERLAP = 0.2
+"""Half-width of the blending zone at a break point, as a fraction of a piece."""
+_TRIM = 1e-11  # power coefficients below this (relative) are rounding: lower degree
+_BOX_PAD = 0.5  # the Chebyshev box: the piece's bounding box padded by this x its size
+_RESIDUAL_FACTOR = 10.0  # accept |s(sigma)| up to this x the approximation error
+_GRADIENT_MIN = 0.05  # smallest |grad s| on the piece (1 at its middle)
+
+
+def sylvester_matrix(p: Sequence, q: Sequence) -> list[list]:
+    """The Sylvester matrix of ``p`` and ``q`` (thesis 5.17, layout of 5.21).
+
+    Parameters
+    ----------
+    p, q : sequence
+        Coefficients, highest degree first (numbers or SymPy expressions,
+        e.g. ``a0 - x``): ``p = a_n x^n + ... + a_0``, degree ``n = len(p) - 1``.
+
+    Returns
+    -------
+    list of list
+        ``(n + m) x (n + m)``: ``m`` shifted rows of ``p`` above ``n``
+        shifted rows of ``q``. Its determinant is the resultant, zero
+        exactly when ``p`` and ``q`` share a root (for nonzero leading
+        coefficients). (5.18) lists the rows in the opposite order, which
+        changes only the sign.
+    """
+    n, m = len(p) - 1, len(q) - 1
+    if n < 1 or m < 1:
+        raise ValueError("both polynomials need degree >= 1")
+    size = n + m
+    rows = [[0] * i + list(p) + [0] * (size - n - 1 - i) for i in range(m)]
+    rows += [[0] * i + list(q) + [0] * (size - m - 1 - i) for i in range(n)]
+    return rows
+
+
+def _trimmed(coefficients: np.ndarray, slack: float) -> np.ndarray:
+    """Ascending coefficients without leading ones that do not matter.
+
+    Dropping ``c_k u^k`` moves the curve by at most ``|c_k|`` on the piece
+    (``|u| <= 1``): leading coefficients are dropped while their sum stays
+    within ``slack`` (or below rounding). A near-zero leading coefficient
+    would make the Sylvester determinant degenerate (all of ``s`` scales
+    with a power of it), so this is what keeps short pieces implicitizable.
+    """
+    scale = float(np.max(np.abs(coefficients[1:]))) if coefficients.size > 1 else 0.0
+    keep, dropped = len(coefficients), 0.0
+    while keep > 2:
+        c = abs(coefficients[keep - 1])
+        if c <= _TRIM * scale or dropped + c <= slack:
+            dropped += c
+            keep -= 1
+        else:
+            break
+    return coefficients[:keep]
+
+
+@dataclass(frozen=True)
+class ImplicitPolynomial:
+    """``s(x, y) = Res_u(a(u) - x, b(u) - y)``, normalized, in a Chebyshev box.
+
+    Attributes
+    ----------
+    coefficients : ndarray, shape (deg_x + 1, deg_y + 1)
+        Tensor Chebyshev coefficients in ``((x - cx)/hx, (y - cy)/hy)``.
+    center, half : tuple of float
+        The box ``[cx - hx, cx + hx] x [cy - hy, cy + hy]``; the polynomial
+        is valid everywhere, the basis is well conditioned in the box.
+    degree : int
+        Total degree in ``(x, y)`` (``max(deg a, deg b)``).
+    """
+
+    coefficients: np.ndarray
+    center: tuple[float, float]
+    half: tuple[float, float]
+    degree: int
+
+    def partials(self, x: float, y: float, order: int = 3) -> np.ndarray:
+        """All ``d^(i+j) s / dx^i dy^j`` for ``i, j <= order`` at one point.
+
+        Returns
+        -------
+        ndarray, shape (order + 1, order + 1)
+            Entry ``[i, j]``.
+        """
+        rows = []
+        for value, center, half, axis in ((x, self.center[0], self.half[0], 0),
+                                          (y, self.center[1], self.half[1], 1)):
+            n = self.coefficients.shape[axis] - 1
+            t = (value - center) / half
+            basis = cheb.chebvander(t, n)[0]
+            derivs = [basis]
+            for k in range(1, order + 1):
+                derivs.append(_derivative_matrix(n, k) @ basis / half ** k)
+            rows.append(np.array(derivs))
+        return rows[0] @ self.coefficients @ rows[1].T
+
+    def __call__(self, x: ArrayLike, y: ArrayLike) -> np.ndarray:
+        """Evaluate ``s`` at many points."""
+        tx = (np.asarray(x, dtype=float) - self.center[0]) / self.half[0]
+        ty = (np.asarray(y, dtype=float) - self.center[1]) / self.half[1]
+        return cheb.chebval2d(tx, ty, self.coefficients)
+
+    def monomial_coefficients(self) -> np.ndarray:
+        """Coefficients ``Q[i, j]`` of ``x^i y^j`` (for reading; ill-conditioned)."""
+        result = self.coefficients
+        for axis in (0, 1):
+            n = result.shape[axis]
+            # Chebyshev -> powers of t, then t = (x - c)/h -> powers of x.
+            to_power = np.array([np.pad(cheb.cheb2poly(row), (0, n))[:n] for row in np.eye(n)])
+            c, h = self.center[axis], self.half[axis]
+            shift = np.array([[math.comb(i, k) * (-c) ** (i - k) / h ** i if k <= i else 0.0
+                               for k in range(n)] for i in range(n)])
+            change = to_power @ shift  # row: T_i as powers of x
+            result = change.T @ result if axis == 0 else result @ change
+        return result
+
+    def text(self, digits: int = 6) -> str:
+        """``s(x, y) = 0`` in the monomial basis of ``x`` and ``y``, for reading."""
+        q = self.monomial_coefficients()
+        largest = float(np.max(np.abs(q)))
+        terms = []
+        for total in range(q.shape[0] + q.shape[1] - 1, -1, -1):
+            for i in range(min(total, q.shape[0] - 1), -1, -1):
+                j = total - i
+                if j >= q.shape[1] or abs(q[i, j]) <= 1e-12 * largest:
+                    continue
+                monomial = "*".join(([f"x**{i}" if i > 1 else "x"] if i else [])
+                                    + ([f"y**{j}" if j > 1 else "y"] if j else []))
+                value = f"{abs(q[i, j]):.{digits}g}"
+                terms.append(("-" if q[i, j] < 0 else "+",
+                              f"{value}*{monomial}" if monomial else value))
+        if not terms:
+            return "0 = 0"
+        text = " ".join(f"{sign} {term}" for sign, term in terms)
+        return (text[2:] if text.startswith("+ ") else "-" + text[2:]) + " = 0"
+
+
+_DERIVATIVE_CACHE: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _derivative_matrix(n: int, k: int) -> np.ndarray:
+    """``D`` with ``D @ chebvander(t, n)[0]`` = the k-th derivatives of ``T_0..T_n`` at t."""
+    key = (n, k)
+    if key not in _DERIVATIVE_CACHE:
+        eye = np.eye(n + 1)
+        d = np.zeros((n + 1, n + 1))
+        d[:, :] = np.array([np.pad(cheb.chebder(eye[i], m=k), (0, k))[:n + 1]
+                            for i in range(n + 1)])
+        _DERIVATIVE_CACHE[key] = d
+    return _DERIVATIVE_CACHE[key]
+
+
+def implicit_polynomial(piece: Piece, slack: float = 0.0,
+                        max_degree: int | None = None) -> ImplicitPolynomial:
+    """Implicitize one polynomial piece by the Sylvester resultant (5.18).
+
+    Parameters
+    ----------
+    piece : controllers.approximation.Piece
+        ``p(l)``, degree ``N``.
+    slack : float, optional
+        How far [m] the curve may move when leading power coefficients
+        that hardly matter are dropped (lowering the degree); 0 drops only
+        those at rounding level. The laws pass ``(tol - error) / 2``.
+
+    Returns
+    -------
+    ImplicitPolynomial
+        Zero on the whole polynomial curve ``p(u)``, ``u`` real; normalized
+        so that ``|grad s| = 1`` at ``p`` of the piece's middle, pointing to
+        the left of ``p'``.
+    """
+    power = piece.power_coefficients()
+    mid = 0.5 * (piece.l0 + piece.l1)
+    samples = piece.evaluate(np.linspace(piece.l0, piece.l1, 65))
+    low, high = samples.min(axis=1), samples.max(axis=1)
+    size = max(float(np.max(high - low)), 1e-12)
+    center = 0.5 * (low + high)
+    half = 0.5 * (high - low) + _BOX_PAD * size
+    # Scaled coordinates keep the matrix entries O(1).
+    a = _trimmed((power[0] - np.eye(1, power.shape[1])[0] * center[0]) / half[0],
+                 slack / half[0])
+    b = _trimmed((power[1] - np.eye(1, power.shape[1])[0] * center[1]) / half[1],
+                 slack / half[1])
+    if len(a) < 2 or len(b) < 2:
+        raise PathError(f"piece [{piece.l0:g}, {piece.l1:g}]: a coordinate is constant; "
+                        "the resultant is not defined")
+    deg_x, deg_y = len(b) - 1, len(a) - 1  # Res is of degree deg b in x, deg a in y
+    if max_degree is not None and max(deg_x, deg_y) > max_degree:
+        raise PathError(f"piece [{piece.l0:.6g}, {piece.l1:.6g}]: s would have degree "
+                        f"{max(deg_x, deg_y)} > {max_degree}")
+    tx, ty = cheb.chebpts1(deg_x + 1), cheb.chebpts1(deg_y + 1)
+    matrices = []
+    for xv in tx:
+        for yv in ty:
+            p = list(a[::-1])
+            q = list(b[::-1])
+            p[-1] -= xv
+            q[-1] -= yv
+            matrices.append(sylvester_matrix(p, q))
+    values = np.linalg.det(np.array(matrices, dtype=float)).reshape(deg_x + 1, deg_y + 1)
+    vx, vy = cheb.chebvander(tx, deg_x), cheb.chebvander(ty, deg_y)
+    coefficients = np.linalg.solve(vx, np.linalg.solve(vy, values.T).T)
+    poly = ImplicitPolynomial(coefficients, (float(center[0]), float(center[1])),
+                              (float(half[0]), float(half[1])), max(deg_x, deg_y))
+    point = piece.evaluate([mid])[:, 0]
+    tangent = piece.derivative([mid])[:, 0]
+    d = poly.partials(point[0], point[1], 1)
+    grad = np.array([d[1, 0], d[0, 1]])
+    norm = float(np.hypot(*grad))
+    if not norm > 0.0 or not math.isfinite(norm):
+        raise PathError(f"piece [{piece.l0:g}, {piece.l1:g}]: the resultant has no "
+                        "gradient on the curve (singular point or degenerate piece)")
+    left = np.array([-tangent[1], tangent[0]])
+    sign = 1.0 if grad @ left >= 0.0 else -1.0
+    return ImplicitPolynomial(coefficients * (sign / norm), poly.center, poly.half,
+                              poly.degree)
+
+
+def _smoothstep(t: float) -> tuple[float, float, float, float]:
+    """C^3 step ``S(t) = t^4 (35 - 84 t + 70 t^2 - 20 t^3)`` and S', S'', S'''."""
+    u = 1.0 - t
+    return (t ** 4 * (35.0 - 84.0 * t + 70.0 * t * t - 20.0 * t ** 3),
+            140.0 * t ** 3 * u ** 3,
+            420.0 * t * t * u * u * (1.0 - 2.0 * t),
+            840.0 * t * u * (1.0 - 5.0 * t + 5.0 * t * t))
+
+
+@dataclass(frozen=True)
+class PieceReport:
+    """How well one implicitized piece represents the path.
+
+    Attributes
+    ----------
+    l0, l1 : float
+        The piece's interval with its blending zones.
+    degree : int
+        Degree of the approximating polynomials (both coordinates).
+    implicit_degree : int
+        Degree of ``s`` (after dropping leading coefficients within the slack).
+    error : float
+        Approximation error ``sup |sigma - p|`` on the interval [m].
+    residual : float
+        ``sup |s(sigma(l))|`` on the interval: with ``|grad s| ~ 1``, about
+        the distance from the path to the zero set of ``s`` [m].
+    gradient_min : float
+        Smallest ``|grad s|`` on the path over the interval (1 at the middle).
+    """
+
+    l0: float
+    l1: float
+    degree: int
+    implicit_degree: int
+    error: float
+    residual: float
+    gradient_min: float
+
+
+class PiecewiseImplicit(ImplicitForm):
+    """Chapter 5's implicit form: resultants of polynomial pieces, blended in ``l``.
+
+    Build it with :func:`piecewise_implicit`. ``s`` depends on the
+    closest-point parameter only through the blending weights.
+    """
+
+    uses_projection = True
+
+    def __init__(self, polynomials: Sequence[ImplicitPolynomial], breaks: np.ndarray,
+                 delta: float, closed: bool, reports: Sequence[PieceReport],
+                 method: str) -> None:
+        self.polynomials = tuple(polynomials)
+        self.breaks = np.asarray(breaks, dtype=float)
+        self.delta = float(delta)
+        self.closed = closed
+        self.reports = tuple(reports)
+        self.method = method
+        degrees = ", ".join(str(r.implicit_degree) for r in reports)
+        self.name = (f"{method} resultant ({len(self.polynomials)} pieces, degrees "
+                     f"{degrees})")
+
+    def weights(self, l: float) -> list[tuple[int, tuple[float, float, float, float]]]:
+        """Active pieces at ``l`` and the weight with its three derivatives in ``l``."""
+        b, n, delta = self.breaks, len(self.polynomials), self.delta
+        if self.closed:
+            l = b[0] + (l - b[0]) % (b[-1] - b[0])
+        p = int(np.clip(np.searchsorted(b, l, side="right") - 1, 0, n - 1))
+        one = (1.0, 0.0, 0.0, 0.0)
+        if l < b[p] + delta and (self.closed or p > 0):
+            q, start = (p - 1) % n, b[p] - delta
+        elif l > b[p + 1] - delta and (self.closed or p < n - 1):
+            q, start = (p + 1) % n, b[p + 1] - delta
+        else:
+            return [(p, one)]
+        s = _smoothstep(min(max((l - start) / (2.0 * delta), 0.0), 1.0))
+        scale = [1.0 / (2.0 * delta) ** k for k in range(4)]
+        rising = tuple(v * c for v, c in zip(s, scale))
+        falling = (1.0 - rising[0], -rising[1], -rising[2], -rising[3])
+        later = q if q == (p + 1) % n and l > b[p + 1] - delta else p
+        earlier = p if later == q else q
+        return [(later, rising), (earlier, falling)]
+
+    def jet_function(self, indices: Sequence[Index]) -> JetFunction:
+        order = max((i + j for i, j, _ in indices), default=0)
+        polynomials, weights = self.polynomials, self.weights
+
+        def jet(x: float, y: float, l: float) -> tuple[float, ...]:
+            out = [0.0] * len(indices)
+            for p, w in weights(l):
+                d = polynomials[p].partials(x, y, order)
+                for n, (i, j, k) in enumerate(indices):
+                    out[n] += w[k] * float(d[i, j])
+            return tuple(out)
+        return jet
+
+
+def piecewise_implicit(path: Path, method: str = "chebyshev", pieces: int = 0,
+                       tol: float = 1e-3) -> PiecewiseImplicit:
+    """Derive chapter 5's implicit form of ``path`` (approximation + resultant).
+
+    Parameters
+    ----------
+    path : Path
+        The parametric path (its ``implicit_expr`` is not used).
+    method : str
+        Approximant: ``"bernstein"`` (Algorithm 2), ``"bernstein-lsq"`` or
+        ``"chebyshev"``.
+    pieces : int
+        Number of equal pieces of ``[l0, l1]``; 0: the smallest power of two
+        for which every piece passes the checks with ``s`` of degree at most
+        :data:`AUTO_DEGREE`.
+    tol : float
+        Approximation tolerance per piece [m].
+
+    Returns
+    -------
+    PiecewiseImplicit
+
+    Raises
+    ------
+    PathError
+        If a piece cannot be implicitized accurately (residual, singular
+        point, degree), with the piece and the reason.
+    """
+    from .errors import ParameterError
+
+    def curve(ls: np.ndarray) -> np.ndarray:
+        return path.points(ls)
+
+    counts = [pieces] if pieces else [2 ** k for k in range(0 if not path.closed else 1, 9)]
+    last_error: Exception | None = None
+    for count in counts:
+        try:
+            return _build(path, curve, method, count, tol,
+                          None if pieces else AUTO_DEGREE)
+        except (ParameterError, PathError) as error:
+            if pieces:  # the user's choice: say why it fails
+                raise
+            last_error = error  # a piece needs a higher degree or fails: more pieces
+    raise PathError(f"cannot derive the implicit form by {method} with up to "
+                    f"{counts[-1]} pieces: {last_error}")
+
+
+def _build(path: Path, curve, method: str, count: int, tol: float,
+           max_implicit_degree: int | None) -> PiecewiseImplicit:
+    breaks = np.linspace(path.l0, path.l1, count + 1)
+    delta = OVERLAP * (breaks[1] - breaks[0])
+    polynomials, reports = [], []
+    for p in range(count):
+        lo = breaks[p] - (delta if path.closed or p > 0 else 0.0)
+        hi = breaks[p + 1] + (delta if path.closed or p < count - 1 else 0.0)
+        piece = approximate_curve(curve, lo, hi, pieces=1, tol=tol, method=method,
+                                  max_degree=MAX_DEGREE).pieces[0]
+        poly = implicit_polynomial(piece, 0.5 * max(tol - piece.error, 0.0),
+                                   max_implicit_degree)
+        ls = np.linspace(lo, hi, 201)
+        xy = curve(ls)
+        values = poly(xy[0], xy[1])
+        grads = np.array([poly.partials(x, y, 1) for x, y in xy.T])
+        gradient = np.hypot(grads[:, 1, 0], grads[:, 0, 1])
+        report = PieceReport(float(lo), float(hi), piece.degree, poly.degree, piece.error,
+                             float(np.max(np.abs(values))), float(np.min(gradient)))
+        where = f"piece [{lo:.6g}, {hi:.6g}] (degree {piece.degree}, {method})"
+        if not report.residual <= _RESIDUAL_FACTOR * max(tol, piece.error):
+            raise PathError(f"{where}: the resultant does not vanish on the path "
+                            f"(|s| up to {report.residual:.3g} against an approximation "
+                            f"error {piece.error:.3g}): the degree is too high to evaluate "
+                            "it accurately; use more pieces or another method")
+        if not report.gradient_min >= _GRADIENT_MIN:
+            raise PathError(f"{where}: grad s nearly vanishes on the path "
+                            f"(|grad s| = {report.gradient_min:.3g}): the polynomial curve "
+                            "has a singular point there; use more pieces")
+        _check_branches(poly, path, ls, where)
+        polynomials.append(poly)
+        reports.append(report)
+    return PiecewiseImplicit(polynomials, breaks, delta, path.closed, reports, method)
+
+
+def _check_branches(poly: ImplicitPolynomial, path: Path, ls: np.ndarray, where: str) -> None:
+    """Refuse a piece whose zero set crosses a normal of the path twice.
+
+    Along each normal segment ``sigma(l) + w n(l)``, ``|w| <= W`` (a third
+    of the radius of curvature, at most half the piece's size), ``s`` must
+    change sign exactly once: otherwise another branch of the resultant
+    (the polynomial curve beyond the piece, or an isolated real point)
+    lies inside the tube the law works in.
+    """
+    xy = path.points(ls)
+    d1, d2 = (np.array([path.derivatives(l)[k] for l in ls]).T for k in (1, 2))
+    speed = np.hypot(d1[0], d1[1])
+    kappa = np.abs(d1[0] * d2[1] - d1[1] * d2[0]) / speed ** 3
+    size = float(np.max(np.ptp(xy, axis=1)))
+    width = min(0.5 * size, 1.0 / (3.0 * max(float(kappa.max()), 1e-12)))
+    normal = np.array([-d1[1], d1[0]]) / speed
+    offsets = np.linspace(-width, width, 41)
+    for k in range(0, len(ls), 5):
+        points = xy[:, k:k + 1] + normal[:, k:k + 1] * offsets
+        signs = np.sign(poly(points[0], points[1]))
+        crossings = int(np.count_nonzero(signs[1:] * signs[:-1] < 0))
+        if crossings != 1:
+            raise PathError(f"{where}: the zero set of the resultant crosses the normal "
+                            f"at l = {ls[k]:.6g} {crossings} times within {width:.3g} of the "
+                            "path (a spurious branch near the path); use more pieces or "
+                            "another method")
