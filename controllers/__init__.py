@@ -8,6 +8,11 @@ from .law import ControlLaw, Evaluation, LawOutput, LawParameter
 from .lie import TransversalChain, lie_derivative, transversal_chain
 from .paths import Path, PathSpec, Projection
 from .dtfl import CarDTFL, DynamicTransverseLaw, UnicycleDTFL
+# Every module is imported with the package, none lazily: an FMU runs its
+# own copy of this package from the folder it was unpacked to, which a
+# master may delete after the run; a submodule first imported later in the
+# same process would then not be found.
+from . import approximation, implicitization  # noqa: F401  (chapter 5 forms)
 from .tfl import CarTFL, TransverseFeedbackLaw, UnicycleTFL
 
 LAWS: dict[str, type[ControlLaw]] = {law.model_name: law for law in
