@@ -177,6 +177,44 @@ def test_car_on_sine():
         assert omega == pytest.approx(expected, rel=1e-9, abs=1e-12)
 
 
+DERIVED = {"distance": {**SINE, "path_implicit": ""},
+           "chebyshev": {**SINE, "path_implicit": "", "path_implicit_method": "chebyshev"}}
+
+
+@pytest.mark.parametrize("method", list(DERIVED))
+@pytest.mark.parametrize("law_class", [UnicycleTFL, CarTFL])
+def test_derived_implicit_forms_linearize(method, law_class):
+    """With s derived from sigma alone (lambda joins the law's state), the
+    chain is still exactly linear off the path: xi_r' = v_t(xi)."""
+    law = law_class({**DERIVED[method], "v_nominal": 0.8})
+    assert law.form.uses_projection
+    plant, params = (UNICYCLE, {}) if law_class is UnicycleTFL else (CAR, {"wheelbase": 1.0})
+    k = law.effective_gains
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        position, _, kappa = sine_state(rng)
+        state = position if plant is UNICYCLE else [*position, math.atan(kappa)
+                                                    + rng.uniform(-0.1, 0.1)]
+        law._guess = None
+        rate, omega, xi = closed_loop_rate(law, plant, params, state)
+        assert abs(omega) < law.omega_max
+        assert rate == pytest.approx(sum(ki * x for ki, x in zip(k, xi)), rel=1e-5, abs=1e-5)
+
+
+@pytest.mark.parametrize("method, atol", [("distance", 1e-12), ("chebyshev", 2e-3)])
+def test_derived_forms_on_the_path(method, atol):
+    """On the path with tangent heading: xi = 0 (distance: exactly; chebyshev:
+    within the approximation tolerance 1e-3, |grad s| <= ~1) and omega = v kappa."""
+    law = UnicycleTFL({**DERIVED[method], "v_nominal": 1.0})
+    for x in np.linspace(-3, 3, 7):
+        law._guess = None
+        state = [x, math.sin(x), math.atan(math.cos(x))]
+        _, omega, xi, _ = split(law, law.evaluate(0.0, state).values)
+        np.testing.assert_allclose(xi, 0.0, atol=atol)
+        if method == "distance":
+            assert omega == pytest.approx(sine_curvature(x), rel=1e-9, abs=1e-12)
+
+
 # ---------------------------------------------------------------------------
 # singularity policy
 # ---------------------------------------------------------------------------
