@@ -98,9 +98,13 @@ def test_printed_determinant_5_21_has_a_wrong_x_coefficient():
     assert sympy.expand(coefficients.coeff_monomial(X) - CORRECT_X_COEFFICIENT) == 0
     # all other coefficients are printed correctly; the difference is -a0 b2^2 x
     assert sympy.expand(det - PRINTED_5_21) == sympy.expand(-A0 * B2 ** 2 * X)
-    corrected = PRINTED_5_21 + (CORRECT_X_COEFFICIENT - (
-        2 * A2 * B2 * B0 + A1 * B1 * B2 - A2 * B1 ** 2 - A0 * B2 ** 2)) * X
-    assert sympy.expand(det - corrected) == 0
+    # on the general curve (5.19) the corrected form vanishes identically in
+    # t, the printed one is off by a0 b2^2 x(t)
+    on_general = {X: A2 * T ** 2 + A1 * T + A0, Y: B2 * T ** 2 + B1 * T + B0}
+    corrected = PRINTED_5_21 - A0 * B2 ** 2 * X
+    assert sympy.expand(corrected.subs(on_general)) == 0
+    assert sympy.expand(PRINTED_5_21.subs(on_general)
+                        - A0 * B2 ** 2 * (A2 * T ** 2 + A1 * T + A0)) == 0
 
     # sigma(l) = (l^2 - 1, 2 l^2 + l): a2, a1, a0 = 1, 0, -1; b2, b1, b0 = 2, 1, 0
     example = {A2: 1, A1: 0, A0: -1, B2: 2, B1: 1, B0: 0}
@@ -123,9 +127,9 @@ CUBIC = ("l**3 - l", "l**2 + l/2", -1.0, 1.5)
 
 
 def exact_piece(curve):
+    """The chebyshev piece of an exactly polynomial curve: the curve itself."""
     x, y, l0, l1 = curve
-    piece = approximate(x, y, l0, l1, tol=1e-9, method="chebyshev").pieces[0]
-    return piece
+    return approximate(x, y, l0, l1, tol=1e-9, method="chebyshev").pieces[0]
 
 
 def parabola(l):
