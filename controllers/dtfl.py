@@ -62,7 +62,7 @@ from .expressions import differentiate, parse_expression
 from .gains import chain_poles, gains_from_lqr, gains_from_poles, parse_numbers
 from .law import ControlLaw, Evaluation, LawOutput, LawParameter, limit_steering, symbolic_work
 from .lie import closest_point_rate, compile_with_jet, lie_derivative, opaque_output
-from .tfl import PATH_PARAMETERS, path_from_params
+from .tfl import PATH_PARAMETERS, form_messages, path_from_params
 
 __all__ = ["DynamicTransverseLaw", "UnicycleDTFL", "CarDTFL"]
 
@@ -85,6 +85,7 @@ class DynamicTransverseLaw(ControlLaw):
         name = self.model_name
         r = self.relative_degree
         self.path, self.form = path_from_params(p, name)
+        self.setup_messages += form_messages(self.form)
         self.v_nominal = float(p["v_nominal"])
         if self.v_nominal == 0.0:
             raise ParameterError(f"{name}: v_nominal must be nonzero (D is singular at "
@@ -108,7 +109,7 @@ class DynamicTransverseLaw(ControlLaw):
         with symbolic_work(self.model_name):
             self._law = self._derive()
         self._warned = {"decoupling": False, "tube": False, "state": False,
-                        "steering": False}
+                        "steering": False, "limit": False}
         self._guess: float | None = None
         # Last finite diagnostics (xi, eta2..), reported while the law
         # cannot be evaluated; NaN never leaves the law.
@@ -269,9 +270,15 @@ class DynamicTransverseLaw(ControlLaw):
                            f"inverse, |u1| <= {self.u1_max:g}, |omega| <= {self.omega_max:g}")
             elif margin > 2.0 * self.margin_warn:
                 self._warned["decoupling"] = False
+        u1_raw, omega_raw = u1, omega
         u1 = min(max(u1 if math.isfinite(u1) else 0.0, -self.u1_max), self.u1_max)
         omega = min(max(omega if math.isfinite(omega) else 0.0, -self.omega_max),
                     self.omega_max)
+        clipped = u1 != u1_raw or omega != omega_raw
+        if clipped and not self._warned["limit"] and warning is None:
+            warning = (f"command limited: u1 = {u1_raw:.3g} (|u1| <= {self.u1_max:g}), omega = "
+                       f"{omega_raw:.3g} (|omega| <= {self.omega_max:g})")
+        self._warned["limit"] = clipped
         if "phi_max" in self.params and math.isfinite(y[3]):
             omega, active = limit_steering(y[3], omega, float(self.params["phi_max"]))
             if active and not self._warned["steering"] and warning is None:

@@ -42,7 +42,7 @@ from typing import Sequence
 import numpy as np
 from numpy.polynomial import chebyshev as cheb
 
-from .approximation import Piece, approximate_curve
+from .approximation import METHODS, Piece, approximate_curve
 from .errors import PathError
 from .implicit_forms import ImplicitForm, JetFunction
 from .lie import Index
@@ -55,13 +55,20 @@ __all__ = ["sylvester_matrix", "ImplicitPolynomial", "implicit_polynomial",
 
 AUTO_DEGREE = 8
 """Largest degree of ``s`` per piece when the law chooses the number of pieces."""
+MAX_IMPLICIT_DEGREE = 40
+"""Largest degree of ``s`` ever computed (memory: (N+1)^2 Sylvester matrices of size 2N)."""
+BLEND_JERK_WARN = 10.0
+"""Warn above this third derivative of s along the path from blending [1/m^2]."""
+AUTO_PIECES = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
+"""Piece counts the automatic choice tries, in order (more is not always better:
+a piece boundary may fall where a polynomial piece has a singular point)."""
 MAX_DEGREE = 200
 """Largest degree of the approximation per piece."""
 OVERLAP = 0.2
 """Half-width of the blending zone at a break point, as a fraction of a piece."""
 _TRIM = 1e-11  # power coefficients below this (relative) are rounding: lower degree
 _BOX_PAD = 0.5  # the Chebyshev box: the piece's bounding box padded by this x its size
-_RESIDUAL_FACTOR = 10.0  # accept |s(sigma)| up to this x the approximation error
+_RESIDUAL_FACTOR = 2.0  # accept |s| / |grad s| on the path up to this x the tolerance
 _GRADIENT_MIN = 0.05  # smallest |grad s| on the piece (1 at its middle)
 
 
@@ -133,6 +140,16 @@ class ImplicitPolynomial:
     half: tuple[float, float]
     degree: int
 
+    def __post_init__(self) -> None:
+        # Per axis, the stacked derivative matrices D_k / h^k (k = 0..3):
+        # one product gives the basis and its derivatives (called every step).
+        stacks = []
+        for axis in (0, 1):
+            n, h = self.coefficients.shape[axis] - 1, self.half[axis]
+            stacks.append(np.array([_derivative_matrix(n, k) / h ** k if k else np.eye(n + 1)
+                                    for k in range(4)]))
+        object.__setattr__(self, "_stacks", tuple(stacks))
+
     def partials(self, x: float, y: float, order: int = 3) -> np.ndarray:
         """All ``d^(i+j) s / dx^i dy^j`` for ``i, j <= order`` at one point.
 
@@ -142,15 +159,15 @@ class ImplicitPolynomial:
             Entry ``[i, j]``.
         """
         rows = []
-        for value, center, half, axis in ((x, self.center[0], self.half[0], 0),
-                                          (y, self.center[1], self.half[1], 1)):
+        for value, axis in ((x, 0), (y, 1)):
+            t = (value - self.center[axis]) / self.half[axis]
+            # T_0..T_n at t by the three-term recurrence (small n: cheaper
+            # than chebvander's array set-up).
             n = self.coefficients.shape[axis] - 1
-            t = (value - center) / half
-            basis = cheb.chebvander(t, n)[0]
-            derivs = [basis]
-            for k in range(1, order + 1):
-                derivs.append(_derivative_matrix(n, k) @ basis / half ** k)
-            rows.append(np.array(derivs))
+            basis = [1.0, t]
+            for _ in range(n - 1):
+                basis.append(2.0 * t * basis[-1] - basis[-2])
+            rows.append(self._stacks[axis][:order + 1] @ np.array(basis[:n + 1]))
         return rows[0] @ self.coefficients @ rows[1].T
 
     def __call__(self, x: ArrayLike, y: ArrayLike) -> np.ndarray:
@@ -245,19 +262,14 @@ def implicit_polynomial(piece: Piece, slack: float = 0.0,
         raise PathError(f"piece [{piece.l0:g}, {piece.l1:g}]: a coordinate is constant; "
                         "the resultant is not defined")
     deg_x, deg_y = len(b) - 1, len(a) - 1  # Res is of degree deg b in x, deg a in y
-    if max_degree is not None and max(deg_x, deg_y) > max_degree:
+    limit = MAX_IMPLICIT_DEGREE if max_degree is None else min(max_degree,
+                                                               MAX_IMPLICIT_DEGREE)
+    if max(deg_x, deg_y) > limit:
         raise PathError(f"piece [{piece.l0:.6g}, {piece.l1:.6g}]: s would have degree "
-                        f"{max(deg_x, deg_y)} > {max_degree}")
+                        f"{max(deg_x, deg_y)} > {limit} (a {deg_x + deg_y}-square Sylvester "
+                        "matrix per grid point)")
     tx, ty = cheb.chebpts1(deg_x + 1), cheb.chebpts1(deg_y + 1)
-    matrices = []
-    for xv in tx:
-        for yv in ty:
-            p = list(a[::-1])
-            q = list(b[::-1])
-            p[-1] -= xv
-            q[-1] -= yv
-            matrices.append(sylvester_matrix(p, q))
-    values = np.linalg.det(np.array(matrices, dtype=float)).reshape(deg_x + 1, deg_y + 1)
+    values = _resultant_grid(a, b, tx, ty)
     vx, vy = cheb.chebvander(tx, deg_x), cheb.chebvander(ty, deg_y)
     coefficients = np.linalg.solve(vx, np.linalg.solve(vy, values.T).T)
     poly = ImplicitPolynomial(coefficients, (float(center[0]), float(center[1])),
@@ -274,6 +286,30 @@ def implicit_polynomial(piece: Piece, slack: float = 0.0,
     sign = 1.0 if grad @ left >= 0.0 else -1.0
     return ImplicitPolynomial(coefficients * (sign / norm), poly.center, poly.half,
                               poly.degree)
+
+
+def _resultant_grid(a: np.ndarray, b: np.ndarray, tx: np.ndarray,
+                    ty: np.ndarray) -> np.ndarray:
+    """``det S(x, y)`` on the tensor grid ``tx x ty``, scaled to avoid overflow.
+
+    ``s`` is defined up to a constant factor, so the determinants are
+    computed as (sign, log|det|) and divided by the largest.
+    """
+    n, m = len(a) - 1, len(b) - 1
+    base = np.array(sylvester_matrix(list(a[::-1]), list(b[::-1])), dtype=float)
+    xs, ys = np.repeat(tx, len(ty)), np.tile(ty, len(tx))
+    matrices = np.broadcast_to(base, (len(xs), n + m, n + m)).copy()
+    # The constant coefficients a0 - x (rows of p) and b0 - y (rows of q).
+    rows_p, rows_q = np.arange(m), np.arange(n)
+    matrices[:, rows_p, rows_p + n] -= xs[:, None]
+    matrices[:, m + rows_q, rows_q + m] -= ys[:, None]
+    sign, logdet = np.linalg.slogdet(matrices)
+    finite = np.isfinite(logdet)
+    if not np.any(finite):
+        raise PathError("the Sylvester determinants are all zero: the polynomials share a "
+                        "factor (a degenerate piece)")
+    values = np.where(finite, sign * np.exp(logdet - np.max(logdet[finite])), 0.0)
+    return values.reshape(len(tx), len(ty))
 
 
 def _smoothstep(t: float) -> tuple[float, float, float, float]:
@@ -300,10 +336,10 @@ class PieceReport:
     error : float
         Approximation error ``sup |sigma - p|`` on the interval [m].
     residual : float
-        ``sup |s(sigma(l))|`` on the interval: with ``|grad s| ~ 1``, about
-        the distance from the path to the zero set of ``s`` [m].
-    gradient_min : float
-        Smallest ``|grad s|`` on the path over the interval (1 at the middle).
+        ``sup |s(sigma(l))| / |grad s(sigma(l))|`` on the interval: to first
+        order the distance from the path to the zero set of ``s`` [m].
+    gradient_min, gradient_max : float
+        Range of ``|grad s|`` on the path over the interval (1 at the middle).
     """
 
     l0: float
@@ -313,6 +349,7 @@ class PieceReport:
     error: float
     residual: float
     gradient_min: float
+    gradient_max: float
 
 
 class PiecewiseImplicit(ImplicitForm):
@@ -323,6 +360,8 @@ class PiecewiseImplicit(ImplicitForm):
     """
 
     uses_projection = True
+    warnings: tuple[str, ...] = ()
+    blend_jerk: float = 0.0
 
     def __init__(self, polynomials: Sequence[ImplicitPolynomial], breaks: np.ndarray,
                  delta: float, closed: bool, reports: Sequence[PieceReport],
@@ -361,14 +400,17 @@ class PiecewiseImplicit(ImplicitForm):
     def jet_function(self, indices: Sequence[Index]) -> JetFunction:
         order = max((i + j for i, j, _ in indices), default=0)
         polynomials, weights = self.polynomials, self.weights
+        rows_i = np.array([i for i, _, _ in indices], dtype=int)
+        rows_j = np.array([j for _, j, _ in indices], dtype=int)
+        orders_k = np.array([k for _, _, k in indices], dtype=int)
 
         def jet(x: float, y: float, l: float) -> tuple[float, ...]:
-            out = [0.0] * len(indices)
+            total = None
             for p, w in weights(l):
                 d = polynomials[p].partials(x, y, order)
-                for n, (i, j, k) in enumerate(indices):
-                    out[n] += w[k] * float(d[i, j])
-            return tuple(out)
+                term = np.asarray(w)[orders_k] * d[rows_i, rows_j]
+                total = term if total is None else total + term
+            return tuple(total.tolist())
         return jet
 
 
@@ -405,7 +447,10 @@ def piecewise_implicit(path: Path, method: str = "chebyshev", pieces: int = 0,
     def curve(ls: np.ndarray) -> np.ndarray:
         return path.points(ls)
 
-    counts = [pieces] if pieces else [2 ** k for k in range(0 if not path.closed else 1, 9)]
+    if method not in METHODS:
+        raise ParameterError(f"implicit method must be one of {', '.join(METHODS)}, "
+                             f"got {method!r}")
+    counts = [pieces] if pieces else [n for n in AUTO_PIECES if n > 1 or not path.closed]
     last_error: Exception | None = None
     for count in counts:
         try:
@@ -436,22 +481,55 @@ def _build(path: Path, curve, method: str, count: int, tol: float,
         values = poly(xy[0], xy[1])
         grads = np.array([poly.partials(x, y, 1) for x, y in xy.T])
         gradient = np.hypot(grads[:, 1, 0], grads[:, 0, 1])
-        report = PieceReport(float(lo), float(hi), piece.degree, poly.degree, piece.error,
-                             float(np.max(np.abs(values))), float(np.min(gradient)))
         where = f"piece [{lo:.6g}, {hi:.6g}] (degree {piece.degree}, {method})"
-        if not report.residual <= _RESIDUAL_FACTOR * max(tol, piece.error):
-            raise PathError(f"{where}: the resultant does not vanish on the path "
-                            f"(|s| up to {report.residual:.3g} against an approximation "
-                            f"error {piece.error:.3g}): the degree is too high to evaluate "
-                            "it accurately; use more pieces or another method")
-        if not report.gradient_min >= _GRADIENT_MIN:
+        if not float(np.min(gradient)) >= _GRADIENT_MIN:
             raise PathError(f"{where}: grad s nearly vanishes on the path "
-                            f"(|grad s| = {report.gradient_min:.3g}): the polynomial curve "
-                            "has a singular point there; use more pieces")
+                            f"(|grad s| from {np.min(gradient):.3g} to {np.max(gradient):.3g}, "
+                            "1 at the middle): the polynomial curve has a singular point "
+                            "there, or the degree is too high for the resultant to be "
+                            "evaluated; try another number of pieces or method")
+        report = PieceReport(float(lo), float(hi), piece.degree, poly.degree, piece.error,
+                             float(np.max(np.abs(values) / gradient)),
+                             float(np.min(gradient)), float(np.max(gradient)))
+        if not report.residual <= _RESIDUAL_FACTOR * tol:
+            raise PathError(f"{where}: the zero set of the resultant lies up to "
+                            f"{report.residual:.3g} from the path (|s| / |grad s|; the "
+                            f"approximation error is {piece.error:.3g}): rounding in the "
+                            f"resultant of degree {poly.degree}; try another number of "
+                            "pieces or method")
         _check_branches(poly, path, ls, where)
         polynomials.append(poly)
         reports.append(report)
-    return PiecewiseImplicit(polynomials, breaks, delta, path.closed, reports, method)
+    form = PiecewiseImplicit(polynomials, breaks, delta, path.closed, reports, method)
+    form.blend_jerk = _blend_jerk(form, path)
+    if form.blend_jerk > BLEND_JERK_WARN:
+        form.warnings = (f"the blending zones are short for the pieces' mismatch: the third "
+                         f"derivative of s along the path reaches {form.blend_jerk:.3g} 1/m^2 "
+                         f"there (over {BLEND_JERK_WARN:g}); a law of relative degree 3 (the "
+                         "car) swerves and saturates at the joints; use chebyshev, distance "
+                         "or fewer pieces",)
+    return form
+
+
+def _blend_jerk(form: PiecewiseImplicit, path: Path) -> float:
+    """Largest third derivative of ``s`` along the path from blending [1/m^2].
+
+    In a zone ``s = (1 - w) s_i + w s_j``; on the path ``s_i - s_j`` is of
+    the order of the approximation error, and the third derivative of
+    ``w`` of ``(2 delta)^-3``: this is what a relative-degree-3 law must
+    follow, per unit arc length cubed.
+    """
+    worst = 0.0
+    b, n = form.breaks, len(form.polynomials)
+    third = np.array([abs(_smoothstep(t)[3]) for t in np.linspace(0.0, 1.0, 41)])
+    for k in (range(n) if form.closed else range(1, n)):
+        ls = np.linspace(b[k] - form.delta, b[k] + form.delta, 41)
+        xy = path.points(ls)
+        speed = np.array([path.arc_speed(l) for l in ls])
+        mismatch = np.abs(form.polynomials[k](xy[0], xy[1])
+                          - form.polynomials[k - 1](xy[0], xy[1]))
+        worst = max(worst, float(np.max(mismatch * third / (2.0 * form.delta * speed) ** 3)))
+    return worst
 
 
 def _check_branches(poly: ImplicitPolynomial, path: Path, ls: np.ndarray, where: str) -> None:
@@ -478,5 +556,5 @@ def _check_branches(poly: ImplicitPolynomial, path: Path, ls: np.ndarray, where:
         if crossings != 1:
             raise PathError(f"{where}: the zero set of the resultant crosses the normal "
                             f"at l = {ls[k]:.6g} {crossings} times within {width:.3g} of the "
-                            "path (a spurious branch near the path); use more pieces or "
-                            "another method")
+                            "path (a spurious branch near the path); try another number of "
+                            "pieces or method")

@@ -125,6 +125,8 @@ class ControlLaw:
             value = self.params[p.name]
             if p.type == "Real" and not math.isfinite(float(value)):
                 raise ParameterError(f"{self.model_name}: parameter {p.name} = {value} is not finite")
+        self.setup_messages: list[tuple[bool, str]] = []
+        """What set-up found, for the log: ``(is_warning, text)``."""
 
     @classmethod
     def defaults(cls) -> dict[str, Any]:

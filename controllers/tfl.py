@@ -48,7 +48,7 @@ from .implicit_forms import IMPLICIT_METHODS, ImplicitForm, implicit_form
 from .lie import closest_point_rate, lie_derivative, opaque_output, transversal_chain
 from .paths import Path, PathSpec
 
-__all__ = ["PATH_PARAMETERS", "path_from_params", "TransverseFeedbackLaw", "UnicycleTFL",
+__all__ = ["PATH_PARAMETERS", "path_from_params", "form_messages", "TransverseFeedbackLaw", "UnicycleTFL",
            "CarTFL"]
 
 PATH_PARAMETERS = (
@@ -123,6 +123,15 @@ def path_from_params(p: Mapping[str, Any], name: str) -> tuple[Path, ImplicitFor
     return path, form
 
 
+def form_messages(form: ImplicitForm) -> list[tuple[bool, str]]:
+    """Log lines about a derived implicit form: what it is, and its warnings."""
+    if form.name == "path_implicit":
+        return []
+    lines = [(False, f"path_implicit derived: {form.name}")]
+    lines += [(True, w) for w in getattr(form, "warnings", ())]
+    return lines
+
+
 class TransverseFeedbackLaw(ControlLaw):
     """Fixed-speed TFL for a plant with heading state ``theta`` (index 2).
 
@@ -141,6 +150,7 @@ class TransverseFeedbackLaw(ControlLaw):
         p = self.params
         name = self.model_name
         self.path, self.form = path_from_params(p, name)
+        self.setup_messages += form_messages(self.form)
         self.v = float(p["v_nominal"])
         if self.v == 0.0:
             raise ParameterError(f"{name}: v_nominal must be nonzero (the relative degree "
@@ -175,6 +185,7 @@ class TransverseFeedbackLaw(ControlLaw):
             self._chain = self._derive()
         self._warned = False
         self._tube_warned = False
+        self._clip_warned = False
         self._guess: float | None = None
         self._last_xi: tuple[float, ...] = (0.0,) * self.relative_degree
 
@@ -256,6 +267,7 @@ class TransverseFeedbackLaw(ControlLaw):
             omega = numerator / lg_lf
         else:
             omega = math.copysign(self.omega_max, numerator)
+        clipped = abs(omega) > self.omega_max
         omega = min(max(omega, -self.omega_max), self.omega_max)  # policy 2
         if "phi_max" in self.params:  # the car: keep clear of phi = +-pi/2
             omega, _ = limit_steering(y[3], omega, float(self.params["phi_max"]))
@@ -267,6 +279,9 @@ class TransverseFeedbackLaw(ControlLaw):
                        f"{lg_lf:.3g}); omega limited to +-{self.omega_max:g}")
         elif margin > 2.0 * self.margin_warn:
             self._warned = False
+        if clipped and not self._clip_warned and warning is None:
+            warning = f"turn command limited to +-{self.omega_max:g} (omega_max)"
+        self._clip_warned = clipped
         return Evaluation((self.v, omega, *xi, margin), warning)
 
 

@@ -287,6 +287,8 @@ class ControllerSlave(FmuAdapter):
             if self._instance is None:
                 self._instance = self.law(self._params)
                 self._z = self._instance.initial_state()
+                for is_warning, text in self._instance.setup_messages:
+                    self._log(text, Fmi2Status.warning if is_warning else Fmi2Status.ok)
         except (ArithmeticError, ValueError, RecursionError) as error:
             self._build_error = self._failure = f"invalid parameters: {error}"
             self._log(self._failure, Fmi2Status.error)

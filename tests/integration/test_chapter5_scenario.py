@@ -15,13 +15,13 @@ from support import distances, run
 TOL = 1e-3  # path_implicit_tol of the scenario (the laws' default)
 
 # Tail bound per form (t >= 15 s, h = 0.01), measured with a margin.
-# distance: exact form, sampling error only (5e-5). chebyshev: 8 pieces of
-# degree 5 within TOL (5.8e-4). The Bernstein forms need 64 pieces of
-# degree 1-4 for TOL at a degree of s the resultant can be evaluated at;
-# such pieces are within TOL in position but their curvature is off by up to
-# ~8 TOL / width^2, so the car swerves by ~2e-2 at the joints where the
-# blended zero set bends (measured 2.4e-2 and 2.6e-2, periodic in eta1).
-BOUNDS = {"distance": 2e-4, "chebyshev": 1.2e-3, "bernstein-lsq": 4e-2, "bernstein": 4e-2}
+# distance: exact form, sampling error only (5.4e-5). chebyshev and
+# bernstein-lsq: 6 pieces, s of degree 5-7, within TOL (8.1e-4, 3.5e-4).
+# Algorithm 2 (bernstein) needs 64 pieces for TOL at a degree of s the
+# resultant can be evaluated at; its blending zones are then short for the
+# pieces' O(TOL) mismatch (the form warns at set-up: third derivative of s
+# along the path ~500 1/m^2), and the car swerves at the joints (2.6e-2).
+BOUNDS = {"distance": 2e-4, "chebyshev": 1.5e-3, "bernstein-lsq": 1.5e-3, "bernstein": 4e-2}
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +50,7 @@ def test_converges_and_stays_on_the_oval(runs, method):
 
 
 def test_exact_forms_beat_the_approximations(runs):
-    """distance < chebyshev < Bernstein forms, as the side-by-side table says."""
+    """distance < the better approximants < TOL < Algorithm 2, as the README's table says."""
     tails = {m: distances(r, p)[r.column("time") >= 15.0].max() for m, (r, p) in runs.items()}
-    assert tails["distance"] < tails["chebyshev"] < min(tails["bernstein"],
-                                                        tails["bernstein-lsq"])
-    assert tails["chebyshev"] < TOL
+    better = (tails["chebyshev"], tails["bernstein-lsq"])
+    assert tails["distance"] < min(better) and max(better) < TOL < tails["bernstein"]

@@ -175,7 +175,11 @@ def test_scenario_converges_and_stays(default_run, name):
     assert result.column("controller.tube_margin").min() > expect.tube_above
     assert np.abs(result.column("controller.omega")).max() <= OMEGA_MAX
     warnings = [r.message for r in result.log if r.status != "ok"]
-    assert warnings == [], warnings  # no singularity on the way
+    # No singularity on the way; a command limit during the first
+    # approach (omega_max) is logged, not hidden.
+    limits = [w for w in warnings if "command limited" in w]
+    assert warnings == limits, warnings
+    assert all(float(w.split("t = ")[1].split(":")[0]) < 1.0 for w in limits), limits
 
 
 # -- 2. speed tracking ---------------------------------------------------------------

@@ -31,7 +31,7 @@ import sympy
 
 from controllers.approximation import approximate, approximate_curve
 from controllers.dtfl import UnicycleDTFL
-from controllers.errors import PathError
+from controllers.errors import ParameterError, PathError
 from controllers.implicit_forms import ExpressionForm, distance_form, implicit_form
 from controllers.implicitization import (ImplicitPolynomial, PiecewiseImplicit,
                                          implicit_polynomial, piecewise_implicit,
@@ -264,9 +264,9 @@ def forms(paths) -> dict[str, PiecewiseImplicit]:
 
 
 def test_auto_pieces_on_the_thesis_curves(forms):
-    assert len(forms["sine"].polynomials) == 4 and not forms["sine"].closed
+    assert len(forms["sine"].polynomials) == 3 and not forms["sine"].closed
     assert len(forms["circle"].polynomials) == 4 and forms["circle"].closed
-    assert len(forms["cassini"].polynomials) == 8
+    assert len(forms["cassini"].polynomials) == 6
     for form in forms.values():
         assert all(r.implicit_degree <= 8 for r in form.reports)
         assert all(r.error < 1e-3 for r in form.reports)
@@ -424,21 +424,22 @@ def test_one_piece_on_a_closed_curve_has_a_singular_point(paths):
     # pieces = 1 on the unit circle: the piece with its blending zones covers
     # 1.4 turns, the polynomial curve crosses itself, grad s vanishes there.
     with pytest.raises(PathError, match=r"piece \[-1\.25664, 7\.53982\] \(degree 10, "
-                       r"chebyshev\): grad s nearly vanishes on the path \(\|grad s\| = "
-                       r"2\.87e-05\): the polynomial curve has a singular point there; "
-                       r"use more pieces"):
+                       r"chebyshev\): grad s nearly vanishes on the path \(\|grad s\| from "
+                       r"2\.87e-05 to 1, 1 at the middle\): the polynomial curve has a "
+                       r"singular point there, or the degree is too high for the resultant "
+                       r"to be evaluated; try another number of pieces or method"):
         piecewise_implicit(paths["circle"], "chebyshev", pieces=1)
-    # the automatic choice starts at 2 pieces for a closed path and finds 4
+    # the automatic choice starts at 2 pieces for a closed path and finds 4 (2, 3 fail)
     assert len(piecewise_implicit(paths["circle"], "chebyshev").polynomials) == 4
 
 
 def test_high_degree_resultant_loses_all_digits(paths):
     # (5.22) in 2 chebyshev pieces: degree 26; the determinant does not
-    # vanish even on the approximating polynomial itself: rounding.
+    # vanish even on the approximating polynomial itself: rounding, which
+    # shows as a gradient far from uniform along the piece.
     with pytest.raises(PathError, match=r"piece \[-0\.628319, 3\.76991\] \(degree 26, "
-                       r"chebyshev\): the resultant does not vanish on the path \(\|s\| up to "
-                       r"0\.06\d* against an approximation error 0\.000394\): the degree is too "
-                       r"high to evaluate it accurately"):
+                       r"chebyshev\): grad s nearly vanishes on the path \(\|grad s\| from "
+                       r"0\.00641 to 37\.6, 1 at the middle\).*or the degree is too high"):
         piecewise_implicit(paths["5.22"], "chebyshev", pieces=2)
     piece = approximate_curve(paths["5.22"].points, -0.2 * PI, 1.2 * PI, tol=1e-3,
                               method="chebyshev").pieces[0]
@@ -449,9 +450,9 @@ def test_high_degree_resultant_loses_all_digits(paths):
 def test_high_degree_bernstein_piece_fails_the_residual_check(paths):
     # (5.8) in 8 Bernstein pieces at 0.01: the first piece has degree 39;
     # its resultant is wrong by 0.57 on the polynomial curve itself.
-    with pytest.raises(PathError, match=r"piece \[0, 1\.88496\] \(degree 39, bernstein\): the "
-                       r"resultant does not vanish on the path \(\|s\| up to 0\.5\d* against an "
-                       r"approximation error 0\.00983\): the degree is too high"):
+    with pytest.raises(PathError, match=r"piece \[0, 1\.88496\] \(degree 39, bernstein\): grad "
+                       r"s nearly vanishes on the path \(\|grad s\| from [\d.e-]+ to [\d.]+, .*"
+                       r"the degree is too high"):
         piecewise_implicit(paths["sine"], "bernstein", pieces=8, tol=0.01)
     piece = approximate_curve(paths["sine"].points, 0.0, 1.2 * PI / 2, tol=0.01,
                               method="bernstein").pieces[0]
@@ -460,13 +461,14 @@ def test_high_degree_bernstein_piece_fails_the_residual_check(paths):
     assert np.max(np.abs(s(*piece.evaluate(np.linspace(piece.l0, piece.l1, 201))))) > 0.1
 
 
-def test_residual_check_also_fires_where_grad_s_is_far_from_uniform(paths):
-    # (5.8) in 2 Bernstein pieces at 0.2, piece 2 of degree 31. The message
-    # blames rounding, but the resultant (without dropping coefficients)
-    # vanishes on the polynomial curve to 1e-8: |s| on the path is large
-    # because |grad s| grows to ~200 away from the middle where it is 1.
+def test_far_from_uniform_grad_s_is_not_blamed_on_rounding(paths):
+    # (5.8) in 2 Bernstein pieces at 0.2, piece 2 of degree 31: the
+    # resultant (without dropping coefficients) vanishes on the polynomial
+    # curve to 1e-8 and |grad s| grows to ~200 away from the middle; the
+    # residual is measured as |s| / |grad s|, so what fails is the branch
+    # check (the polynomial curve of degree 31 comes back near the path).
     with pytest.raises(PathError, match=r"piece \[5\.02655, 12\.5664\] \(degree 31, bernstein\): "
-                       r"the resultant does not vanish on the path"):
+                       r"the zero set of the resultant crosses the normal at l = 6\.53451 2 times"):
         piecewise_implicit(paths["sine"], "bernstein", pieces=2, tol=0.2)
     piece = approximate_curve(paths["sine"].points, 1.6 * PI, 4 * PI, tol=0.2,
                               method="bernstein").pieces[0]
@@ -478,15 +480,15 @@ def test_residual_check_also_fires_where_grad_s_is_far_from_uniform(paths):
     assert norms.max() / norms.min() > 1e4
 
 
-def test_overflowing_determinant_is_reported_as_no_gradient(paths):
-    # (5.22) in 1 chebyshev piece: degree 45, every Sylvester determinant on
-    # the Chebyshev grid overflows; reported as "no gradient".
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        with pytest.raises(PathError, match=r"piece \[-1\.25664, 7\.53982\]: the resultant has "
-                           r"no gradient on the curve \(singular point or degenerate piece\)"):
+def test_degree_cap_before_any_determinant(paths):
+    # (5.22) in 1 chebyshev piece: s of degree 45, 46^2 Sylvester matrices of
+    # size 89 (and Bernstein pieces of degree ~150 would need ~17 GB): refused
+    # before anything is computed.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow either
+        with pytest.raises(PathError, match=r"piece \[-1\.25664, 7\.53982\]: s would have "
+                           r"degree 45 > 40 \(a 89-square Sylvester matrix per grid point\)"):
             piecewise_implicit(paths["5.22"], "chebyshev", pieces=1)
-    assert any("overflow" in str(w.message) for w in caught)
 
 
 def test_spurious_branch_of_the_polynomial_curve(paths):
@@ -495,7 +497,7 @@ def test_spurious_branch_of_the_polynomial_curve(paths):
     with pytest.raises(PathError, match=r"piece \[0\.628319, 1\.72788\] \(degree 5, "
                        r"bernstein-lsq\): the zero set of the resultant crosses the normal at "
                        r"l = 1\.61792 2 times within 0\.349 of the path \(a spurious branch "
-                       r"near the path\); use more pieces or another method"):
+                       r"near the path\); try another number of pieces or method"):
         piecewise_implicit(paths["cassini"], "bernstein-lsq", pieces=8)
     path = paths["cassini"]
     lo, hi = 0.2 * PI, 0.55 * PI
@@ -507,14 +509,14 @@ def test_spurious_branch_of_the_polynomial_curve(paths):
     far = (u < lo) | (u > hi)
     distance = np.hypot(*(piece.evaluate(u[far]) - path.point(l)[:, None]))
     assert distance.min() < 0.349
-    # and the automatic choice (chebyshev here) avoids it with the same count
-    assert len(piecewise_implicit(path, "chebyshev").polynomials) == 8
+    # and chebyshev passes with this count
+    assert len(piecewise_implicit(path, "chebyshev", pieces=8).polynomials) == 8
 
 
 def test_bad_method_in_auto_mode_is_reported(paths):
-    with pytest.raises(PathError, match=r"cannot derive the implicit form by nope with up to "
-                       r"256 pieces: method 'nope' is not one of bernstein, bernstein-lsq, "
-                       r"chebyshev"):
+    # refused at once, not after trying every piece count
+    with pytest.raises(ParameterError, match=r"^implicit method must be one of bernstein, "
+                       r"bernstein-lsq, chebyshev, got 'nope'$"):
         piecewise_implicit(paths["circle"], "nope")
 
 
@@ -562,3 +564,19 @@ def test_expression_form_and_implicit_form_dispatch(paths):
     with pytest.raises(PathError, match=r"my form: cannot evaluate s and its derivatives at "
                        r"\(x, y\) = \(-1, 0\)"):
         f(-1.0, 0.0, 0.0)
+
+
+def test_short_blend_zones_are_warned_about_and_logged(paths):
+    """Algorithm 2 at 1e-3 needs 64 pieces on the oval: the form says so at set-up,
+    and a law built on it puts the warning in its set-up messages (FMU log)."""
+    form = piecewise_implicit(paths["cassini"], "bernstein", 0, 1e-3)
+    assert len(form.polynomials) == 64 and form.blend_jerk > 100
+    assert "blending zones are short" in form.warnings[0]
+    good = piecewise_implicit(paths["cassini"], "chebyshev", 0, 1e-3)
+    assert good.blend_jerk < 10 and good.warnings == ()
+    spec = SPECS["cassini"]
+    law = UnicycleDTFL({**UnicycleDTFL.defaults(), "path_x": spec.x, "path_y": spec.y,
+                        "path_implicit": "", "path_implicit_method": "bernstein"})
+    assert [w for w, _ in law.setup_messages] == [False, True]
+    assert law.setup_messages[0][1].startswith("path_implicit derived: bernstein resultant "
+                                               "(64 pieces")
