@@ -61,7 +61,8 @@ from .errors import ParameterError, PathError
 from .expressions import differentiate, parse_expression
 from .gains import chain_poles, gains_from_lqr, gains_from_poles, parse_numbers
 from .law import ControlLaw, Evaluation, LawOutput, LawParameter, limit_steering, symbolic_work
-from .lie import closest_point_rate, compile_with_jet, lie_derivative, opaque_output
+from .lie import (closest_point_rate, compile_with_jet, lie_derivative, opaque_curve,
+                  opaque_output)
 from .tfl import PATH_PARAMETERS, form_messages, path_from_params
 
 __all__ = ["DynamicTransverseLaw", "UnicycleDTFL", "CarDTFL"]
@@ -163,7 +164,8 @@ class DynamicTransverseLaw(ControlLaw):
         # Extension (2.13, 3.5): zeta1' = zeta2, ..., zeta_{r-1}' = u1.
         drift_zeta = [*zeta[1:], 0]
         y_rate = [lie_derivative(h, drift_x, x) for h in output]
-        lam_rate, _ = closest_point_rate(path.sigma_expr, lam, output, y_rate)
+        sigma = opaque_curve(lam)
+        lam_rate, _ = closest_point_rate(sigma, lam, output, y_rate)
         states = [*x, *zeta, lam]
         f = [*drift_x, *drift_zeta, lam_rate]
         g1 = [0] * len(x) + [0] * (r - 2) + [1, 0]
@@ -172,7 +174,7 @@ class DynamicTransverseLaw(ControlLaw):
                                lam if self.form.uses_projection else None)
         f, g1, g2 = opaque.fields
         states = opaque.states
-        d1 = [differentiate(c, lam) for c in path.sigma_expr]
+        d1 = [sympy.diff(c, lam) for c in sigma]
         arc_speed = sympy.sqrt(d1[0] ** 2 + d1[1] ** 2)
         eta = [arc_speed * lam_rate]                      # eta2 = d(eta1)/dt, cf. (3.21)
         for _ in range(r - 2):
@@ -185,9 +187,11 @@ class DynamicTransverseLaw(ControlLaw):
                  lie_derivative(top_eta, f, states), lie_derivative(top_xi, f, states),
                  lie_derivative(top_eta, g1, states), lie_derivative(top_eta, g2, states),
                  lie_derivative(top_xi, g1, states), lie_derivative(top_xi, g2, states)]
-        self.symbols = {"states": states, "f": f, "g1": g1, "g2": g2, "xi": xi, "eta": eta}
-        function, jet = compile_with_jet(exprs, [*x, *zeta, lam], opaque.alpha)
+        self.symbols = {"states": states, "f": f, "g1": g1, "g2": g2, "xi": xi, "eta": eta,
+                        "sigma": sigma}
+        function, jet, curve = compile_with_jet(exprs, [*x, *zeta, lam], opaque.alpha, sigma)
         self._jet = self.form.jet_function(jet)
+        self._curve = curve
         return function
 
     # -- interface --------------------------------------------------------------
@@ -229,7 +233,8 @@ class DynamicTransverseLaw(ControlLaw):
             if tube >= self.tube_min:
                 try:
                     jet = self._jet(point[0], point[1], projection.l)
-                    values = self._law(*y, *z, projection.l, *jet)
+                    c = self.path.curve_jet(projection.l)
+                    values = self._law(*y, *z, projection.l, *jet, *[c[i] for i in self._curve])
                     ok = all(math.isfinite(w) for w in values)
                 except (ArithmeticError, ValueError, PathError):
                     ok = False

@@ -31,10 +31,10 @@ import sympy
 
 from .errors import PathError
 from .expressions import differentiate
-from .lie import Index
+from .lie import Index, compile_with_jet, opaque_curve
 from .paths import Path
 
-__all__ = ["ImplicitForm", "ExpressionForm", "distance_form", "implicit_form",
+__all__ = ["ImplicitForm", "ExpressionForm", "DistanceForm", "distance_form", "implicit_form",
            "IMPLICIT_METHODS"]
 
 JetFunction = Callable[[float, float, float], tuple[float, ...]]
@@ -118,30 +118,54 @@ class ExpressionForm(ImplicitForm):
         return jet
 
 
-def distance_form(path: Path) -> ExpressionForm:
-    """The signed distance to ``path`` through its closest point.
+class DistanceForm(ImplicitForm):
+    """The signed distance to a path through its closest point.
 
     ``s(x, y, l) = ((x, y) - sigma(l)) . (-sigma2'(l), sigma1'(l)) / |sigma'(l)|``,
     evaluated at ``l = lambda*(x, y)``: positive to the left of the
     direction of travel. At the closest point ``ds/dl = 0``, so its
     gradient is the unit normal and the transversal states are the
-    distance and its time derivatives.
+    distance and its time derivatives. Derived once with sigma opaque
+    (:func:`controllers.lie.opaque_curve`), so its cost does not grow with
+    the path's expressions; the jet reads ``Path.curve_jet``.
 
     Parameters
     ----------
     path : Path
         Any regular curve (closed or open, any speed).
-
-    Returns
-    -------
-    ExpressionForm
-        With ``uses_projection`` true.
     """
-    l, x, y = path.l_symbol, path.x_symbol, path.y_symbol
-    s1, s2 = path.sigma_expr
-    d1, d2 = differentiate(s1, l), differentiate(s2, l)
-    expr = ((x - s1) * (-d2) + (y - s2) * d1) / sympy.sqrt(d1 ** 2 + d2 ** 2)
-    return ExpressionForm(expr, x, y, l, name="signed distance")
+
+    uses_projection = True
+    name = "signed distance"
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def jet_function(self, indices: Sequence[Index]) -> JetFunction:
+        x, y, l = sympy.symbols("x y l", real=True)
+        sigma = opaque_curve(l)
+        d1 = [sympy.diff(c, l) for c in sigma]
+        expr = ((x - sigma[0]) * (-d1[1]) + (y - sigma[1]) * d1[0]) / sympy.sqrt(
+            d1[0] ** 2 + d1[1] ** 2)
+        parts = []
+        for index in indices:
+            term = expr
+            for variable, order in zip((x, y, l), index):
+                if order:
+                    term = sympy.diff(term, variable, order)
+            parts.append(term)
+        compiled, _, positions = compile_with_jet(parts, [x, y, l], sympy.S.Zero, sigma)
+        curve_jet = self.path.curve_jet
+
+        def jet(px: float, py: float, pl: float) -> tuple[float, ...]:
+            c = curve_jet(pl)
+            return tuple(compiled(px, py, pl, *[c[i] for i in positions]))
+        return jet
+
+
+def distance_form(path: Path) -> DistanceForm:
+    """The signed distance to ``path`` through its closest point (:class:`DistanceForm`)."""
+    return DistanceForm(path)
 
 
 def implicit_form(path: Path, method: str = "distance", pieces: int = 0,

@@ -35,6 +35,7 @@ the path (a spurious branch inside the tube).
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -368,6 +369,7 @@ class PiecewiseImplicit(ImplicitForm):
                  method: str) -> None:
         self.polynomials = tuple(polynomials)
         self.breaks = np.asarray(breaks, dtype=float)
+        self._break_list = [float(v) for v in self.breaks]
         self.delta = float(delta)
         self.closed = closed
         self.reports = tuple(reports)
@@ -378,10 +380,11 @@ class PiecewiseImplicit(ImplicitForm):
 
     def weights(self, l: float) -> list[tuple[int, tuple[float, float, float, float]]]:
         """Active pieces at ``l`` and the weight with its three derivatives in ``l``."""
-        b, n, delta = self.breaks, len(self.polynomials), self.delta
+        b, n, delta = self._break_list, len(self.polynomials), self.delta
         if self.closed:
             l = b[0] + (l - b[0]) % (b[-1] - b[0])
-        p = int(np.clip(np.searchsorted(b, l, side="right") - 1, 0, n - 1))
+        # bisect on a list of floats: numpy's scalar calls cost more than the rest.
+        p = min(max(bisect.bisect_right(b, l) - 1, 0), n - 1)
         one = (1.0, 0.0, 0.0, 0.0)
         if l < b[p] + delta and (self.closed or p > 0):
             q, start = (p - 1) % n, b[p] - delta

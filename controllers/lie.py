@@ -19,7 +19,10 @@ from sympy.core.function import AppliedUndef
 from .expressions import differentiate
 
 __all__ = ["lie_derivative", "TransversalChain", "transversal_chain", "OpaqueOutput",
-           "opaque_output", "closest_point_rate", "compile_with_jet"]
+           "opaque_output", "opaque_curve", "closest_point_rate", "compile_with_jet"]
+
+CURVE_ORDER = 4
+"""Highest derivative of sigma a compiled law may take (Path.curve_jet)."""
 
 Index = tuple[int, int, int]
 """Orders ``(i, j, k)`` of a partial derivative d^(i+j+k) s / dx^i dy^j dl^k."""
@@ -106,6 +109,17 @@ def opaque_output(output: Sequence[sympy.Expr], states: Sequence[sympy.Symbol],
     return OpaqueOutput(alpha, (*states, *point), augmented)
 
 
+def opaque_curve(lam: sympy.Symbol) -> tuple[sympy.Expr, sympy.Expr]:
+    """``sigma1(lambda), sigma2(lambda)`` as undefined functions.
+
+    The chains are derived with the path opaque too, so that their size
+    does not grow with the path's expressions (a Cassinian oval's nested
+    square roots cost seconds of differentiation); the compiled law takes
+    sigma and its derivatives at lambda as arguments (``Path.curve_jet``).
+    """
+    return sympy.Function("sigma1")(lam), sympy.Function("sigma2")(lam)
+
+
 def closest_point_rate(sigma: Sequence[sympy.Expr], lam: sympy.Symbol,
                        point: Sequence[sympy.Expr], point_rate: Sequence[sympy.Expr]
                        ) -> tuple[sympy.Expr, sympy.Expr]:
@@ -134,36 +148,62 @@ def closest_point_rate(sigma: Sequence[sympy.Expr], lam: sympy.Symbol,
 
 
 def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
-                     alpha: sympy.Expr) -> tuple[Callable[..., tuple], tuple[Index, ...]]:
-    """Compile expressions of the opaque ``s`` into ``function(*args, *jet)``.
+                     alpha: sympy.Expr, curve: Sequence[sympy.Expr] = ()
+                     ) -> tuple[Callable[..., tuple], tuple[Index, ...], tuple[int, ...]]:
+    """Compile expressions of the opaque ``s`` (and ``sigma``) into one function.
 
     Every ``s`` and partial derivative of ``s`` in ``exprs`` becomes one
-    argument after ``args``; the second result lists their orders, so the
-    caller asks the implicit form for exactly that jet.
+    argument after ``args``, then every derivative of the opaque curve
+    ``sigma1, sigma2`` (:func:`opaque_curve`) that occurs.
+
+    Returns
+    -------
+    function : callable
+        ``function(*args, *s_jet, *curve_values)``.
+    jet : tuple of Index
+        The partials of ``s`` it takes, in order (ask the form for them).
+    curve : tuple of int
+        Positions in ``Path.curve_jet(l)`` of the curve values it takes.
     """
-    if not isinstance(alpha, AppliedUndef):  # a concrete s: nothing to supply
-        function = sympy.lambdify(list(args), list(exprs), modules="math", cse=True)
-        return function, ()
-    variables = alpha.args
-    found = {alpha}
-    for e in exprs:
-        found |= {d for d in e.atoms(sympy.Derivative) if d.expr == alpha}
+    mapping: dict[sympy.Expr, sympy.Symbol] = {}
+    indices: tuple[Index, ...] = ()
+    jet: list[sympy.Symbol] = []
+    if isinstance(alpha, AppliedUndef):  # else a concrete s: nothing to supply
+        variables = alpha.args
+        found = {alpha}
+        for e in exprs:
+            found |= {d for d in e.atoms(sympy.Derivative) if d.expr == alpha}
 
-    def orders(term: sympy.Expr) -> Index:
-        if term == alpha:
-            return (0, 0, 0)
-        count = dict(term.variable_count)
-        padded = [count.get(v, 0) for v in variables] + [0] * (3 - len(variables))
-        return (padded[0], padded[1], padded[2])
+        def orders(term: sympy.Expr) -> Index:
+            if term == alpha:
+                return (0, 0, 0)
+            count = dict(term.variable_count)
+            padded = [count.get(v, 0) for v in variables] + [0] * (3 - len(variables))
+            return (padded[0], padded[1], padded[2])
 
-    terms = sorted(found, key=lambda t: (sum(orders(t)), orders(t)))
-    indices = tuple(orders(t) for t in terms)
-    jet = sympy.symbols([f"s_{i}{j}{k}" for i, j, k in indices], real=True)
-    mapping = dict(zip(terms, jet))
+        terms = sorted(found, key=lambda t: (sum(orders(t)), orders(t)))
+        indices = tuple(orders(t) for t in terms)
+        jet = list(sympy.symbols([f"s_{i}{j}{k}" for i, j, k in indices], real=True))
+        mapping.update(zip(terms, jet))
+    positions: list[int] = []
+    curve_symbols: list[sympy.Symbol] = []
+    for component, function in enumerate(curve):
+        terms = {function} | {d for e in exprs for d in e.atoms(sympy.Derivative)
+                              if d.expr == function}
+        for term in sorted(terms, key=lambda t: 0 if t == function else t.derivative_count):
+            order = 0 if term == function else term.derivative_count
+            if order > CURVE_ORDER:
+                raise ValueError(f"the law needs sigma^({order}); Path.curve_jet stops at "
+                                 f"{CURVE_ORDER}")
+            symbol = sympy.Symbol(f"sigma{component + 1}_{order}", real=True)
+            mapping[term] = symbol
+            curve_symbols.append(symbol)
+            positions.append(2 * order + component)
     replaced = [sympy.sympify(e).xreplace(mapping) for e in exprs]
     # cse shares the many common subterms of the nested derivatives.
-    function = sympy.lambdify([*args, *jet], replaced, modules="math", cse=True)
-    return function, indices
+    function = sympy.lambdify([*args, *jet, *curve_symbols], replaced, modules="math",
+                              cse=True)
+    return function, indices, tuple(positions)
 
 
 @dataclass(frozen=True)
@@ -181,9 +221,11 @@ class TransversalChain:
     extra : tuple of sympy.Expr
         Further expressions compiled alongside (diagnostics).
     function : callable
-        ``function(*args, *jet) -> tuple`` of ``xi..., lf_r, lg_lf, extra...``.
+        ``function(*args, *jet, *curve) -> tuple`` of ``xi..., lf_r, lg_lf, extra...``.
     jet : tuple of Index
         The partial derivatives of ``s`` that ``function`` takes after ``args``.
+    curve : tuple of int
+        Then the positions in ``Path.curve_jet`` of the curve values it takes.
     """
 
     xi: tuple[sympy.Expr, ...]
@@ -192,12 +234,14 @@ class TransversalChain:
     extra: tuple[sympy.Expr, ...]
     function: Callable[..., tuple]
     jet: tuple[Index, ...]
+    curve: tuple[int, ...] = ()
 
 
 def transversal_chain(alpha: sympy.Expr, f: Sequence[sympy.Expr], g: Sequence[sympy.Expr],
                       states: Sequence[sympy.Symbol], relative_degree: int,
                       extra: Sequence[sympy.Expr] = (),
-                      args: Sequence[sympy.Symbol] | None = None) -> TransversalChain:
+                      args: Sequence[sympy.Symbol] | None = None,
+                      curve: Sequence[sympy.Expr] = ()) -> TransversalChain:
     """Derive and compile the transversal chain of ``alpha``.
 
     Parameters
@@ -217,6 +261,8 @@ def transversal_chain(alpha: sympy.Expr, f: Sequence[sympy.Expr], g: Sequence[sy
     args : sequence of sympy.Symbol, optional
         Numeric arguments of the compiled function before the jet
         (default: ``states``).
+    curve : sequence of sympy.Expr, optional
+        The opaque ``sigma1, sigma2`` if the fields use them.
 
     Returns
     -------
@@ -231,6 +277,7 @@ def transversal_chain(alpha: sympy.Expr, f: Sequence[sympy.Expr], g: Sequence[sy
         xi.append(lie_derivative(xi[-1], f, states))
     lf_r = lie_derivative(xi[-1], f, states)
     lg_lf = lie_derivative(xi[-1], g, states)
-    function, jet = compile_with_jet([*xi, lf_r, lg_lf, *extra],
-                                     states if args is None else args, alpha)
-    return TransversalChain(tuple(xi), lf_r, lg_lf, tuple(extra), function, jet)
+    function, jet, positions = compile_with_jet([*xi, lf_r, lg_lf, *extra],
+                                                states if args is None else args, alpha,
+                                                curve)
+    return TransversalChain(tuple(xi), lf_r, lg_lf, tuple(extra), function, jet, positions)

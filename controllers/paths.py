@@ -179,6 +179,8 @@ class Path:
         # One scalar function for all 8 numbers: called every control step.
         self._f: Callable[[float], tuple] = sympy.lambdify(l, interleaved, modules="math", cse=True)
         self._fvec = sympy.lambdify(l, interleaved[:4], modules="numpy")
+        self._jet4: Callable[[float], tuple] | None = None
+        self._jet4_last: tuple[float, tuple[float, ...]] = (math.nan, ())
         self._speed_f = sympy.lambdify(
             l, sympy.sqrt(self._dx[1] ** 2 + self._dy[1] ** 2), modules="math")
 
@@ -518,6 +520,32 @@ class Path:
     def points(self, ls: np.ndarray) -> np.ndarray:
         """Return sigma at many parameters (not wrapped), shape (2, len(ls))."""
         return self._vector_sigma(np.asarray(ls, dtype=float).reshape(-1))[:2]
+
+    def curve_jet(self, l: float) -> tuple[float, ...]:
+        """sigma and its first four derivatives at l, interleaved (10 numbers).
+
+        ``(s1, s2, s1', s2', ..., s1, s2)``, wrapped for closed
+        curves: what the laws, derived with sigma opaque, take at each step.
+        The fourth derivatives are derived and compiled on first use.
+        """
+        if self._jet4 is None:
+            fourth = [differentiate(self._dx[3], self.l_symbol, what="path_x"),
+                      differentiate(self._dy[3], self.l_symbol, what="path_y")]
+            exprs = [e for pair in zip(self._dx, self._dy) for e in pair] + fourth
+            self._jet4 = sympy.lambdify(self.l_symbol, exprs, modules="math", cse=True)
+        l = float(l)
+        if self.period is not None:
+            l = self._wrap(l)
+        if l == self._jet4_last[0]:  # the law and its form ask for the same l
+            return self._jet4_last[1]
+        try:
+            vals = _real_tuple(self._jet4(l))
+        except _EVAL_ERRORS as exc:
+            raise self._eval_error(l, exc) from None
+        if vals is None:
+            raise self._eval_error(l, None)
+        self._jet4_last = (l, vals)
+        return vals
 
     def tube_margin(self, l: float, p: Sequence[float] | np.ndarray) -> float:
         """Return ``1 - kappa d`` at the closest point ``sigma(l)`` of ``p``.

@@ -45,7 +45,8 @@ from plants.unicycle import UNICYCLE
 from .errors import ParameterError, PathError
 from .law import ControlLaw, Evaluation, LawOutput, LawParameter, limit_steering, symbolic_work
 from .implicit_forms import IMPLICIT_METHODS, ImplicitForm, implicit_form
-from .lie import closest_point_rate, lie_derivative, opaque_output, transversal_chain
+from .lie import (closest_point_rate, lie_derivative, opaque_curve, opaque_output,
+                  transversal_chain)
 from .paths import Path, PathSpec
 
 __all__ = ["PATH_PARAMETERS", "path_from_params", "form_messages", "TransverseFeedbackLaw", "UnicycleTFL",
@@ -198,14 +199,15 @@ class TransverseFeedbackLaw(ControlLaw):
         g_v, g_omega = self.plant.columns(states, model_params, sympy)
         f = [self.v * c for c in g_v]
         output = self.plant.output(states, model_params, sympy)
-        args, lam = list(states), None
+        args, lam, sigma = list(states), None, ()
         states, g = list(states), list(g_omega)
         if self.form.uses_projection:
             # The form reads the closest point: lambda joins the state.
             lam = self.path.l_symbol
+            sigma = opaque_curve(lam)
             rates = [[lie_derivative(h, field, states) for h in output] for field in (f, g)]
-            f.append(closest_point_rate(self.path.sigma_expr, lam, output, rates[0])[0])
-            g.append(closest_point_rate(self.path.sigma_expr, lam, output, rates[1])[0])
+            f.append(closest_point_rate(sigma, lam, output, rates[0])[0])
+            g.append(closest_point_rate(sigma, lam, output, rates[1])[0])
             states.append(lam)
             args.append(lam)
         opaque = opaque_output(output, states, (f, g), lam)
@@ -213,7 +215,7 @@ class TransverseFeedbackLaw(ControlLaw):
         grad = [sympy.diff(opaque.alpha, x_out), sympy.diff(opaque.alpha, y_out)]
         f, g = opaque.fields
         chain = transversal_chain(opaque.alpha, f, g, opaque.states, self.relative_degree,
-                                  extra=grad, args=args)
+                                  extra=grad, args=args, curve=sigma)
         self._jet = self.form.jet_function(chain.jet)
         return chain
 
@@ -246,7 +248,9 @@ class TransverseFeedbackLaw(ControlLaw):
             self._tube_warned = False
         try:
             jet = self._jet(point[0], point[1], lam[0] if lam else 0.0)
-            values = self._chain.function(*y, *lam, *jet)
+            curve = self.path.curve_jet(lam[0]) if lam else ()
+            values = self._chain.function(*y, *lam, *jet,
+                                          *[curve[i] for i in self._chain.curve])
         except (ArithmeticError, ValueError) as error:
             raise PathError(f"{self.form.name}: cannot evaluate s and its derivatives at the "
                             f"output of state {tuple(round(v, 6) for v in y)}: {error}") from None

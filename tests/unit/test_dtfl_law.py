@@ -251,7 +251,9 @@ def symbolic_model(law):
     exprs = [lie_derivative(top_eta, s["g1"], st), lie_derivative(top_eta, s["g2"], st),
              lie_derivative(top_xi, s["g1"], st), lie_derivative(top_xi, s["g2"], st),
              lie_derivative(top_eta, s["f"], st), s["f"][len(st) - 3], *s["eta"], *s["xi"]]
-    exprs = [sympy.sympify(e).subs(alpha, concrete).doit() for e in exprs]
+    # ... and the path's sigma(l) for the opaque curve.
+    curve = dict(zip(s["sigma"], law.path.sigma_expr))
+    exprs = [sympy.sympify(e).subs(alpha, concrete).subs(curve).doit() for e in exprs]
     function = sympy.lambdify(st, exprs, modules="math", cse=True)
     r = law.relative_degree
 
