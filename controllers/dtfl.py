@@ -60,7 +60,8 @@ from plants.unicycle import UNICYCLE
 from .errors import ParameterError, PathError
 from .expressions import differentiate, parse_expression
 from .gains import chain_poles, gains_from_lqr, gains_from_poles, parse_numbers
-from .law import ControlLaw, Evaluation, LawOutput, LawParameter, limit_steering, symbolic_work
+from .law import (ControlLaw, Episodes, Evaluation, LawOutput, LawParameter, limit_steering,
+                  symbolic_work)
 from .lie import (closest_point_rate, compile_with_jet, lie_derivative, opaque_curve,
                   opaque_output)
 from .tfl import PATH_PARAMETERS, form_messages, path_from_params
@@ -110,7 +111,8 @@ class DynamicTransverseLaw(ControlLaw):
         with symbolic_work(self.model_name):
             self._law = self._derive()
         self._warned = {"decoupling": False, "tube": False, "state": False,
-                        "steering": False, "limit": False}
+                        "steering": False}
+        self._limits = Episodes()
         self._guess: float | None = None
         # Last finite diagnostics (xi, eta2..), reported while the law
         # cannot be evaluated; NaN never leaves the law.
@@ -280,10 +282,10 @@ class DynamicTransverseLaw(ControlLaw):
         omega = min(max(omega if math.isfinite(omega) else 0.0, -self.omega_max),
                     self.omega_max)
         clipped = u1 != u1_raw or omega != omega_raw
-        if clipped and not self._warned["limit"] and warning is None:
+        if self._limits.update(clipped) and warning is None:
             warning = (f"command limited: u1 = {u1_raw:.3g} (|u1| <= {self.u1_max:g}), omega = "
-                       f"{omega_raw:.3g} (|omega| <= {self.omega_max:g})")
-        self._warned["limit"] = clipped
+                       f"{omega_raw:.3g} (|omega| <= {self.omega_max:g}) "
+                       f"({self._limits.totals()})")
         if "phi_max" in self.params and math.isfinite(y[3]):
             omega, active = limit_steering(y[3], omega, float(self.params["phi_max"]))
             if active and not self._warned["steering"] and warning is None:

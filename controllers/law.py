@@ -15,7 +15,7 @@ from typing import Any, ClassVar, Iterator, Literal, Mapping, Sequence
 from .errors import ExpressionError, ParameterError, PathError
 
 __all__ = ["LawParameter", "LawOutput", "Evaluation", "ControlLaw", "symbolic_work",
-           "STEERING_TIME", "limit_steering"]
+           "STEERING_TIME", "limit_steering", "Episodes"]
 
 ParameterType = Literal["Real", "Integer", "Boolean", "String"]
 
@@ -36,6 +36,35 @@ def symbolic_work(what: str) -> Iterator[None]:
         message = " ".join(str(error).split())[:200] or type(error).__name__
         raise ParameterError(f"{what}: the law is too complex to derive or compile "
                              f"({message})") from None
+
+
+class Episodes:
+    """Decide when a recurring condition (a command limit, say) is logged.
+
+    The first episode is logged, then the 10th, 100th, ... with the totals:
+    never silent, and a law that saturates at every joint of a path does not
+    flood the log.
+    """
+
+    def __init__(self) -> None:
+        self.active = False
+        self.count = 0
+        self.steps = 0
+
+    def update(self, active: bool) -> bool:
+        """Record one evaluation; return whether to log it."""
+        report = False
+        if active:
+            self.steps += 1
+            if not self.active:
+                self.count += 1
+                report = math.log10(self.count).is_integer()
+        self.active = active
+        return report
+
+    def totals(self) -> str:
+        """``"episode k, n evaluations so far"`` for the message."""
+        return f"episode {self.count}, {self.steps} evaluations so far"
 
 
 STEERING_TIME = 0.02

@@ -43,7 +43,8 @@ from plants.model import PlantModel
 from plants.unicycle import UNICYCLE
 
 from .errors import ParameterError, PathError
-from .law import ControlLaw, Evaluation, LawOutput, LawParameter, limit_steering, symbolic_work
+from .law import (ControlLaw, Episodes, Evaluation, LawOutput, LawParameter, limit_steering,
+                  symbolic_work)
 from .implicit_forms import IMPLICIT_METHODS, ImplicitForm, implicit_form
 from .lie import (closest_point_rate, lie_derivative, opaque_curve, opaque_output,
                   transversal_chain)
@@ -186,7 +187,7 @@ class TransverseFeedbackLaw(ControlLaw):
             self._chain = self._derive()
         self._warned = False
         self._tube_warned = False
-        self._clip_warned = False
+        self._limits = Episodes()
         self._guess: float | None = None
         self._last_xi: tuple[float, ...] = (0.0,) * self.relative_degree
 
@@ -283,9 +284,9 @@ class TransverseFeedbackLaw(ControlLaw):
                        f"{lg_lf:.3g}); omega limited to +-{self.omega_max:g}")
         elif margin > 2.0 * self.margin_warn:
             self._warned = False
-        if clipped and not self._clip_warned and warning is None:
-            warning = f"turn command limited to +-{self.omega_max:g} (omega_max)"
-        self._clip_warned = clipped
+        if self._limits.update(clipped) and warning is None:
+            warning = (f"turn command limited to +-{self.omega_max:g} (omega_max) "
+                       f"({self._limits.totals()})")
         return Evaluation((self.v, omega, *xi, margin), warning)
 
 
