@@ -488,11 +488,12 @@ def replay_split(scenario: Scenario, records) -> list[tuple[str, float, str]]:
         proj = path.project(point, guess)
         eta1 = path.arc_length(proj.l)
         jet = law._jet(point[0], point[1], proj.l)
-        values = law._law(*y, *z, proj.l, *jet)
+        curve = path.curve_jet(proj.l)
+        values = law._law(*y, *z, proj.l, *jet, *curve)
         b_pi, b_alpha, d11, d12, d21, d22 = values[2 * r - 1:2 * r + 5]
         w = (law._tangential(t, eta1, values[r:2 * r - 1]) - b_pi,
              sum(k * e for k, e in zip(law.k_transversal, values[:r])) - b_alpha)
-        inputs.append((point, proj.l, eta1, values, ((d11, d12), (d21, d22)), w, jet))
+        inputs.append((point, proj.l, eta1, values, ((d11, d12), (d21, d22)), w, jet, curve))
     by_rec = dict(zip((id(rec) for rec in rows), inputs))
 
     def full(rec):
@@ -511,7 +512,11 @@ def replay_split(scenario: Scenario, records) -> list[tuple[str, float, str]]:
 
     def lambdified(rec):
         v = by_rec[id(rec)]
-        law._law(*rec[1], *rec[2], v[1], *v[6])
+        law._law(*rec[1], *rec[2], v[1], *v[6], *v[7])
+
+    def curve_values(rec):
+        path._jet4_last = (math.nan, ())  # measure the evaluation, not the memo
+        path.curve_jet(by_rec[id(rec)][1])
 
     def tangential(rec):
         v = by_rec[id(rec)]
@@ -558,6 +563,8 @@ def replay_split(scenario: Scenario, records) -> list[tuple[str, float, str]]:
                f"{speeds:.1f} |sigma'| per call (8-point Gauss)"),
               ("jet of s", each(jet), f"{len(law._jet(0.0, 0.0, 0.0))} partials of the "
                f"implicit form ({law.form.name})"),
+              ("sigma to sigma^(4)", each(curve_values), "Path.curve_jet (the law takes "
+               "the path opaque)"),
               ("lambdified law  (13 values)", each(lambdified), ""),
               ("tangential law", each(tangential), "speed_ref lambdified + feedforward"),
               ("2x2 solve", each(solve), "")]

@@ -51,7 +51,6 @@ import sympy
 from numpy.polynomial import chebyshev as _cheb
 from numpy.polynomial import polynomial as _poly
 from numpy.typing import ArrayLike
-from scipy.special import gammaln
 
 from controllers.errors import ParameterError
 from controllers.expressions import parse_expression
@@ -92,7 +91,10 @@ def _bernstein_basis(degree: int, t: np.ndarray) -> np.ndarray:
     same formula holds with the signs of t^k and (1 - t)^(N - k).
     """
     k = np.arange(degree + 1)
-    log_binom = gammaln(degree + 1.0) - gammaln(k + 1.0) - gammaln(degree - k + 1.0)
+    # math.lgamma, not scipy.special: importing scipy.special costs 0.15 s
+    # at every FMU start-up.
+    log_binom = np.array([math.lgamma(degree + 1.0) - math.lgamma(j + 1.0)
+                          - math.lgamma(degree - j + 1.0) for j in range(degree + 1)])
     with np.errstate(divide="ignore", invalid="ignore"):
         log_t = np.log(np.abs(t))
         log_s = np.log(np.abs(1.0 - t))

@@ -191,9 +191,8 @@ class DynamicTransverseLaw(ControlLaw):
                  lie_derivative(top_xi, g1, states), lie_derivative(top_xi, g2, states)]
         self.symbols = {"states": states, "f": f, "g1": g1, "g2": g2, "xi": xi, "eta": eta,
                         "sigma": sigma}
-        function, jet, curve = compile_with_jet(exprs, [*x, *zeta, lam], opaque.alpha, sigma)
+        function, jet, _ = compile_with_jet(exprs, [*x, *zeta, lam], opaque.alpha, sigma)
         self._jet = self.form.jet_function(jet)
-        self._curve = curve
         return function
 
     # -- interface --------------------------------------------------------------
@@ -235,8 +234,8 @@ class DynamicTransverseLaw(ControlLaw):
             if tube >= self.tube_min:
                 try:
                     jet = self._jet(point[0], point[1], projection.l)
-                    c = self.path.curve_jet(projection.l)
-                    values = self._law(*y, *z, projection.l, *jet, *[c[i] for i in self._curve])
+                    values = self._law(*y, *z, projection.l, *jet,
+                                       *self.path.curve_jet(projection.l))
                     ok = all(math.isfinite(w) for w in values)
                 except (ArithmeticError, ValueError, PathError):
                     ok = False

@@ -111,7 +111,7 @@ class ExpressionForm(ImplicitForm):
 
         def jet(px: float, py: float, pl: float) -> tuple[float, ...]:
             try:
-                return tuple(compiled(px, py, pl))
+                return compiled(px, py, pl)
             except _EVAL_ERRORS as error:
                 raise PathError(f"{name}: cannot evaluate s and its derivatives at "
                                 f"(x, y) = ({px:.6g}, {py:.6g}): {error}") from None
@@ -154,12 +154,11 @@ class DistanceForm(ImplicitForm):
                 if order:
                     term = sympy.diff(term, variable, order)
             parts.append(term)
-        compiled, _, positions = compile_with_jet(parts, [x, y, l], sympy.S.Zero, sigma)
+        compiled, _, _ = compile_with_jet(parts, [x, y, l], sympy.S.Zero, sigma)
         curve_jet = self.path.curve_jet
 
         def jet(px: float, py: float, pl: float) -> tuple[float, ...]:
-            c = curve_jet(pl)
-            return tuple(compiled(px, py, pl, *[c[i] for i in positions]))
+            return compiled(px, py, pl, *curve_jet(pl))
         return jet
 
 

@@ -149,21 +149,22 @@ def closest_point_rate(sigma: Sequence[sympy.Expr], lam: sympy.Symbol,
 
 def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
                      alpha: sympy.Expr, curve: Sequence[sympy.Expr] = ()
-                     ) -> tuple[Callable[..., tuple], tuple[Index, ...], tuple[int, ...]]:
+                     ) -> tuple[Callable[..., tuple], tuple[Index, ...], int]:
     """Compile expressions of the opaque ``s`` (and ``sigma``) into one function.
 
     Every ``s`` and partial derivative of ``s`` in ``exprs`` becomes one
     argument after ``args``, then every derivative of the opaque curve
-    ``sigma1, sigma2`` (:func:`opaque_curve`) that occurs.
+    ``sigma1, sigma2`` (:func:`opaque_curve`): if ``curve`` is given the
+    function takes the whole ``Path.curve_jet(l)`` last.
 
     Returns
     -------
     function : callable
-        ``function(*args, *s_jet, *curve_values)``.
+        ``function(*args, *s_jet, *Path.curve_jet(l))``.
     jet : tuple of Index
         The partials of ``s`` it takes, in order (ask the form for them).
-    curve : tuple of int
-        Positions in ``Path.curve_jet(l)`` of the curve values it takes.
+    curve : int
+        How many curve values it takes (0, or all of ``Path.curve_jet``).
     """
     mapping: dict[sympy.Expr, sympy.Symbol] = {}
     indices: tuple[Index, ...] = ()
@@ -185,25 +186,24 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
         indices = tuple(orders(t) for t in terms)
         jet = list(sympy.symbols([f"s_{i}{j}{k}" for i, j, k in indices], real=True))
         mapping.update(zip(terms, jet))
-    positions: list[int] = []
-    curve_symbols: list[sympy.Symbol] = []
+    # The whole of Path.curve_jet is taken (unused values ignored): passing
+    # the tuple on costs less than picking from it at every step.
+    curve_symbols = [sympy.Symbol(f"sigma{c + 1}_{order}", real=True)
+                     for order in range(CURVE_ORDER + 1) for c in range(2)] if curve else []
     for component, function in enumerate(curve):
         terms = {function} | {d for e in exprs for d in e.atoms(sympy.Derivative)
                               if d.expr == function}
-        for term in sorted(terms, key=lambda t: 0 if t == function else t.derivative_count):
+        for term in terms:
             order = 0 if term == function else term.derivative_count
             if order > CURVE_ORDER:
                 raise ValueError(f"the law needs sigma^({order}); Path.curve_jet stops at "
                                  f"{CURVE_ORDER}")
-            symbol = sympy.Symbol(f"sigma{component + 1}_{order}", real=True)
-            mapping[term] = symbol
-            curve_symbols.append(symbol)
-            positions.append(2 * order + component)
+            mapping[term] = curve_symbols[2 * order + component]
     replaced = [sympy.sympify(e).xreplace(mapping) for e in exprs]
     # cse shares the many common subterms of the nested derivatives.
     function = sympy.lambdify([*args, *jet, *curve_symbols], replaced, modules="math",
                               cse=True)
-    return function, indices, tuple(positions)
+    return function, indices, len(curve_symbols)
 
 
 @dataclass(frozen=True)
@@ -224,8 +224,8 @@ class TransversalChain:
         ``function(*args, *jet, *curve) -> tuple`` of ``xi..., lf_r, lg_lf, extra...``.
     jet : tuple of Index
         The partial derivatives of ``s`` that ``function`` takes after ``args``.
-    curve : tuple of int
-        Then the positions in ``Path.curve_jet`` of the curve values it takes.
+    curve : int
+        Then how many values of ``Path.curve_jet`` it takes (0 or all).
     """
 
     xi: tuple[sympy.Expr, ...]
@@ -234,7 +234,7 @@ class TransversalChain:
     extra: tuple[sympy.Expr, ...]
     function: Callable[..., tuple]
     jet: tuple[Index, ...]
-    curve: tuple[int, ...] = ()
+    curve: int = 0
 
 
 def transversal_chain(alpha: sympy.Expr, f: Sequence[sympy.Expr], g: Sequence[sympy.Expr],

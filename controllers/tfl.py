@@ -250,8 +250,7 @@ class TransverseFeedbackLaw(ControlLaw):
         try:
             jet = self._jet(point[0], point[1], lam[0] if lam else 0.0)
             curve = self.path.curve_jet(lam[0]) if lam else ()
-            values = self._chain.function(*y, *lam, *jet,
-                                          *[curve[i] for i in self._chain.curve])
+            values = self._chain.function(*y, *lam, *jet, *curve)
         except (ArithmeticError, ValueError) as error:
             raise PathError(f"{self.form.name}: cannot evaluate s and its derivatives at the "
                             f"output of state {tuple(round(v, 6) for v in y)}: {error}") from None
