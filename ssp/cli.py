@@ -306,5 +306,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def console() -> None:
+    """The ``pathfollow`` command: :func:`main`, then end the process at once.
+
+    Everything is written and flushed when ``main`` returns. The process then
+    ends with ``os._exit``, without the interpreter's teardown: pythonfmu's
+    native library has been seen (rarely, after an FMU reported fmi2Discard)
+    to abort with a corrupted heap while Python finalizes, which would turn
+    a clean exit status into SIGABRT after the results were written.
+    """
+    status = main()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more to say
+            pass
+    os._exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()
