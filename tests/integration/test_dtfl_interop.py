@@ -60,7 +60,7 @@ pytestmark = pytest.mark.integration
 
 H = 0.01
 SCENARIOS = ("unicycle_dtfl_circle", "car_dtfl_sine", "car_dtfl_sine_decay",
-             "car_dtfl_sine_pathspeed", "car_dtfl_poly")
+             "car_dtfl_sine_pathspeed", "car_dtfl_poly", "car_dtfl_cassini")
 # References with a step at t = 10, which ecos's accumulated time sees one
 # row late: the engines are compared up to that row.
 STEP_AT = {"unicycle_dtfl_circle": 10.0, "car_dtfl_sine": 10.0}
@@ -68,7 +68,7 @@ STEP_AT = {"unicycle_dtfl_circle": 10.0, "car_dtfl_sine": 10.0}
 # loops carry one more step of delay than the Gauss-Seidel default.
 TAIL_LIMITS = {"unicycle_dtfl_circle": 1e-6, "car_dtfl_sine": 2e-3,
                "car_dtfl_sine_decay": 2e-3, "car_dtfl_sine_pathspeed": 5e-3,
-               "car_dtfl_poly": 1e-6}
+               "car_dtfl_poly": 1e-6, "car_dtfl_cassini": 1e-3}
 LAWS = {"UnicycleDTFL": UnicycleDTFL, "CarDTFL": CarDTFL}
 @dataclass
 class Scenario:
