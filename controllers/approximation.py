@@ -49,7 +49,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy
 from numpy.polynomial import chebyshev as _cheb
-from numpy.polynomial import polynomial as _poly
 from numpy.typing import ArrayLike
 
 from controllers.errors import ParameterError

@@ -55,7 +55,7 @@ def make_fmu(path: pathlib.Path, model_name: str, variables: list[tuple[str, str
         start = {"Real": "0", "Integer": "0", "Boolean": "false", "String": ""}[type_]
         attrs = f'causality="{causality}" variability="continuous"' if type_ == "Real" else f'causality="{causality}" variability="discrete"'
         if causality == "parameter":
-            attrs = f'causality="parameter" variability="fixed" initial="exact"'
+            attrs = 'causality="parameter" variability="fixed" initial="exact"'
         child = f'<{type_} start="{start}"/>' if causality in ("parameter", "input") else f"<{type_}/>"
         rows.append(f'<ScalarVariable name="{name}" valueReference="{vr}" {attrs}>{child}</ScalarVariable>')
     xml = (
