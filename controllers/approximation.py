@@ -255,7 +255,9 @@ class Piece:
             # 1e-14 this way).
             u = _cheb.chebpts1(self.degree + 1)
             coefficients = _chebyshev_interpolate(_bernstein_eval(coefficients, (u + 1) / 2))
-        return np.array([_cheb.cheb2poly(row) for row in coefficients])
+        # cheb2poly drops trailing zeros (a constant coordinate, say): pad.
+        n = self.degree + 1
+        return np.array([np.pad(_cheb.cheb2poly(row), (0, n))[:n] for row in coefficients])
 
 
 @dataclass(frozen=True)
@@ -390,6 +392,13 @@ def _check_int(name: str, value: object, minimum: int) -> int:
     return int(value)
 
 
+MAX_PIECES = 100_000
+MAX_DEGREE_LIMIT = 1000
+MAX_SAMPLES = 1_000_000
+_TOL_FLOOR = 1e-13  # relative to the curve's size
+_STAGNATION = 20  # degrees without a 1 % improvement
+
+
 def _check_arguments(l0: float, l1: float, pieces: int, tol: float, method: str,
                      max_degree: int, samples: int) -> tuple[float, float, int, float, int, int]:
     try:
@@ -407,6 +416,12 @@ def _check_arguments(l0: float, l1: float, pieces: int, tol: float, method: str,
         raise ParameterError(f"method {method!r} is not one of {', '.join(METHODS)}")
     max_degree = _check_int("max_degree", max_degree, 1)
     samples = _check_int("samples", samples, 2)
+    # Limits that keep a mistyped option from running for minutes or
+    # exhausting memory (the grid is samples x (degree + 1) numbers).
+    for name, value, limit in (("pieces", pieces, MAX_PIECES), ("max_degree", max_degree,
+                               MAX_DEGREE_LIMIT), ("samples", samples, MAX_SAMPLES)):
+        if value > limit:
+            raise ParameterError(f"{name} = {value} is above the limit {limit}")
     edges = np.linspace(l0, l1, pieces + 1)
     if np.any(np.diff(edges) <= 0):
         raise ParameterError(f"interval [{l0:g}, {l1:g}] is too short for {pieces} pieces")
@@ -456,6 +471,12 @@ def _approximate_piece(curve: Curve, l0: float, l1: float, tol: float, method: s
     values = _sample(curve, grid, names, interval)
     u = 2.0 * t - 1.0
     error = math.inf
+    scale = max(1.0, float(np.max(np.abs(values))))
+    if tol < _TOL_FLOOR * scale:
+        raise ParameterError(f"piece {interval}: tol = {tol:g} is below what double "
+                             f"precision resolves on a curve of size {scale:.3g} "
+                             f"(>= {_TOL_FLOOR * scale:.3g})")
+    best, best_degree = math.inf, 0
     for degree in range(1, max_degree + 1):  # Algorithm 2: N = 1, 2, ... per piece
         coefficients = _fit(method, degree, curve, l0, l1, t, values, names, interval)
         if method in _BERNSTEIN:
@@ -465,6 +486,13 @@ def _approximate_piece(curve: Curve, l0: float, l1: float, tol: float, method: s
         error = float(np.max(np.hypot(*(values - approx))))
         if error < tol:
             return Piece(l0, l1, degree, error, method, coefficients)
+        if error < 0.99 * best:
+            best, best_degree = error, degree
+        elif degree - best_degree >= _STAGNATION and method != "bernstein":
+            # Least squares and interpolation have hit rounding (Bernstein
+            # converges slowly but steadily, like 1/N: not stagnation).
+            raise ParameterError(f"piece {interval}: {method} stopped improving at error "
+                                 f"{best:.4g} (degree {best_degree}), above tol = {tol:g}")
     raise ParameterError(f"piece {interval}: {method} did not reach tol = {tol:g} by "
                          f"max_degree = {max_degree} (error {error:.4g} at degree "
                          f"{max_degree})")

@@ -64,6 +64,7 @@ from .law import (ControlLaw, Episodes, Evaluation, LawOutput, LawParameter, lim
                   symbolic_work)
 from .lie import (closest_point_rate, compile_with_jet, lie_derivative, opaque_curve,
                   opaque_output)
+from .implicit_forms import law_jet
 from .tfl import PATH_PARAMETERS, form_messages, path_from_params
 
 __all__ = ["DynamicTransverseLaw", "UnicycleDTFL", "CarDTFL"]
@@ -192,7 +193,7 @@ class DynamicTransverseLaw(ControlLaw):
         self.symbols = {"states": states, "f": f, "g1": g1, "g2": g2, "xi": xi, "eta": eta,
                         "sigma": sigma}
         function, jet, _ = compile_with_jet(exprs, [*x, *zeta, lam], opaque.alpha, sigma)
-        self._jet = self.form.jet_function(jet)
+        self._jet = law_jet(self.form, jet, path)
         return function
 
     # -- interface --------------------------------------------------------------

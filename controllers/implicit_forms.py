@@ -35,6 +35,7 @@ from .lie import Index, compile_with_jet, opaque_curve
 from .paths import Path
 
 __all__ = ["ImplicitForm", "ExpressionForm", "DistanceForm", "distance_form", "implicit_form",
+           "law_jet",
            "IMPLICIT_METHODS"]
 
 JetFunction = Callable[[float, float, float], tuple[float, ...]]
@@ -165,6 +166,29 @@ class DistanceForm(ImplicitForm):
 def distance_form(path: Path) -> DistanceForm:
     """The signed distance to ``path`` through its closest point (:class:`DistanceForm`)."""
     return DistanceForm(path)
+
+
+def law_jet(form: ImplicitForm, indices: Sequence[Index], path: Path) -> JetFunction:
+    """The jet function a law uses: ``form``'s, held at the ends of an open path.
+
+    Beyond an end of an open path the closest point stays at the end while
+    the law's chain still carries ``lambda`` with the rate of an interior
+    closest point; the partials in ``l`` are then set to 0, so the chain is
+    that of ``s(x, y, l_end)`` (for the signed distance: the distance to the
+    tangent line at the end, which the robot then follows).
+    """
+    jet = form.jet_function(indices)
+    if path.closed or not any(k for _, _, k in indices):
+        return jet
+    keep = [k == 0 for _, _, k in indices]
+    l0, l1 = path.l0, path.l1
+
+    def held(x: float, y: float, l: float) -> tuple[float, ...]:
+        values = jet(x, y, l)
+        if l0 < l < l1:
+            return values
+        return tuple(v if kept else 0.0 for v, kept in zip(values, keep))
+    return held
 
 
 def implicit_form(path: Path, method: str = "distance", pieces: int = 0,

@@ -199,13 +199,16 @@ class ImplicitPolynomial:
         for total in range(q.shape[0] + q.shape[1] - 1, -1, -1):
             for i in range(min(total, q.shape[0] - 1), -1, -1):
                 j = total - i
-                if j >= q.shape[1] or abs(q[i, j]) <= 1e-12 * largest:
+                # Terms beyond the degree, or far below the largest, are the
+                # rounding of the change of basis.
+                if j >= q.shape[1] or total > self.degree or abs(q[i, j]) <= 1e-9 * largest:
                     continue
                 monomial = "*".join(([f"x**{i}" if i > 1 else "x"] if i else [])
                                     + ([f"y**{j}" if j > 1 else "y"] if j else []))
                 value = f"{abs(q[i, j]):.{digits}g}"
-                terms.append(("-" if q[i, j] < 0 else "+",
-                              f"{value}*{monomial}" if monomial else value))
+                term = value if not monomial else (monomial if value == "1"
+                                                    else f"{value}*{monomial}")
+                terms.append(("-" if q[i, j] < 0 else "+", term))
         if not terms:
             return "0 = 0"
         text = " ".join(f"{sign} {term}" for sign, term in terms)
@@ -259,9 +262,6 @@ def implicit_polynomial(piece: Piece, slack: float = 0.0,
                  slack / half[0])
     b = _trimmed((power[1] - np.eye(1, power.shape[1])[0] * center[1]) / half[1],
                  slack / half[1])
-    if len(a) < 2 or len(b) < 2:
-        raise PathError(f"piece [{piece.l0:g}, {piece.l1:g}]: a coordinate is constant; "
-                        "the resultant is not defined")
     deg_x, deg_y = len(b) - 1, len(a) - 1  # Res is of degree deg b in x, deg a in y
     limit = MAX_IMPLICIT_DEGREE if max_degree is None else min(max_degree,
                                                                MAX_IMPLICIT_DEGREE)
@@ -269,10 +269,20 @@ def implicit_polynomial(piece: Piece, slack: float = 0.0,
         raise PathError(f"piece [{piece.l0:.6g}, {piece.l1:.6g}]: s would have degree "
                         f"{max(deg_x, deg_y)} > {limit} (a {deg_x + deg_y}-square Sylvester "
                         "matrix per grid point)")
-    tx, ty = cheb.chebpts1(deg_x + 1), cheb.chebpts1(deg_y + 1)
-    values = _resultant_grid(a, b, tx, ty)
-    vx, vy = cheb.chebvander(tx, deg_x), cheb.chebvander(ty, deg_y)
-    coefficients = np.linalg.solve(vx, np.linalg.solve(vy, values.T).T)
+    if len(a) < 2 and len(b) < 2:
+        raise PathError(f"piece [{piece.l0:g}, {piece.l1:g}]: the curve is a point there")
+    if len(a) < 2 or len(b) < 2:
+        # A constant coordinate: the piece is a segment of x = c or y = c,
+        # whose implicit form is exact (no resultant needed).
+        coefficients = np.zeros((1, 2)) if len(b) < 2 else np.zeros((2, 1))
+        coefficients[0, 0] = -(b[0] if len(b) < 2 else a[0])
+        coefficients[(0, 1) if len(b) < 2 else (1, 0)] = 1.0
+        deg_x, deg_y = coefficients.shape[0] - 1, coefficients.shape[1] - 1
+    else:
+        tx, ty = cheb.chebpts1(deg_x + 1), cheb.chebpts1(deg_y + 1)
+        values = _resultant_grid(a, b, tx, ty)
+        vx, vy = cheb.chebvander(tx, deg_x), cheb.chebvander(ty, deg_y)
+        coefficients = np.linalg.solve(vx, np.linalg.solve(vy, values.T).T)
     poly = ImplicitPolynomial(coefficients, (float(center[0]), float(center[1])),
                               (float(half[0]), float(half[1])), max(deg_x, deg_y))
     point = piece.evaluate([mid])[:, 0]
@@ -509,8 +519,8 @@ def _build(path: Path, curve, method: str, count: int, tol: float,
         form.warnings = (f"the blending zones are short for the pieces' mismatch: the third "
                          f"derivative of s along the path reaches {form.blend_jerk:.3g} 1/m^2 "
                          f"there (over {BLEND_JERK_WARN:g}); a law of relative degree 3 (the "
-                         "car) swerves and saturates at the joints; use chebyshev, distance "
-                         "or fewer pieces",)
+                         "car) swerves and saturates at the joints; use distance, fewer "
+                         "pieces or another method",)
     return form
 
 
@@ -555,6 +565,7 @@ def _check_branches(poly: ImplicitPolynomial, path: Path, ls: np.ndarray, where:
     for k in range(0, len(ls), 5):
         points = xy[:, k:k + 1] + normal[:, k:k + 1] * offsets
         signs = np.sign(poly(points[0], points[1]))
+        signs = signs[signs != 0.0]  # s exactly 0 on the path: not a crossing of its own
         crossings = int(np.count_nonzero(signs[1:] * signs[:-1] < 0))
         if crossings != 1:
             raise PathError(f"{where}: the zero set of the resultant crosses the normal "

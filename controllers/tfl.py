@@ -45,7 +45,7 @@ from plants.unicycle import UNICYCLE
 from .errors import ParameterError, PathError
 from .law import (ControlLaw, Episodes, Evaluation, LawOutput, LawParameter, limit_steering,
                   symbolic_work)
-from .implicit_forms import IMPLICIT_METHODS, ImplicitForm, implicit_form
+from .implicit_forms import IMPLICIT_METHODS, ImplicitForm, implicit_form, law_jet
 from .lie import (closest_point_rate, lie_derivative, opaque_curve, opaque_output,
                   transversal_chain)
 from .paths import Path, PathSpec
@@ -217,7 +217,7 @@ class TransverseFeedbackLaw(ControlLaw):
         f, g = opaque.fields
         chain = transversal_chain(opaque.alpha, f, g, opaque.states, self.relative_degree,
                                   extra=grad, args=args, curve=sigma)
-        self._jet = self.form.jet_function(chain.jet)
+        self._jet = law_jet(self.form, chain.jet, self.path)
         return chain
 
     def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = ()) -> Evaluation:

@@ -580,3 +580,55 @@ def test_short_blend_zones_are_warned_about_and_logged(paths):
     assert [w for w, _ in law.setup_messages] == [False, True]
     assert law.setup_messages[0][1].startswith("path_implicit derived: bernstein resultant "
                                                "(64 pieces")
+
+
+# ---------------------------------------------------------------------------
+# 6. cases found in review
+# ---------------------------------------------------------------------------
+def test_a_constant_coordinate_has_its_exact_form():
+    """(l, 0): power rows of unequal length once crashed; now s is y = 0 exactly."""
+    path = Path(PathSpec("l", "0", "", -2.0, 2.0, False))
+    form = piecewise_implicit(path, "chebyshev", 0, 1e-3)
+    poly = form.polynomials[0]
+    assert poly.degree == 1
+    for x, y in ((0.3, 0.2), (-1.0, -0.5)):
+        assert float(poly(x, y)) == pytest.approx(y, abs=1e-12)  # |grad s| = 1, left: +y
+
+
+def test_s_exactly_zero_on_the_path_is_not_a_missing_crossing():
+    """On y = x the resultant is exactly 0 at the curve points; the branch
+    check once counted 0 crossings there and refused every piece count."""
+    path = Path(PathSpec("l", "l", "", -10.0, 40.0, False))
+    for method in ("chebyshev", "bernstein"):
+        form = piecewise_implicit(path, method, 0, 1e-3)
+        assert len(form.polynomials) == 1 and form.reports[0].implicit_degree == 1
+
+
+@pytest.mark.parametrize("method", ["distance"])
+def test_beyond_the_end_of_an_open_path_the_law_follows_the_tangent(method):
+    """The closest point stays at the end: the form's l-partials are held at 0
+    there, so on the tangent line, heading along it, xi = 0 and omega = 0
+    (a resultant form follows its last polynomial's continuation instead:
+    for sin on [-6, 6], xi1 = -6e-4 at the end and -2.5e-2 0.5 m beyond)."""
+    from controllers.tfl import UnicycleTFL
+    law = UnicycleTFL({**UnicycleTFL.defaults(), "path_x": "l", "path_y": "sin(l)",
+                       "path_l0": -6.0, "path_l1": 6.0, "path_closed": False,
+                       "path_implicit": "", "path_implicit_method": method})
+    slope = math.cos(6.0)
+    for ahead in (0.5, 2.0):
+        x = 6.0 + ahead / math.hypot(1.0, slope)
+        state = [x, math.sin(6.0) + slope * (x - 6.0), math.atan(slope)]
+        law._guess = None
+        values = law.evaluate(0.0, state).values
+        assert values[2] == pytest.approx(0.0, abs=1e-9)   # xi1
+        assert values[1] == pytest.approx(0.0, abs=1e-6)   # omega
+
+
+def test_runaway_options_are_refused():
+    circle = Path(PathSpec("cos(l)", "sin(l)", "", 0.0, 2 * PI, True))
+    with pytest.raises(ParameterError, match=r"samples = 10000000 is above the limit 1000000"):
+        approximate("cos(l)", "sin(l)", 0.0, 1.0, samples=10_000_000)
+    with pytest.raises(ParameterError, match=r"tol = 1e-15 is below what double precision"):
+        approximate("cos(l)", "sin(l)", 0.0, 1.0, tol=1e-15, method="chebyshev")
+    with pytest.raises(PathError, match=r"cannot derive the implicit form by bernstein-lsq"):
+        piecewise_implicit(circle, "bernstein-lsq", 0, 1e-15)
