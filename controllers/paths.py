@@ -518,8 +518,15 @@ class Path:
         return s, np.array((sx, sy)), np.array(((sxx, sxy), (sxy, syy)))
 
     def points(self, ls: np.ndarray) -> np.ndarray:
-        """Return sigma at many parameters (not wrapped), shape (2, len(ls))."""
-        return self._vector_sigma(np.asarray(ls, dtype=float).reshape(-1))[:2]
+        """Return sigma at many parameters, shape (2, len(ls)).
+
+        Closed paths are wrapped into [l0, l1), so a curve written with
+        ``step()`` (not periodic as an expression) is still read as closed.
+        """
+        ls = np.asarray(ls, dtype=float).reshape(-1)
+        if self.period is not None:
+            ls = self.l0 + np.mod(ls - self.l0, self.period)
+        return self._vector_sigma(ls)[:2]
 
     def curve_jet(self, l: float) -> tuple[float, ...]:
         """sigma and its first four derivatives at l, interleaved (10 numbers).
