@@ -20,7 +20,7 @@ TOL = 1e-3  # path_implicit_tol of the scenario (the laws' default)
 # Algorithm 2 (bernstein) needs 64 pieces for TOL at a degree of s the
 # resultant can be evaluated at; its blending zones are then short for the
 # pieces' O(TOL) mismatch (the form warns at set-up: third derivative of s
-# along the path ~500 1/m^2), and the car swerves at the joints (2.6e-2).
+# along the path ~500 1/m^2), and the car swerves at the joints (3.2e-2).
 BOUNDS = {"distance": 2e-4, "chebyshev": 1.5e-3, "bernstein-lsq": 1.5e-3, "bernstein": 4e-2}
 
 
