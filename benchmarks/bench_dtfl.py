@@ -62,8 +62,6 @@ from pathlib import Path as FilePath
 from typing import Any, Callable
 
 ROOT = FilePath(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run from a checkout without installing
-    sys.path.insert(0, str(ROOT))
 
 SCENARIOS = {"sine": "car_dtfl_sine", "quartic": "car_dtfl_poly"}
 COLD_CALLS = 10
@@ -83,8 +81,8 @@ def instrument():
     import importlib
     import sympy
     cse_main = importlib.import_module("sympy.simplify.cse_main")  # sympy.simplify: a function
-    import controllers.dtfl as dtfl
-    import controllers.paths as paths
+    import pathfollow.controllers.dtfl as dtfl
+    import pathfollow.controllers.paths as paths
     acc, phase, undo, active = {}, ["other"], [], {}
 
     def timed(owner, attr, key, top=False):
@@ -129,7 +127,7 @@ def instrument():
 CHILD = INSTRUMENT + r'''
 import json, sys, time
 t0 = time.perf_counter()
-from controllers.dtfl import CarDTFL
+from pathfollow.controllers.dtfl import CarDTFL
 t1 = time.perf_counter()
 params, other, mode = json.loads(sys.argv[1]), json.loads(sys.argv[2]), sys.argv[3]
 acc = None
@@ -211,7 +209,7 @@ class Scenario:
     """Parameters and start of one scenario, and the closed loops on it."""
 
     def __init__(self, label: str, name: str, build_dir: FilePath) -> None:
-        from ssp.scenarios import component_parameters, open_target
+        from pathfollow.scenarios import component_parameters, open_target
 
         self.label, self.name = label, name
         with open_target(name, build_dir) as target:
@@ -221,7 +219,7 @@ class Scenario:
             experiment = target.system.default_experiment
             self.start = float(experiment.start_time or 0.0)
             self.stop = float(experiment.stop_time)
-        from plants import CAR
+        from pathfollow.plants import CAR
 
         self.plant = CAR
         self.physical = {p.name: float(self.plant_params[p.name]) for p in CAR.parameters}
@@ -237,8 +235,8 @@ class Scenario:
     # -- the law alone ------------------------------------------------------------
     def run_law(self, steps: int, h: float):
         """Closed loop u_k = law(x_k): times of evaluate (ns), the trajectory, final x."""
-        from controllers.dtfl import CarDTFL
-        from plants import step_held
+        from pathfollow.controllers.dtfl import CarDTFL
+        from pathfollow.plants import step_held
 
         ns, records, finals = [], [], []
         clock = time.perf_counter_ns
@@ -263,7 +261,7 @@ class Scenario:
         """set_real + do_step + get_real per step (ns), exit_initialization_mode (s)."""
         from pythonfmu import Boolean, Integer, Real, String
 
-        from plants import step_held
+        from pathfollow.plants import step_held
 
         ns, inits, finals = [], [], []
         clock = time.perf_counter_ns
@@ -321,7 +319,7 @@ class Scenario:
         """fmi2SetReal + fmi2DoStep + fmi2GetReal per step (ns), typed C calls."""
         from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 
-        from plants import step_held
+        from pathfollow.plants import step_held
 
         ns, inits, finals = [], [], []
         clock = time.perf_counter_ns
@@ -392,14 +390,14 @@ def fmu_child(spec: dict[str, Any], cwd: FilePath) -> dict[str, Any]:
 
 
 IMPORT_MODULES = ("numpy", "sympy", "scipy.integrate", "scipy.optimize", "control",
-                  "matplotlib.pyplot", "scipy.signal", "plants", "controllers.paths",
-                  "controllers.gains", "controllers.dtfl")
+                  "matplotlib.pyplot", "scipy.signal", "pathfollow.plants", "pathfollow.controllers.paths",
+                  "pathfollow.controllers.gains", "pathfollow.controllers.dtfl")
 
 
 def import_split() -> dict[str, float]:
     """Cumulative import time [s] of some modules, at their first import (-X importtime)."""
     proc = subprocess.run([sys.executable, "-X", "importtime", "-c",
-                           "from controllers.dtfl import CarDTFL"], cwd=str(ROOT),
+                           "from pathfollow.controllers.dtfl import CarDTFL"], cwd=str(ROOT),
                           capture_output=True, text=True, check=False)
     out = {}
     for line in proc.stderr.splitlines():
@@ -412,7 +410,7 @@ def import_split() -> dict[str, float]:
 
 
 def warm_breakdown(params: dict) -> tuple[float, dict[str, float]]:
-    from controllers.dtfl import CarDTFL
+    from pathfollow.controllers.dtfl import CarDTFL
 
     acc, restore = instrument()
     try:
@@ -463,7 +461,7 @@ def print_breakdown(columns: dict[str, dict[str, float]]) -> None:
 # ---------------------------------------------------------------------------
 def replay_split(scenario: Scenario, records) -> list[tuple[str, float, str]]:
     """Re-time each piece of evaluate alone on the recorded trajectory (median us)."""
-    from controllers.dtfl import CarDTFL
+    from pathfollow.controllers.dtfl import CarDTFL
 
     law = CarDTFL(scenario.law_params)
     path, r = law.path, law.relative_degree
@@ -577,7 +575,7 @@ def replay_split(scenario: Scenario, records) -> list[tuple[str, float, str]]:
 
 
 def profile(scenario: Scenario, records, rows: int) -> str:
-    from controllers.dtfl import CarDTFL
+    from pathfollow.controllers.dtfl import CarDTFL
 
     law = CarDTFL(scenario.law_params)
     prof = cProfile.Profile()
@@ -639,7 +637,7 @@ def main(argv: list[str] | None = None) -> int:
                            for _ in range(max(1, args.cold_runs))]
             run = cold_child(sc.law_params, other, "breakdown")
             cold_break[label] = dict(run["breakdown"], total=run["construct"])
-        from controllers.dtfl import CarDTFL
+        from pathfollow.controllers.dtfl import CarDTFL
 
         warm: dict[str, list[float]] = {}
         warm_break: dict[str, dict] = {}
@@ -666,7 +664,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{spread([r['import'] + r['construct'] for r in runs]):>18s} "
                   f"{spread([r['wall'] for r in runs]):>18s} "
                   f"{med([r['other'] for r in runs]):7.2f} {med(warm[label]):7.3f}")
-        print("  import: `from controllers.dtfl import CarDTFL` (sympy, scipy, python-control);"
+        print("  import: `from pathfollow.controllers.dtfl import CarDTFL` (sympy, scipy, python-control);"
               " process wall: the child's\n  whole life (interpreter start, import, both "
               "constructions); 2nd curve: the other curve built next in the\n  same child "
               "(a fresh expression in a warm process); warm: same parameters again (sympy's "

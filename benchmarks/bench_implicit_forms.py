@@ -74,16 +74,13 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-ROOT = FilePath(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run from a checkout without installing
-    sys.path.insert(0, str(ROOT))
 
-import controllers.tfl as tfl  # noqa: E402
-from controllers.dtfl import CarDTFL, UnicycleDTFL  # noqa: E402
-from controllers.errors import ParameterError, PathError  # noqa: E402
-from controllers.implicitization import PiecewiseImplicit  # noqa: E402
-from controllers.paths import Path, PathSpec  # noqa: E402
-from plants import step_held  # noqa: E402
+import pathfollow.controllers.path_setup as path_setup  # noqa: E402
+from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL  # noqa: E402
+from pathfollow.controllers.errors import ParameterError, PathError  # noqa: E402
+from pathfollow.controllers.implicitization import PiecewiseImplicit  # noqa: E402
+from pathfollow.controllers.paths import Path, PathSpec  # noqa: E402
+from pathfollow.plants import step_held  # noqa: E402
 
 CASSINI_A, CASSINI_B = 1.0, 1.25
 _R = (f"sqrt({CASSINI_A}**2*cos(2*l) + sqrt({CASSINI_B}**4 - {CASSINI_A}**4 "
@@ -119,7 +116,7 @@ def build_law(cls, name: str, method: str, pieces: int, tol: float):
                   path_implicit_pieces=pieces, path_implicit_tol=tol,
                   v_nominal=0.5, speed_ref="0.5")
     spent = []
-    original = tfl.implicit_form
+    original = path_setup.implicit_form
 
     def timed(*args, **kwargs):
         start = time.perf_counter()
@@ -128,7 +125,7 @@ def build_law(cls, name: str, method: str, pieces: int, tol: float):
         finally:
             spent.append(time.perf_counter() - start)
 
-    tfl.implicit_form = timed  # path_from_params calls it by this name
+    path_setup.implicit_form = timed  # path_from_params calls it by this name
     start = time.perf_counter()
     try:
         law = cls(params)
@@ -137,7 +134,7 @@ def build_law(cls, name: str, method: str, pieces: int, tol: float):
         # one line, and a markdown table cell: "|grad s|" would split it
         law, reason = None, " ".join(str(error).split()).replace("|", "\\|")
     finally:
-        tfl.implicit_form = original
+        path_setup.implicit_form = original
     return law, reason, sum(spent), time.perf_counter() - start
 
 

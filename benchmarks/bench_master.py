@@ -47,16 +47,18 @@ from typing import Callable
 import numpy as np
 
 ROOT = FilePath(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run from a checkout without installing
-    sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests" / "integration"))  # the interop runners of the test suite
 
-from controllers.tfl import UnicycleTFL  # noqa: E402
-from fmus.build import ensure_built  # noqa: E402
-from plants import PLANTS, step_held  # noqa: E402
-from ssp.archive import pack  # noqa: E402
-from ssp.interop import run_ecos, run_simulate_ssp  # noqa: E402
-from ssp.master import RunOptions, simulate  # noqa: E402
-from ssp.scenarios import component_parameters, open_target  # noqa: E402
+from pathfollow.controllers.tfl import UnicycleTFL  # noqa: E402
+from pathfollow.fmus.build import ensure_built  # noqa: E402
+from pathfollow.fmus.registry import plants
+from pathfollow.plants import step_held  # noqa: E402
+from pathfollow.ssp.packing import pack  # noqa: E402
+from interop import run_ecos, run_simulate_ssp  # noqa: E402
+from pathfollow.ssp.master import RunOptions, simulate  # noqa: E402
+from pathfollow.scenarios import component_parameters, open_target  # noqa: E402
+
+PLANTS = plants()
 
 SCENARIO = "unicycle_tfl_circle"
 WARMUP_STEPS = 200

@@ -33,14 +33,11 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-ROOT = FilePath(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run from a checkout without installing
-    sys.path.insert(0, str(ROOT))
 
-from controllers.approximation import (METHODS, Approximation, Piece,  # noqa: E402
+from pathfollow.controllers.approximation import (METHODS, Approximation, Piece,  # noqa: E402
                                        approximate_curve, curve_from_expressions,
                                        plot_approximation)
-from controllers.errors import ParameterError  # noqa: E402
+from pathfollow.controllers.errors import ParameterError  # noqa: E402
 
 PI = math.pi
 

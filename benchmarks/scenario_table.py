@@ -20,14 +20,11 @@ from pathlib import Path as FilePath
 import numpy as np
 import sympy
 
-ROOT = FilePath(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run from a checkout without installing
-    sys.path.insert(0, str(ROOT))
 
-from controllers.expressions import parse_expression  # noqa: E402
-from ssp.master import RunOptions, simulate  # noqa: E402
-from ssp.results import path_distance  # noqa: E402
-from ssp.scenarios import (component_parameters, controller_path, open_target,  # noqa: E402
+from pathfollow.controllers.expressions import parse_expression  # noqa: E402
+from pathfollow.ssp.master import RunOptions, simulate  # noqa: E402
+from pathfollow.results import path_distance  # noqa: E402
+from pathfollow.scenarios import (component_parameters, controller_path, open_target,  # noqa: E402
                            scenario_names)
 
 

@@ -1,6 +1,7 @@
 """Path geometry and path-following control laws (thesis chapters 2-3).
 
-The laws are plain Python objects; :mod:`fmus` turns them into FMUs.
+The laws are plain Python objects; :mod:`pathfollow.fmus` turns them into FMUs
+(its registry lists them).
 """
 from .errors import ExpressionError, ParameterError, PathError
 from .expressions import parse_expression
@@ -15,11 +16,7 @@ from .dtfl import CarDTFL, DynamicTransverseLaw, UnicycleDTFL
 from . import approximation, implicitization  # noqa: F401  (chapter 5 forms)
 from .tfl import CarTFL, TransverseFeedbackLaw, UnicycleTFL
 
-LAWS: dict[str, type[ControlLaw]] = {law.model_name: law for law in
-                                     (UnicycleTFL, CarTFL, UnicycleDTFL, CarDTFL)}
-"""The control laws by FMU model name."""
-
-__all__ = ["CarDTFL", "CarTFL", "ControlLaw", "DynamicTransverseLaw", "LAWS", "UnicycleDTFL",
+__all__ = ["CarDTFL", "CarTFL", "ControlLaw", "DynamicTransverseLaw", "UnicycleDTFL",
            "Evaluation", "ExpressionError", "LawOutput",
            "LawParameter", "ParameterError", "Path", "PathError", "PathSpec", "Projection",
            "TransversalChain", "TransverseFeedbackLaw", "UnicycleTFL", "lie_derivative",

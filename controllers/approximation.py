@@ -51,8 +51,8 @@ import sympy
 from numpy.polynomial import chebyshev as _cheb
 from numpy.typing import ArrayLike
 
-from controllers.errors import ParameterError
-from controllers.expressions import parse_expression
+from .errors import ParameterError
+from .expressions import parse_expression
 
 __all__ = [
     "METHODS",

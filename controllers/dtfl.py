@@ -53,9 +53,9 @@ from typing import Any, ClassVar, Mapping, Sequence
 import numpy as np
 import sympy
 
-from plants.car import CAR
-from plants.model import PlantModel
-from plants.unicycle import UNICYCLE
+from ..plants.car import CAR
+from ..plants.model import PlantModel
+from ..plants.unicycle import UNICYCLE
 
 from .errors import ParameterError, PathError
 from .expressions import differentiate, parse_expression
@@ -65,7 +65,7 @@ from .law import (ControlLaw, Episodes, Evaluation, LawOutput, LawParameter, lim
 from .lie import (closest_point_rate, compile_with_jet, lie_derivative, opaque_curve,
                   opaque_output)
 from .implicit_forms import law_jet
-from .tfl import PATH_PARAMETERS, form_messages, path_from_params
+from .path_setup import PATH_PARAMETERS, form_messages, path_from_params
 
 __all__ = ["DynamicTransverseLaw", "UnicycleDTFL", "CarDTFL"]
 

@@ -45,7 +45,7 @@ from typing import NamedTuple
 
 import sympy
 
-from controllers.errors import ExpressionError
+from .errors import ExpressionError
 
 __all__ = [
     "MAX_OPERATIONS",

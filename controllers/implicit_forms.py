@@ -21,7 +21,8 @@ its parameter ``l``. Three kinds of form:
     implicitized by the Sylvester resultant, the pieces blended over
     overlaps in ``l`` so that the transversal states do not jump.
 
-:func:`implicit_form` chooses among them from the law's parameters.
+:func:`controllers.path_setup.implicit_form` chooses among them from the law's
+parameters.
 """
 from __future__ import annotations
 
@@ -34,14 +35,10 @@ from .expressions import differentiate
 from .lie import Index, compile_with_jet, opaque_curve
 from .paths import Path
 
-__all__ = ["ImplicitForm", "ExpressionForm", "DistanceForm", "distance_form", "implicit_form",
-           "law_jet",
-           "IMPLICIT_METHODS"]
+__all__ = ["ImplicitForm", "ExpressionForm", "DistanceForm", "distance_form", "law_jet",
+           "JetFunction"]
 
 JetFunction = Callable[[float, float, float], tuple[float, ...]]
-
-IMPLICIT_METHODS = ("distance", "chebyshev", "bernstein-lsq", "bernstein")
-"""Values of ``path_implicit_method``: how an empty ``path_implicit`` is derived."""
 
 _EVAL_ERRORS = (ValueError, ZeroDivisionError, OverflowError, TypeError)
 
@@ -189,30 +186,3 @@ def law_jet(form: ImplicitForm, indices: Sequence[Index], path: Path) -> JetFunc
             return values
         return tuple(v if kept else 0.0 for v, kept in zip(values, keep))
     return held
-
-
-def implicit_form(path: Path, method: str = "distance", pieces: int = 0,
-                  tol: float = 1e-3) -> ImplicitForm:
-    """The implicit form a law uses: the user's, or one derived from ``path``.
-
-    Parameters
-    ----------
-    path : Path
-        With or without ``implicit_expr``.
-    method : str
-        For an empty ``path_implicit``: one of :data:`IMPLICIT_METHODS`.
-    pieces : int
-        Pieces of the polynomial approximation (0: chosen automatically).
-    tol : float
-        Approximation tolerance of the polynomial methods [m].
-
-    Returns
-    -------
-    ImplicitForm
-    """
-    if path.implicit_expr is not None:
-        return ExpressionForm(path.implicit_expr, path.x_symbol, path.y_symbol)
-    if method == "distance":
-        return distance_form(path)
-    from .implicitization import piecewise_implicit  # numpy-heavy; only when asked
-    return piecewise_implicit(path, method=method, pieces=pieces, tol=tol)

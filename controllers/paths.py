@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 import sympy
 
-from controllers.errors import PathError
-from controllers.expressions import differentiate, parse_expression
+from .errors import PathError
+from .expressions import differentiate, parse_expression
 
 __all__ = ["PathSpec", "Projection", "Path"]
 

@@ -20,9 +20,9 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu import Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
-from controllers.law import ControlLaw
-from plants.integrate import step_held
-from plants.model import PlantModel, PlantParameterError
+from ..controllers.law import ControlLaw
+from ..plants.integrate import step_held
+from ..plants.model import PlantModel, PlantParameterError
 
 __all__ = ["FmuAdapter", "PlantSlave", "ControllerSlave", "escape_log"]
 

@@ -15,7 +15,6 @@ import hashlib
 import io
 import logging
 import os
-import re
 import shutil
 import tempfile
 import zipfile
@@ -24,8 +23,10 @@ from pathlib import Path
 import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
-__all__ = ["FMU_SCRIPTS", "DEFAULT_BUILD_DIR", "BuildError", "build_fmu", "build_all",
-           "ensure_built", "fingerprint", "runtime_package"]
+from .registry import entry, model_names
+
+__all__ = ["DEFAULT_BUILD_DIR", "BuildError", "build_fmu", "build_all", "ensure_built",
+           "fingerprint", "runtime_package", "fmu_script"]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 _ROOT = _PACKAGE_DIR.parent
@@ -35,16 +36,20 @@ _FINGERPRINT_ENTRY = "resources/pathfollow_fingerprint.txt"
 DEFAULT_BUILD_DIR = _PACKAGE_DIR / "build"
 """Where ``pathfollow build`` writes the FMUs."""
 
-FMU_SCRIPTS: dict[str, Path] = {
-    "Unicycle": _PACKAGE_DIR / "scripts" / "pathfollow_unicycle.py",
-    "Car": _PACKAGE_DIR / "scripts" / "pathfollow_car.py",
-    "Trailer": _PACKAGE_DIR / "scripts" / "pathfollow_trailer.py",
-    "UnicycleTFL": _PACKAGE_DIR / "scripts" / "pathfollow_unicycle_tfl.py",
-    "CarTFL": _PACKAGE_DIR / "scripts" / "pathfollow_car_tfl.py",
-    "UnicycleDTFL": _PACKAGE_DIR / "scripts" / "pathfollow_unicycle_dtfl.py",
-    "CarDTFL": _PACKAGE_DIR / "scripts" / "pathfollow_car_dtfl.py",
-}
-"""Model name -> FMU script, for every FMU this package builds."""
+_SCRIPT = '''"""{model} as an FMI 2.0 co-simulation FMU (written by pathfollow.fmus.build)."""
+from {package}.fmus.adapter import {adapter}
+from {package}.fmus.registry import entry
+
+
+class {model}({adapter}):
+    {slot} = entry({model!r}).load()
+
+    # pythonfmu 0.7 crashes the host at the second instantiation in a
+    # process unless the slave class defines a method in this very script
+    # (a base class from another module is not enough). Keep this.
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        return super().do_step(current_time, step_size)
+'''
 
 
 class BuildError(RuntimeError):
@@ -68,9 +73,6 @@ def fingerprint() -> str:
     return digest.hexdigest()
 
 
-_ABSOLUTE_IMPORT = re.compile(r"^(\s*)from (plants|controllers|fmus)\b", re.MULTILINE)
-
-
 def runtime_package(stamp: str) -> str:
     """Return the name under which an FMU embeds our sources.
 
@@ -82,22 +84,36 @@ def runtime_package(stamp: str) -> str:
     return f"pathfollow_rt_{stamp[:12]}"
 
 
-def _rewrite(text: str, package: str) -> str:
-    # ``from plants.x import y`` -> ``from pathfollow_rt_<id>.plants.x import y``
-    return _ABSOLUTE_IMPORT.sub(rf"\1from {package}.\2", text)
+def fmu_script(model: str, package: str) -> str:
+    """Return the pythonfmu script of one FMU of the registry.
+
+    Parameters
+    ----------
+    model : str
+        Model name (:data:`pathfollow.fmus.registry.FMUS`).
+    package : str
+        The name the FMU embeds our sources under (:func:`runtime_package`).
+    """
+    kind = entry(model).kind
+    adapter, slot = ("PlantSlave", "model") if kind == "plant" else ("ControllerSlave", "law")
+    return _SCRIPT.format(model=model, package=package, adapter=adapter, slot=slot)
 
 
 def _stage(folder: Path, package: str) -> Path:
-    """Copy the runtime sources into ``folder/<package>``, imports rewritten."""
+    """Copy the runtime sources into ``folder/<package>``.
+
+    Every import inside the sources is relative, so the copy runs under
+    any package name unchanged.
+    """
     root = folder / package
     root.mkdir(parents=True)
     (root / "__init__.py").write_text('"""pathfollow-fmu runtime embedded in an FMU."""\n')
     for path in _source_files():
         rel = path.relative_to(_ROOT)
-        if "scripts" in rel.parts or rel == Path("fmus", "build.py"):
-            continue  # the scripts are staged one by one; the build is not runtime
+        if rel == Path("fmus", "build.py"):
+            continue  # the build is not runtime
         (root / rel).parent.mkdir(parents=True, exist_ok=True)
-        (root / rel).write_text(_rewrite(path.read_text(), package))
+        shutil.copyfile(path, root / rel)
     return root
 
 
@@ -107,7 +123,7 @@ def build_fmu(model: str, out_dir: Path | str = DEFAULT_BUILD_DIR) -> Path:
     Parameters
     ----------
     model : str
-        Model name, a key of :data:`FMU_SCRIPTS`.
+        Model name (:data:`pathfollow.fmus.registry.FMUS`).
     out_dir : path
         Destination folder (created if missing).
 
@@ -116,8 +132,8 @@ def build_fmu(model: str, out_dir: Path | str = DEFAULT_BUILD_DIR) -> Path:
     Path
         The written ``<model>.fmu``.
     """
-    if model not in FMU_SCRIPTS:
-        raise BuildError(f"unknown FMU model '{model}' (known: {', '.join(FMU_SCRIPTS)})")
+    if model not in model_names():
+        raise BuildError(f"unknown FMU model '{model}' (known: {', '.join(model_names())})")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{model}.fmu"
@@ -128,8 +144,8 @@ def build_fmu(model: str, out_dir: Path | str = DEFAULT_BUILD_DIR) -> Path:
         staged = _stage(tmp / "stage", package)
         # The script's module name is unique per version too: pythonfmu
         # imports it by name, and a cached module of another version would win.
-        script = tmp / "stage" / f"{FMU_SCRIPTS[model].stem}_{stamp[:12]}.py"
-        script.write_text(_rewrite(FMU_SCRIPTS[model].read_text(), package))
+        script = tmp / "stage" / f"pathfollow_{model.lower()}_{stamp[:12]}.py"
+        script.write_text(fmu_script(model, package))
         built = tmp / "out"
         built.mkdir()
         # pythonfmu logs and prints while building; keep the user's console clean.
@@ -153,8 +169,8 @@ def build_fmu(model: str, out_dir: Path | str = DEFAULT_BUILD_DIR) -> Path:
 
 
 def build_all(out_dir: Path | str = DEFAULT_BUILD_DIR) -> list[Path]:
-    """Build every FMU of :data:`FMU_SCRIPTS` into ``out_dir``."""
-    return [build_fmu(model, out_dir) for model in FMU_SCRIPTS]
+    """Build every FMU of the registry into ``out_dir``."""
+    return [build_fmu(model, out_dir) for model in model_names()]
 
 
 def _is_current(path: Path, stamp: str) -> bool:
@@ -172,7 +188,7 @@ def ensure_built(models: list[str] | None = None,
     Parameters
     ----------
     models : list of str, optional
-        Model names; all of :data:`FMU_SCRIPTS` by default.
+        Model names; every FMU of the registry by default.
     out_dir : path
         Build folder.
 
@@ -183,7 +199,7 @@ def ensure_built(models: list[str] | None = None,
     """
     stamp = fingerprint()
     result = {}
-    for model in models or list(FMU_SCRIPTS):
+    for model in models or model_names():
         path = Path(out_dir) / f"{model}.fmu"
         if not _is_current(path, stamp):
             logging.getLogger(__name__).info("building %s", path)

@@ -5,8 +5,5 @@ from .model import Parameter, PlantModel, PlantParameterError
 from .trailer import TRAILER
 from .unicycle import UNICYCLE
 
-__all__ = ["CAR", "PLANTS", "Parameter", "PlantModel", "PlantParameterError", "TRAILER",
+__all__ = ["CAR", "Parameter", "PlantModel", "PlantParameterError", "TRAILER",
            "UNICYCLE", "step_held"]
-
-PLANTS: dict[str, PlantModel] = {m.name: m for m in (UNICYCLE, CAR, TRAILER)}
-"""The plant models by model name."""

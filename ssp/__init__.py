@@ -1,5 +1,6 @@
 """SSP 1.0 systems: parsing, validation, archives, and our fmpy-based master."""
-from .archive import extracted, pack, safe_extract
+from .archive import extracted, safe_extract
+from .packing import pack
 from .description import (Component, Connection, Connector, DefaultExperiment, Parameter,
                           ParameterBinding, ParameterSet, SystemDescription)
 from .errors import ArchiveError, SimulationError, SystemDescriptionError

@@ -21,9 +21,9 @@ import zipfile
 import zlib
 from collections.abc import Iterator, Mapping
 
-from ssp.errors import ArchiveError, SystemDescriptionError
+from .errors import ArchiveError, SystemDescriptionError
 
-__all__ = ["extracted", "pack", "safe_extract"]
+__all__ = ["extracted", "safe_extract", "check_entry_name", "CHUNK"]
 
 MiB = 1024 * 1024
 
@@ -31,10 +31,10 @@ MiB = 1024 * 1024
 # (or a few KiB of zeros) legitimately compress far better than 200:1
 # and cannot expand into anything harmful
 _RATIO_MIN_SIZE = 1 * MiB
-_CHUNK = 64 * 1024
+CHUNK = 64 * 1024
 
 
-def _check_name(name: str, archive: pathlib.Path) -> str:
+def check_entry_name(name: str, archive: pathlib.Path) -> str:
     """Return the entry's path without a trailing '/', or refuse it."""
 
     def refuse(reason: str) -> ArchiveError:
@@ -86,7 +86,7 @@ def _check_entries(
         def refuse(reason: str) -> ArchiveError:
             return ArchiveError(reason, file=archive, entry=name)
 
-        path = _check_name(name, archive)
+        path = check_entry_name(name, archive)
         # NFC and casefold: macOS and Windows file systems equate these
         key = unicodedata.normalize("NFC", path).casefold()
         if key in seen:
@@ -242,7 +242,7 @@ def _write_entries(
                 with open(target, "xb") as dst:
                     created.append(target)
                     written = 0
-                    while chunk := src.read(_CHUNK):
+                    while chunk := src.read(CHUNK):
                         written += len(chunk)
                         written_total += len(chunk)
                         if written > info.file_size or written_total > max_total_size:
@@ -321,105 +321,3 @@ def extracted(
     finally:
         # ignore_errors: a failed clean-up must not hide the body's error
         shutil.rmtree(folder, ignore_errors=True)
-
-
-def pack(
-    ssd_path: str | os.PathLike[str],
-    fmus: Mapping[str, pathlib.Path],
-    output: str | os.PathLike[str],
-) -> pathlib.Path:
-    """Write an SSP 1.0 archive of an SSD and its FMUs.
-
-    The archive holds ``SystemStructure.ssd`` (the SSD's bytes
-    unchanged), ``resources/<name>`` for each FMU, and the external
-    ``.ssv`` files the SSD references, at their relative paths.  It
-    is written to a temporary file next to `output` and renamed, so
-    a failure never leaves a partial archive behind.
-
-    Parameters
-    ----------
-    ssd_path : str or os.PathLike
-        The ``.ssd`` file; it is read and validated first.
-    fmus : Mapping of str to pathlib.Path
-        Archive name under ``resources/`` (e.g. ``"Unicycle.fmu"``)
-        to the FMU file.
-    output : str or os.PathLike
-        The ``.ssp`` file to write (replaced if it exists).
-
-    Returns
-    -------
-    pathlib.Path
-        `output`.
-
-    Raises
-    ------
-    ArchiveError
-        If a component source is not under ``resources/`` or is not
-        provided in `fmus`, or an FMU file is missing.
-    SystemDescriptionError
-        If the SSD cannot be read.
-    """
-    # imported here because ssp.reader imports this module
-    from ssp.reader import read_ssd
-
-    ssd_path = pathlib.Path(ssd_path)
-    output = pathlib.Path(output)
-    desc = read_ssd(ssd_path)
-    base = ssd_path.parent.resolve()
-    members: dict[str, pathlib.Path] = {}
-    for name, path in fmus.items():
-        entry = _check_name(f"resources/{name}", output)
-        if not pathlib.Path(path).is_file():
-            raise ArchiveError(f"FMU file {str(path)!r} does not exist", file=output, entry=entry)
-        members[entry] = pathlib.Path(path)
-    for component in desc.components:
-        # compare decoded paths: sources are URIs ("My%20FMU.fmu")
-        try:
-            entry = desc.resolve(component.source).relative_to(base).as_posix()
-        except SystemDescriptionError as e:
-            raise ArchiveError(e.reason, file=output) from None
-        if not entry.startswith("resources/"):
-            raise ArchiveError(
-                f"source {component.source!r} of component {component.name!r} is not "
-                "under resources/, so it cannot be packed",
-                file=output,
-            )
-        if entry not in members:
-            raise ArchiveError(
-                f"no FMU given for source {component.source!r} of component "
-                f"{component.name!r}",
-                file=output,
-                entry=entry,
-            )
-    bindings = list(desc.parameter_bindings)
-    for component in desc.components:
-        bindings.extend(component.parameter_bindings)
-    for binding in bindings:
-        if binding.source is not None:
-            # read_ssd has read it, so it is a file inside the folder
-            path = desc.resolve(binding.source)
-            members.setdefault(path.relative_to(base).as_posix(), path)
-
-    fd, tmp = tempfile.mkstemp(prefix=f".{output.name}.", suffix=".tmp", dir=output.parent)
-    try:
-        with os.fdopen(fd, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as zf:
-            _add(zf, "SystemStructure.ssd", ssd_path)
-            for entry, path in members.items():
-                _add(zf, entry, path)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private to the owner
-        os.replace(tmp, output)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    return output
-
-
-def _add(zf: zipfile.ZipFile, entry: str, path: pathlib.Path) -> None:
-    """Add a file with a fixed date, so equal inputs give equal zips."""
-    info = zipfile.ZipInfo(entry, date_time=(1980, 1, 1, 0, 0, 0))
-    info.compress_type = zipfile.ZIP_DEFLATED
-    info.external_attr = (stat.S_IFREG | 0o644) << 16
-    info.file_size = path.stat().st_size  # lets zipfile pick zip64 if needed
-    with open(path, "rb") as src, zf.open(info, "w") as dst:
-        shutil.copyfileobj(src, dst, _CHUNK)

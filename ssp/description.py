@@ -17,7 +17,7 @@ import urllib.parse
 from dataclasses import dataclass, field
 from typing import Literal, get_args
 
-from ssp.errors import SystemDescriptionError
+from .errors import SystemDescriptionError
 
 __all__ = [
     "Component",

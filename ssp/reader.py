@@ -20,8 +20,8 @@ from collections.abc import Iterator
 import fmpy
 from lxml import etree
 
-from ssp.archive import extracted
-from ssp.description import (
+from .archive import extracted
+from .description import (
     Component,
     Connection,
     Connector,
@@ -32,7 +32,7 @@ from ssp.description import (
     SystemDescription,
     resolve_source,
 )
-from ssp.errors import SystemDescriptionError
+from .errors import SystemDescriptionError
 
 __all__ = ["MAX_XML_SIZE", "NAMESPACES", "open_system", "read_ssd", "read_ssv"]
 

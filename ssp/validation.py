@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import fmpy
 
-from ssp.description import Component, Connection, Connector, SystemDescription
-from ssp.errors import SystemDescriptionError
+from .description import Component, Connection, Connector, SystemDescription
+from .errors import SystemDescriptionError
 
 __all__ = ["FmuInterface", "validate_system"]
 

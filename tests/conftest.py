@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from fmus.build import build_all
+from pathfollow.fmus.build import build_all
 
 
 @pytest.fixture(scope="session")

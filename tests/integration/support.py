@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from controllers.law import ControlLaw
-from controllers.paths import Path, PathSpec
-from ssp import interop
-from plants.model import PlantModel
-from ssp.master import RunOptions, SimulationResult, simulate
-from ssp.results import path_distance
-from ssp.scenarios import component_parameters, controller_path, open_target
+from pathfollow.controllers.law import ControlLaw
+from pathfollow.controllers.paths import Path, PathSpec
+import interop
+from pathfollow.plants.model import PlantModel
+from pathfollow.ssp.master import RunOptions, SimulationResult, simulate
+from pathfollow.results import path_distance
+from pathfollow.scenarios import component_parameters, controller_path, open_target
 
 
 # The unit circle as the controller's path, for the car scenarios' --set.

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from ssp.results import read_csv
-from ssp.scenarios import SCENARIO_DIR
+from pathfollow.results import read_csv
+from pathfollow.scenarios import SCENARIO_DIR
 
 pytestmark = pytest.mark.integration
 
@@ -22,7 +22,7 @@ pytestmark = pytest.mark.integration
 def pathfollow(*args: str, cwd: Path, fmu_dir: Path,
                tmp: Path | None = None) -> subprocess.CompletedProcess:
     """Run the command; with ``tmp``, as its only temporary folder (TMPDIR)."""
-    command = [sys.executable, "-m", "ssp.cli", *args]
+    command = [sys.executable, "-m", "pathfollow.cli", *args]
     if args and args[0] in ("run", "pack", "validate", "demo"):
         command += ["--build-dir", str(fmu_dir)]
     env = dict(os.environ, TMPDIR=str(tmp)) if tmp is not None else None

@@ -11,9 +11,9 @@ import math
 import numpy as np
 import pytest
 
-from controllers.tfl import CarTFL, UnicycleTFL
-from plants import CAR, UNICYCLE
-from ssp.results import path_distance
+from pathfollow.controllers.tfl import CarTFL, UnicycleTFL
+from pathfollow.plants import CAR, UNICYCLE
+from pathfollow.results import path_distance
 from support import (CIRCLE_FOR_CAR, closed_loop_reference, distances, run, scenario_setup,
                      start)
 

@@ -37,11 +37,11 @@ import pytest
 import sympy
 from scipy.integrate import solve_ivp
 
-from controllers.dtfl import CarDTFL, UnicycleDTFL
-from controllers.expressions import parse_expression
-from plants import CAR, UNICYCLE
-from plants.model import PlantModel
-from ssp.results import path_distance
+from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
+from pathfollow.controllers.expressions import parse_expression
+from pathfollow.plants import CAR, UNICYCLE
+from pathfollow.plants.model import PlantModel
+from pathfollow.results import path_distance
 from support import CIRCLE_FOR_CAR, distances, run, scenario_setup, start
 
 pytestmark = pytest.mark.integration

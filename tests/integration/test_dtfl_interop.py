@@ -46,15 +46,18 @@ from typing import Any
 import numpy as np
 import pytest
 
-from controllers.dtfl import CarDTFL, UnicycleDTFL
-from controllers.paths import Path
-from plants import PLANTS, step_held
-from ssp.archive import pack
-from ssp.master import RunOptions, SimulationResult, simulate
-from ssp.results import path_distance
+from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
+from pathfollow.controllers.paths import Path
+from pathfollow.fmus.registry import plants
+from pathfollow.plants import step_held
+from pathfollow.ssp.packing import pack
+from pathfollow.ssp.master import RunOptions, SimulationResult, simulate
+from pathfollow.results import path_distance
 from support import UNIT_CIRCLE, Table, ecos_class, run_ecos
-from ssp.interop import run_simulate_ssp
-from ssp.scenarios import component_parameters, controller_path, open_target
+from interop import run_simulate_ssp
+from pathfollow.scenarios import component_parameters, controller_path, open_target
+
+PLANTS = plants()
 
 pytestmark = pytest.mark.integration
 

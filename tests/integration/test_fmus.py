@@ -9,9 +9,8 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from controllers.tfl import CarTFL, UnicycleTFL
-from fmus.build import FMU_SCRIPTS
-from plants import PLANTS
+from pathfollow.controllers.tfl import CarTFL, UnicycleTFL
+from pathfollow.fmus.registry import model_names, plants
 
 pytestmark = pytest.mark.integration
 
@@ -21,13 +20,15 @@ PLANT_START = {"Unicycle": {"x0": 0.5, "y0": -0.2, "theta0": 0.3},
                "Trailer": {"x0": 0.5, "y0": -0.2, "theta0": 0.3, "phi0": 0.1,
                            "theta_trailer0": 0.2, "hitch_length": 0.7}}
 
+PLANTS = plants()
 
-@pytest.mark.parametrize("model", sorted(FMU_SCRIPTS))
+
+@pytest.mark.parametrize("model", model_names())
 def test_fmu_validates_clean(fmu_dir, model):
     assert validate_fmu(str(fmu_dir / f"{model}.fmu")) == []
 
 
-@pytest.mark.parametrize("model", sorted(FMU_SCRIPTS))
+@pytest.mark.parametrize("model", model_names())
 def test_output_dependencies_are_declared(fmu_dir, model):
     md = read_model_description(str(fmu_dir / f"{model}.fmu"))
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
@@ -98,7 +99,7 @@ def test_fmus_run_their_own_embedded_sources(fmu_dir, tmp_path):
         "import sys\n"
         "from fmpy import simulate_fmu\n"
         f"simulate_fmu({str(fmu_dir / 'CarTFL.fmu')!r}, stop_time=0.2, step_size=0.1)\n"
-        "ours = [m for m in sys.modules if m.split('.')[0] in ('plants', 'controllers', 'fmus')]\n"
+        "ours = [m for m in sys.modules if m.split('.')[0] in ('plants', 'controllers', 'fmus', 'pathfollow')]\n"
         "runtime = [m for m in sys.modules if m.startswith('pathfollow_rt_')]\n"
         "print(len(ours), len(runtime), sys.modules[runtime[0]].__file__)\n")
     done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import sympy
 
-from controllers.approximation import METHODS
-from ssp import cli
-from ssp.cli import main
+from pathfollow.controllers.approximation import METHODS
+from pathfollow.ssp import cli
+from pathfollow.cli import main
 
 TABLE_5_1 = ["implicitize", "--x", "sin(l)", "--y", "l", "--interval", "0", "4*pi",
              "--pieces", "2", "--tol", "0.25"]

@@ -1,36 +1,31 @@
 """The pythonfmu adapters in-process: model description, stepping, logging.
 
-The slave classes of ``fmus/scripts`` are imported from their files and
-instantiated directly, the way pythonfmu's own ``tests/test_fmi2slave.py``
+The slave classes of the generated FMU scripts (``fmus.build.fmu_script``)
+are executed from their text and instantiated directly, the way pythonfmu's own ``tests/test_fmi2slave.py``
 does; no FMU is built.
 """
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import pytest
 from pythonfmu.enums import Fmi2Status
 
-from controllers.tfl import UnicycleTFL as UnicycleLaw
-from fmus.adapter import escape_log
-from plants import TRAILER, step_held
+from pathfollow.controllers.tfl import UnicycleTFL as UnicycleLaw
+from pathfollow.fmus.adapter import escape_log
+from pathfollow.fmus.build import fmu_script
+from pathfollow.plants import TRAILER, step_held
 
-SCRIPTS = Path(__file__).resolve().parents[2] / "fmus" / "scripts"
-
-
-def load_slave(script: str, cls: str):
-    spec = importlib.util.spec_from_file_location(f"_test_adapter_{script}",
-                                                  SCRIPTS / f"{script}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return getattr(module, cls)
+def load_slave(model: str):
+    """The slave class of ``model``'s FMU script, run against the installed package."""
+    namespace: dict = {"__name__": f"_test_adapter_{model}"}
+    exec(compile(fmu_script(model, "pathfollow"), f"<{model} script>", "exec"), namespace)
+    return namespace[model]
 
 
-Unicycle = load_slave("pathfollow_unicycle", "Unicycle")
-Trailer = load_slave("pathfollow_trailer", "Trailer")
-UnicycleTFL = load_slave("pathfollow_unicycle_tfl", "UnicycleTFL")
+Unicycle = load_slave("Unicycle")
+Trailer = load_slave("Trailer")
+UnicycleTFL = load_slave("UnicycleTFL")
 
 
 def make(cls):

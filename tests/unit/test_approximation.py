@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 from numpy.polynomial import polynomial as P
 
-from controllers.approximation import (METHODS, Approximation, Piece, approximate,
+from pathfollow.controllers.approximation import (METHODS, Approximation, Piece, approximate,
                                        approximate_curve, curve_from_expressions,
                                        plot_approximation)
-from controllers.errors import ExpressionError, ParameterError
+from pathfollow.controllers.errors import ExpressionError, ParameterError
 
 PI = math.pi
 CURVE_5_22 = ("2*cos(l) + cos(8*l)", "2*sin(l) + sin(8*l)")

@@ -14,11 +14,12 @@ import zipfile
 
 import pytest
 
-from ssp import archive
-from ssp.archive import extracted, pack, safe_extract
-from ssp.errors import ArchiveError, SystemDescriptionError
-from ssp.reader import open_system, read_ssd
-from ssp.validation import validate_system
+from pathfollow.ssp import archive
+from pathfollow.ssp.archive import extracted, safe_extract
+from pathfollow.ssp.packing import pack
+from pathfollow.ssp.errors import ArchiveError, SystemDescriptionError
+from pathfollow.ssp.reader import open_system, read_ssd
+from pathfollow.ssp.validation import validate_system
 
 DATA = pathlib.Path(__file__).parents[1] / "data" / "ssd"
 

@@ -30,10 +30,10 @@ import pytest
 import scipy.integrate
 import sympy
 
-from controllers.dtfl import CarDTFL, UnicycleDTFL
-from controllers.errors import ExpressionError, ParameterError
-from controllers.lie import lie_derivative
-from plants import step_held
+from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
+from pathfollow.controllers.errors import ExpressionError, ParameterError
+from pathfollow.controllers.lie import lie_derivative
+from pathfollow.plants import step_held
 
 CIRCLE: dict = {}  # the defaults: unit circle, closed, l in [0, 2 pi)
 COS = {"path_x": "l", "path_y": "cos(l)", "path_implicit": "y - cos(x)",
@@ -856,7 +856,7 @@ def test_gains_from_poles_equal_control_acker(poles):
     """The closed form for the integrator chain is Ackermann's formula."""
     import control
 
-    from controllers.gains import gains_from_poles, integrator_chain
+    from pathfollow.controllers.gains import gains_from_poles, integrator_chain
 
     a, b = integrator_chain(len(poles))
     expected = [-float(k) for k in np.asarray(control.acker(a, b, poles)).ravel()]

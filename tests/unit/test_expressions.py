@@ -11,8 +11,8 @@ import time
 import pytest
 import sympy
 
-from controllers.errors import ExpressionError
-from controllers.expressions import MAX_DEPTH, MAX_LENGTH, differentiate, parse_expression
+from pathfollow.controllers.errors import ExpressionError
+from pathfollow.controllers.expressions import MAX_DEPTH, MAX_LENGTH, differentiate, parse_expression
 
 L = sympy.Symbol("l", real=True)
 

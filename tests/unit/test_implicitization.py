@@ -29,14 +29,15 @@ import numpy as np
 import pytest
 import sympy
 
-from controllers.approximation import approximate, approximate_curve
-from controllers.dtfl import UnicycleDTFL
-from controllers.errors import ParameterError, PathError
-from controllers.implicit_forms import ExpressionForm, distance_form, implicit_form
-from controllers.implicitization import (ImplicitPolynomial, PiecewiseImplicit,
+from pathfollow.controllers.approximation import approximate, approximate_curve
+from pathfollow.controllers.dtfl import UnicycleDTFL
+from pathfollow.controllers.errors import ParameterError, PathError
+from pathfollow.controllers.implicit_forms import ExpressionForm, distance_form
+from pathfollow.controllers.path_setup import implicit_form
+from pathfollow.controllers.implicitization import (ImplicitPolynomial, PiecewiseImplicit,
                                          implicit_polynomial, piecewise_implicit,
                                          sylvester_matrix)
-from controllers.paths import Path, PathSpec
+from pathfollow.controllers.paths import Path, PathSpec
 
 PI = math.pi
 CASSINI_R = "sqrt(cos(2*l) + sqrt(1.25**4 - 1 + cos(2*l)**2))"  # (5.23), a = 1, b = 1.25
@@ -610,7 +611,7 @@ def test_beyond_the_end_of_an_open_path_the_law_follows_the_tangent(method):
     there, so on the tangent line, heading along it, xi = 0 and omega = 0
     (a resultant form follows its last polynomial's continuation instead:
     for sin on [-6, 6], xi1 = -6e-4 at the end and -2.5e-2 0.5 m beyond)."""
-    from controllers.tfl import UnicycleTFL
+    from pathfollow.controllers.tfl import UnicycleTFL
     law = UnicycleTFL({**UnicycleTFL.defaults(), "path_x": "l", "path_y": "sin(l)",
                        "path_l0": -6.0, "path_l1": 6.0, "path_closed": False,
                        "path_implicit": "", "path_implicit_method": method})

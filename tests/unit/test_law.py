@@ -1,7 +1,7 @@
 """Shared pieces of the laws (controllers/law.py)."""
 from __future__ import annotations
 
-from controllers.law import Episodes
+from pathfollow.controllers.law import Episodes
 
 
 def test_episodes_log_first_then_powers_of_ten():

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import sympy
 
-from controllers.lie import lie_derivative, transversal_chain
-from plants import CAR, UNICYCLE
+from pathfollow.controllers.lie import lie_derivative, transversal_chain
+from pathfollow.plants import CAR, UNICYCLE
 
 x1, x2, x3, x4 = sympy.symbols("x y theta phi", real=True)
 v = sympy.Symbol("v", real=True, nonzero=True)

@@ -9,8 +9,8 @@ import pytest
 import scipy.integrate
 import scipy.optimize
 
-from controllers.errors import ExpressionError, PathError
-from controllers.paths import Path, PathSpec
+from pathfollow.controllers.errors import ExpressionError, PathError
+from pathfollow.controllers.paths import Path, PathSpec
 
 TWO_PI = 2 * math.pi
 QUARTIC_IMPLICIT = ("-y**4 + x**3 + 7*y**3 + 4*x*y**2 - 5*x**2 - 22*y**2 - 13*x*y"

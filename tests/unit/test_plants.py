@@ -18,8 +18,11 @@ import pytest
 import sympy
 from scipy.integrate import solve_ivp
 
-from plants import CAR, PLANTS, TRAILER, UNICYCLE, step_held
-from plants import integrate
+from pathfollow.fmus.registry import plants
+from pathfollow.plants import CAR, TRAILER, UNICYCLE, step_held
+from pathfollow.plants import integrate
+
+PLANTS = plants()
 
 STOP = 10.0
 STEPS = (1e-3, 1e-2, 0.1)

@@ -12,11 +12,11 @@ import zipfile
 import pytest
 from lxml import etree
 
-from ssp import reader
-from ssp.description import Connector, Parameter, SystemDescription
-from ssp.errors import ArchiveError, SimulationError, SystemDescriptionError
-from ssp.reader import read_ssd, read_ssv
-from ssp.validation import FmuInterface, validate_system
+from pathfollow.ssp import reader
+from pathfollow.ssp.description import Connector, Parameter, SystemDescription
+from pathfollow.ssp.errors import ArchiveError, SimulationError, SystemDescriptionError
+from pathfollow.ssp.reader import read_ssd, read_ssv
+from pathfollow.ssp.validation import FmuInterface, validate_system
 
 DATA = pathlib.Path(__file__).parents[1] / "data" / "ssd"
 

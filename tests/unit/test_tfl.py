@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import sympy
 
-from controllers.errors import ExpressionError, ParameterError
-from controllers.tfl import CarTFL, UnicycleTFL
-from plants import CAR, UNICYCLE
+from pathfollow.controllers.errors import ExpressionError, ParameterError
+from pathfollow.controllers.tfl import CarTFL, UnicycleTFL
+from pathfollow.plants import CAR, UNICYCLE
 
 SINE = {"path_x": "l", "path_y": "sin(l)", "path_implicit": "y - sin(x)", "path_l0": -10.0,
         "path_l1": 10.0, "path_closed": False}

@@ -14,12 +14,12 @@ from typing import Sequence
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from fmus.build import BuildError, ensure_built
+from .fmus.build import BuildError, ensure_built
 
-from .archive import extracted
-from .errors import ArchiveError, SystemDescriptionError
+from .ssp.archive import extracted
+from .ssp.errors import ArchiveError, SystemDescriptionError
 from .scenarios import SCENARIO_DIR, open_target, scenario_names
-from .validation import FmuInterface, validate_system
+from .ssp.validation import FmuInterface, validate_system
 
 __all__ = ["check_fmu", "check_system", "validate_paths"]
 

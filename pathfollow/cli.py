@@ -47,7 +47,7 @@ def _echo(record) -> None:
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from fmus.build import build_all
+    from .fmus.build import build_all
     for path in build_all(args.out):
         print(path)
     return 0
@@ -64,7 +64,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 def _run(target_name: str, args: argparse.Namespace, csv_path: Path | None,
          png_path: Path | None) -> int:
-    from .master import RunOptions, simulate
+    from .ssp.master import RunOptions, simulate
     from .results import plot_result, write_csv
     from .scenarios import controller_speed_ref, open_target, preflight
 
@@ -104,9 +104,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_pack(args: argparse.Namespace) -> int:
-    from .archive import pack
+    from .ssp.packing import pack
     from .scenarios import open_target
-    from .validation import FmuInterface, validate_system
+    from .ssp.validation import FmuInterface, validate_system
     with open_target(args.target, args.build_dir) as target:
         interfaces = {name: FmuInterface.from_fmu(fmu) for name, fmu in target.fmus.items()}
         problems = validate_system(target.system, interfaces)
@@ -138,8 +138,8 @@ has ~degree^2/2 terms, and is expanded symbolically)."""
 
 def _number(text: str, what: str) -> float:
     """A number or constant expression such as ``4*pi`` (parsed, never eval'd)."""
-    from controllers.errors import ParameterError
-    from controllers.expressions import parse_expression
+    from .controllers.errors import ParameterError
+    from .controllers.expressions import parse_expression
     value = complex(parse_expression(text, [], what=what).evalf())
     if value.imag != 0 or not math.isfinite(value.real):
         raise ParameterError(f"{what}: {text!r} is not a finite real number")
@@ -149,7 +149,7 @@ def _number(text: str, what: str) -> float:
 def _cmd_implicitize(args: argparse.Namespace) -> int:
     import json
 
-    from controllers.approximation import approximate, plot_approximation
+    from .controllers.approximation import approximate, plot_approximation
     l0 = _number(args.interval[0], "interval L0")
     l1 = _number(args.interval[1], "interval L1")
     approx = approximate(args.x, args.y, l0, l1, pieces=args.pieces, tol=args.tol,
@@ -157,7 +157,7 @@ def _cmd_implicitize(args: argparse.Namespace) -> int:
                          samples=args.samples)
     implicit: list[str] = []
     if args.implicit:
-        from controllers.implicitization import implicit_polynomial
+        from .controllers.implicitization import implicit_polynomial
         for i, piece in enumerate(approx.pieces, 1):
             if piece.degree > IMPLICIT_MAX_DEGREE:
                 raise UsageError(
@@ -189,7 +189,7 @@ def _cmd_implicitize(args: argparse.Namespace) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from fmus.build import DEFAULT_BUILD_DIR
+    from .fmus.build import DEFAULT_BUILD_DIR
 
     parser = _OneLineParser(
         prog="pathfollow",
@@ -279,10 +279,10 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status."""
-    from controllers.errors import ExpressionError, ParameterError, PathError
-    from fmus.build import BuildError
-    from plants import PlantParameterError
-    from .errors import ArchiveError, SimulationError, SystemDescriptionError
+    from .controllers.errors import ExpressionError, ParameterError, PathError
+    from .fmus.build import BuildError
+    from .plants import PlantParameterError
+    from .ssp.errors import ArchiveError, SimulationError, SystemDescriptionError
 
     parser = _parser()
     args = parser.parse_args(argv)

@@ -17,21 +17,22 @@ from lxml import etree
 
 import sympy
 
-from controllers import LAWS, ControlLaw
-from controllers.expressions import parse_expression
-from controllers.paths import Path, PathSpec
-from plants import PLANTS
-from fmus.build import DEFAULT_BUILD_DIR, FMU_SCRIPTS, ensure_built
+from . import ssp
+from .controllers.law import ControlLaw
+from .controllers.expressions import parse_expression
+from .controllers.paths import Path, PathSpec
+from .fmus import registry
+from .fmus.build import DEFAULT_BUILD_DIR, ensure_built
 
-from .description import SystemDescription
-from .errors import SystemDescriptionError
-from .master import convert_value
-from .reader import open_system
+from .ssp.description import SystemDescription
+from .ssp.errors import SystemDescriptionError
+from .ssp.master import convert_value
+from .ssp.reader import open_system
 
 __all__ = ["SCENARIO_DIR", "Target", "scenario_names", "scenario_summary", "open_target",
            "component_parameters", "controller_path", "controller_speed_ref", "preflight"]
 
-SCENARIO_DIR = FilePath(__file__).resolve().parent
+SCENARIO_DIR = FilePath(ssp.__file__).resolve().parent
 """The folder of the scenario ``.ssd`` files."""
 
 
@@ -79,7 +80,7 @@ def _resolve_fmus(system: SystemDescription, build_dir: FilePath, archive: bool)
                                          f"'{source}'", file=system.file)
         else:
             model = FilePath(source).stem
-            if not source.startswith("resources/") or model not in FMU_SCRIPTS:
+            if not source.startswith("resources/") or model not in registry.model_names():
                 raise SystemDescriptionError(f"component '{component.name}': FMU '{source}' "
                                              "not found", file=system.file)
             path = ensure_built([model], build_dir)[model]
@@ -180,11 +181,12 @@ def preflight(target: Target, overrides: Mapping[tuple[str, str], Any] | None = 
     laws: dict[str, ControlLaw] = {}
     for name, fmu in target.fmus.items():
         model = read_model_description(str(fmu), validate=False).modelName
-        if model not in PLANTS and model not in LAWS:
+        if model not in registry.model_names():
             continue  # not ours: the FMU checks its own parameters
         params = component_parameters(target, name, overrides, parameter_set)
-        if model in PLANTS:
-            PLANTS[model].check_params(params)
+        ours = registry.entry(model)
+        if ours.kind == "plant":
+            ours.load().check_params(params)
         else:
-            laws[name] = LAWS[model](params)
+            laws[name] = ours.load()(params)
     return laws

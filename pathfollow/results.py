@@ -9,9 +9,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from controllers.paths import Path
+from .controllers.paths import Path
 
-from .master import SimulationResult
+from .ssp.master import SimulationResult
 
 __all__ = ["write_csv", "read_csv", "path_distance", "tangential_speed", "plot_result"]
 

@@ -1,0 +1,117 @@
+"""The path of a path-following law, from its ``path_*`` parameters.
+
+Every path-following law takes the contract's path parameters
+(:data:`PATH_PARAMETERS`); :func:`path_from_params` turns them into the
+:class:`~controllers.paths.Path` and the implicit form the law uses, given
+(``path_implicit``) or derived (:func:`implicit_form`, chapter 5).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+from .errors import ParameterError
+from .implicit_forms import ExpressionForm, ImplicitForm, distance_form
+from .implicitization import piecewise_implicit
+from .law import LawParameter, symbolic_work
+from .paths import Path, PathSpec
+
+__all__ = ["PATH_PARAMETERS", "IMPLICIT_METHODS", "implicit_form", "path_from_params",
+           "form_messages"]
+
+IMPLICIT_METHODS = ("distance", "chebyshev", "bernstein-lsq", "bernstein")
+"""Values of ``path_implicit_method``: how an empty ``path_implicit`` is derived."""
+
+PATH_PARAMETERS = (
+    LawParameter("path_x", "String", "cos(l)", "sigma1(l): x coordinate of the path, "
+                 "an expression in l"),
+    LawParameter("path_y", "String", "sin(l)", "sigma2(l): y coordinate of the path, "
+                 "an expression in l"),
+    LawParameter("path_implicit", "String", "x**2 + y**2 - 1",
+                 "s(x, y): implicit form, the path is its zero level set; empty: derived "
+                 "from path_x, path_y by path_implicit_method"),
+    LawParameter("path_l0", "Real", 0.0, "Start of the parameter interval"),
+    LawParameter("path_l1", "Real", 2 * math.pi, "End of the parameter interval"),
+    LawParameter("path_closed", "Boolean", True,
+                 "The path is closed with period path_l1 - path_l0"),
+    LawParameter("path_implicit_method", "String", "distance",
+                 "How an empty path_implicit is derived: distance (signed distance through "
+                 "the closest point, exact), chebyshev, bernstein-lsq or bernstein "
+                 "(piecewise polynomial approximation and Sylvester resultant, chapter 5)"),
+    LawParameter("path_implicit_pieces", "Integer", 0,
+                 "Pieces of the polynomial approximation (0: as few as the tolerance "
+                 "allows at a moderate degree)"),
+    LawParameter("path_implicit_tol", "Real", 1e-3,
+                 "Tolerance of the polynomial approximation: sup of |sigma - p| per "
+                 "piece [m]"),
+)
+"""Path parameters shared by every path-following law (contract)."""
+
+
+def implicit_form(path: Path, method: str = "distance", pieces: int = 0,
+                  tol: float = 1e-3) -> ImplicitForm:
+    """The implicit form a law uses: the user's, or one derived from ``path``.
+
+    Parameters
+    ----------
+    path : Path
+        With or without ``implicit_expr``.
+    method : str
+        For an empty ``path_implicit``: one of :data:`IMPLICIT_METHODS`.
+    pieces : int
+        Pieces of the polynomial approximation (0: chosen automatically).
+    tol : float
+        Approximation tolerance of the polynomial methods [m].
+
+    Returns
+    -------
+    ImplicitForm
+    """
+    if path.implicit_expr is not None:
+        return ExpressionForm(path.implicit_expr, path.x_symbol, path.y_symbol)
+    if method == "distance":
+        return distance_form(path)
+    return piecewise_implicit(path, method=method, pieces=pieces, tol=tol)
+
+
+def path_from_params(p: Mapping[str, Any], name: str) -> tuple[Path, ImplicitForm]:
+    """Build the path of a law and its implicit form from the ``path_*`` parameters.
+
+    Parameters
+    ----------
+    p : mapping
+        The law's parameters (:data:`PATH_PARAMETERS` among them).
+    name : str
+        The law's model name, for messages.
+
+    Returns
+    -------
+    path : controllers.paths.Path
+    form : controllers.implicit_forms.ImplicitForm
+        ``path_implicit`` if given, else derived by ``path_implicit_method``.
+    """
+    method = str(p["path_implicit_method"]).strip()
+    if method not in IMPLICIT_METHODS:
+        raise ParameterError(f"{name}: path_implicit_method must be one of "
+                             f"{', '.join(IMPLICIT_METHODS)}, got {method!r}")
+    pieces, tol = p["path_implicit_pieces"], float(p["path_implicit_tol"])
+    if isinstance(pieces, bool) or int(pieces) != pieces or not 0 <= int(pieces) <= 256:
+        raise ParameterError(f"{name}: path_implicit_pieces must be an integer in "
+                             f"[0, 256], got {pieces!r}")
+    if not (math.isfinite(tol) and tol > 0.0):
+        raise ParameterError(f"{name}: path_implicit_tol must be positive, got {tol:g}")
+    with symbolic_work(name):
+        path = Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p["path_implicit"],
+                             l0=float(p["path_l0"]), l1=float(p["path_l1"]),
+                             closed=bool(p["path_closed"])))
+        form = implicit_form(path, method, int(pieces), tol)
+    return path, form
+
+
+def form_messages(form: ImplicitForm) -> list[tuple[bool, str]]:
+    """Log lines about a derived implicit form: what it is, and its warnings."""
+    if form.name == "path_implicit":
+        return []
+    lines = [(False, f"path_implicit derived: {form.name}")]
+    lines += [(True, w) for w in getattr(form, "warnings", ())]
+    return lines
