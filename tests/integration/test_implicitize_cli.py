@@ -13,7 +13,7 @@ import pytest
 import sympy
 
 from pathfollow.controllers.approximation import METHODS
-from pathfollow.ssp import cli
+from pathfollow import cli
 from pathfollow.cli import main
 
 TABLE_5_1 = ["implicitize", "--x", "sin(l)", "--y", "l", "--interval", "0", "4*pi",

@@ -14,7 +14,7 @@ import zipfile
 
 import pytest
 
-from pathfollow.ssp import archive
+from pathfollow.ssp import packing
 from pathfollow.ssp.archive import extracted, safe_extract
 from pathfollow.ssp.packing import pack
 from pathfollow.ssp.errors import ArchiveError, SystemDescriptionError
@@ -306,7 +306,7 @@ def test_pack_failure_leaves_no_half_archive(tmp_path, scenario, monkeypatch):
             raise OSError("disk full")
         zf.writestr(entry, path.read_bytes())
 
-    monkeypatch.setattr(archive, "_add", failing_add)
+    monkeypatch.setattr(packing, "_add", failing_add)
     with pytest.raises(OSError, match="disk full"):
         pack(ssd, fmus, output)
     assert output.read_bytes() == b"previous"
