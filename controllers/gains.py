@@ -8,14 +8,14 @@ negative (``k_i < 0``, eqs. 2.12, 2.24, 3.17, 3.18).
 """
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from .errors import ParameterError
 
 __all__ = ["integrator_chain", "gains_from_poles", "gains_from_lqr", "parse_numbers",
-           "chain_poles"]
+           "chain_poles", "chain_gains"]
 
 
 def integrator_chain(order: int) -> tuple[np.ndarray, np.ndarray]:
@@ -96,3 +96,62 @@ def parse_numbers(text: str, count: int, what: str) -> list[float]:
         raise ParameterError(f"{what}: expected {count} finite comma-separated numbers, "
                              f"got {text!r}")
     return values
+
+
+def chain_gains(params: Mapping[str, Any], names: Sequence[str], kind: str, model: str,
+                sign: int = +1) -> list[float]:
+    """Return the gains ``k`` of a chain law ``w = k . z`` from a law's parameters.
+
+    If the law has a ``<kind>_poles`` parameter and it is not empty, the gains
+    place those poles (:func:`gains_from_poles`); else if it has a non-empty
+    ``<kind>_lqr``, they are the LQR gains (:func:`gains_from_lqr`); else they
+    are the named gain parameters, multiplied by ``sign`` (``-1`` for the
+    sections of the thesis that write ``w = -k . z`` with ``k_i > 0``) and
+    checked to stabilize the chain.
+
+    Parameters
+    ----------
+    params : mapping
+        The law's parameter values.
+    names : sequence of str, shape (r,)
+        The gain parameters of this chain, lowest order first.
+    kind : str
+        ``"transversal"`` or ``"tangential"`` (messages, and the names of the
+        pole and LQR parameters).
+    model : str
+        The law's model name, for messages.
+    sign : {+1, -1}
+        The thesis's sign convention for the named gains.
+
+    Returns
+    -------
+    list of float, shape (r,)
+        ``k_1 .. k_r`` with ``w = k . z``: all Hurwitz.
+
+    Raises
+    ------
+    ParameterError
+        Malformed poles or weights, or gains that do not stabilize the chain.
+    """
+    order = len(names)
+    poles_text = str(params.get(f"{kind}_poles", "")).strip()
+    lqr_text = str(params.get(f"{kind}_lqr", "")).strip()
+    if poles_text:
+        poles = parse_numbers(poles_text, order, f"{model}: {kind}_poles")
+        if any(q >= 0.0 for q in poles):
+            raise ParameterError(f"{model}: {kind}_poles must be negative, got {poles}")
+        return gains_from_poles(poles)
+    if lqr_text:
+        weights = parse_numbers(lqr_text, order + 1, f"{model}: {kind}_lqr")
+        if any(w <= 0.0 for w in weights):
+            raise ParameterError(f"{model}: {kind}_lqr weights must be positive, got {weights}")
+        return gains_from_lqr(weights)
+    given = [float(params[n]) for n in names]
+    gains = [sign * k for k in given]
+    poles = chain_poles(gains)
+    if not np.all(poles.real < 0.0):
+        listing = ", ".join(f"{n} = {k:g}" for n, k in zip(names, given))
+        raise ParameterError(f"{model}: gains {listing} do not stabilize the {kind} chain "
+                             f"(poles {np.round(poles, 4).tolist()}); the thesis convention "
+                             f"needs k_i {'<' if sign > 0 else '>'} 0")
+    return gains

@@ -14,8 +14,8 @@ from typing import Any, ClassVar, Iterator, Literal, Mapping, Sequence
 
 from .errors import ExpressionError, ParameterError, PathError
 
-__all__ = ["LawParameter", "LawOutput", "Evaluation", "ControlLaw", "symbolic_work",
-           "STEERING_TIME", "limit_steering", "Episodes"]
+__all__ = ["Interval", "POSITIVE", "LawParameter", "LawOutput", "Evaluation", "ControlLaw",
+           "symbolic_work"]
 
 ParameterType = Literal["Real", "Integer", "Boolean", "String"]
 
@@ -38,68 +38,70 @@ def symbolic_work(what: str) -> Iterator[None]:
                              f"({message})") from None
 
 
-class Episodes:
-    """Decide when a recurring condition (a command limit, say) is logged.
+@dataclass(frozen=True)
+class Interval:
+    """An open interval a Real parameter must lie in.
 
-    The first episode is logged, then the 10th, 100th, ... with the totals:
-    never silent, and a law that saturates at every joint of a path does not
-    flood the log.
+    Attributes
+    ----------
+    low, high : float
+        The bounds (excluded); ``math.inf`` for none.
+    text : str, optional
+        How the message writes the interval (``"(0, pi/2)"``); by default
+        ``(low, high)``, or "positive" for ``(0, inf)``.
     """
 
-    def __init__(self) -> None:
-        self.active = False
-        self.count = 0
-        self.steps = 0
+    low: float = -math.inf
+    high: float = math.inf
+    text: str | None = None
 
-    def update(self, active: bool) -> bool:
-        """Record one evaluation; return whether to log it."""
-        report = False
-        if active:
-            self.steps += 1
-            if not self.active:
-                self.count += 1
-                report = math.log10(self.count).is_integer()
-        self.active = active
-        return report
-
-    def totals(self) -> str:
-        """``"episode k, n evaluations so far"`` for the message."""
-        return f"episode {self.count}, {self.steps} evaluations so far"
+    def problem(self, value: float) -> str | None:
+        """Return what is wrong with ``value`` (``"must be positive, got 0"``), or None."""
+        if self.low < value < self.high:
+            return None
+        if self.text is None and self.low == 0.0 and self.high == math.inf:
+            return f"must be positive, got {value:g}"
+        text = self.text or f"({self.low:g}, {self.high:g})"
+        return f"must lie in {text}, got {value:g}"
 
 
-STEERING_TIME = 0.02
-"""Time constant [s] with which the steering rate may approach phi_max."""
-
-
-def limit_steering(phi: float, omega: float, phi_max: float) -> tuple[float, bool]:
-    """Bound the steering rate so that ``|phi|`` stays below ``phi_max``.
-
-    The car model (3.1) is singular at ``phi = +-pi/2``. Near the limit the
-    rate towards it is cut to ``(phi_max - |phi|) / STEERING_TIME``, so the
-    steering angle approaches ``phi_max`` at most exponentially and never
-    crosses it; away from the limit nothing changes.
-
-    Returns
-    -------
-    omega : float
-        The limited rate.
-    active : bool
-        Whether the limit changed the rate.
-    """
-    upper = (phi_max - phi) / STEERING_TIME
-    lower = (-phi_max - phi) / STEERING_TIME
-    limited = min(max(omega, lower), upper)
-    return limited, limited != omega
+POSITIVE = Interval(0.0, math.inf)
+"""The interval of a positive parameter (a limit, a length)."""
 
 
 @dataclass(frozen=True)
 class LawParameter:
-    """A parameter of a control law as the FMU exposes it."""
+    """A parameter of a control law as the FMU exposes it.
+
+    Attributes
+    ----------
+    name, type, default, description
+        As in the model description (the description carries the unit).
+    bounds : Interval, optional
+        Where a Real value must lie; checked when the law is built.
+    nonzero : str, optional
+        If given, the value must not be 0; the text says why (for the message).
+    """
 
     name: str
     type: ParameterType
     default: Any
     description: str
+    bounds: Interval | None = None
+    nonzero: str | None = None
+
+    def problem(self, value: Any) -> str | None:
+        """Return what is wrong with ``value`` for this parameter, or None."""
+        if self.type != "Real":
+            return None
+        number = float(value)
+        if not math.isfinite(number):
+            return f"= {value} is not finite"
+        if self.nonzero is not None and number == 0.0:
+            return f"must be nonzero ({self.nonzero})"
+        if self.bounds is not None:
+            return self.bounds.problem(number)
+        return None
 
 
 @dataclass(frozen=True)
@@ -135,6 +137,9 @@ class ControlLaw:
     """Base class of the control laws: parameter handling and checks.
 
     Subclasses set the class attributes and implement :meth:`evaluate`.
+    Every parameter is checked against its declaration (finite, bounds,
+    nonzero) when the law is built; a law checks only what a declaration
+    cannot say.
     """
 
     model_name: ClassVar[str]
@@ -151,9 +156,11 @@ class ControlLaw:
             raise ParameterError(f"{self.model_name}: unknown parameter '{unknown[0]}'")
         self.params = {name: params.get(name, p.default) for name, p in known.items()}
         for p in self.parameters:
-            value = self.params[p.name]
-            if p.type == "Real" and not math.isfinite(float(value)):
-                raise ParameterError(f"{self.model_name}: parameter {p.name} = {value} is not finite")
+            problem = p.problem(self.params[p.name])
+            if problem is not None:
+                # "parameter k1 = nan is not finite", "omega_max must be positive, got 0"
+                subject = f"parameter {p.name} " if problem.startswith("=") else f"{p.name} "
+                raise ParameterError(f"{self.model_name}: {subject}{problem}")
         self.setup_messages: list[tuple[bool, str]] = []
         """What set-up found, for the log: ``(is_warning, text)``."""
 

@@ -18,8 +18,9 @@ from sympy.core.function import AppliedUndef
 
 from .expressions import differentiate
 
-__all__ = ["lie_derivative", "TransversalChain", "transversal_chain", "OpaqueOutput",
-           "opaque_output", "opaque_curve", "closest_point_rate", "compile_with_jet"]
+__all__ = ["lie_derivative", "lie_chain", "Linearization", "linearize", "TransversalChain",
+           "transversal_chain", "OpaqueOutput", "opaque_output", "opaque_curve",
+           "closest_point_rate", "compile_with_jet"]
 
 CURVE_ORDER = 4
 """Highest derivative of sigma a compiled law may take (Path.curve_jet)."""
@@ -52,6 +53,70 @@ def lie_derivative(expr: sympy.Expr, field: Sequence[sympy.Expr],
     # as much as the derivatives).
     return sympy.Add(*(differentiate(expr, x, budget=None) * fx
                        for x, fx in zip(states, field) if fx != 0))
+
+
+def lie_chain(expr: sympy.Expr, field: Sequence[sympy.Expr], states: Sequence[sympy.Symbol],
+              length: int) -> list[sympy.Expr]:
+    """Return ``expr, L_f expr, ..., L_f^{length-1} expr``."""
+    chain = [expr]
+    for _ in range(length - 1):
+        chain.append(lie_derivative(chain[-1], field, states))
+    return chain
+
+
+@dataclass(frozen=True)
+class Linearization:
+    """The terms of input-output linearization of outputs ``y_i``.
+
+    With relative degrees ``r_i``, ``y_i^(r_i) = L_f^{r_i} y_i + sum_j
+    L_{g_j} L_f^{r_i - 1} y_i u_j``; the law solves ``D u = v - b``.
+
+    Attributes
+    ----------
+    chains : tuple of tuple of sympy.Expr
+        Per output ``y_i, L_f y_i, ..., L_f^{r_i - 1} y_i``.
+    drift : tuple of sympy.Expr
+        ``b_i = L_f^{r_i} y_i``.
+    decoupling : tuple of tuple of sympy.Expr
+        ``D[i][j] = L_{g_j} L_f^{r_i - 1} y_i``.
+    """
+
+    chains: tuple[tuple[sympy.Expr, ...], ...]
+    drift: tuple[sympy.Expr, ...]
+    decoupling: tuple[tuple[sympy.Expr, ...], ...]
+
+
+def linearize(outputs: Sequence[sympy.Expr], degrees: Sequence[int],
+              drift: Sequence[sympy.Expr], inputs: Sequence[Sequence[sympy.Expr]],
+              states: Sequence[sympy.Symbol]) -> Linearization:
+    """Derive the chains, drift terms and decoupling matrix of ``outputs``.
+
+    Parameters
+    ----------
+    outputs : sequence of sympy.Expr
+        ``y_1, ..., y_m``.
+    degrees : sequence of int
+        Their relative degrees ``r_i``: ``L_{g_j} L_f^k y_i = 0`` for
+        ``k < r_i - 1`` is assumed (it holds identically for the models
+        here, or is the approximation a law makes).
+    drift, inputs : vector fields on ``states``
+        ``f`` and ``g_1, ..., g_m``.
+    states : sequence of sympy.Symbol
+
+    Returns
+    -------
+    Linearization
+
+    References
+    ----------
+    Thesis eqs. (2.8)-(2.10), (2.16)-(2.22), (3.9)-(3.15), (3.29)-(3.32).
+    """
+    chains = [lie_chain(y, drift, states, r) for y, r in zip(outputs, degrees)]
+    tops = [chain[-1] for chain in chains]
+    return Linearization(
+        tuple(tuple(chain) for chain in chains),
+        tuple(lie_derivative(top, drift, states) for top in tops),
+        tuple(tuple(lie_derivative(top, g, states) for g in inputs) for top in tops))
 
 
 @dataclass(frozen=True)
@@ -272,11 +337,8 @@ def transversal_chain(alpha: sympy.Expr, f: Sequence[sympy.Expr], g: Sequence[sy
     ----------
     Thesis eqs. (2.4)-(2.10), (3.29)-(3.32); Appendix A.2.1.
     """
-    xi = [alpha]
-    for _ in range(relative_degree - 1):
-        xi.append(lie_derivative(xi[-1], f, states))
-    lf_r = lie_derivative(xi[-1], f, states)
-    lg_lf = lie_derivative(xi[-1], g, states)
+    terms = linearize([alpha], [relative_degree], f, [g], states)
+    xi, (lf_r,), ((lg_lf,),) = terms.chains[0], terms.drift, terms.decoupling
     function, jet, positions = compile_with_jet([*xi, lf_r, lg_lf, *extra],
                                                 states if args is None else args, alpha,
                                                 curve)

@@ -60,5 +60,7 @@ CAR = PlantModel(
     parameters=(WHEELBASE,),
     columns=columns,
     output=output,
+    heading=2,
+    steering=3,
     angle_states=(2, 3),
 )

@@ -60,6 +60,14 @@ class PlantModel:
     output : callable
         ``output(x, params, lib=math) -> (px, py)``, the point that follows
         the path.
+    heading : int
+        Index of the heading angle among the states (the laws measure their
+        singularity margin against it).
+    steering : int or None
+        Index of the steering angle, for plants steered through a steering
+        rate (car, trailer); None where ``omega`` turns the heading directly.
+        The laws keep it below ``phi_max``, where the models are singular,
+        and straighten it when they cannot steer.
     angle_states : tuple of int
         Indices of states that are angles; their rates bound the substep of
         the integrator (positions depend on them through sin and cos).
@@ -77,6 +85,8 @@ class PlantModel:
     parameters: tuple[Parameter, ...]
     columns: Columns
     output: OutputMap
+    heading: int = 2
+    steering: Optional[int] = None
     angle_states: tuple[int, ...] = field(default=())
     flow: Optional[Flow] = None
 

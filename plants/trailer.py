@@ -66,5 +66,7 @@ TRAILER = PlantModel(
     parameters=(car.WHEELBASE, HITCH_LENGTH),
     columns=columns,
     output=output,
+    heading=2,
+    steering=3,
     angle_states=(2, 3, 4),
 )

@@ -95,6 +95,7 @@ UNICYCLE = PlantModel(
     parameters=(),
     columns=columns,
     output=output,
+    heading=2,
     angle_states=(2,),
     flow=flow,
 )

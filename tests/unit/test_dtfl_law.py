@@ -768,14 +768,24 @@ def test_centre_of_the_circle_leaves_the_tube(cls):
     (UnicycleDTFL, [math.nan, 0.0, 0.0]),
     (CarDTFL, [1.0, math.inf, 0.0, 0.0]),
 ], ids=["theta-nan", "phi-inf", "phi-nan", "x-nan", "y-inf"])
-def test_non_finite_state_gives_finite_outputs(laws, cls, y):
-    """Evaluation promises finite values: a non-finite plant state must not leak out."""
-    law = laws(cls, "circle", omega_max=10.0)
-    ev = law.evaluate(0.0, y, [0.0] * (cls.relative_degree - 1))
+def test_non_finite_state_gives_finite_outputs(cls, y):
+    """A non-finite plant state never leaks out: the law escapes, says so, and
+    repeats its last finite diagnostics."""
+    law = fresh(cls, omega_max=10.0)
+    z = [0.3, 0.1][:cls.relative_degree - 1]
+    before = named(law, law.evaluate(0.0, *on_circle(cls, zeta=z)).values)
+    ev = law.evaluate(0.0, y, z)
     assert all(math.isfinite(v) for v in ev.values), ev.values
-    assert all(math.isfinite(u) for u in ev.hold)
+    assert "non-finite" in ev.warning
     out = named(law, ev.values)
-    assert abs(out["omega"]) <= law.omega_max and abs(ev.hold[0]) <= law.u1_max
+    for name in ("xi1", "xi2", "eta2"):
+        assert out[name] == before[name]
+    assert out["v"] == pytest.approx(law.v_nominal + z[0])
+    # The escape: the speed loop back to v_nominal, wheels straightened where phi is known.
+    assert ev.hold[0] == pytest.approx(-z[0] - (2 * z[1] if len(z) > 1 else 0.0))
+    phi = y[3] if len(y) > 3 else math.nan
+    assert out["omega"] == pytest.approx(-phi if math.isfinite(phi) else 0.0)
+    assert out["margin"] == 0.0
 
 
 @pytest.mark.parametrize("cls", [UnicycleDTFL, CarDTFL])

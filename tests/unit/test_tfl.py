@@ -12,6 +12,7 @@ import pytest
 import sympy
 
 from pathfollow.controllers.errors import ExpressionError, ParameterError
+from pathfollow.controllers.gains import chain_poles
 from pathfollow.controllers.tfl import CarTFL, UnicycleTFL
 from pathfollow.plants import CAR, UNICYCLE
 
@@ -61,8 +62,8 @@ def sine_curvature(x):
 
 def unsaturated(law, xi, omega, grad_norm):
     """The state is one where neither policy measure acts (checked, not assumed)."""
-    k = law.effective_gains
-    limit = law.max_approach * abs(law.v) * grad_norm * k[1] / k[0]
+    k = law.k_transversal
+    limit = law.max_approach * abs(law.v_nominal) * grad_norm * k[1] / k[0]
     return abs(xi[0]) < limit and abs(omega) < law.omega_max
 
 
@@ -108,7 +109,7 @@ def test_lower_chain_is_integrators():
     for _ in range(10):
         state = [*circle_state(rng)[0], rng.uniform(-1.0, 1.0)]
         for omega in (-3.0, 0.0, 2.0):
-            direction = np.array(CAR.rhs(0.0, state, (law.v, omega), {"wheelbase": 0.8}))
+            direction = np.array(CAR.rhs(0.0, state, (law.v_nominal, omega), {"wheelbase": 0.8}))
             eps = 1e-6
             up = split(law, law.evaluate(0.0, list(np.add(state, eps * direction))).values)[2]
             down = split(law, law.evaluate(0.0, list(np.subtract(state, eps * direction)))
@@ -189,7 +190,7 @@ def test_derived_implicit_forms_linearize(method, law_class):
     law = law_class({**DERIVED[method], "v_nominal": 0.8})
     assert law.form.uses_projection
     plant, params = (UNICYCLE, {}) if law_class is UnicycleTFL else (CAR, {"wheelbase": 1.0})
-    k = law.effective_gains
+    k = law.k_transversal
     rng = np.random.default_rng(5)
     for _ in range(10):
         position, _, kappa = sine_state(rng)
@@ -317,9 +318,9 @@ def test_bounded_approach_car():
 # parameter errors
 # ---------------------------------------------------------------------------
 @pytest.mark.parametrize("law, params, error, match", [
-    (UnicycleTFL, {"k1": 4.0, "k2": 4.0}, ParameterError, r"k1 = 4, k2 = 4 .*k_i negative"),
-    (UnicycleTFL, {"k1": -4.0, "k2": 1.0}, ParameterError, r"k2 = 1 .*k_i negative"),
-    (CarTFL, {"k1": -8.0}, ParameterError, r"k1 = -8.*k_i positive"),
+    (UnicycleTFL, {"k1": 4.0, "k2": 4.0}, ParameterError, r"k1 = 4, k2 = 4 .*k_i < 0"),
+    (UnicycleTFL, {"k1": -4.0, "k2": 1.0}, ParameterError, r"k2 = 1 .*k_i < 0"),
+    (CarTFL, {"k1": -8.0}, ParameterError, r"k1 = -8.*k_i > 0"),
     (CarTFL, {"k1": 8.0, "k2": 1.0, "k3": 1.0}, ParameterError, r"do not stabilize"),
     (UnicycleTFL, {"v_nominal": 0.0}, ParameterError, r"UnicycleTFL: v_nominal must be nonzero"),
     (CarTFL, {"v_nominal": 0.0}, ParameterError, r"CarTFL: v_nominal must be nonzero"),
@@ -347,9 +348,13 @@ def test_parameter_errors(law, params, error, match):
         law(params)
 
 
-def test_errors_are_value_errors():
-    assert issubclass(ParameterError, ValueError)
-    assert issubclass(ExpressionError, ValueError)
+def test_bad_parameters_are_value_errors_naming_the_law():
+    """Code that only wants "bad parameter" catches ValueError; the message names the law."""
+    for params in ({"k1": 1.0}, {"path_x": "cos("}, {"omega_max": -1.0}):
+        with pytest.raises(ValueError) as info:
+            UnicycleTFL(params)
+        assert isinstance(info.value, (ParameterError, ExpressionError))
+        assert str(info.value).startswith(("UnicycleTFL: ", "path_x: "))
 
 
 def test_hostile_expression_executes_nothing(tmp_path):
@@ -365,6 +370,14 @@ def test_defaults_follow_the_thesis_conventions():
     unicycle, car = UnicycleTFL.defaults(), CarTFL.defaults()
     assert unicycle["k1"] < 0 and unicycle["k2"] < 0
     assert car["k1"] > 0 and car["k2"] > 0 and car["k3"] > 0
+    # The default gains place the transversal poles at -3, -3 (2.12) and -2 x 3 (3.32) ...
+    np.testing.assert_allclose(chain_poles(UnicycleTFL({}).k_transversal), [-3, -3], atol=1e-6)
+    np.testing.assert_allclose(chain_poles(CarTFL({}).k_transversal), [-2, -2, -2], atol=1e-4)
+    # ... and on the default unit circle, heading along it, the command is the
+    # turn rate that keeps the robot there (path invariance): v kappa = 1.
+    values = UnicycleTFL({}).evaluate(0.0, [math.cos(0.4), math.sin(0.4), 0.4 + math.pi / 2]).values
+    assert values[1] == pytest.approx(1.0, abs=1e-12)
+    assert values[2] == pytest.approx(0.0, abs=1e-12) and values[3] == pytest.approx(0.0, abs=1e-12)
     assert [o.name for o in UnicycleTFL.outputs] == ["v", "omega", "xi1", "xi2", "margin"]
     assert [o.name for o in CarTFL.outputs] == ["v", "omega", "xi1", "xi2", "xi3", "margin"]
     assert UnicycleTFL.inputs == ("x", "y", "theta")
@@ -376,7 +389,8 @@ def test_instances_do_not_share_state():
     b = UnicycleTFL(LINE)
     singular = [2.0, -1.0, 3 * math.pi / 4]
     assert a.evaluate(0.0, singular).warning is not None
-    assert b.evaluate(0.0, singular).warning is not None
+    assert a.evaluate(0.0, singular).warning is None      # a's episode goes on ...
+    assert b.evaluate(0.0, singular).warning is not None  # ... b has its own
     c = UnicycleTFL({"v_nominal": 2.0})
     assert UnicycleTFL({}).evaluate(0.0, [1.0, 0.0, math.pi / 2]).values[0] == 1.0
     assert c.evaluate(0.0, [1.0, 0.0, math.pi / 2]).values[0] == 2.0

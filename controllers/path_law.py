@@ -1,0 +1,372 @@
+"""The base of every path-following law: project, chain, policy.
+
+A path-following law is built from three things: a plant description
+(:class:`~plants.model.PlantModel`: its states, vector fields, output point,
+which state is the heading and which the steering angle), a path (the
+contract's ``path_*`` parameters, :mod:`controllers.path_setup`) and its
+parameters. What every such law does is written here once:
+
+* **set-up**: parameter checks (from the declarations), the path and its
+  implicit form, the symbolic model of the plant with the closest-point
+  parameter ``lambda`` as a state (:func:`symbolic_model`), compiling the
+  law's expressions with the form's jet (:meth:`PathFollowingLaw._compile`);
+* **each evaluation** (:meth:`PathFollowingLaw.evaluate`): *project* the
+  output point on the path (warm-started), evaluate the compiled *chain*,
+  then the law's own control (:meth:`PathFollowingLaw._control`), and the
+  shared *policy*: escape where the law cannot be trusted, command limits,
+  steering limit, and log lines once per episode.
+
+A law module (``tfl.py``, ``dtfl.py``) adds only its mathematics: which
+outputs it linearizes (:meth:`~PathFollowingLaw._derive`), its control
+from the compiled values (:meth:`~PathFollowingLaw._control`), its
+outputs and its extra parameters.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar, Mapping, Sequence
+
+import sympy
+
+from ..plants.model import PlantModel
+from .errors import PathError
+from .implicit_forms import law_jet
+from .law import POSITIVE, ControlLaw, Evaluation, Interval, LawParameter, symbolic_work
+from .lie import closest_point_rate, compile_with_jet, lie_derivative, opaque_curve, opaque_output
+from .path_setup import form_messages, path_from_params
+from .policy import Alarm, Episodes, limit_steering, saturate
+
+__all__ = ["SymbolicModel", "symbolic_model", "Command", "PathFollowingLaw",
+           "POLICY_PARAMETERS", "STEERING_PARAMETERS", "model_parameters"]
+
+POLICY_PARAMETERS = (
+    LawParameter("omega_max", "Real", 10.0, "Rate limit: |omega| <= omega_max [rad/s]",
+                 bounds=POSITIVE),
+    LawParameter("margin_warn", "Real", 0.05,
+                 "Singularity margin below which the law is guarded and a warning logged [-]"),
+    LawParameter("tube_min", "Real", 0.05,
+                 "Tube margin 1 - kappa d below which the closest point is not trusted and "
+                 "the robot drives straight on [-]", bounds=Interval(0.0, 1.0)),
+)
+"""The singularity-policy parameters every path-following law takes."""
+
+STEERING_PARAMETERS = (
+    LawParameter("phi_max", "Real", 1.2, "Steering limit: the law keeps |phi| below "
+                 "phi_max < pi/2, where the car model is singular [rad]",
+                 bounds=Interval(0.0, math.pi / 2, "(0, pi/2)")),
+)
+"""The parameters of laws for a plant with a steering angle (car, trailer)."""
+
+
+def model_parameters(plant: PlantModel) -> tuple[LawParameter, ...]:
+    """The controller's model of ``plant``: one parameter per plant length.
+
+    They may differ from the plant's own values (robustness studies, thesis 3.6).
+    """
+    return tuple(LawParameter(q.name, "Real", q.default,
+                              f"Controller's model of the robot: {q.description}",
+                              bounds=POSITIVE) for q in plant.parameters)
+
+
+@dataclass(frozen=True)
+class SymbolicModel:
+    """The plant as a law derives it: states, vector fields, opaque output.
+
+    Attributes
+    ----------
+    args : tuple of sympy.Symbol
+        The compiled law's leading numeric arguments: the plant state, the
+        extension states, then ``lambda`` if it is a state.
+    states : tuple of sympy.Symbol
+        ``args`` and the output point ``(X, Y)`` (Lie derivatives are taken
+        over these; see :func:`controllers.lie.opaque_output`).
+    drift : tuple of sympy.Expr
+        ``f`` on ``states``.
+    inputs : tuple of tuple of sympy.Expr
+        ``g_1, ...`` on ``states``: the extension's input first (dynamic
+        laws), then the plant's ``omega``.
+    alpha : sympy.Expr
+        The transversal output ``s(X, Y[, lambda])``, ``s`` opaque.
+    lam : sympy.Symbol or None
+        The closest-point parameter, if it is a state.
+    lam_rate : sympy.Expr or None
+        Its exact rate along the drift.
+    sigma : tuple of sympy.Expr
+        The opaque path ``sigma1(lambda), sigma2(lambda)`` (empty without
+        ``lambda``).
+    """
+
+    args: tuple[sympy.Symbol, ...]
+    states: tuple[sympy.Symbol, ...]
+    drift: tuple[sympy.Expr, ...]
+    inputs: tuple[tuple[sympy.Expr, ...], ...]
+    alpha: sympy.Expr
+    lam: sympy.Symbol | None = None
+    lam_rate: sympy.Expr | None = None
+    sigma: tuple[sympy.Expr, ...] = field(default=())
+
+
+def symbolic_model(plant: PlantModel, model_params: Mapping[str, float], speed: Any,
+                   extension: Sequence[sympy.Symbol] = (),
+                   lam: sympy.Symbol | None = None, lam_in_s: bool = False) -> SymbolicModel:
+    """Build the plant model a law differentiates.
+
+    Parameters
+    ----------
+    plant : PlantModel
+        The plant (its columns and output map, written once for numbers and
+        symbols).
+    model_params : mapping
+        The controller's model of the plant (``wheelbase``, ...).
+    speed : number or sympy.Expr
+        The translational speed ``v``: ``v_nominal`` for the fixed-speed
+        laws, ``v_nominal + zeta1`` for the dynamic extension.
+    extension : sequence of sympy.Symbol
+        Extension states ``zeta1, ..., zeta_k`` (2.13, 3.5): a chain of
+        integrators ``zeta_i' = zeta_{i+1}``, ``zeta_k' = u1``, whose input
+        becomes the first input field.
+    lam : sympy.Symbol, optional
+        If given, the closest-point parameter joins the state with its
+        exact rate (:func:`controllers.lie.closest_point_rate`).
+    lam_in_s : bool
+        Whether ``s`` depends on ``lambda`` (forms built on the closest point).
+
+    Returns
+    -------
+    SymbolicModel
+    """
+    x = sympy.symbols(plant.states, real=True)
+    g_v, g_omega = plant.columns(x, model_params, sympy)
+    output = plant.output(x, model_params, sympy)
+    drift_x = [speed * c for c in g_v]
+    drift = [*drift_x, *extension[1:], *([0] if extension else [])]
+    states = [*x, *extension]
+    inputs = [[0] * len(x) + [0] * (len(extension) - 1) + [1]] if extension else []
+    inputs.append([*g_omega, *([0] * len(extension))])
+    lam_rate, sigma = None, ()
+    if lam is not None:
+        sigma = opaque_curve(lam)
+        point_rate = [lie_derivative(h, drift_x, x) for h in output]
+        lam_rate = closest_point_rate(sigma, lam, output, point_rate)[0]
+        drift.append(lam_rate)
+        # No input moves the output point directly: lambda's rate is drift only.
+        inputs = [[*g, 0] for g in inputs]
+        states.append(lam)
+    opaque = opaque_output(output, states, (drift, *inputs), lam if lam_in_s else None)
+    return SymbolicModel(tuple(states), opaque.states, opaque.fields[0], opaque.fields[1:],
+                         opaque.alpha, lam, lam_rate, tuple(sigma))
+
+
+@dataclass(frozen=True)
+class Command:
+    """What a law's control asks for, before the shared limits.
+
+    Attributes
+    ----------
+    omega : float
+        The plant's turn or steering rate.
+    margin : float
+        The law's singularity margin (1 fine, 0 singular).
+    margin_note : str
+        What to log when the margin falls below ``margin_warn``.
+    rates : tuple of float
+        Rates of the law's internal states held over the next step
+        (the dynamic extension's ``u1``); limited by ``rate_limits``.
+    """
+
+    omega: float
+    margin: float
+    margin_note: str = ""
+    rates: tuple[float, ...] = ()
+
+
+class PathFollowingLaw(ControlLaw):
+    """A law that steers a plant's output point onto a path (the shared part).
+
+    Subclasses set :attr:`plant` and :attr:`relative_degree`, declare their
+    outputs and parameters (with :data:`~controllers.path_setup.PATH_PARAMETERS`,
+    :data:`POLICY_PARAMETERS`, :func:`model_parameters` of the plant and, for
+    a plant with steering, :data:`STEERING_PARAMETERS`), and implement :meth:`_derive`,
+    :meth:`_control` and :meth:`_outputs`. The inputs default to the
+    plant's states.
+    """
+
+    plant: ClassVar[PlantModel]
+    relative_degree: ClassVar[int]
+    tracks_arc_length: ClassVar[bool] = False
+    """Whether the law needs the closest point whatever the form (``eta1``)."""
+    diagnostic_count: ClassVar[int]
+    """How many leading compiled values are diagnostics to repeat while escaping."""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        plant = cls.__dict__.get("plant")
+        if plant is not None and "inputs" not in cls.__dict__:
+            cls.inputs = plant.states
+            cls.input_descriptions = plant.state_descriptions
+
+    def __init__(self, params: Mapping[str, Any]) -> None:
+        super().__init__(params)
+        p = self.params
+        self.path, self.form = path_from_params(p, self.model_name)
+        self.setup_messages += form_messages(self.form)
+        self.model_params = {q.name: float(p[q.name]) for q in self.plant.parameters}
+        self.omega_max = float(p["omega_max"])
+        self.margin_warn = float(p["margin_warn"])
+        self.tube_min = float(p["tube_min"])
+        self.phi_max = float(p["phi_max"]) if self.plant.steering is not None else None
+        self.rate_limits: tuple[float, ...] = ()
+        """Limits of :attr:`Command.rates`, set by laws that hold rates."""
+        self._configure()
+        self.projects = self.tracks_arc_length or self.form.uses_projection
+        with symbolic_work(self.model_name):
+            self._compiled = self._derive()
+        self._guess: float | None = None  # warm start of the projection
+        # Last finite diagnostics, reported while the law escapes: NaN never leaves it.
+        self._diagnostics: tuple[float, ...] = (0.0,) * self.diagnostic_count
+        self._eta1 = 0.0
+        self._alarms = {k: Alarm() for k in ("margin", "tube", "state", "steering")}
+        self._limits = Episodes()
+
+    # -- what a law module provides -------------------------------------------
+    def _configure(self) -> None:
+        """Read the law's own parameters (gains, references); before derivation."""
+
+    def _derive(self) -> Callable[..., Sequence[float]]:
+        """Derive the law symbolically; return :meth:`_compile` of its expressions."""
+        raise NotImplementedError
+
+    def _control(self, t: float, y: Sequence[float], z: Sequence[float],
+                 values: Sequence[float], eta1: float) -> Command:
+        """The law's command from the compiled ``values`` at a trusted point."""
+        raise NotImplementedError
+
+    def _escape_rates(self, z: Sequence[float]) -> tuple[float, ...]:
+        """Rates of the internal states while the law escapes (none by default)."""
+        return ()
+
+    def _outputs(self, y: Sequence[float], z: Sequence[float], diagnostics: Sequence[float],
+                 eta1: float, command: Command, tube: float) -> tuple[float, ...]:
+        """All outputs in the order of :attr:`outputs`, from the limited command."""
+        raise NotImplementedError
+
+    # -- set-up helpers ---------------------------------------------------------
+    def _symbolic_model(self, speed: Any,
+                        extension: Sequence[sympy.Symbol] = ()) -> SymbolicModel:
+        """This law's :func:`symbolic_model`, with ``lambda`` where needed."""
+        lam = self.path.l_symbol if self.projects else None
+        return symbolic_model(self.plant, self.model_params, speed, extension, lam,
+                              self.form.uses_projection)
+
+    def _compile(self, exprs: Sequence[sympy.Expr],
+                 model: SymbolicModel) -> Callable[..., Sequence[float]]:
+        """Compile ``exprs`` of ``model`` with the form's jet; set :attr:`_jet`.
+
+        The compiled function takes ``(*y, *z, [lambda], *jet, [*curve_jet])``.
+        """
+        function, jet, _ = compile_with_jet(exprs, model.args, model.alpha, model.sigma)
+        self._jet = law_jet(self.form, jet, self.path)
+        return function
+
+    # -- evaluation: project -> chain -> policy ---------------------------------
+    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = ()) -> Evaluation:
+        """Return the outputs for time ``t``, plant state ``y``, law states ``z``.
+
+        Parameters
+        ----------
+        t : float
+            Time.
+        y : sequence of float
+            Plant state in the order of :attr:`inputs`.
+        z : sequence of float
+            The law's internal states (empty: :meth:`initial_state`).
+
+        Returns
+        -------
+        Evaluation
+            Finite outputs always; a warning when the policy acted.
+        """
+        z = list(z) if len(z) else self.initial_state()
+        notes: list[str] = []
+        values, lam, tube = self._measure(y, z, notes)
+        if lam is not None:
+            self._eta1 = self.path.arc_length(lam)
+        if values is None:
+            command = Command(self._straighten(y), 0.0, rates=self._escape_rates(z))
+        else:
+            self._diagnostics = tuple(values[:self.diagnostic_count])
+            command = self._control(t, y, z, values, self._eta1)
+            if self._alarms["margin"].update(command.margin < self.margin_warn,
+                                             command.margin > 2.0 * self.margin_warn):
+                notes.append(command.margin_note)
+        command = self._limit(y, command, notes)
+        outputs = self._outputs(y, z, self._diagnostics, self._eta1, command, tube)
+        return Evaluation(tuple(float(o) for o in outputs), "; ".join(notes) or None,
+                          hold=command.rates)
+
+    def _measure(self, y: Sequence[float], z: Sequence[float],
+                 notes: list[str]) -> tuple[Sequence[float] | None, float | None, float]:
+        """Project and evaluate the chain; ``(values, lambda, tube margin)``.
+
+        ``values`` is None where the law is not to be trusted: a non-finite
+        state, the closest point outside the tube (near a centre of
+        curvature), or non-finite chain values. Where ``s`` itself cannot be
+        evaluated (the robot left its domain) a PathError is raised.
+        """
+        state = self._alarms["state"]
+        if not all(math.isfinite(w) for w in (*y, *z)):
+            if state.update(True, False):
+                notes.append("non-finite plant or law state; driving straight on")
+            return None, None, 0.0
+        point = self.plant.output(y, self.model_params)
+        lam: float | None = None
+        tube = 1.0
+        if self.projects:
+            projection = self.path.project(point, self._guess)
+            lam = self._guess = projection.l
+            tube = self.path.tube_margin(lam, point)
+            if self._alarms["tube"].update(tube < self.tube_min, tube > 2.0 * self.tube_min):
+                notes.append(f"closest point leaves the tubular neighbourhood (tube margin "
+                             f"{tube:.3g} < tube_min {self.tube_min:g}: the robot is near a "
+                             "centre of curvature of the path); driving straight on until it "
+                             "recovers")
+            if tube < self.tube_min:
+                return None, lam, tube
+        try:
+            jet = self._jet(point[0], point[1], lam if lam is not None else 0.0)
+            curve = self.path.curve_jet(lam) if lam is not None else ()
+            values = self._compiled(*y, *z, *(() if lam is None else (lam,)), *jet, *curve)
+        except (ArithmeticError, ValueError) as error:
+            raise PathError(f"{self.form.name}: cannot evaluate s and its derivatives at the "
+                            f"output of state {tuple(round(v, 6) for v in y)}: {error}") from None
+        finite = all(math.isfinite(w) for w in values)
+        if state.update(not finite, finite):
+            notes.append("the law's chain is not finite here; driving straight on")
+        return (values if finite else None), lam, tube
+
+    def _straighten(self, y: Sequence[float]) -> float:
+        """The escape's steering: wheels straight (car), no turn (unicycle)."""
+        if self.plant.steering is None or not math.isfinite(y[self.plant.steering]):
+            return 0.0
+        return -y[self.plant.steering]
+
+    def _limit(self, y: Sequence[float], command: Command, notes: list[str]) -> Command:
+        """The shared limits: rates, ``omega_max``, then the steering limit."""
+        raw = (*command.rates, command.omega)
+        limits = (*self.rate_limits, self.omega_max)
+        limited = tuple(saturate(v, m) for v, m in zip(raw, limits))
+        rates, omega = limited[:-1], limited[-1]
+        if self._limits.update(limited != raw):
+            names = [*(f"u{i + 1}" for i in range(len(rates))), "omega"]
+            listing = ", ".join(f"{n} = {v:.3g} (|{n}| <= {m:g})"
+                                for n, v, m in zip(names, raw, limits))
+            notes.append(f"command limited: {listing} ({self._limits.totals()})")
+        if self.phi_max is not None and math.isfinite(y[self.plant.steering]):
+            phi = y[self.plant.steering]
+            omega, active = limit_steering(phi, omega, self.phi_max)
+            if self._alarms["steering"].update(active, not active):
+                notes.append(f"steering rate limited at steering angle {phi:.3g} to keep "
+                             f"|phi| below phi_max = {self.phi_max:g}")
+        return Command(omega, command.margin, command.margin_note, rates)
+

@@ -1,0 +1,146 @@
+"""The singularity and saturation policy every path-following law shares.
+
+A law's command is bounded and its trouble is reported, never silently and
+never as NaN. The pieces here are the policy's parts; the base
+:class:`~controllers.path_law.PathFollowingLaw` applies them in one place:
+
+* :func:`saturate` clips a command to its limit (NaN becomes 0);
+* :func:`limit_steering` keeps a steering angle clear of the car model's
+  singularity at ``+-pi/2``;
+* :func:`damped_solve` inverts a decoupling matrix, damped where it is
+  nearly singular;
+* :class:`Alarm` logs a condition once when it starts and re-arms once it
+  has clearly cleared (hysteresis); :class:`Episodes` logs a recurring one
+  on its 1st, 10th, 100th... episode with totals.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+__all__ = ["Alarm", "Episodes", "STEERING_TIME", "limit_steering", "saturate", "damped_solve"]
+
+
+class Alarm:
+    """A condition logged once when it starts, again only after it has cleared.
+
+    ``cleared`` is a stricter test than ``not active`` (margin above twice its
+    warning level, say), so a value hovering at the threshold logs once.
+    """
+
+    def __init__(self) -> None:
+        self.raised = False
+
+    def update(self, active: bool, cleared: bool) -> bool:
+        """Record one evaluation; return whether to log it."""
+        if active and not self.raised:
+            self.raised = True
+            return True
+        if cleared and not active:
+            self.raised = False
+        return False
+
+
+class Episodes:
+    """Decide when a recurring condition (a command limit, say) is logged.
+
+    The first episode is logged, then the 10th, 100th, ... with the totals:
+    never silent, and a law that saturates at every joint of a path does not
+    flood the log.
+    """
+
+    def __init__(self) -> None:
+        self.active = False
+        self.count = 0
+        self.steps = 0
+
+    def update(self, active: bool) -> bool:
+        """Record one evaluation; return whether to log it."""
+        report = False
+        if active:
+            self.steps += 1
+            if not self.active:
+                self.count += 1
+                report = math.log10(self.count).is_integer()
+        self.active = active
+        return report
+
+    def totals(self) -> str:
+        """``"episode k, n evaluations so far"`` for the message."""
+        return f"episode {self.count}, {self.steps} evaluations so far"
+
+
+def saturate(value: float, limit: float) -> float:
+    """Clip ``value`` to ``[-limit, limit]``; NaN (no command) becomes 0."""
+    if math.isnan(value):
+        return 0.0
+    return min(max(value, -limit), limit)
+
+
+STEERING_TIME = 0.02
+"""Time constant [s] with which the steering rate may approach phi_max."""
+
+
+def limit_steering(phi: float, omega: float, phi_max: float) -> tuple[float, bool]:
+    """Bound the steering rate so that ``|phi|`` stays below ``phi_max``.
+
+    The car model (3.1) is singular at ``phi = +-pi/2``. Near the limit the
+    rate towards it is cut to ``(phi_max - |phi|) / STEERING_TIME``, so the
+    steering angle approaches ``phi_max`` at most exponentially and never
+    crosses it; away from the limit nothing changes.
+
+    Returns
+    -------
+    omega : float
+        The limited rate.
+    active : bool
+        Whether the limit changed the rate.
+    """
+    upper = (phi_max - phi) / STEERING_TIME
+    lower = (-phi_max - phi) / STEERING_TIME
+    limited = min(max(omega, lower), upper)
+    return limited, limited != omega
+
+
+def damped_solve(d: Sequence[Sequence[float]], w: Sequence[float],
+                 margin_warn: float) -> tuple[float, float, float]:
+    """Solve ``D u = w`` for a 2x2 decoupling matrix, damped where nearly singular.
+
+    Where the decoupling margin (``|det D|`` over the product of the row
+    norms: 0 where ``D`` is singular) is at least ``margin_warn`` the
+    inverse is exact (the law is exact near the path at speed). Below it,
+    damped least squares ``u = D^T (D D^T + mu^2 I)^{-1} w`` with ``mu``
+    growing as the margin falls keeps ``u`` bounded through the singularity.
+
+    Parameters
+    ----------
+    d : 2x2 nested sequence of float
+        ``D``, row-major.
+    w : sequence of float, shape (2,)
+        Right-hand side.
+    margin_warn : float
+        Margin below which the inverse is damped.
+
+    Returns
+    -------
+    u1, u2 : float
+        The solution.
+    margin : float
+        The decoupling margin of ``D``.
+
+    References
+    ----------
+    Thesis eqs. (2.17), (3.11): ``D`` is singular at zero speed.
+    """
+    (a, b), (c, e) = d
+    det = a * e - b * c
+    norms = math.hypot(a, b) * math.hypot(c, e)
+    margin = abs(det) / norms if norms > 0.0 else 0.0
+    if margin >= margin_warn:
+        return (e * w[0] - b * w[1]) / det, (a * w[1] - c * w[0]) / det, margin
+    mu2 = (1.0 - margin / margin_warn) ** 2 * 1e-2 * max(norms, 1e-12)
+    m11, m12, m22 = a * a + b * b + mu2, a * c + b * e, c * c + e * e + mu2
+    det_m = m11 * m22 - m12 * m12
+    y1 = (m22 * w[0] - m12 * w[1]) / det_m
+    y2 = (m11 * w[1] - m12 * w[0]) / det_m
+    return a * y1 + c * y2, b * y1 + e * y2, margin
