@@ -60,7 +60,7 @@ from ..plants.car import CAR
 from ..plants.unicycle import UNICYCLE
 from .errors import ParameterError
 from .expressions import differentiate, parse_expression
-from .gains import chain_gains
+from .gains import chain_gains, design_parameters
 from .law import POSITIVE, LawOutput, LawParameter
 from .lie import lie_chain, linearize
 from .path_law import (POLICY_PARAMETERS, STEERING_PARAMETERS, Command, PathFollowingLaw,
@@ -200,18 +200,8 @@ def _common_parameters(gains: tuple[tuple[str, float, str], ...]) -> tuple:
                      "Feed the reference's derivatives forward (exact tracking of a "
                      "time-varying reference; the thesis's 2.24/3.18 omit it)"),
         *(LawParameter(n, "Real", d, text) for n, d, text in gains),
-        LawParameter("transversal_poles", "String", "",
-                     "If not empty: comma-separated poles of the transversal chain; "
-                     "overrides the transversal gains (Ackermann, closed form)"),
-        LawParameter("tangential_poles", "String", "",
-                     "If not empty: comma-separated poles of the tangential chain; "
-                     "overrides the tangential gains (Ackermann, closed form)"),
-        LawParameter("transversal_lqr", "String", "",
-                     "If not empty (and no poles given): LQR weights q1, ..., qr, r of "
-                     "the transversal chain (control.lqr)"),
-        LawParameter("tangential_lqr", "String", "",
-                     "If not empty (and no poles given): LQR weights of the tangential "
-                     "chain (control.lqr)"),
+        *design_parameters("transversal"),
+        *design_parameters("tangential"),
         LawParameter("u1_max", "Real", 20.0, "Limit |u1| <= u1_max on the rate of the last "
                      "extension state [m/s^r]", bounds=POSITIVE),
         *POLICY_PARAMETERS,

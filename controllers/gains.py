@@ -13,9 +13,10 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .errors import ParameterError
+from .law import LawParameter
 
 __all__ = ["integrator_chain", "gains_from_poles", "gains_from_lqr", "parse_numbers",
-           "chain_poles", "chain_gains"]
+           "chain_poles", "chain_gains", "design_parameters"]
 
 
 def integrator_chain(order: int) -> tuple[np.ndarray, np.ndarray]:
@@ -155,3 +156,24 @@ def chain_gains(params: Mapping[str, Any], names: Sequence[str], kind: str, mode
                              f"(poles {np.round(poles, 4).tolist()}); the thesis convention "
                              f"needs k_i {'<' if sign > 0 else '>'} 0")
     return gains
+
+
+def design_parameters(kind: str) -> tuple[LawParameter, LawParameter]:
+    """The parameters that let a user design a chain's gains (read by :func:`chain_gains`).
+
+    Parameters
+    ----------
+    kind : str
+        ``"transversal"`` or ``"tangential"``.
+
+    Returns
+    -------
+    tuple of LawParameter
+        ``<kind>_poles`` and ``<kind>_lqr``, both empty by default.
+    """
+    return (LawParameter(f"{kind}_poles", "String", "",
+                         f"If not empty: comma-separated poles of the {kind} chain; "
+                         f"overrides the {kind} gains (Ackermann, closed form)"),
+            LawParameter(f"{kind}_lqr", "String", "",
+                         f"If not empty (and no poles given): LQR weights q1, ..., qr, r of "
+                         f"the {kind} chain (control.lqr)"))

@@ -40,7 +40,7 @@ from typing import Callable, Sequence
 
 from ..plants.car import CAR
 from ..plants.unicycle import UNICYCLE
-from .gains import chain_gains
+from .gains import chain_gains, design_parameters
 from .law import Interval, LawOutput, LawParameter
 from .lie import linearize
 from .path_law import (POLICY_PARAMETERS, STEERING_PARAMETERS, Command, PathFollowingLaw,
@@ -147,6 +147,7 @@ class UnicycleTFL(TransverseFeedbackLaw):
                      "(eq. 2.12) [1/s^2]"),
         LawParameter("k2", "Real", -6.0, "Transversal gain k2 < 0 in v_t = k1 xi1 + k2 xi2 "
                      "(eq. 2.12) [1/s]"),
+        *design_parameters("transversal"),
         _APPROACH,
         *POLICY_PARAMETERS,
     )
@@ -171,6 +172,7 @@ class CarTFL(TransverseFeedbackLaw):
                      "xi1 - k2 xi2 - k3 xi3) / L_g L_f^2 alpha (eq. 3.32) [1/s^3]"),
         LawParameter("k2", "Real", 12.0, "Transversal gain k2 > 0 (eq. 3.32) [1/s^2]"),
         LawParameter("k3", "Real", 6.0, "Transversal gain k3 > 0 (eq. 3.32) [1/s]"),
+        *design_parameters("transversal"),
         _APPROACH,
         *POLICY_PARAMETERS,
     )

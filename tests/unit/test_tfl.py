@@ -394,3 +394,16 @@ def test_instances_do_not_share_state():
     c = UnicycleTFL({"v_nominal": 2.0})
     assert UnicycleTFL({}).evaluate(0.0, [1.0, 0.0, math.pi / 2]).values[0] == 1.0
     assert c.evaluate(0.0, [1.0, 0.0, math.pi / 2]).values[0] == 2.0
+
+
+@pytest.mark.parametrize("law, poles", [(UnicycleTFL, [-1.0, -4.0]), (CarTFL, [-1.0, -2.0, -3.0])])
+def test_transversal_poles_and_lqr_design_the_gains(law, poles):
+    """The fixed-speed laws take the same gain design as the dynamic ones."""
+    designed = law({"transversal_poles": ", ".join(map(str, poles))})
+    np.testing.assert_allclose(np.sort(chain_poles(designed.k_transversal).real), np.sort(poles),
+                               atol=1e-9)
+    weights = ", ".join(["1"] * (len(poles) + 1))
+    lqr = law({"transversal_lqr": weights})
+    assert np.all(chain_poles(lqr.k_transversal).real < 0)
+    with pytest.raises(ParameterError, match="transversal_poles must be negative"):
+        law({"transversal_poles": ", ".join(["1"] * len(poles))})
