@@ -75,7 +75,7 @@ def _run(target_name: str, args: argparse.Namespace, csv_path: Path | None,
         # Bad parameters are bad input (exit 2), not a failed run.
         laws = preflight(target, overrides)
         path = getattr(laws.get("controller"), "path", None)
-        speed_ref = controller_speed_ref(target, overrides)
+        speed_ref = controller_speed_ref(target, overrides, laws=laws)
         result = simulate(target.system, target.fmus, options, echo=_echo)
         if csv_path is not None:
             write_csv(result, csv_path)

@@ -10,27 +10,28 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass
 from pathlib import Path as FilePath
-from typing import Any, Iterator, Mapping
+from typing import Any, Callable, Iterator, Mapping
 
+import numpy as np
+import sympy
 from fmpy import read_model_description
 from lxml import etree
 
-import sympy
-
 from . import ssp
-from .controllers.law import ControlLaw
 from .controllers.expressions import parse_expression
-from .controllers.paths import Path, PathSpec
+from .controllers.law import ControlLaw
+from .controllers.path_setup import path_from_params
+from .controllers.paths import Path
 from .fmus import registry
 from .fmus.build import DEFAULT_BUILD_DIR, ensure_built
-
 from .ssp.description import SystemDescription
 from .ssp.errors import SystemDescriptionError
-from .ssp.master import convert_value
 from .ssp.reader import open_system
+from .ssp.start_values import check_override_components, start_values
 
 __all__ = ["SCENARIO_DIR", "Target", "scenario_names", "scenario_summary", "open_target",
-           "component_parameters", "controller_path", "controller_speed_ref", "preflight"]
+           "component_parameters", "controller_path", "controller_speed_ref", "speed_reference",
+           "preflight"]
 
 SCENARIO_DIR = FilePath(ssp.__file__).resolve().parent
 """The folder of the scenario ``.ssd`` files."""
@@ -121,47 +122,143 @@ def component_parameters(target: Target, component: str,
                          parameter_set: str | None = None) -> dict[str, Any]:
     """Return a component's parameter values as the run will see them.
 
-    Start values of the FMU, then the SSD's bindings, then overrides.
+    Start values of the FMU, then the SSD's bindings, then overrides, by the
+    master's own resolution (:func:`~pathfollow.ssp.start_values.start_values`),
+    so an unknown name or a bad value is refused here as the run would.
+
+    Parameters
+    ----------
+    target : Target
+        The opened system.
+    component : str
+        Component name.
+    overrides : mapping, optional
+        ``(component, variable) -> value``, as ``--set`` gives them.
+    parameter_set : str, optional
+        The parameter set to apply; all bindings when None.
+
+    Returns
+    -------
+    dict
+        Variable name -> typed value.
+
+    Raises
+    ------
+    SystemDescriptionError
+        For an override of an unknown component or variable, or a bad value.
     """
+    overrides = overrides or {}
+    check_override_components(overrides, [c.name for c in target.system.components])
     md = read_model_description(str(target.fmus[component]), validate=False)
-    types = {v.name: v.type for v in md.modelVariables}
-    values: dict[str, Any] = {}
-    for v in md.modelVariables:
-        if v.causality == "parameter" and v.start is not None:
-            values[v.name] = convert_value(v.start, v.type, f"{component}.{v.name}")
-    for name, param in target.system.parameters_for(component, parameter_set).items():
-        values[name] = param.value
-    for (comp, name), value in (overrides or {}).items():
-        if comp == component and name in types:
-            values[name] = convert_value(value, types[name], f"--set {comp}.{name}") \
-                if isinstance(value, str) else value
-    return values
+    variables = {v.name: v for v in md.modelVariables}
+    return start_values(target.system, component, variables, parameter_set, overrides)
+
+
+def _controller_params(target: Target, overrides, parameter_set) -> tuple[str, dict] | None:
+    """The model name and parameters of our ``controller`` component, if any."""
+    if "controller" not in target.fmus:
+        return None
+    model = read_model_description(str(target.fmus["controller"]), validate=False).modelName
+    if model not in registry.model_names():
+        return None
+    return model, component_parameters(target, "controller", overrides, parameter_set)
 
 
 def controller_path(target: Target, overrides: Mapping[tuple[str, str], Any] | None = None,
-                    parameter_set: str | None = None) -> Path | None:
-    """Return the path the ``controller`` component follows, if it has one."""
-    if "controller" not in target.fmus:
+                    parameter_set: str | None = None,
+                    laws: Mapping[str, ControlLaw] | None = None) -> Path | None:
+    """Return the path the ``controller`` component follows, if it has one.
+
+    Parameters
+    ----------
+    target : Target
+        The opened system.
+    overrides, parameter_set
+        As for :func:`component_parameters`.
+    laws : mapping, optional
+        The laws :func:`preflight` built; their path is returned as is.
+
+    Returns
+    -------
+    controllers.paths.Path or None
+        None when the system has no path-following controller of ours.
+    """
+    if laws is not None and "controller" in laws:
+        return getattr(laws["controller"], "path", None)
+    found = _controller_params(target, overrides, parameter_set)
+    if found is None or "path_x" not in found[1]:
         return None
-    p = component_parameters(target, "controller", overrides, parameter_set)
-    if "path_x" not in p:
-        return None
-    return Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p.get("path_implicit", ""),
-                         l0=float(p["path_l0"]), l1=float(p["path_l1"]),
-                         closed=bool(p["path_closed"])))
+    # The law's own construction (it also builds the implicit form, cheap
+    # for a given or signed-distance form).
+    return path_from_params(found[1], found[0])[0]
+
+
+def speed_reference(text: str) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Compile a ``speed_ref`` expression for arrays: ``f(t, eta1)``.
+
+    The law compiles the same text, parsed by the same
+    :func:`~pathfollow.controllers.expressions.parse_expression`, for
+    scalars; this one serves plots and tables of whole runs.
+
+    Parameters
+    ----------
+    text : str
+        The expression in ``t`` and ``eta1``.
+
+    Returns
+    -------
+    callable
+        ``f(t, eta1) -> ndarray`` of the broadcast shape of its arguments
+        (also for a constant reference).
+
+    Raises
+    ------
+    ExpressionError
+        If the text is not an accepted expression.
+    """
+    expr = parse_expression(str(text), ["t", "eta1"], what="speed_ref")
+    # The symbols parse_expression builds: same names, same assumptions.
+    symbols = sympy.symbols("t eta1", real=True)
+    compiled = sympy.lambdify(symbols, expr, modules="numpy")
+
+    def reference(t: np.ndarray, eta1: np.ndarray) -> np.ndarray:
+        shape = np.broadcast(t, eta1).shape
+        return np.broadcast_to(np.asarray(compiled(t, eta1), dtype=float), shape)
+
+    return reference
 
 
 def controller_speed_ref(target: Target, overrides: Mapping[tuple[str, str], Any] | None = None,
-                         parameter_set: str | None = None):
-    """Return ``speed_ref(t, eta1)`` of the ``controller``, vectorized, or None."""
-    if "controller" not in target.fmus:
+                         parameter_set: str | None = None,
+                         laws: Mapping[str, ControlLaw] | None = None):
+    """Return ``speed_ref(t, eta1)`` of the ``controller``, vectorized, or None.
+
+    Parameters
+    ----------
+    target : Target
+        The opened system.
+    overrides, parameter_set
+        As for :func:`component_parameters`.
+    laws : mapping, optional
+        The laws :func:`preflight` built; the reference is then the text the
+        law was built with.
+
+    Returns
+    -------
+    callable or None
+        :func:`speed_reference` of the controller's ``speed_ref``; None when
+        it has none.
+    """
+    if laws is not None and "controller" in laws:
+        params = laws["controller"].params
+    else:
+        found = _controller_params(target, overrides, parameter_set)
+        if found is None:
+            return None
+        params = found[1]
+    if "speed_ref" not in params:
         return None
-    p = component_parameters(target, "controller", overrides, parameter_set)
-    if "speed_ref" not in p:
-        return None
-    t, eta1 = sympy.Symbol("t", real=True), sympy.Symbol("eta1", real=True)
-    expr = parse_expression(str(p["speed_ref"]), ["t", "eta1"], what="speed_ref")
-    return sympy.lambdify([t, eta1], expr, modules="numpy")
+    return speed_reference(params["speed_ref"])
 
 
 def preflight(target: Target, overrides: Mapping[tuple[str, str], Any] | None = None,

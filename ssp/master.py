@@ -37,7 +37,7 @@ import tempfile
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Literal, Mapping, Sequence
+from typing import Any, Callable, Iterable, Literal, Mapping, Sequence
 
 import numpy as np
 from fmpy import read_model_description
@@ -47,12 +47,13 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.fmi2 import calloc, fmi2Real, fmi2ValueReference, free
 
 from .archive import safe_extract
-from .description import Parameter, SystemDescription
+from .description import SystemDescription
 from .errors import SimulationError, SystemDescriptionError
+from .start_values import bound_values, check_override_components, convert_value
 from .validation import FmuInterface, validate_system
 
 __all__ = ["Mode", "RunOptions", "LogRecord", "SimulationResult", "Instance", "Simulation",
-           "simulate", "convert_value"]
+           "AlgebraicLoopError", "simulate", "convert_value", "time_grid", "dependency_order"]
 
 Mode = Literal["gauss-seidel", "jacobi"]
 MAX_STEPS = 10_000_000
@@ -125,42 +126,6 @@ class SimulationResult:
             return self.rows[:, self.columns.index(name)]
         except ValueError:
             raise KeyError(f"no column '{name}' in the result") from None
-
-
-def convert_value(text: str, type_name: str, what: str) -> Any:
-    """Convert a textual value (``--set``) to an FMU variable's type.
-
-    Parameters
-    ----------
-    text : str
-        The value as given.
-    type_name : {"Real", "Integer", "Boolean", "String"}
-        Variable type.
-    what : str
-        Name used in the error message.
-
-    Returns
-    -------
-    float, int, bool or str
-    """
-    try:
-        if type_name == "Real":
-            value = float(text)
-            if not math.isfinite(value):
-                raise ValueError
-            return value
-        if type_name == "Integer":
-            return int(text)
-        if type_name == "Boolean":
-            lowered = str(text).strip().lower()
-            if lowered in ("true", "1"):
-                return True
-            if lowered in ("false", "0"):
-                return False
-            raise ValueError
-        return str(text)
-    except ValueError:
-        raise SystemDescriptionError(f"{what}: '{text}' is not a valid {type_name}") from None
 
 
 class Instance:
@@ -302,6 +267,109 @@ class _Link:
     target_vr: int
 
 
+class AlgebraicLoopError(SystemDescriptionError):
+    """Components whose outputs depend on their inputs feed each other in a cycle.
+
+    Attributes
+    ----------
+    components : tuple of str
+        The components left unordered (those in or behind the cycle).
+    """
+
+    def __init__(self, components: Sequence[str], file: Path | None = None) -> None:
+        self.components = tuple(components)
+        super().__init__(f"algebraic loop between components {', '.join(self.components)}",
+                         file=file)
+
+    def __reduce__(self):  # keyword-only arguments would break pickling
+        return type(self), (self.components, self.file)
+
+
+def time_grid(start: float, stop: float, step_size: float) -> np.ndarray:
+    """Return the communication points ``t_k = t0 + k h``, ending at the stop time.
+
+    Times are computed from the integer ``k``, never accumulated, so no
+    rounding drift adds or loses a step; the last step is shortened to end
+    exactly at ``stop`` when ``stop - start`` is not a multiple of ``h``
+    (a remainder below 1e-9 h counts as none).
+
+    Parameters
+    ----------
+    start, stop : float
+        Start and stop time [s], ``stop > start``.
+    step_size : float
+        Communication step ``h`` [s], positive.
+
+    Returns
+    -------
+    ndarray, shape (n + 1,)
+        ``t_0 = start, ..., t_n = stop``; ``n`` steps, at most
+        :data:`MAX_STEPS`.
+
+    Raises
+    ------
+    SystemDescriptionError
+        For a step size that is not positive, a stop time not after the
+        start time, or more than :data:`MAX_STEPS` steps.
+    """
+    h = step_size
+    if not (math.isfinite(h) and h > 0.0):
+        raise SystemDescriptionError(f"step size must be positive, got {h}")
+    if not (math.isfinite(stop) and stop > start):
+        raise SystemDescriptionError(f"stop time {stop} must be after the start time {start}")
+    steps = math.ceil((stop - start) / h - 1e-9)
+    if steps > MAX_STEPS:
+        raise SystemDescriptionError(f"{steps} steps from {start} to {stop} at step size "
+                                     f"{h} (more than {MAX_STEPS}); use a larger step")
+    times = start + np.arange(steps + 1) * h
+    times[-1] = min(times[-1], stop)
+    return times
+
+
+def dependency_order(names: Sequence[str], feedthrough: Sequence[bool],
+                     links: Iterable[tuple[int, int]], file: Path | None = None) -> list[int]:
+    """Order components so that each one with direct feedthrough follows its sources.
+
+    Components whose outputs do not depend on their inputs (the plants) can
+    step first whatever feeds them; a feedthrough component must wait for
+    every component it reads from. Among the ready ones the first in system
+    order goes first, so the order is deterministic.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Component names, in system order.
+    feedthrough : sequence of bool
+        Per component: whether an output depends directly on an input.
+    links : iterable of (int, int)
+        ``(source, target)`` component indices of each connection.
+    file : pathlib.Path, optional
+        The SSD, named in the error.
+
+    Returns
+    -------
+    list of int
+        Component indices in stepping order.
+
+    Raises
+    ------
+    AlgebraicLoopError
+        When feedthrough components feed each other in a cycle.
+    """
+    n = len(names)
+    needs: dict[int, set[int]] = {i: set() for i in range(n)}
+    for source, target in links:
+        if feedthrough[target] and source != target:
+            needs[target].add(source)
+    order: list[int] = []
+    while len(order) < n:
+        ready = [i for i in range(n) if i not in order and needs[i] <= set(order)]
+        if not ready:
+            raise AlgebraicLoopError([names[i] for i in range(n) if i not in order], file)
+        order.append(ready[0])
+    return order
+
+
 class Simulation:
     """A run of one system: instances, connections, the time loop."""
 
@@ -318,7 +386,7 @@ class Simulation:
         self._fatal = False  # after fmi2Fatal no FMI function may be called
 
     # -- set-up ----------------------------------------------------------------
-    def _time_grid(self) -> tuple[float, float, int]:
+    def _time_grid(self) -> np.ndarray:
         experiment = self.system.default_experiment
         start = self.options.start_time
         if start is None:
@@ -329,16 +397,7 @@ class Simulation:
         if stop is None:
             raise SystemDescriptionError(f"{self.system.file.name}: no stop time (give "
                                          "--stop-time or a DefaultExperiment stopTime)")
-        h = self.options.step_size
-        if not (math.isfinite(h) and h > 0.0):
-            raise SystemDescriptionError(f"step size must be positive, got {h}")
-        if not (math.isfinite(stop) and stop > start):
-            raise SystemDescriptionError(f"stop time {stop} must be after the start time {start}")
-        steps = math.ceil((stop - start) / h - 1e-9)
-        if steps > MAX_STEPS:
-            raise SystemDescriptionError(f"{steps} steps from {start} to {stop} at step size "
-                                         f"{h} (more than {MAX_STEPS}); use a larger step")
-        return start, stop, steps
+        return time_grid(start, stop, self.options.step_size)
 
     def _check(self) -> None:
         """Refuse a system with any problem before starting an FMU."""
@@ -398,46 +457,18 @@ class Simulation:
 
     def _dependency_order(self) -> list[int]:
         """Order instances so feedthrough components follow their sources."""
-        n = len(self.instances)
-        needs = {i: set() for i in range(n)}
-        for link in self._links:
-            if self.instances[link.target].feedthrough and link.source != link.target:
-                needs[link.target].add(link.source)
-        order: list[int] = []
-        while len(order) < n:
-            ready = [i for i in range(n) if i not in order and needs[i] <= set(order)]
-            if not ready:
-                names = ", ".join(self.instances[i].name for i in range(n) if i not in order)
-                raise SystemDescriptionError(f"{self.system.file.name}: algebraic loop "
-                                             f"between components {names}")
-            order.append(ready[0])
-        return order
+        return dependency_order([inst.name for inst in self.instances],
+                                [inst.feedthrough for inst in self.instances],
+                                [(link.source, link.target) for link in self._links],
+                                self.system.file)
 
     def _apply_parameters(self) -> None:
         for inst in self.instances:
-            where = f"{self.system.file.name}: component '{inst.name}'"
-            values: dict[str, Any] = {}
-            params: dict[str, Parameter] = self.system.parameters_for(
-                inst.name, self.options.parameter_set)
-            for name, param in params.items():
-                var = inst.variable(name, f"{where}: parameter binding")
-                values[name] = convert_value(param.value, var.type, f"{inst.name}.{name}") \
-                    if isinstance(param.value, str) and var.type != "String" else param.value
-            for (component, name), value in self.options.overrides.items():
-                if component != inst.name:
-                    continue
-                var = inst.variable(name, "--set")
-                if var.causality not in ("parameter", "input"):
-                    raise SystemDescriptionError(f"--set {component}.{name}: variable has "
-                                                 f"causality {var.causality}, not parameter")
-                values[name] = convert_value(value, var.type, f"--set {component}.{name}") \
-                    if isinstance(value, str) else value
+            values = bound_values(self.system, inst.name, inst.variables,
+                                  self.options.parameter_set, self.options.overrides)
             if values:
                 inst.set_values(values)
-        unknown = {c for c, _ in self.options.overrides} - set(self._index)
-        if unknown:
-            raise SystemDescriptionError(f"--set: no component named '{sorted(unknown)[0]}' "
-                                         f"(components: {', '.join(self._index)})")
+        check_override_components(self.options.overrides, self._index)
 
     # -- running ---------------------------------------------------------------
     def _failure(self, inst: Instance, function: str, status: int, t: float,
@@ -488,6 +519,22 @@ class Simulation:
         if status > 1:
             raise self._failure(inst, "fmi2DoStep", status, t, "doStep")
 
+    def _advance(self, t: float, t_next: float) -> None:
+        """One communication step of every component, in the run's mode."""
+        order = self._order
+        dt = t_next - t
+        if self.options.mode == "jacobi":  # all inputs from the start of the step
+            for i in order:
+                self._write(i, t, "doStep")
+            for i in order:
+                self._step(i, t, dt)
+                self._read(i, t_next, "doStep")
+        else:                              # each component reads the newest outputs
+            for i in order:
+                self._write(i, t, "doStep")
+                self._step(i, t, dt)
+                self._read(i, t_next, "doStep")
+
     def _initialize(self, start: float) -> None:
         for inst in self.instances:
             self._call(inst, "instantiate", start, lambda: inst.instantiate(start))
@@ -525,8 +572,8 @@ class Simulation:
         SystemDescriptionError
             When the system cannot be set up (before any row exists).
         """
-        start, stop, steps = self._time_grid()
-        h = self.options.step_size
+        times = self._time_grid()
+        steps = len(times) - 1
         columns = ["time"]
         table = np.empty((0, 1))
         rows = 0
@@ -552,27 +599,14 @@ class Simulation:
                     if view is not None:
                         table[k, sl] = view
 
+            start = float(times[0])
             self._initialize(start)
             record(0, start)
             rows = 1
-            order = self._order
-            jacobi = self.options.mode == "jacobi"
+            grid = times.tolist()  # Python floats: the FMI calls take doubles
             for k in range(steps):
-                t = start + k * h
-                t_next = min(start + (k + 1) * h, stop)
-                dt = t_next - t
-                if jacobi:  # all inputs from the start of the step, then all steps
-                    for i in order:
-                        self._write(i, t, "doStep")
-                    for i in order:
-                        self._step(i, t, dt)
-                        self._read(i, t_next, "doStep")
-                else:       # each component reads the newest outputs
-                    for i in order:
-                        self._write(i, t, "doStep")
-                        self._step(i, t, dt)
-                        self._read(i, t_next, "doStep")
-                record(k + 1, t_next)
+                self._advance(grid[k], grid[k + 1])
+                record(k + 1, grid[k + 1])
                 rows = k + 2
         except SimulationError as failure:
             if rows == 0:
