@@ -1,0 +1,249 @@
+"""The shipped scenarios, one spec each; ``ssp/<name>.ssd`` is generated from them.
+
+A scenario is its name, the one-line description ``pathfollow list`` prints,
+the header comment that says which gains and starts we chose and why (the
+thesis rarely states them), the plant and controller models with the
+parameter values that differ from the FMUs' defaults, and the default
+experiment. Connectors and connections are derived from the models'
+interfaces by :mod:`pathfollow.ssd_writer`.
+
+Adding a scenario: append a :class:`Scenario` to :data:`SCENARIOS`, then run
+``python -m pathfollow.ssd_writer`` and commit the new ``.ssd``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Union
+
+__all__ = ["Value", "Scenario", "ScenarioSpecError", "SCENARIOS", "scenario_spec"]
+
+Value = Union[float, int, bool, str]
+"""A parameter value; its SSV type is the one the FMU declares for the name."""
+
+
+class ScenarioSpecError(ValueError):
+    """A scenario spec that names an unknown model or parameter, or a bad value."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One scenario: a plant and a controller wired by signal name.
+
+    Attributes
+    ----------
+    name : str
+        The ``.ssd`` stem and the system's name.
+    description : str
+        One line, the SSD's ``description`` attribute.
+    comment : str
+        The header comment: the choices the thesis leaves open. The writer
+        adds where the values sit.
+    plant, controller : str
+        FMU model names (:data:`pathfollow.fmus.registry.FMUS`).
+    plant_parameters, controller_parameters : dict
+        Parameter name -> value, written in this order.
+    stop_time : float
+        DefaultExperiment stop time [s].
+    start_time : float
+        DefaultExperiment start time [s].
+    """
+
+    name: str
+    description: str
+    comment: str
+    plant: str
+    plant_parameters: dict[str, Value]
+    controller: str
+    controller_parameters: dict[str, Value]
+    stop_time: float
+    start_time: float = field(default=0.0)
+
+
+def scenario_spec(name: str) -> Scenario:
+    """Return the spec of a scenario by name.
+
+    Raises
+    ------
+    ScenarioSpecError
+        For an unknown name, listing the known ones.
+    """
+    for scenario in SCENARIOS:
+        if scenario.name == name:
+            return scenario
+    raise ScenarioSpecError(f"no scenario spec named '{name}' (scenarios: "
+                            f"{', '.join(s.name for s in SCENARIOS)})")
+
+
+SCENARIOS: tuple[Scenario, ...] = (
+    Scenario(
+        name="car_dtfl_cassini",
+        description=(
+            "Chapter 5: car-like robot, dynamic TFL on the Cassinian oval (5.23), a = 1, b = "
+            "1.25, given only parametrically (implicit form derived), eta2_ref = 0.5"),
+        comment=(
+            "Thesis chapter 5: the Cassinian oval (5.23) with a = 1, b = 1.25 (the thesis states"
+            " no constants), given only parametrically: path_implicit is empty, so the "
+            "controller derives it (path_implicit_method: distance by default; chebyshev, "
+            "bernstein-lsq, bernstein with --set). Start 0.3 m outside the oval at (1.9, 0), "
+            "heading pi/2, speed ref 0.5."),
+        plant="Car",
+        plant_parameters=dict(x0=1.9, y0=0.0, theta0=math.pi / 2, phi0=0.0, wheelbase=0.5),
+        controller="CarDTFL",
+        controller_parameters=dict(
+            path_x="sqrt(cos(2*l) + sqrt(1.25**4 - 1 + cos(2*l)**2))*cos(l)",
+            path_y="sqrt(cos(2*l) + sqrt(1.25**4 - 1 + cos(2*l)**2))*sin(l)", path_implicit="",
+            path_implicit_method="distance", path_l0=0.0, path_l1=2 * math.pi, path_closed=True,
+            v_nominal=0.5, speed_ref="0.5", wheelbase=0.5, zeta1_0=0.0, zeta2_0=0.0,
+            transversal_poles="-3, -3, -3"),
+        stop_time=30,
+    ),
+    Scenario(
+        name="car_dtfl_poly",
+        description=(
+            "Fig. 3.8: car-like robot, dynamic TFL on Example 3.4.1 (l^4 - l + 1, l^3 + l + 1), "
+            "not unit speed, eta2_ref = 0.5"),
+        comment=(
+            "Thesis Fig. 3.8: x(0) = (6, -3, 3pi/4, 0, 0, 0), eta2_ref = 0.5. The start lies on "
+            "the curve (lambda = -1.38) about 15 degrees off its tangent; v_nominal = 0.5; "
+            "transversal poles -3."),
+        plant="Car",
+        plant_parameters=dict(x0=6.0, y0=-3.0, theta0=3 * math.pi / 4, phi0=0.0, wheelbase=1.0),
+        controller="CarDTFL",
+        controller_parameters=dict(path_x="l**4 - l + 1", path_y="l**3 + l + 1",
+            path_implicit=("-y**4 + x**3 + 7*y**3 + 4*x*y**2 - 5*x**2 - 22*y**2 - 13*x*y"
+                           " + 18*x + 34*y - 23"),
+            path_l0=-2.5, path_l1=2.5, path_closed=False, v_nominal=0.5, speed_ref="0.5",
+            wheelbase=1.0, zeta1_0=0.0, zeta2_0=0.0, transversal_poles="-3, -3, -3"),
+        stop_time=30,
+    ),
+    Scenario(
+        name="car_dtfl_sine",
+        description=(
+            "Fig. 3.5: car-like robot, dynamic TFL (Algorithm 1) on sigma = (l, cos l), speed "
+            "ref (3.26): -0.5 then -1 at t = 10"),
+        comment=(
+            "Thesis Fig. 3.5, speed reference (3.26). The thesis gives no start: with a negative"
+            " reference the robot must move along -sigma', so it starts heading -x (theta = pi) "
+            "with v = v_nominal = 0.5 forward, 0.7 m below the crest at x = 0."),
+        plant="Car",
+        plant_parameters=dict(x0=0.0, y0=0.3, theta0=math.pi, phi0=0.0, wheelbase=1.0),
+        controller="CarDTFL",
+        controller_parameters=dict(path_x="l", path_y="cos(l)", path_implicit="y - cos(x)",
+            path_closed=False, path_l0=-40.0, path_l1=10.0, v_nominal=0.5,
+            speed_ref="-0.5 - 0.5*step(t - 10)", wheelbase=1.0, zeta1_0=0.0, zeta2_0=0.0),
+        stop_time=20,
+    ),
+    Scenario(
+        name="car_dtfl_sine_decay",
+        description=(
+            "Fig. 3.6: car-like robot, dynamic TFL on sigma = (l, cos l), speed ref (3.27) "
+            "decaying oscillation around -0.4"),
+        comment=(
+            "Thesis Fig. 3.6, speed reference (3.27), a function of time. Start as car_dtfl_sine"
+            " (heading -x, the reference being negative), v_nominal = 0.4, the reference's mean."),
+        plant="Car",
+        plant_parameters=dict(x0=0.0, y0=0.3, theta0=math.pi, phi0=0.0, wheelbase=1.0),
+        controller="CarDTFL",
+        controller_parameters=dict(path_x="l", path_y="cos(l)", path_implicit="y - cos(x)",
+            path_closed=False, path_l0=-40.0, path_l1=10.0, v_nominal=0.4,
+            speed_ref="-(1/5)*(exp(-0.1*t)*0.6*sin(t - pi/3) + 2)", wheelbase=1.0, zeta1_0=0.0,
+            zeta2_0=0.0),
+        stop_time=40,
+    ),
+    Scenario(
+        name="car_dtfl_sine_pathspeed",
+        description=(
+            "Fig. 3.7: car-like robot, dynamic TFL on sigma = (l, cos l), speed ref (3.28) = "
+            "sin(eta1)/5 + 2, a function of arc length"),
+        comment=(
+            "Thesis Fig. 3.7, speed reference (3.28), a function of the arc length eta1. The "
+            "reference is positive: the robot starts heading +x at v_nominal = 2, 0.3 m above "
+            "the crest at x = 0 (outside the bend: below it, inside the radius of curvature, the"
+            " closest point moves 3.3 times faster than the robot and the tangential loop brakes"
+            " it to a stop). At 2 m/s the zero-order hold costs more, so the transversal poles "
+            "are -4 (the thesis: transversal gains much larger than tangential ones)."),
+        plant="Car",
+        plant_parameters=dict(x0=0.0, y0=1.3, theta0=0.0, phi0=0.0, wheelbase=1.0),
+        controller="CarDTFL",
+        controller_parameters=dict(path_x="l", path_y="cos(l)", path_implicit="y - cos(x)",
+            path_closed=False, path_l0=-10.0, path_l1=60.0, v_nominal=2.0,
+            speed_ref="(1/5)*sin(eta1) + 2", wheelbase=1.0, zeta1_0=0.0, zeta2_0=0.0,
+            transversal_poles="-4, -4, -4"),
+        stop_time=20,
+    ),
+    Scenario(
+        name="car_tfl_sine",
+        description=(
+            "Fig. 3.9: car-like robot, fixed-speed TFL (3.32) on y = cos(x), v = 1; robustness "
+            "via --set plant.wheelbase=1.1"),
+        comment=(
+            "Thesis Fig. 3.9 (section 3.6): nominal model l = 1; set plant.wheelbase to 1 + "
+            "delta (delta = 0.1, 0.5, 1, 50 in the thesis) for the robustness study. Start 0.7 m"
+            " below the crest at x = 0 (inside the radius of curvature 1, so the closest point "
+            "is unique), heading +x, wheels straight."),
+        plant="Car",
+        plant_parameters=dict(x0=0.0, y0=0.3, theta0=0.0, phi0=0.0, wheelbase=1.0),
+        controller="CarTFL",
+        controller_parameters=dict(path_x="l", path_y="cos(l)", path_implicit="y - cos(x)",
+            path_l0=-10.0, path_l1=60.0, path_closed=False, v_nominal=1.0, wheelbase=1.0),
+        stop_time=30,
+    ),
+    Scenario(
+        name="unicycle_dtfl_circle",
+        description=(
+            "Fig. 2.7: unicycle, dynamic TFL (2.22, 2.12, 2.24) on the unit circle, speed ref "
+            "-0.5 then -1.5 at t = 10"),
+        comment=(
+            "Thesis Fig. 2.7: x(0) = (0.8, 0.8, pi/4, 0), v = 1, eta2_ref = -0.5 for t < 10 s, "
+            "-1.5 after (clockwise)."),
+        plant="Unicycle",
+        plant_parameters=dict(x0=0.8, y0=0.8, theta0=math.pi / 4),
+        controller="UnicycleDTFL",
+        controller_parameters=dict(path_x="cos(l)", path_y="sin(l)",
+            path_implicit="x**2 + y**2 - 1", path_l0=0.0, path_l1=2 * math.pi, path_closed=True,
+            v_nominal=1.0, speed_ref="-0.5 - step(t - 10)", zeta1_0=0.0),
+        stop_time=20,
+    ),
+    Scenario(
+        name="unicycle_tfl_circle",
+        description="Fig. 2.4: unicycle, fixed-speed TFL (2.10, 2.12) on the unit circle, v = 1",
+        comment=(
+            "Thesis Fig. 2.4: the thesis draws several starts without stating them; this one "
+            "starts outside the circle, below it, heading +x."),
+        plant="Unicycle",
+        plant_parameters=dict(x0=0.3, y0=-1.5, theta0=0.0),
+        controller="UnicycleTFL",
+        controller_parameters=dict(path_x="cos(l)", path_y="sin(l)",
+            path_implicit="x**2 + y**2 - 1", path_l0=0.0, path_l1=2 * math.pi, path_closed=True,
+            v_nominal=1.0),
+        stop_time=20,
+    ),
+    Scenario(
+        name="unicycle_tfl_line",
+        description="Fig. 2.5(a): unicycle, fixed-speed TFL on the straight line y = x, v = 1",
+        comment=(
+            "Thesis Fig. 2.5(a): the thesis does not state the line or the starts; y = x, start "
+            "2 m below it, heading +x."),
+        plant="Unicycle",
+        plant_parameters=dict(x0=0.0, y0=-2.0, theta0=0.0),
+        controller="UnicycleTFL",
+        controller_parameters=dict(path_x="l", path_y="l", path_implicit="y - x", path_l0=-10.0,
+            path_l1=40.0, path_closed=False, v_nominal=1.0),
+        stop_time=20,
+    ),
+    Scenario(
+        name="unicycle_tfl_sine",
+        description="Fig. 2.5(b): unicycle, fixed-speed TFL on y = sin(x), v = 1",
+        comment=(
+            "Thesis Fig. 2.5(b): the starts are not stated; this one is 1 m above the curve at x"
+            " = 0, heading +x."),
+        plant="Unicycle",
+        plant_parameters=dict(x0=0.0, y0=1.0, theta0=0.0),
+        controller="UnicycleTFL",
+        controller_parameters=dict(path_x="l", path_y="sin(l)", path_implicit="y - sin(x)",
+            path_l0=-10.0, path_l1=40.0, path_closed=False, v_nominal=1.0),
+        stop_time=20,
+    ),
+)
+"""Every shipped scenario, in file-name order."""
