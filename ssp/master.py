@@ -291,7 +291,8 @@ def time_grid(start: float, stop: float, step_size: float) -> np.ndarray:
     Times are computed from the integer ``k``, never accumulated, so no
     rounding drift adds or loses a step; the last step is shortened to end
     exactly at ``stop`` when ``stop - start`` is not a multiple of ``h``
-    (a remainder below 1e-9 h counts as none).
+    (a remainder below 1e-9 h counts as none: the last step is then
+    lengthened by it).
 
     Parameters
     ----------
@@ -322,7 +323,9 @@ def time_grid(start: float, stop: float, step_size: float) -> np.ndarray:
         raise SystemDescriptionError(f"{steps} steps from {start} to {stop} at step size "
                                      f"{h} (more than {MAX_STEPS}); use a larger step")
     times = start + np.arange(steps + 1) * h
-    times[-1] = min(times[-1], stop)
+    # The last point is the stop time itself: t0 + n h may miss it by a
+    # rounding error either way (or by less than 1e-9 h, taken as none).
+    times[-1] = stop
     return times
 
 
