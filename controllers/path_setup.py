@@ -17,7 +17,7 @@ from .law import LawParameter, symbolic_work
 from .paths import Path, PathSpec
 
 __all__ = ["PATH_PARAMETERS", "IMPLICIT_METHODS", "implicit_form", "path_from_params",
-           "form_messages"]
+           "path_only", "form_messages"]
 
 IMPLICIT_METHODS = ("distance", "chebyshev", "bernstein-lsq", "bernstein")
 """Values of ``path_implicit_method``: how an empty ``path_implicit`` is derived."""
@@ -100,12 +100,22 @@ def path_from_params(p: Mapping[str, Any], name: str) -> tuple[Path, ImplicitFor
                              f"[0, 256], got {pieces!r}")
     if not (math.isfinite(tol) and tol > 0.0):
         raise ParameterError(f"{name}: path_implicit_tol must be positive, got {tol:g}")
+    path = path_only(p, name)
     with symbolic_work(name):
-        path = Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p["path_implicit"],
-                             l0=float(p["path_l0"]), l1=float(p["path_l1"]),
-                             closed=bool(p["path_closed"])))
         form = implicit_form(path, method, int(pieces), tol)
     return path, form
+
+
+def path_only(p: Mapping[str, Any], name: str) -> Path:
+    """Build the path from the ``path_*`` parameters, without deriving its implicit form.
+
+    For what needs only the curve (plots, distances): deriving a form can
+    take seconds.
+    """
+    with symbolic_work(name):
+        return Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p["path_implicit"],
+                             l0=float(p["path_l0"]), l1=float(p["path_l1"]),
+                             closed=bool(p["path_closed"])))
 
 
 def form_messages(form: ImplicitForm) -> list[tuple[bool, str]]:

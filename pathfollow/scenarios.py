@@ -20,7 +20,7 @@ from lxml import etree
 from . import ssp
 from .controllers.expressions import parse_expression
 from .controllers.law import ControlLaw
-from .controllers.path_setup import path_from_params
+from .controllers.path_setup import path_only
 from .controllers.paths import Path
 from .fmus import registry
 from .fmus.build import DEFAULT_BUILD_DIR, ensure_built
@@ -188,9 +188,8 @@ def controller_path(target: Target, overrides: Mapping[tuple[str, str], Any] | N
     found = _controller_params(target, overrides, parameter_set)
     if found is None or "path_x" not in found[1]:
         return None
-    # The law's own construction (it also builds the implicit form, cheap
-    # for a given or signed-distance form).
-    return path_from_params(found[1], found[0])[0]
+    # The law's own construction of the curve; its implicit form is not needed here.
+    return path_only(found[1], found[0])
 
 
 def speed_reference(text: str) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
