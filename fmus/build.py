@@ -16,6 +16,7 @@ import io
 import logging
 import os
 import shutil
+import sys
 import tempfile
 import zipfile
 from pathlib import Path
@@ -117,6 +118,19 @@ def _stage(folder: Path, package: str) -> Path:
     return root
 
 
+def _forget(package: str, script: str) -> None:
+    """Drop the modules a build imported from its staging folder.
+
+    pythonfmu imports the script in this process to read its variables; the
+    staging folder is deleted afterwards, so a later build of the same
+    sources must not find those modules cached (a module the first build
+    did not import would then be looked for in the deleted folder).
+    """
+    for name in [m for m in sys.modules
+                 if m == package or m.startswith(package + ".") or m == script]:
+        del sys.modules[name]
+
+
 def build_fmu(model: str, out_dir: Path | str = DEFAULT_BUILD_DIR) -> Path:
     """Build one FMU.
 
@@ -155,6 +169,8 @@ def build_fmu(model: str, out_dir: Path | str = DEFAULT_BUILD_DIR) -> Path:
                                             needsExecutionTool="false")
             except Exception as error:  # pythonfmu raises bare Exceptions
                 raise BuildError(f"{model}: pythonfmu build failed: {error}") from error
+            finally:
+                _forget(package, script.stem)
         with zipfile.ZipFile(path, "a") as archive:
             archive.writestr(_FINGERPRINT_ENTRY, stamp)
         fd, partial = tempfile.mkstemp(prefix=f".{model}.", suffix=".partial", dir=out_dir)
