@@ -98,14 +98,24 @@ class DynamicTransverseLaw(PathFollowingLaw):
     def diagnostic_count(self) -> int:  # type: ignore[override]
         return 2 * self.relative_degree - 1  # xi, then eta2..eta_r
 
-    def _speed_reference(self, text: str):
-        """Compile eta2_ref(t, eta1) and the derivatives the feedforward needs."""
-        t, e1 = sympy.Symbol("t", real=True), sympy.Symbol("eta1", real=True)
+    def _speed_reference(self, text: str) -> Callable[..., Sequence[float]]:
+        """Compile eta2_ref(t, eta1) and its time derivatives along the tangential chain.
+
+        ``d/dt`` of a function of ``(t, eta1, ..., eta_r)`` is taken along
+        ``eta1' = eta2, ..., eta_{r-1}' = eta_r``; the feedforward needs
+        ``eta2_ref`` up to its ``(r-1)``-th derivative (the car's is
+        ``d_tt + 2 d_te eta2 + d_ee eta2^2 + d_e eta3``).
+        """
+        r = self.relative_degree
+        t = sympy.Symbol("t", real=True)
+        eta = sympy.symbols([f"eta{i + 1}" for i in range(r)], real=True)
         ref = parse_expression(text, ["t", "eta1"], what="speed_ref")
-        d_t, d_e = differentiate(ref, t), differentiate(ref, e1)
-        exprs = [ref, d_t, d_e, differentiate(d_t, t), differentiate(d_t, e1),
-                 differentiate(d_e, e1)]
-        return sympy.lambdify([t, e1], exprs, modules="math", cse=True)
+        derivatives = [ref]
+        for _ in range(r - 1):
+            e = derivatives[-1]
+            derivatives.append(differentiate(e, t) + sum(
+                (differentiate(e, eta[i]) * eta[i + 1] for i in range(r - 1)), sympy.S.Zero))
+        return sympy.lambdify([t, *eta], derivatives, modules="math", cse=True)
 
     def _derive(self) -> Callable[..., Sequence[float]]:
         """The virtual-output chains (2.14-2.22, 3.8-3.15), compiled once.
@@ -136,11 +146,14 @@ class DynamicTransverseLaw(PathFollowingLaw):
         return tuple(f"zeta{i + 1}" for i in range(self.relative_degree - 1))
 
     def advance(self, z: Sequence[float], hold: Sequence[float], h: float) -> list[float]:
-        """Integrate the extension chain exactly over ``h`` with ``u1`` held."""
-        u1 = hold[0]
-        if len(z) == 1:
-            return [z[0] + h * u1]
-        return [z[0] + h * z[1] + 0.5 * h * h * u1, z[1] + h * u1]
+        """Integrate the extension chain exactly over ``h`` with ``u1`` held.
+
+        ``zeta_i(h) = sum_{j >= i} zeta_j h^(j-i) / (j-i)! + u1 h^(n-i+1) / (n-i+1)!``.
+        """
+        n = len(z)
+        taylor = [h ** k / math.factorial(k) for k in range(n + 1)]
+        return [sum((z[j] * taylor[j - i] for j in range(i, n)), 0.0) + hold[0] * taylor[n - i]
+                for i in range(n)]
 
     def _control(self, t: float, y: Sequence[float], z: Sequence[float],
                  values: Sequence[float], eta1: float) -> Command:
@@ -157,12 +170,6 @@ class DynamicTransverseLaw(PathFollowingLaw):
                        f"{self.margin_warn:g}, speed v = {v:.3g}); damped inverse, |u1| <= "
                        f"{self.u1_max:g}, |omega| <= {self.omega_max:g}", rates=(u1,))
 
-    def _escape_rates(self, z: Sequence[float]) -> tuple[float, ...]:
-        """The speed back to v_nominal: a critically damped loop on the extension."""
-        if self.relative_degree == 2:
-            return (-z[0],)
-        return (-z[0] - 2.0 * z[1],)
-
     def _outputs(self, y: Sequence[float], z: Sequence[float], diagnostics: Sequence[float],
                  eta1: float, command: Command, tube: float) -> tuple[float, ...]:
         r = self.relative_degree
@@ -171,22 +178,31 @@ class DynamicTransverseLaw(PathFollowingLaw):
                 command.margin, tube, *finite[1:])
 
     def _tangential(self, t: float, eta1: float, eta_rest: Sequence[float]) -> float:
-        """Tangential law (2.24, 3.18 with k4 = 0), with optional feedforward."""
+        """Tangential law (2.24, 3.18 with k4 = 0), with optional feedforward.
+
+        With feedforward, ``v_| = ref^(r-1) + sum_j k_j (eta_{j+2} - ref^(j))``:
+        the chain's error to the reference and its derivatives decays with the
+        tangential poles, so a time-varying reference is tracked exactly.
+        """
         try:
-            ref, d_t, d_e, d_tt, d_te, d_ee = self._reference(t, eta1)
+            ref = self._reference(t, eta1, *eta_rest)
         except (ArithmeticError, ValueError) as error:
             raise ParameterError(f"speed_ref: cannot evaluate at t = {t:.6g}, eta1 = "
                                  f"{eta1:.6g}: {error}") from None
-        eta2 = eta_rest[0]
-        ref_rate = d_t + d_e * eta2                        # d/dt eta2_ref(t, eta1(t))
-        k = self.k_tangential
-        if len(eta_rest) == 1:                              # unicycle: eta2' = v_tan
-            return (ref_rate if self.feedforward else 0.0) + k[0] * (eta2 - ref)
-        eta3 = eta_rest[1]                                 # car: eta2' = eta3, eta3' = v_tan
-        if not self.feedforward:
-            return k[0] * (eta2 - ref) + k[1] * eta3
-        ref_accel = d_tt + 2.0 * d_te * eta2 + d_ee * eta2 * eta2 + d_e * eta3
-        return ref_accel + k[0] * (eta2 - ref) + k[1] * (eta3 - ref_rate)
+        if not self.feedforward:  # the thesis's plain law: the reference as a set point
+            ref = [ref[0], *([0.0] * len(eta_rest))]
+        law = ref[len(eta_rest)]
+        for k, state, target in zip(self.k_tangential, eta_rest, ref):
+            law += k * (state - target)
+        return law
+
+    def _escape_rates(self, z: Sequence[float]) -> tuple[float, ...]:
+        """The speed back to v_nominal: the extension chain with poles at -1.
+
+        ``u1 = -sum_i C(n, i) zeta_{i+1}``, the coefficients of ``(s + 1)^n``.
+        """
+        n = len(z)
+        return (-sum(math.comb(n, i) * z[i] for i in range(n)),)
 
 
 def _common_parameters(gains: tuple[tuple[str, float, str], ...]) -> tuple:

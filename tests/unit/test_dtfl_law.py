@@ -871,3 +871,25 @@ def test_gains_from_poles_equal_control_acker(poles):
     a, b = integrator_chain(len(poles))
     expected = [-float(k) for k in np.asarray(control.acker(a, b, poles)).ravel()]
     assert gains_from_poles(poles) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
+def test_extension_chain_is_integrated_exactly_for_any_length(laws, n):
+    """advance() is the exact flow of zeta_1' = zeta_2, ..., zeta_n' = u1 (u1 held),
+    and the escape's speed loop puts the chain's poles at -1: the chain a
+    relative degree n + 1 needs (the trailer's dynamic law)."""
+    from scipy.linalg import expm
+
+    law = laws(CarDTFL, "circle")
+    z, u1, h = [0.3, -0.2, 0.5, 0.1][:n], 0.7, 0.37
+    a = np.zeros((n + 1, n + 1))
+    a[np.arange(n), np.arange(1, n + 1)] = 1.0          # state (zeta, u1), u1' = 0
+    exact = expm(a * h) @ np.array([*z, u1])
+    np.testing.assert_allclose(law.advance(z, [u1], h), exact[:n], rtol=1e-13, atol=1e-15)
+    closed = np.zeros((n, n))
+    closed[np.arange(n - 1), np.arange(1, n)] = 1.0
+    for j in range(n):                                   # u1 = -sum C(n, j) zeta_j
+        e = np.zeros(n)
+        e[j] = 1.0
+        closed[n - 1, j] = law._escape_rates(list(e))[0]
+    np.testing.assert_allclose(np.linalg.eigvals(closed), -np.ones(n), atol=1e-3)
