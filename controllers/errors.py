@@ -1,14 +1,42 @@
 """Exceptions raised while validating user-supplied path data.
 
-Both exceptions derive from :class:`ValueError`, so code that only
+Every exception derives from :class:`ValueError`, so code that only
 wants to report "bad parameter" can catch ``ValueError``; code that
-wants the details (which parameter, where in the string) catches the
-specific class.
+wants the details (which parameter, where in the string, which check on
+which piece) catches the specific class and reads its attributes.
 """
 
 from __future__ import annotations
 
-__all__ = ["ExpressionError", "ParameterError", "PathError"]
+from typing import Literal
+
+__all__ = ["ExpressionError", "ImplicitFormError", "ParameterError", "PathError",
+           "one_line"]
+
+
+def one_line(text: str) -> str:
+    """Return ``text`` with every run of whitespace made one space.
+
+    Messages go to logs, table cells and the command line's one line per
+    problem; a newline or tab from a library's message would break them.
+
+    Parameters
+    ----------
+    text : str
+        Any message (``str(error)``).
+
+    Returns
+    -------
+    str
+        The words of ``text`` joined by single spaces, without leading or
+        trailing whitespace.
+
+    Examples
+    --------
+    >>> one_line("bad value\n  at  line 3 ")
+    'bad value at line 3'
+    """
+    return " ".join(str(text).split())
 
 
 class ExpressionError(ValueError):
@@ -48,6 +76,52 @@ class PathError(ValueError):
     not close, implicit forms that do not vanish on the curve, and for
     run-time evaluation failures (domain errors, overflow).
     """
+
+
+FormCheck = Literal["gradient", "residual", "branch", "degree", "degenerate"]
+
+
+class ImplicitFormError(PathError):
+    """A piece of a chapter 5 implicit form fails one of its checks.
+
+    Which check fails first on a badly conditioned piece can be decided by
+    rounding (a resultant of high degree shows both a vanishing gradient
+    and a large residual); the piece and the approximation are not. A
+    program reads them here instead of parsing the message.
+
+    Parameters
+    ----------
+    message : str
+        Complete one-line message, starting with the piece
+        (``"piece [0, 1.88496] (degree 39, bernstein): ..."``).
+    check : {"gradient", "residual", "branch", "degree", "degenerate"}
+        The check that refused the piece: ``|grad s|`` nearly vanishes on
+        the path; the zero set of ``s`` lies too far from the path; a
+        spurious branch of the zero set crosses a normal near the path;
+        ``s`` would exceed the degree limit; the piece or its resultant is
+        degenerate (a point, no gradient, all determinants zero).
+    piece : tuple of float or None
+        The piece's parameter interval ``(l0, l1)``, blending zones
+        included, when known.
+    degree : int or None
+        Degree of the piece's polynomial approximation, when known.
+    method : str or None
+        The approximation method (``"bernstein"``, ...), when known.
+    value : float or None
+        The measured quantity that failed the check (the smallest
+        ``|grad s|``, the largest ``|s| / |grad s|``, the number of
+        crossings, the degree of ``s``), when there is one.
+    """
+
+    def __init__(self, message: str, *, check: FormCheck,
+                 piece: tuple[float, float] | None = None, degree: int | None = None,
+                 method: str | None = None, value: float | None = None) -> None:
+        super().__init__(message)
+        self.check = check
+        self.piece = piece
+        self.degree = degree
+        self.method = method
+        self.value = value
 
 
 class ParameterError(ValueError):

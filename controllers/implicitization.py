@@ -24,8 +24,9 @@ approximated on its interval widened by ``delta``, so both are accurate
 there. ``s`` is then C^3 in ``(x, y, lambda)`` and the transversal states
 do not jump at break points.
 
-Where it breaks (checked when the form is built, reported as a
-``PathError`` naming the piece): the residual ``|s(sigma(l))|`` grows
+Where it breaks (checked when the form is built, reported as an
+:class:`~controllers.errors.ImplicitFormError`, a ``PathError`` naming the
+piece, with the check that failed in ``check``): the residual ``|s(sigma(l))|`` grows
 with the degree (the power-basis coefficients of a degree-N piece, and
 the determinant of a 2N x 2N matrix, lose digits: at Bernstein degrees
 near 100 nothing is left), ``grad s`` vanishes at singular points of the
@@ -44,7 +45,7 @@ import numpy as np
 from numpy.polynomial import chebyshev as cheb
 
 from .approximation import METHODS, Piece, approximate_curve
-from .errors import PathError
+from .errors import ImplicitFormError, PathError
 from .implicit_forms import ImplicitForm, JetFunction
 from .lie import Index
 from .paths import Path
@@ -266,11 +267,15 @@ def implicit_polynomial(piece: Piece, slack: float = 0.0,
     limit = MAX_IMPLICIT_DEGREE if max_degree is None else min(max_degree,
                                                                MAX_IMPLICIT_DEGREE)
     if max(deg_x, deg_y) > limit:
-        raise PathError(f"piece [{piece.l0:.6g}, {piece.l1:.6g}]: s would have degree "
-                        f"{max(deg_x, deg_y)} > {limit} (a {deg_x + deg_y}-square Sylvester "
-                        "matrix per grid point)")
+        raise ImplicitFormError(f"piece [{piece.l0:.6g}, {piece.l1:.6g}]: s would have degree "
+                                f"{max(deg_x, deg_y)} > {limit} (a {deg_x + deg_y}-square "
+                                "Sylvester matrix per grid point)", check="degree",
+                                piece=(float(piece.l0), float(piece.l1)), degree=piece.degree,
+                                value=float(max(deg_x, deg_y)))
     if len(a) < 2 and len(b) < 2:
-        raise PathError(f"piece [{piece.l0:g}, {piece.l1:g}]: the curve is a point there")
+        raise ImplicitFormError(f"piece [{piece.l0:g}, {piece.l1:g}]: the curve is a point "
+                                "there", check="degenerate",
+                                piece=(float(piece.l0), float(piece.l1)), degree=piece.degree)
     if len(a) < 2 or len(b) < 2:
         # A constant coordinate: the piece is a segment of x = c or y = c,
         # whose implicit form is exact (no resultant needed).
@@ -280,7 +285,12 @@ def implicit_polynomial(piece: Piece, slack: float = 0.0,
         deg_x, deg_y = coefficients.shape[0] - 1, coefficients.shape[1] - 1
     else:
         tx, ty = cheb.chebpts1(deg_x + 1), cheb.chebpts1(deg_y + 1)
-        values = _resultant_grid(a, b, tx, ty)
+        try:
+            values = _resultant_grid(a, b, tx, ty)
+        except ImplicitFormError as error:  # name the piece
+            raise ImplicitFormError(f"piece [{piece.l0:g}, {piece.l1:g}]: {error}",
+                                    check=error.check, piece=(float(piece.l0), float(piece.l1)),
+                                    degree=piece.degree) from None
         vx, vy = cheb.chebvander(tx, deg_x), cheb.chebvander(ty, deg_y)
         coefficients = np.linalg.solve(vx, np.linalg.solve(vy, values.T).T)
     poly = ImplicitPolynomial(coefficients, (float(center[0]), float(center[1])),
@@ -291,8 +301,10 @@ def implicit_polynomial(piece: Piece, slack: float = 0.0,
     grad = np.array([d[1, 0], d[0, 1]])
     norm = float(np.hypot(*grad))
     if not norm > 0.0 or not math.isfinite(norm):
-        raise PathError(f"piece [{piece.l0:g}, {piece.l1:g}]: the resultant has no "
-                        "gradient on the curve (singular point or degenerate piece)")
+        raise ImplicitFormError(f"piece [{piece.l0:g}, {piece.l1:g}]: the resultant has no "
+                                "gradient on the curve (singular point or degenerate piece)",
+                                check="degenerate", piece=(float(piece.l0), float(piece.l1)),
+                                degree=piece.degree)
     left = np.array([-tangent[1], tangent[0]])
     sign = 1.0 if grad @ left >= 0.0 else -1.0
     return ImplicitPolynomial(coefficients * (sign / norm), poly.center, poly.half,
@@ -317,8 +329,8 @@ def _resultant_grid(a: np.ndarray, b: np.ndarray, tx: np.ndarray,
     sign, logdet = np.linalg.slogdet(matrices)
     finite = np.isfinite(logdet)
     if not np.any(finite):
-        raise PathError("the Sylvester determinants are all zero: the polynomials share a "
-                        "factor (a degenerate piece)")
+        raise ImplicitFormError("the Sylvester determinants are all zero: the polynomials share "
+                                "a factor (a degenerate piece)", check="degenerate")
     values = np.where(finite, sign * np.exp(logdet - np.max(logdet[finite])), 0.0)
     return values.reshape(len(tx), len(ty))
 
@@ -451,9 +463,15 @@ def piecewise_implicit(path: Path, method: str = "chebyshev", pieces: int = 0,
 
     Raises
     ------
+    ImplicitFormError
+        A :class:`PathError`: a piece cannot be implicitized accurately;
+        ``check`` says which check refused it (``"gradient"``,
+        ``"residual"``, ``"branch"``, ``"degree"``, ``"degenerate"``),
+        ``piece``, ``degree`` and ``method`` which piece. On a badly
+        conditioned resultant rounding decides whether the gradient or the
+        residual check fires first.
     PathError
-        If a piece cannot be implicitized accurately (residual, singular
-        point, degree), with the piece and the reason.
+        Other failures of the path.
     """
     from .errors import ParameterError
 
@@ -473,8 +491,13 @@ def piecewise_implicit(path: Path, method: str = "chebyshev", pieces: int = 0,
             if pieces:  # the user's choice: say why it fails
                 raise
             last_error = error  # a piece needs a higher degree or fails: more pieces
-    raise PathError(f"cannot derive the implicit form by {method} with up to "
-                    f"{counts[-1]} pieces: {last_error}")
+    message = (f"cannot derive the implicit form by {method} with up to {counts[-1]} pieces: "
+               f"{last_error}")
+    if isinstance(last_error, ImplicitFormError):  # the last count's refused piece
+        raise ImplicitFormError(message, check=last_error.check, piece=last_error.piece,
+                                degree=last_error.degree, method=last_error.method,
+                                value=last_error.value)
+    raise PathError(message)
 
 
 def _build(path: Path, curve, method: str, count: int, tol: float,
@@ -487,8 +510,13 @@ def _build(path: Path, curve, method: str, count: int, tol: float,
         hi = breaks[p + 1] + (delta if path.closed or p < count - 1 else 0.0)
         piece = approximate_curve(curve, lo, hi, pieces=1, tol=tol, method=method,
                                   max_degree=MAX_DEGREE).pieces[0]
-        poly = implicit_polynomial(piece, 0.5 * max(tol - piece.error, 0.0),
-                                   max_implicit_degree)
+        span = (float(lo), float(hi))
+        try:
+            poly = implicit_polynomial(piece, 0.5 * max(tol - piece.error, 0.0),
+                                       max_implicit_degree)
+        except ImplicitFormError as error:  # add what only the form knows
+            error.method = method
+            raise
         ls = np.linspace(lo, hi, 201)
         xy = curve(ls)
         values = poly(xy[0], xy[1])
@@ -496,21 +524,28 @@ def _build(path: Path, curve, method: str, count: int, tol: float,
         gradient = np.hypot(grads[:, 1, 0], grads[:, 0, 1])
         where = f"piece [{lo:.6g}, {hi:.6g}] (degree {piece.degree}, {method})"
         if not float(np.min(gradient)) >= _GRADIENT_MIN:
-            raise PathError(f"{where}: grad s nearly vanishes on the path "
-                            f"(|grad s| from {np.min(gradient):.3g} to {np.max(gradient):.3g}, "
-                            "1 at the middle): the polynomial curve has a singular point "
-                            "there, or the degree is too high for the resultant to be "
-                            "evaluated; try another number of pieces or method")
+            raise ImplicitFormError(
+                f"{where}: grad s nearly vanishes on the path (|grad s| from "
+                f"{np.min(gradient):.3g} to {np.max(gradient):.3g}, 1 at the middle): the "
+                "polynomial curve has a singular point there, or the degree is too high for "
+                "the resultant to be evaluated; try another number of pieces or method",
+                check="gradient", piece=span, degree=piece.degree, method=method,
+                value=float(np.min(gradient)))
         report = PieceReport(float(lo), float(hi), piece.degree, poly.degree, piece.error,
                              float(np.max(np.abs(values) / gradient)),
                              float(np.min(gradient)), float(np.max(gradient)))
         if not report.residual <= _RESIDUAL_FACTOR * tol:
-            raise PathError(f"{where}: the zero set of the resultant lies up to "
-                            f"{report.residual:.3g} from the path (|s| / |grad s|; the "
-                            f"approximation error is {piece.error:.3g}): rounding in the "
-                            f"resultant of degree {poly.degree}; try another number of "
-                            "pieces or method")
-        _check_branches(poly, path, ls, where)
+            raise ImplicitFormError(
+                f"{where}: the zero set of the resultant lies up to {report.residual:.3g} "
+                f"from the path (|s| / |grad s|; the approximation error is "
+                f"{piece.error:.3g}): rounding in the resultant of degree {poly.degree}; try "
+                "another number of pieces or method", check="residual", piece=span,
+                degree=piece.degree, method=method, value=report.residual)
+        try:
+            _check_branches(poly, path, ls, where)
+        except ImplicitFormError as error:
+            error.piece, error.degree, error.method = span, piece.degree, method
+            raise
         polynomials.append(poly)
         reports.append(report)
     form = PiecewiseImplicit(polynomials, breaks, delta, path.closed, reports, method)
@@ -568,7 +603,8 @@ def _check_branches(poly: ImplicitPolynomial, path: Path, ls: np.ndarray, where:
         signs = signs[signs != 0.0]  # s exactly 0 on the path: not a crossing of its own
         crossings = int(np.count_nonzero(signs[1:] * signs[:-1] < 0))
         if crossings != 1:
-            raise PathError(f"{where}: the zero set of the resultant crosses the normal "
-                            f"at l = {ls[k]:.6g} {crossings} times within {width:.3g} of the "
-                            "path (a spurious branch near the path); try another number of "
-                            "pieces or method")
+            raise ImplicitFormError(
+                f"{where}: the zero set of the resultant crosses the normal at l = "
+                f"{ls[k]:.6g} {crossings} times within {width:.3g} of the path (a spurious "
+                "branch near the path); try another number of pieces or method",
+                check="branch", value=float(crossings))

@@ -164,8 +164,7 @@ def _wiring(plant: PlantModel, law: ControlLaw) -> list[int]:
 def sampled_loop(plant: PlantModel, plant_params: Mapping[str, float],
                  x0: Sequence[float], law: ControlLaw, step_size: float, stop_time: float,
                  *, start_time: float = 0.0, order: Order = "gauss-seidel",
-                 times: Sequence[float] | None = None,
-                 initial_exchange: bool = True) -> LoopResult:
+                 accumulate: bool = False, initial_exchange: bool = True) -> LoopResult:
     """Run the sampled closed loop of ``law`` and ``plant`` in-process.
 
     At ``t_0`` the law is evaluated at the start state: its outputs
@@ -203,11 +202,12 @@ def sampled_loop(plant: PlantModel, plant_params: Mapping[str, float],
         ``t_0`` (default 0).
     order : {"gauss-seidel", "jacobi"}, optional
         The master's stepping order (default ``"gauss-seidel"``).
-    times : sequence of float, optional
-        Communication points to use instead of the grid
-        ``t_0 + k h`` (:func:`time_grid`); ``step_size``, ``stop_time`` and
-        ``start_time`` are then ignored. Another engine's grid, e.g. ecos's
-        accumulated ``t += h``.
+    accumulate : bool, optional
+        False (default, our master): time on the integer grid
+        ``t_k = t_0 + k h`` (:func:`time_grid`). True: ``t_k+1 = t_k + h`` in
+        floating point, every step of size ``h`` and as many as the grid has
+        (ecos, fmpy's ``simulate_ssp``), so a reference ``step(t - 10)``
+        switches where those engines switch.
     initial_exchange : bool, optional
         True (default, our master): outputs are exchanged at
         initialization, so the plant holds ``u_0 = law(x_0)`` over the first
@@ -232,10 +232,7 @@ def sampled_loop(plant: PlantModel, plant_params: Mapping[str, float],
     """
     if order not in ("gauss-seidel", "jacobi"):
         raise ValueError(f"order = {order!r} is not 'gauss-seidel' or 'jacobi'")
-    grid = (np.asarray(times, dtype=float) if times is not None
-            else time_grid(start_time, stop_time, step_size))
-    if grid.ndim != 1 or len(grid) < 1 or np.any(np.diff(grid) <= 0.0):
-        raise ValueError("times must be a non-empty increasing sequence")
+    grid = time_grid(start_time, stop_time, step_size)
     params = {**plant.default_params(), **plant_params}
     outputs_of = _plant_outputs(plant, params)
     commands = _wiring(plant, law)
@@ -252,17 +249,21 @@ def sampled_loop(plant: PlantModel, plant_params: Mapping[str, float],
     # What the law's input connectors hold; None: still at their start value.
     seen: list[float] | None = x if initial_exchange else None
     first = law.evaluate(float(grid[0]), law_inputs(seen), z)
-    rows_x, rows_u, rows_z, warnings = [x], [first.values], [z], []
+    rows_t, rows_x, rows_u, rows_z, warnings = [float(grid[0])], [x], [first.values], [z], []
     failure = _bad(first, float(grid[0]))
     if first.warning:
         warnings.append((0, first.warning))
     u = [first.values[i] for i in commands] if initial_exchange else [0.0] * len(commands)
     hold = first.hold
+    t = float(grid[0])
     for k in range(len(grid) - 1):
         if failure:
             break
-        t = float(grid[k])
-        h = float(grid[k + 1]) - t
+        if accumulate:
+            h = float(step_size)
+        else:
+            t = float(grid[k])
+            h = float(grid[k + 1]) - t
         try:
             x_next = step_held(plant, t, x, u, params, h)
         except (ArithmeticError, ValueError) as error:
@@ -292,12 +293,15 @@ def sampled_loop(plant: PlantModel, plant_params: Mapping[str, float],
         x = x_next
         if order == "jacobi":
             seen = x_next  # copied at the end of the step, read in the next one
+        rows_t.append(t + h if accumulate else float(grid[k + 1]))
         rows_x.append(x)
         rows_u.append(evaluation.values)
         rows_z.append(z)
+        if accumulate:
+            t = t + h
     m = len(rows_x)
     return LoopResult(
-        time=grid[:m].copy(), states=np.array(rows_x, dtype=float).reshape(m, len(x0)),
+        time=np.array(rows_t), states=np.array(rows_x, dtype=float).reshape(m, len(x0)),
         outputs=np.array(rows_u, dtype=float).reshape(m, len(law.outputs)),
         law_states=np.array(rows_z, dtype=float).reshape(m, len(rows_z[0])),
         points=np.array([plant.output(r, params) for r in rows_x], dtype=float).reshape(m, 2),

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
+from pathfollow.closed_loop import continuous_loop
 from pathfollow.controllers.law import ControlLaw
 from pathfollow.controllers.paths import Path, PathSpec
 import interop
@@ -57,28 +57,22 @@ def closed_loop_reference(plant: PlantModel, law_class: type[ControlLaw], plant_
     """Integrate plant and law as one continuous system with ``solve_ivp``.
 
     The law is applied continuously (no sampling), so this is the limit the
-    co-simulation must approach as the communication step shrinks.
+    co-simulation must approach as the communication step shrinks
+    (:func:`pathfollow.closed_loop.continuous_loop`, DOP853 at rtol 1e-11).
 
     Returns
     -------
     ndarray, shape (len(times), n)
         Plant state at ``times``.
     """
-    law = law_class(law_params)
-    physical = {p.name: plant_params[p.name] for p in plant.parameters}
     x0 = [plant_params[f"{s}0"] for s in plant.states]
-
-    def rhs(t, x):
-        values = law.evaluate(t, x).values
-        return plant.rhs(t, x, values[:2], physical)
-
-    sol = solve_ivp(rhs, (times[0], times[-1]), x0, t_eval=times, method="DOP853",
-                    rtol=1e-11, atol=1e-12)
-    assert sol.success, sol.message
-    return sol.y.T
+    physical = {p.name: plant_params[p.name] for p in plant.parameters}
+    states = continuous_loop(plant, physical, x0, law_class(law_params), times, rtol=1e-11)
+    return states[:, :len(plant.states)]
 
 
 # -- other SSP engines (ecos, fmpy's simulate_ssp) ----------------------------
+
 
 ECOSPY_MISSING = ("ecospy is not importable ({error}); install the test extra with "
                   "pip install -e '.[test]' (and Debian's libtbb12): the interoperability "

@@ -12,6 +12,8 @@ import pytest
 
 from support import distances, run
 
+pytestmark = pytest.mark.integration
+
 TOL = 1e-3  # path_implicit_tol of the scenario (the laws' default)
 
 # Tail bound per form (t >= 15 s, h = 0.01), measured with a margin.

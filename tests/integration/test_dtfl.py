@@ -35,8 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 import sympy
-from scipy.integrate import solve_ivp
 
+from pathfollow.closed_loop import continuous_loop
 from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
 from pathfollow.controllers.expressions import parse_expression
 from pathfollow.plants import CAR, UNICYCLE
@@ -104,44 +104,21 @@ def dtfl_closed_loop(plant: PlantModel, law_class, plant_params: dict, law_param
                      times: np.ndarray, breaks: tuple[float, ...] = ()) -> np.ndarray:
     """Integrate plant and DTFL as one continuous system with ``solve_ivp``.
 
-    The state is the plant state and the extension states ``zeta``; the
-    law is applied continuously: ``v = v_nominal + zeta1`` and ``omega``
-    drive the plant, ``u1 = hold[0]`` the last extension state
-    (``zeta1' = u1`` for the unicycle, ``zeta1' = zeta2, zeta2' = u1`` for
-    the car). ``breaks`` are the times where the speed reference jumps:
-    the integration restarts there, the left piece seeing the reference of
-    just before the jump (as the sampled loop, whose samples at the jump
-    already see the new value, does for every later instant).
+    :func:`pathfollow.closed_loop.continuous_loop` (DOP853, rtol 1e-10):
+    the state is the plant state and the extension states ``zeta``, the
+    law applied continuously (``v = v_nominal + zeta1`` and ``omega`` drive
+    the plant, ``u1 = hold[0]`` the last extension state); ``breaks`` are
+    the times where the speed reference jumps.
 
     Returns
     -------
     ndarray, shape (len(times), n + r - 1)
         Plant state then extension states at ``times``.
     """
-    law = law_class(law_params)
     physical = {p.name: plant_params[p.name] for p in plant.parameters}
-    n = len(plant.states)
-    state = [float(plant_params[f"{s}0"]) for s in plant.states] + law.initial_state()
-    edges = [times[0], *(b for b in breaks if times[0] < b < times[-1]), times[-1]]
-    pieces = []
-    for a, b in zip(edges[:-1], edges[1:]):
-        last = b == edges[-1]
-
-        def rhs(t, s, b=b, last=last):
-            x, z = list(s[:n]), list(s[n:])
-            evaluation = law.evaluate(t if last else min(t, b - 1e-12), x, z)
-            v, omega = evaluation.values[:2]
-            u1 = evaluation.hold[0]
-            return [*plant.rhs(t, x, (v, omega), physical), *z[1:], u1]
-
-        inside = times[(times >= a) & ((times < b) | last)]
-        grid = np.append(inside, b) if not last else inside
-        sol = solve_ivp(rhs, (a, b), state, t_eval=grid, method="DOP853",
-                        rtol=1e-10, atol=1e-12)
-        assert sol.success, sol.message
-        pieces.append(sol.y.T[:len(inside)])
-        state = sol.y[:, -1]
-    return np.vstack(pieces)
+    x0 = [float(plant_params[f"{s}0"]) for s in plant.states]
+    return continuous_loop(plant, physical, x0, law_class(law_params), times, breaks=breaks,
+                           rtol=1e-10)
 
 
 def test_closed_loop_reference_applies_v_nominal_plus_zeta1(fmu_dir):

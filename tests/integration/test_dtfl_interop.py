@@ -49,12 +49,12 @@ import pytest
 from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
 from pathfollow.controllers.paths import Path
 from pathfollow.fmus.registry import plants
-from pathfollow.plants import step_held
+from pathfollow.closed_loop import sampled_loop
 from pathfollow.ssp.packing import pack
 from pathfollow.ssp.master import RunOptions, SimulationResult, simulate
 from pathfollow.results import path_distance
 from support import UNIT_CIRCLE, Table, ecos_class, run_ecos
-from interop import run_simulate_ssp
+from interop import fmpy_parameter_set, run_simulate_ssp
 from pathfollow.scenarios import component_parameters, controller_path, open_target
 
 PLANTS = plants()
@@ -176,21 +176,22 @@ class Loop:
     failure: str | None = None
 
 
-def sampled_loop(s: Scenario, steps: int, *, refresh: bool, accumulate: bool,
-                 zero_start: bool = False, string_defaults: bool = False) -> Loop:
+def engine_loop(s: Scenario, *, refresh: bool, accumulate: bool, zero_start: bool = False,
+                string_defaults: bool = False) -> Loop:
     """Reproduce an engine's Jacobi loop in-process, without FMUs.
 
-    The plant holds over ``[t_k, t_k+1]`` the controller outputs of the end
-    of the previous step; the controller's ``doStep`` advances ``zeta`` with
+    :func:`pathfollow.closed_loop.sampled_loop` in ``jacobi`` order: the
+    plant holds over ``[t_k, t_k+1]`` the controller outputs of the end of
+    the previous step; the controller's ``doStep`` advances ``zeta`` with
     the rate of that same evaluation, then evaluates at the new time with
     the inputs of the step (``x_k``): the outputs and the rate for the next
     step. ``refresh``: the engine records the controller read again with the
-    inputs ``x_k+1`` (ecos), which changes neither. ``accumulate``: time is
-    ``t += h`` (ecos, fmpy). ``zero_start``: every connector starts at 0.0
-    and the first row is the state after the first step (fmpy).
-    ``string_defaults``: String parameters keep the FMU defaults (fmpy).
-    Rows: the states at every communication point and the controller
-    outputs the engine records there.
+    inputs ``x_k+1`` (ecos), which changes neither: the law at its own row
+    ``(t_k, x_k, zeta_k)``. ``accumulate``: time is ``t += h`` (ecos, fmpy).
+    ``zero_start``: every connector starts at 0.0 and the first row is the
+    state after the first step (fmpy). ``string_defaults``: String
+    parameters keep the FMU defaults (fmpy). Rows: the states at every
+    communication point and the controller outputs the engine records there.
     """
     plant = PLANTS[s.plant_model]
     law_class = LAWS[s.law_model]
@@ -199,42 +200,26 @@ def sampled_loop(s: Scenario, steps: int, *, refresh: bool, accumulate: bool,
         defaults = law_class.defaults()
         law_params = {name: (defaults[name] if isinstance(defaults[name], str) else value)
                       for name, value in law_params.items()}
-    law = law_class(law_params)
     physical = {p.name: s.plant_params[p.name] for p in plant.parameters}
-    x = [float(s.plant_params[f"{v}0"]) for v in plant.states]
-    z = law.initial_state()
-    y = [0.0] * len(law.inputs) if zero_start else list(x)
-    first = law.evaluate(0.0, y, z)
-    hold, u = first.hold, ([0.0, 0.0] if zero_start else list(first.values[:2]))
-    states, zetas, outputs = ([], [], []) if zero_start else ([x], [z], [first.values])
-    t = 0.0
-    failure = None
-    for k in range(steps):
-        t_next = t + H if accumulate else (k + 1) * H
-        try:
-            x_next = step_held(plant, t, x, u, physical, H)
-        except ArithmeticError as error:
-            failure = f"t = {t:.6g}: {error}"
-            break
-        z = law.advance(z, hold, H)
-        evaluation = law.evaluate(t_next, y, z)
-        u, hold, recorded = list(evaluation.values[:2]), evaluation.hold, evaluation.values
-        if refresh:
-            recorded = law.evaluate(t_next, x_next, z).values
-        x, y, t = x_next, list(x_next), t_next
-        states.append(x)
-        zetas.append(z)
-        outputs.append(recorded)
-    return Loop(np.array(states), np.array(zetas), np.array(outputs), failure)
+    x0 = [float(s.plant_params[f"{v}0"]) for v in plant.states]
+    loop = sampled_loop(plant, physical, x0, law_class(law_params), H, s.stop_time,
+                        order="jacobi", accumulate=accumulate, initial_exchange=not zero_start)
+    outputs = loop.outputs
+    if refresh:  # one law, row after row: its warm starts follow the run
+        law = law_class(law_params)
+        outputs = np.array([law.evaluate(t, list(x), list(z)).values
+                            for t, x, z in zip(loop.time, loop.states, loop.law_states)])
+    rows = slice(1, None) if zero_start else slice(None)
+    return Loop(loop.states[rows], loop.law_states[rows], outputs[rows], loop.failure)
 
 
 def ecos_loop(s: Scenario, accumulate: bool = True) -> Loop:
-    return sampled_loop(s, s.steps, refresh=True, accumulate=accumulate)
+    return engine_loop(s, refresh=True, accumulate=accumulate)
 
 
 def fmpy_loop(s: Scenario) -> Loop:
-    return sampled_loop(s, s.steps, refresh=False, accumulate=True, zero_start=True,
-                        string_defaults=True)
+    return engine_loop(s, refresh=False, accumulate=True, zero_start=True,
+                       string_defaults=True)
 
 
 def zeta_after_steps(fmu: FilePath, folder: FilePath, read: bool) -> list[float]:
@@ -519,19 +504,17 @@ def test_fmpy_keeps_the_steering_below_phi_max(scenarios, name):
     assert np.abs(r["plant.phi"]).max() < 1.3
 
 
-def test_fmpy_cannot_set_string_parameters(scenarios, tmp_path, monkeypatch):
-    """Why the converter drops Strings: simulate_ssp raises on them."""
-    import tempfile
-
-    from fmpy.ssp.simulation import simulate_ssp
-    from fmpy.ssp.ssd import Parameter, ParameterSet
-
+def test_fmpy_parameter_set_drops_the_strings(scenarios):
+    """What simulate_ssp gets from us for car_dtfl_poly: no String (it
+    cannot set them: speed_ref and the path keep the FMU defaults, the
+    tests above), the numeric bindings with our values."""
     s = scenarios("car_dtfl_poly")
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    strings = ParameterSet(name="scenario", parameters=[
-        Parameter(name="controller.speed_ref", type="String", value="0.5")])
-    with pytest.raises(Exception, match="Unsupported type: String"):
-        simulate_ssp(str(s.ssp), stop_time=2 * H, step_size=H, parameter_set=strings)
+    given = {p.name: p.value for p in fmpy_parameter_set(s.ssp).parameters}
+    assert {"controller.speed_ref", "controller.path_x", "controller.path_y",
+            "controller.path_implicit"}.isdisjoint(given)
+    assert {"plant.x0", "plant.y0", "plant.theta0", "controller.v_nominal"} <= set(given)
+    assert float(given["plant.x0"]) == s.plant_params["x0"] == 6.0
+    assert float(given["controller.v_nominal"]) == s.law_params["v_nominal"]
 
 
 # -- the controller FMUs on their own ------------------------------------------------

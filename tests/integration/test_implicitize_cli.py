@@ -16,6 +16,8 @@ from pathfollow.controllers.approximation import METHODS
 from pathfollow import cli
 from pathfollow.cli import main
 
+pytestmark = pytest.mark.integration
+
 TABLE_5_1 = ["implicitize", "--x", "sin(l)", "--y", "l", "--interval", "0", "4*pi",
              "--pieces", "2", "--tol", "0.25"]
 

@@ -44,12 +44,12 @@ import pytest
 from pathfollow.controllers.paths import Path
 from pathfollow.controllers.tfl import CarTFL, UnicycleTFL
 from pathfollow.fmus.registry import plants
-from pathfollow.plants import step_held
+from pathfollow.closed_loop import sampled_loop
 from pathfollow.ssp.packing import pack
 from pathfollow.ssp.master import RunOptions, SimulationResult, simulate
 from pathfollow.results import path_distance
 from support import UNIT_CIRCLE, Table, ecos_class, run_ecos
-from interop import run_simulate_ssp
+from interop import fmpy_parameter_set, run_simulate_ssp
 from pathfollow.scenarios import component_parameters, controller_path, open_target
 
 PLANTS = plants()
@@ -248,32 +248,27 @@ def test_ecos_applies_only_the_named_parameter_set(scenarios):
 def fmpy_scheme_in_process(s: Scenario) -> np.ndarray:
     """Reproduce ``simulate_ssp``'s loop in-process, without FMUs.
 
-    Connectors start at 0.0: the plant's first step holds v = omega = 0 and
-    the controller's first evaluation sees the plant state (0, 0, 0, ...);
-    afterwards every step copies the outputs of the previous one (Jacobi).
-    String parameters keep the controller's defaults (its path is the unit
-    circle), the others are the scenario's. Returns the plant states at
-    t_1 .. t_n, like the rows of ``simulate_ssp``.
+    :func:`pathfollow.closed_loop.sampled_loop` in ``jacobi`` order without
+    the initial exchange: connectors start at 0.0, so the plant's first step
+    holds v = omega = 0 and the controller's first evaluation sees the plant
+    state (0, 0, 0, ...); afterwards every step copies the outputs of the
+    previous one. Time accumulates (t += h). String parameters keep the
+    controller's defaults (its path is the unit circle), the others are the
+    scenario's. Returns the plant states at t_1 .. t_n, like the rows of
+    ``simulate_ssp``.
     """
     plant = PLANTS[s.plant_model]
     law_class = LAWS[s.law_model]
     defaults = law_class.defaults()
     law_params = {name: (defaults[name] if isinstance(defaults[name], str) else value)
                   for name, value in s.law_params.items()}
-    law = law_class(law_params)
     physical = {p.name: s.plant_params[p.name] for p in plant.parameters}
-    x = [float(s.plant_params[f"{v}0"]) for v in plant.states]
-    u = [0.0, 0.0]
-    y = [0.0] * len(law.inputs)
-    rows = []
-    t = 0.0
-    for _ in range(s.steps):
-        x = step_held(plant, t, x, u, physical, H)
-        u = list(law.evaluate(t + H, y).values[:2])
-        y = [x[plant.states.index(name)] for name in law.inputs]
-        rows.append(x)
-        t += H
-    return np.array(rows)
+    x0 = [float(s.plant_params[f"{v}0"]) for v in plant.states]
+    loop = sampled_loop(plant, physical, x0, law_class(law_params), H, s.stop_time,
+                        order="jacobi", accumulate=True,
+                        initial_exchange=False)
+    assert loop.failure is None, loop.failure
+    return loop.states[1:]
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
@@ -367,17 +362,21 @@ def test_fmpy_follows_the_default_unit_circle_not_the_scenario_path(scenarios, n
     assert np.abs(r["plant.x"] - ours.column("plant.x")[1:]).max() > 5.0
 
 
-def test_fmpy_cannot_set_string_parameters(scenarios, tmp_path, monkeypatch):
-    """Why the converter drops Strings: simulate_ssp raises on them."""
-    import tempfile
-
-    from fmpy.ssp.simulation import simulate_ssp
-    from fmpy.ssp.ssd import Parameter, ParameterSet
-
+def test_fmpy_parameter_set_drops_strings_and_converts_booleans(scenarios):
+    """Our workaround for simulate_ssp, which cannot set String parameters
+    and reads the Boolean literal "false" as True: the set we hand it
+    (``interop.fmpy_parameter_set``) holds no String, and every other
+    binding of the scenario under its qualified name with the value our
+    master applies (path_closed False, not True); the run with it keeps the
+    FMU's default path (the tests above)."""
     s = scenarios("unicycle_tfl_line")
-    # it raises before its clean-up: keep the extracted folders in tmp_path
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    strings = ParameterSet(name="scenario", parameters=[
-        Parameter(name="controller.path_x", type="String", value="l")])
-    with pytest.raises(Exception, match="Unsupported type: String"):
-        simulate_ssp(str(s.ssp), stop_time=2 * H, step_size=H, parameter_set=strings)
+    given = {p.name: p.value for p in fmpy_parameter_set(s.ssp).parameters}
+    assert {"controller.path_x", "controller.path_y", "controller.path_implicit"}.isdisjoint(
+        given)
+    assert {"plant.x0", "plant.y0", "plant.theta0", "controller.path_l0",
+            "controller.path_l1", "controller.path_closed"} <= set(given)
+    assert given["controller.path_closed"] is False
+    ours = {**{f"plant.{k}": v for k, v in s.plant_params.items()},
+            **{f"controller.{k}": v for k, v in s.law_params.items()}}
+    for name, value in given.items():
+        assert float(value) == float(ours[name]), name

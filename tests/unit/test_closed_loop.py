@@ -181,3 +181,16 @@ def test_sampled_loop_converges_to_the_continuous_loop_at_first_order():
     assert gaps[0] / gaps[1] == pytest.approx(2.0, abs=0.3), gaps
     assert gaps[1] / gaps[2] == pytest.approx(2.0, abs=0.3), gaps
     assert math.isfinite(gaps[2]) and gaps[2] < 1e-2
+
+
+def test_accumulated_time_is_the_other_engines_clock():
+    """accumulate=True: t += h in floating point (ecos, fmpy), 0.9999999999999999
+    after ten steps of 0.1, where the master's grid has 1.0; the same rows
+    to rounding otherwise."""
+    law = UnicycleTFL(UnicycleTFL.defaults())
+    ours = sampled_loop(UNICYCLE, {}, [1.3, 0.2, 1.0], law, 0.1, 1.0)
+    theirs = sampled_loop(UNICYCLE, {}, [1.3, 0.2, 1.0], UnicycleTFL(UnicycleTFL.defaults()),
+                          0.1, 1.0, accumulate=True)
+    assert ours.time[-1] == 1.0 and theirs.time[-1] == 0.9999999999999999
+    assert len(theirs.time) == len(ours.time) == 11
+    assert np.abs(theirs.states - ours.states).max() < 1e-12

@@ -31,7 +31,7 @@ import sympy
 
 from pathfollow.controllers.approximation import approximate, approximate_curve
 from pathfollow.controllers.dtfl import UnicycleDTFL
-from pathfollow.controllers.errors import ParameterError, PathError
+from pathfollow.controllers.errors import ImplicitFormError, ParameterError, PathError
 from pathfollow.controllers.implicit_forms import ExpressionForm, distance_form
 from pathfollow.controllers.path_setup import implicit_form
 from pathfollow.controllers.implicitization import (ImplicitPolynomial, PiecewiseImplicit,
@@ -421,6 +421,14 @@ def test_a_laws_jet_is_the_weighted_sum_of_partials(monkeypatch):
 # ---------------------------------------------------------------------------
 # 4. failure modes
 # ---------------------------------------------------------------------------
+def refused(build, *args, **kwargs) -> ImplicitFormError:
+    """The ImplicitFormError (a PathError, a ValueError) that ``build`` raises."""
+    with pytest.raises(ImplicitFormError) as info:
+        build(*args, **kwargs)
+    assert isinstance(info.value, PathError) and isinstance(info.value, ValueError)
+    return info.value
+
+
 def test_one_piece_on_a_closed_curve_has_a_singular_point(paths):
     # pieces = 1 on the unit circle: the piece with its blending zones covers
     # 1.4 turns, the polynomial curve crosses itself, grad s vanishes there.
@@ -428,8 +436,10 @@ def test_one_piece_on_a_closed_curve_has_a_singular_point(paths):
                        r"chebyshev\): grad s nearly vanishes on the path \(\|grad s\| from "
                        r"2\.87e-05 to 1, 1 at the middle\): the polynomial curve has a "
                        r"singular point there, or the degree is too high for the resultant "
-                       r"to be evaluated; try another number of pieces or method"):
+                       r"to be evaluated; try another number of pieces or method") as info:
         piecewise_implicit(paths["circle"], "chebyshev", pieces=1)
+    assert info.value.check == "gradient" and info.value.degree == 10
+    assert info.value.piece == pytest.approx((-0.4 * PI, 2.4 * PI))
     # the automatic choice starts at 2 pieces for a closed path and finds 4 (2, 3 fail)
     assert len(piecewise_implicit(paths["circle"], "chebyshev").polynomials) == 4
 
@@ -437,11 +447,15 @@ def test_one_piece_on_a_closed_curve_has_a_singular_point(paths):
 def test_high_degree_resultant_loses_all_digits(paths):
     # (5.22) in 2 chebyshev pieces: degree 26; the determinant does not
     # vanish even on the approximating polynomial itself: rounding, which
-    # shows as a gradient far from uniform along the piece.
-    with pytest.raises(PathError, match=r"piece \[-0\.628319, 3\.76991\] \(degree 26, "
-                       r"chebyshev\): grad s nearly vanishes on the path \(\|grad s\| from "
-                       r"[\d.e-]+ to [\d.]+, 1 at the middle\).*or the degree is too high"):
-        piecewise_implicit(paths["5.22"], "chebyshev", pieces=2)
+    # shows as a gradient far from uniform along the piece or as a large
+    # residual; which of the two checks fires first is decided by rounding,
+    # the piece that is refused is not.
+    error = refused(piecewise_implicit, paths["5.22"], "chebyshev", pieces=2)
+    assert error.check in ("gradient", "residual"), error
+    assert error.piece == pytest.approx((-0.2 * PI, 1.2 * PI)) and error.degree == 26
+    assert error.method == "chebyshev"
+    assert str(error).startswith("piece [-0.628319, 3.76991] (degree 26, chebyshev): ")
+    assert str(error).endswith("; try another number of pieces or method")
     piece = approximate_curve(paths["5.22"].points, -0.2 * PI, 1.2 * PI, tol=1e-3,
                               method="chebyshev").pieces[0]
     s = implicit_polynomial(piece)
@@ -450,11 +464,17 @@ def test_high_degree_resultant_loses_all_digits(paths):
 
 def test_high_degree_bernstein_piece_fails_the_residual_check(paths):
     # (5.8) in 8 Bernstein pieces at 0.01: the first piece has degree 39;
-    # its resultant is wrong by 0.57 on the polynomial curve itself.
-    with pytest.raises(PathError, match=r"piece \[0, 1\.88496\] \(degree 39, bernstein\): grad "
-                       r"s nearly vanishes on the path \(\|grad s\| from [\d.e-]+ to [\d.]+, .*"
-                       r"the degree is too high"):
-        piecewise_implicit(paths["sine"], "bernstein", pieces=8, tol=0.01)
+    # its resultant is wrong by 0.57 on the polynomial curve itself. The
+    # gradient or the residual check refuses it, as rounding decides.
+    error = refused(piecewise_implicit, paths["sine"], "bernstein", pieces=8, tol=0.01)
+    assert error.check in ("gradient", "residual"), error
+    assert error.piece == pytest.approx((0.0, 1.2 * PI / 2)) and error.degree == 39
+    assert error.method == "bernstein"
+    assert str(error).startswith("piece [0, 1.88496] (degree 39, bernstein): ")
+    if error.check == "gradient":
+        assert error.value < 1e-2 and "the degree is too high" in str(error)
+    else:
+        assert error.value > 0.01 and "rounding in the resultant" in str(error)
     piece = approximate_curve(paths["sine"].points, 0.0, 1.2 * PI / 2, tol=0.01,
                               method="bernstein").pieces[0]
     assert piece.degree == 39
@@ -469,8 +489,10 @@ def test_far_from_uniform_grad_s_is_not_blamed_on_rounding(paths):
     # residual is measured as |s| / |grad s|, so what fails is the branch
     # check (the polynomial curve of degree 31 comes back near the path).
     with pytest.raises(PathError, match=r"piece \[5\.02655, 12\.5664\] \(degree 31, bernstein\): "
-                       r"the zero set of the resultant crosses the normal at l = 6\.53451 2 times"):
+                       r"the zero set of the resultant crosses the normal at l = 6\.53451 2 times"
+                       ) as info:
         piecewise_implicit(paths["sine"], "bernstein", pieces=2, tol=0.2)
+    assert (info.value.check, info.value.value, info.value.degree) == ("branch", 2.0, 31)
     piece = approximate_curve(paths["sine"].points, 1.6 * PI, 4 * PI, tol=0.2,
                               method="bernstein").pieces[0]
     s = implicit_polynomial(piece)
@@ -488,8 +510,11 @@ def test_degree_cap_before_any_determinant(paths):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no overflow either
         with pytest.raises(PathError, match=r"piece \[-1\.25664, 7\.53982\]: s would have "
-                           r"degree 45 > 40 \(a 89-square Sylvester matrix per grid point\)"):
+                           r"degree 45 > 40 \(a 89-square Sylvester matrix per grid point\)"
+                           ) as info:
             piecewise_implicit(paths["5.22"], "chebyshev", pieces=1)
+    assert (info.value.check, info.value.value, info.value.method) == ("degree", 45.0,
+                                                                         "chebyshev")
 
 
 def test_spurious_branch_of_the_polynomial_curve(paths):
@@ -498,8 +523,11 @@ def test_spurious_branch_of_the_polynomial_curve(paths):
     with pytest.raises(PathError, match=r"piece \[0\.628319, 1\.72788\] \(degree 5, "
                        r"bernstein-lsq\): the zero set of the resultant crosses the normal at "
                        r"l = 1\.61792 2 times within 0\.349 of the path \(a spurious branch "
-                       r"near the path\); try another number of pieces or method"):
+                       r"near the path\); try another number of pieces or method") as info:
         piecewise_implicit(paths["cassini"], "bernstein-lsq", pieces=8)
+    assert (info.value.check, info.value.degree, info.value.method) == ("branch", 5,
+                                                                          "bernstein-lsq")
+    assert info.value.piece == pytest.approx((0.628319, 1.72788), abs=1e-5)
     path = paths["cassini"]
     lo, hi = 0.2 * PI, 0.55 * PI
     piece = approximate_curve(path.points, lo, hi, tol=1e-3, method="bernstein-lsq").pieces[0]
