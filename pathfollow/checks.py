@@ -14,6 +14,7 @@ from typing import Sequence
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
+from .controllers.errors import one_line
 from .fmus.build import BuildError, ensure_built
 
 from .ssp.archive import extracted
@@ -35,7 +36,7 @@ def check_fmu(path: Path) -> list[str]:
     except ArchiveError as error:
         return [str(error)]
     except Exception as error:  # noqa: BLE001 - fmpy raises bare Exceptions
-        return [f"{path.name}: cannot read the FMU: {' '.join(str(error).split())}"]
+        return [f"{path.name}: cannot read the FMU: {one_line(str(error))}"]
     for unknown in md.outputs:
         if unknown.dependencies is None:
             problems.append(f"{path.name}: output '{unknown.variable.name}' declares no "
@@ -54,7 +55,7 @@ def check_system(path: Path, build_dir: Path) -> list[str]:
     except (SystemDescriptionError, ArchiveError, BuildError) as error:
         return [str(error)]
     except Exception as error:  # noqa: BLE001 - a broken FMU inside: report, go on
-        return [f"{path.name}: {' '.join(str(error).split()) or type(error).__name__}"]
+        return [f"{path.name}: {one_line(str(error)) or type(error).__name__}"]
 
 
 def validate_paths(paths: Sequence[Path], build_dir: Path) -> list[str]:
