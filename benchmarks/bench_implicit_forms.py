@@ -6,6 +6,7 @@ Usage::
                                               [--pieces 16 32] [--stop-time 25]
                                               [--tail 10] [--offset 0.25]
                                               [--curves sine 5.22 cassini] [--jet-calls 400]
+                                              [--methods distance chebyshev ...] [--quick]
 
 Curves, given by their parametric form only (``path_implicit`` empty):
 
@@ -45,10 +46,12 @@ Columns:
   inside the law's construction) and to construct the whole law (parse,
   form, symbolic derivation, lambdify; SymPy's cache makes later
   constructions of the same law cheaper, so the law column depends on the
-  order); jet us: one call of the law's jet (``law._jet(x, y, l)``, the
-  partials the law needs) / of the full jet of order <= 3 (all
-  ``(i, j, k)`` with ``i + j + k <= 3``) at points near the path;
-* the closed loop: the law and the plant (``plants.step_held``), h = 0.01,
+  order); jet us: one call of the form's ``jet_function`` of the partials
+  the law needs (recorded from the law's own request) / of the full jet of
+  order <= 3 (all ``(i, j, k)`` with ``i + j + k <= 3``) at points near the
+  path;
+* the closed loop: the law and the plant
+  (:func:`pathfollow.closed_loop.sampled_loop`, Gauss-Seidel), h = 0.01,
   from ``--offset`` m to the right of sigma(l_start) (0.3 on the sine, 0
   on the closed curves: their outermost point) heading along the path, at
   rest (zeta = 0, phi = 0), for ``--stop-time`` s; t(d<1e-2): from when on
@@ -61,7 +64,8 @@ Columns:
   which the command omega was clipped to +-omega_max (not logged by the law).
 
 Timings are wall clock on a shared VM (10-30 % noise); everything printed is
-measured in this run. This is a script, not a test.
+measured in this run. This is a script, not a test. ``--quick`` is a smoke
+run: the sine, two forms, 2 s of closed loop, few jet calls.
 """
 from __future__ import annotations
 
@@ -80,7 +84,8 @@ from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL  # noqa: E402
 from pathfollow.controllers.errors import ParameterError, PathError  # noqa: E402
 from pathfollow.controllers.implicitization import PiecewiseImplicit  # noqa: E402
 from pathfollow.controllers.paths import Path, PathSpec  # noqa: E402
-from pathfollow.plants import step_held  # noqa: E402
+from pathfollow.closed_loop import sampled_loop  # noqa: E402
+from pathfollow.controllers.errors import one_line  # noqa: E402
 
 CASSINI_A, CASSINI_B = 1.0, 1.25
 _R = (f"sqrt({CASSINI_A}**2*cos(2*l) + sqrt({CASSINI_B}**4 - {CASSINI_A}**4 "
@@ -132,7 +137,7 @@ def build_law(cls, name: str, method: str, pieces: int, tol: float):
         reason = ""
     except (PathError, ParameterError) as error:
         # one line, and a markdown table cell: "|grad s|" would split it
-        law, reason = None, " ".join(str(error).split()).replace("|", "\\|")
+        law, reason = None, one_line(str(error)).replace("|", "\\|")
     finally:
         path_setup.implicit_form = original
     return law, reason, sum(spent), time.perf_counter() - start
@@ -171,7 +176,7 @@ def form_quality(form, path: Path) -> dict:
            "dist": float(np.max(np.abs(values[:, 0]) / grad)), "gap": None, "slll": None}
     if isinstance(form, PiecewiseImplicit):
         third = form.jet_function([(0, 0, 3)])
-        speed = np.hypot(*path._vector_sigma(ls)[2:4])
+        speed = [path.arc_speed(l) for l in ls]
         out["slll"] = max(abs(third(x, y, l)[0]) / v ** 3
                           for (x, y), l, v in zip(points.T, ls, speed))
         gap = 0.0
@@ -214,30 +219,27 @@ def closed_loop(law, path: Path, l_start: float, stop_time: float, tail: float,
     sigma, d1, _, _ = path.derivatives(l_start)
     normal = np.array([-d1[1], d1[0]]) / math.hypot(*d1)
     p = sigma - offset * normal
+    plant = law.plant
     y = [float(p[0]), float(p[1]), math.atan2(d1[1], d1[0])]
-    y += [0.0] * (len(law.plant.states) - 3)
-    z = law.initial_state()
-    params = {q.name: float(law.params[q.name]) for q in law.plant.parameters}
+    y += [0.0] * (len(plant.states) - 3)
+    params = {q.name: float(law.params[q.name]) for q in plant.parameters}
     steps = int(round(stop_time / H))
-    distance = np.empty(steps)
+    loop = sampled_loop(plant, params, y, law, H, steps * H)
     warnings: dict[str, int] = {}
-    for k in range(steps):
-        ev = law.evaluate(k * H, y, z)
-        if ev.warning:
-            kind = next((short for text, short in WARNING_KINDS if text in ev.warning), "other")
+    for row, text in loop.warnings:
+        if row < steps:  # the evaluations whose commands were applied
+            kind = next((short for key, short in WARNING_KINDS if key in text), "other")
             warnings[kind] = warnings.get(kind, 0) + 1
-        v, omega = ev.values[:2]
-        if abs(omega) >= law.omega_max:
-            warnings["omega_max"] = warnings.get("omega_max", 0) + 1
-        try:
-            y = step_held(law.plant, k * H, y, (v, omega), params, H)
-        except ArithmeticError:
-            distance[k:] = math.inf
-            warnings["plant"] = warnings.get("plant", 0) + 1
-            break
-        z = law.advance(z, ev.hold, H)
-        # the distance to the path as a set: global, not warm-started
-        distance[k] = path.project_global(law.plant.output(y, params)).distance
+    clipped = int(np.count_nonzero(np.abs(loop.column("controller.omega")[:steps])
+                                   >= law.omega_max))
+    if clipped:
+        warnings["omega_max"] = clipped
+    distance = np.full(steps, math.inf)
+    # the distance to the path as a set: global, not warm-started
+    for k, point in enumerate(loop.points[1:]):
+        distance[k] = path.project_global(point).distance
+    if loop.failure:
+        warnings["plant" if loop.failure.startswith("plant") else "eval"] = 1
     t = H * (1 + np.arange(steps))
     above = np.nonzero(~(distance < 1e-2))[0]
     if not above.size:
@@ -276,7 +278,7 @@ def row(cls, name: str, method: str, pieces: int, args) -> str:
         count, deg_p, deg_s, error = "-", "-", "-", "exact"
     quality = form_quality(form, path)
     points = sample_points(law, path, args.jet_calls)
-    jet_law = time_calls(law._jet, points)
+    jet_law = time_calls(form.jet_function(args.jet_indices), points)
     jet_full = time_calls(form.jet_function(JET3), points)
     loop = closed_loop(law, path, START[name], args.stop_time, args.tail, args.offset)
     warnings = ", ".join(f"{k} {v}" for k, v in sorted(loop["warnings"].items())) or "-"
@@ -303,10 +305,18 @@ def main(argv=None) -> int:
     parser.add_argument("--curves", nargs="+", choices=tuple(CURVES), default=list(CURVES))
     parser.add_argument("--jet-calls", type=int, default=400,
                         help="points near the path at which the jet is timed")
+    parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    parser.add_argument("--quick", action="store_true",
+                        help="smoke run: sine, distance and chebyshev, no explicit counts, "
+                             "2 s, 20 jet calls")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.curves, args.methods, args.pieces = ["sine"], ["distance", "chebyshev"], []
+        args.stop_time, args.tail, args.jet_calls = 2.0, 1.0, 20
     cls = CarDTFL if args.law == "car" else UnicycleDTFL
     started = time.perf_counter()
     indices = law_jet_indices(cls)
+    args.jet_indices = indices  # what every row's law asks its form for
     print(f"{cls.__name__}, speed_ref 0.5, v_nominal 0.5, path_implicit_tol {args.tol:g}, "
           f"h = {H}, {args.stop_time:g} s from {args.offset:g} m right of sigma(l_start) "
           f"heading along the path, tail = last {args.tail:g} s\n")
@@ -320,7 +330,7 @@ def main(argv=None) -> int:
           "| t(d<1e-2) s | tail max d | warnings |")
     print("|" + " --- |" * 16)
     for name in args.curves:
-        for method in METHODS:
+        for method in args.methods:
             print(row(cls, name, method, 0, args), flush=True)
         for pieces in args.pieces:
             for method in ("chebyshev", "bernstein-lsq"):

@@ -17,12 +17,14 @@ stop time of 100 s) of:
   the scenario's path anyway);
 * ecos (ecospy): ``step()`` + ``get_real`` of every output each step, and one
   ``step(n)`` call without recording;
-* the same sampled closed loop in-process without FMUs: the plant's
-  ``step_held`` and the law's ``evaluate`` in a plain Python loop with the
-  Gauss-Seidel sampling ``u_k = law(x_k)``, every output recorded. This is
-  the floor: the FMU and master overhead is the difference to it;
-* optionally the continuous closed loop with ``solve_ivp`` (DOP853,
-  rtol 1e-11), the law applied continuously.
+* the same sampled closed loop in-process without FMUs
+  (:func:`pathfollow.closed_loop.sampled_loop`: the plant's ``step_held``
+  and the law's ``evaluate`` with the Gauss-Seidel sampling
+  ``u_k = law(x_k)``, every output recorded). This is the floor: the FMU
+  and master overhead is the difference to it;
+* optionally the continuous closed loop
+  (:func:`pathfollow.closed_loop.continuous_loop`, DOP853, rtol 1e-11), the
+  law applied continuously.
 
 Every engine runs once for warm-up (a short run: imports, shared libraries,
 caches) and then once for the measurement, timed with ``time.perf_counter``
@@ -30,7 +32,8 @@ caches) and then once for the measurement, timed with ``time.perf_counter``
 include each engine's own set-up (unpacking, instantiation, the controller's
 symbolic set-up), which is also printed separately as measured by the
 warm-up run. The in-process floor is timed twice as a noise indicator.
-This is a script, not a test.
+This is a script, not a test. ``--quick`` is a smoke run (300 steps, no
+``solve_ivp``).
 """
 from __future__ import annotations
 
@@ -52,7 +55,7 @@ sys.path.insert(0, str(ROOT / "tests" / "integration"))  # the interop runners o
 from pathfollow.controllers.tfl import UnicycleTFL  # noqa: E402
 from pathfollow.fmus.build import ensure_built  # noqa: E402
 from pathfollow.fmus.registry import plants
-from pathfollow.plants import step_held  # noqa: E402
+from pathfollow.closed_loop import continuous_loop, sampled_loop  # noqa: E402
 from pathfollow.ssp.packing import pack  # noqa: E402
 from interop import run_ecos, run_simulate_ssp  # noqa: E402
 from pathfollow.ssp.master import RunOptions, simulate  # noqa: E402
@@ -102,38 +105,23 @@ class Bench:
         return run
 
     def floor(self, steps: int) -> np.ndarray:
-        """The sampled closed loop in-process: u_k = law(x_k), x held-input steps."""
-        plant, h = self.plant, self.h
-        law = UnicycleTFL(self.law_params)
-        physical = {p.name: self.plant_params[p.name] for p in plant.parameters}
-        x = [float(self.plant_params[f"{s}0"]) for s in plant.states]
-        u = law.evaluate(0.0, x).values
-        rows = [(0.0, *x, *plant.output(x, physical), *u)]
-        for k in range(steps):
-            x = step_held(plant, k * h, x, u[:2], physical, h)
-            t = (k + 1) * h
-            u = law.evaluate(t, x).values
-            rows.append((t, *x, *plant.output(x, physical), *u))
-        np.array(rows)  # what the master hands back
-        return np.array(x)
-
-    def ivp(self, steps: int) -> np.ndarray:
-        from scipy.integrate import solve_ivp
-
-        plant, h = self.plant, self.h
-        law = UnicycleTFL(self.law_params)
+        """The sampled closed loop in-process (pathfollow.closed_loop): u_k = law(x_k)."""
+        plant = self.plant
         physical = {p.name: self.plant_params[p.name] for p in plant.parameters}
         x0 = [float(self.plant_params[f"{s}0"]) for s in plant.states]
+        loop = sampled_loop(plant, physical, x0, UnicycleTFL(self.law_params), self.h,
+                            steps * self.h)
+        if loop.failure:
+            raise RuntimeError(f"in-process loop failed: {loop.failure}")
+        return loop.states[-1]
 
-        def rhs(t, x):
-            return plant.rhs(t, x, law.evaluate(t, x).values[:2], physical)
-
-        times = np.arange(steps + 1) * h
-        sol = solve_ivp(rhs, (0.0, times[-1]), x0, t_eval=times, method="DOP853",
-                        rtol=1e-11, atol=1e-12)
-        if not sol.success:
-            raise RuntimeError(sol.message)
-        return sol.y[:, -1]
+    def ivp(self, steps: int) -> np.ndarray:
+        plant = self.plant
+        physical = {p.name: self.plant_params[p.name] for p in plant.parameters}
+        x0 = [float(self.plant_params[f"{s}0"]) for s in plant.states]
+        times = np.arange(steps + 1) * self.h
+        return continuous_loop(plant, physical, x0, UnicycleTFL(self.law_params), times,
+                               rtol=1e-11)[-1]
 
 
 def timed(fn: Callable[[int], np.ndarray], steps: int) -> tuple[float, np.ndarray]:
@@ -151,7 +139,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-ivp", action="store_true", help="skip the solve_ivp loop")
     parser.add_argument("--repeat", type=int, default=1,
                         help="time each engine this many times, keep the fastest (default 1)")
+    parser.add_argument("--quick", action="store_true",
+                        help="smoke run: 300 steps, no solve_ivp")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.steps, args.no_ivp, args.repeat = 300, True, 1
     steps, h = args.steps, args.step_size
     if steps <= WARMUP_STEPS:
         parser.error(f"--steps must exceed the warm-up's {WARMUP_STEPS}")

@@ -2,14 +2,17 @@
 
 Usage::
 
-    python benchmarks/scenario_table.py [--step-size 0.01] [NAME ...]
+    python benchmarks/scenario_table.py [--step-size 0.01] [--stop-time T]
+                                        [--build-dir DIR] [NAME ...]
 
 For each scenario (all by default) it runs our master in both modes and
 prints: the time at which the distance to the path first falls below 1e-3,
 the largest distance over the last 20 % of the run (Gauss-Seidel, and
 Jacobi as ecos runs it), for the dynamic laws the largest speed error
 |eta2 - eta2_ref| over the last 20 %, and the smallest singularity margins
-met on the way. The README's scenario table is this script's output.
+met on the way. The README's scenario table is this script's output (at
+each scenario's own stop time; ``--stop-time`` shortens every run, e.g.
+for a smoke run of one scenario).
 """
 from __future__ import annotations
 
@@ -22,18 +25,21 @@ import sympy
 
 
 from pathfollow.controllers.expressions import parse_expression  # noqa: E402
+from pathfollow.fmus.build import DEFAULT_BUILD_DIR  # noqa: E402
 from pathfollow.ssp.master import RunOptions, simulate  # noqa: E402
 from pathfollow.results import path_distance  # noqa: E402
 from pathfollow.scenarios import (component_parameters, controller_path, open_target,  # noqa: E402
                            scenario_names)
 
 
-def figures(name: str, h: float) -> dict[str, float]:
+def figures(name: str, h: float, stop_time: float | None = None,
+            build_dir: FilePath = DEFAULT_BUILD_DIR) -> dict[str, float]:
     """Run one scenario in both modes; return its figures."""
     out: dict[str, float] = {}
     for mode in ("gauss-seidel", "jacobi"):
-        with open_target(name) as target:
-            result = simulate(target.system, target.fmus, RunOptions(step_size=h, mode=mode))
+        with open_target(name, build_dir) as target:
+            result = simulate(target.system, target.fmus,
+                              RunOptions(step_size=h, stop_time=stop_time, mode=mode))
             path = controller_path(target)
             params = component_parameters(target, "controller")
         if result.error:
@@ -63,13 +69,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("names", nargs="*", help="scenarios (default: all)")
     parser.add_argument("--step-size", type=float, default=0.01)
+    parser.add_argument("--stop-time", type=float, default=None,
+                        help="stop every run here (default: each scenario's own)")
+    parser.add_argument("--build-dir", type=FilePath, default=DEFAULT_BUILD_DIR,
+                        help="where the FMUs are built on demand")
     args = parser.parse_args()
     print(f"step size {args.step_size}; distances in m, speed errors in m/s, margins in [0, 1]")
     print("| scenario | distance < 1e-3 after | max distance, last 20 % | (jacobi) "
           "| speed error, last 20 % | smallest margin | smallest tube margin |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for name in args.names or scenario_names():
-        f = figures(name, args.step_size)
+        f = figures(name, args.step_size, args.stop_time, args.build_dir)
         speed = f"{f['speed']:.1e}" if "speed" in f else "-"
         tube = f"{f['tube']:.2f}" if "tube" in f else "-"
         print(f"| `{name}` | {f['reach']:.1f} s | {f['tail gauss-seidel']:.1e} "

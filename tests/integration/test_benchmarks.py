@@ -1,0 +1,112 @@
+"""Smoke runs of every benchmark script at its tiny size.
+
+Each benchmark runs as a subprocess with its tiny option against the
+session's built FMUs; the test asserts exit status 0, that it printed its
+tables, and the figures that are not timings (the engines that compute the
+same loop agree). Nothing asserts a speed. The scripts run concurrently
+(each is one Python process), so the whole module takes about as long as
+the slowest of them.
+"""
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.integration
+
+BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
+TIMEOUT = 300  # s, for all of them together
+
+RUNS = {
+    "bench_dtfl": ["--quick", "--build-dir", "{fmus}"],
+    "bench_master": ["--quick", "--build-dir", "{fmus}"],
+    "bench_implicit_forms": ["--quick"],
+    "scenario_table": ["--stop-time", "1", "--build-dir", "{fmus}", "unicycle_tfl_circle"],
+    "chapter5_tables": ["--samples", "401"],
+}
+
+
+@pytest.fixture(scope="module")
+def runs(fmu_dir, tmp_path_factory) -> dict[str, subprocess.CompletedProcess]:
+    """Every benchmark's finished process, all started at once."""
+    work = tmp_path_factory.mktemp("benchmarks")
+    started = {}
+    for name, options in RUNS.items():
+        command = [sys.executable, str(BENCHMARKS / f"{name}.py"),
+                   *(o.format(fmus=fmu_dir) for o in options)]
+        started[name] = (command, subprocess.Popen(command, cwd=work, stdout=subprocess.PIPE,
+                                                   stderr=subprocess.PIPE, text=True))
+    done = {}
+    try:
+        for name, (command, proc) in started.items():
+            out, err = proc.communicate(timeout=TIMEOUT)
+            done[name] = subprocess.CompletedProcess(command, proc.returncode, out, err)
+    finally:
+        for _, proc in started.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    return done
+
+
+def finished(runs, name: str) -> str:
+    run = runs[name]
+    assert run.returncode == 0, f"{name} exited {run.returncode}:\n{run.stderr[-3000:]}"
+    assert "Traceback" not in run.stderr
+    return run.stdout
+
+
+def test_every_benchmark_script_has_a_smoke_run():
+    assert sorted(p.stem for p in BENCHMARKS.glob("*.py")) == sorted(RUNS)
+
+
+def test_bench_dtfl(runs):
+    out = finished(runs, "bench_dtfl")
+    for section in ("1. CarDTFL set-up", "import split", "construction phases",
+                    "built FMU, cold", "2. Controller time per step",
+                    "3. Where evaluate's time goes", "top functions by own time", "4. Targets"):
+        assert section in out, section
+    assert re.search(r"^  quartic +CarDTFL\.evaluate +[\d.]+", out, re.M)
+    assert re.search(r"^  quartic +built FMU \(fmpy C calls\) +[\d.]+", out, re.M)
+    for phase in ("Path(...)", "lambdify", "projection", "lambdified law"):
+        assert re.search(rf"^  {re.escape(phase)} +[\d.e+-]+ \(\d+ %\)", out, re.M), phase
+    # the built FMU fed the recorded states reproduces the in-process loop
+    gap = re.search(r"outputs against the recorded loop's, max \|difference\|: quartic (\S+)",
+                    out)
+    assert gap and float(gap.group(1)) < 1e-9, gap
+
+
+def test_bench_master(runs):
+    out = finished(runs, "bench_master")
+    for engine in ("our master, gauss-seidel", "our master, jacobi", "fmpy simulate_ssp",
+                   "ecos, step() + get_real", "in-process loop (floor)"):
+        assert re.search(rf"^{re.escape(engine)} +[\d.]+ +[\d.]+", out, re.M), engine
+    assert "HEADLINE our master per step / simulate_ssp per step" in out
+    same = re.search(r"floor vs our gauss-seidel (\S+); ecos vs our jacobi (\S+);", out)
+    assert same, out
+    assert float(same.group(1)) < 1e-9 and float(same.group(2)) < 1e-9
+
+
+def test_bench_implicit_forms(runs):
+    out = finished(runs, "bench_implicit_forms")
+    assert "| curve | form | pieces |" in out
+    rows = [line for line in out.splitlines() if line.startswith("| sine |")]
+    assert [row.split("|")[2].strip() for row in rows] == ["distance", "chebyshev"]
+    assert all(row.count("|") == 17 for row in rows), rows  # no failed form
+
+
+def test_scenario_table(runs):
+    out = finished(runs, "scenario_table")
+    assert "| scenario | distance < 1e-3 after |" in out
+    assert re.search(r"^\| `unicycle_tfl_circle` \| .* \|$", out, re.M)
+
+
+def test_chapter5_tables(runs):
+    out = finished(runs, "chapter5_tables")
+    assert "== Tables 5.1-5.9" in out and "== Methods side by side ==" in out
+    assert re.search(r"^Table 5\.1: curve \(5\.8\)", out, re.M)
+    assert re.search(r"^   1  \[ 0\.0000,  6\.2832\] +0\.24160 +14 +0\.2416 +14  =$", out, re.M)
