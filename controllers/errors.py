@@ -33,7 +33,7 @@ def one_line(text: str) -> str:
 
     Examples
     --------
-    >>> one_line("bad value\n  at  line 3 ")
+    >>> one_line("bad value\\n  at  line 3 ")
     'bad value at line 3'
     """
     return " ".join(str(text).split())
