@@ -74,7 +74,6 @@ import math
 import statistics
 import sys
 import time
-from pathlib import Path as FilePath
 
 import numpy as np
 

@@ -17,7 +17,6 @@ for a smoke run of one scenario).
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path as FilePath
 
 import numpy as np
