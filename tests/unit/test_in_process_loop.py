@@ -20,7 +20,7 @@ from pathfollow.plants import CAR, UNICYCLE
 
 
 def load_slave(model: str):
-    namespace: dict = {"__name__": f"_test_closed_loop_{model}"}
+    namespace: dict = {"__name__": f"_test_in_process_loop_{model}"}
     exec(compile(fmu_script(model, "pathfollow"), f"<{model} script>", "exec"), namespace)
     return namespace[model]
 
