@@ -6,18 +6,19 @@ The laws are plain Python objects; :mod:`pathfollow.fmus` turns them into FMUs
 from .errors import ExpressionError, ParameterError, PathError
 from .expressions import parse_expression
 from .law import ControlLaw, Evaluation, LawOutput, LawParameter
-from .lie import TransversalChain, lie_derivative, transversal_chain
+from .lie import Linearization, TransversalChain, lie_derivative, linearize, transversal_chain
 from .paths import Path, PathSpec, Projection
-from .dtfl import CarDTFL, DynamicTransverseLaw, UnicycleDTFL
+from .path_law import Command, PathFollowingLaw
 # Every module is imported with the package, none lazily: an FMU runs its
 # own copy of this package from the folder it was unpacked to, which a
 # master may delete after the run; a submodule first imported later in the
 # same process would then not be found.
 from . import approximation, implicitization  # noqa: F401  (chapter 5 forms)
+from .dtfl import CarDTFL, DynamicTransverseLaw, UnicycleDTFL
 from .tfl import CarTFL, TransverseFeedbackLaw, UnicycleTFL
 
-__all__ = ["CarDTFL", "CarTFL", "ControlLaw", "DynamicTransverseLaw", "UnicycleDTFL",
-           "Evaluation", "ExpressionError", "LawOutput",
-           "LawParameter", "ParameterError", "Path", "PathError", "PathSpec", "Projection",
-           "TransversalChain", "TransverseFeedbackLaw", "UnicycleTFL", "lie_derivative",
-           "parse_expression", "transversal_chain"]
+__all__ = ["CarDTFL", "CarTFL", "Command", "ControlLaw", "DynamicTransverseLaw", "Evaluation",
+           "ExpressionError", "LawOutput", "LawParameter", "Linearization", "ParameterError",
+           "Path", "PathError", "PathFollowingLaw", "PathSpec", "Projection",
+           "TransversalChain", "TransverseFeedbackLaw", "UnicycleDTFL", "UnicycleTFL",
+           "lie_derivative", "linearize", "parse_expression", "transversal_chain"]

@@ -62,7 +62,7 @@ from .errors import ParameterError
 from .expressions import differentiate, parse_expression
 from .gains import chain_gains, design_parameters
 from .law import POSITIVE, LawOutput, LawParameter
-from .lie import lie_chain, linearize
+from .lie import linearize
 from .path_law import (POLICY_PARAMETERS, STEERING_PARAMETERS, Command, PathFollowingLaw,
                        model_parameters)
 from .path_setup import PATH_PARAMETERS

@@ -12,7 +12,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, ClassVar, Iterator, Literal, Mapping, Sequence
 
-from .errors import ExpressionError, ParameterError, PathError
+from .errors import ExpressionError, ParameterError, PathError, one_line
 
 __all__ = ["Interval", "POSITIVE", "LawParameter", "LawOutput", "Evaluation", "ControlLaw",
            "symbolic_work"]
@@ -33,7 +33,7 @@ def symbolic_work(what: str) -> Iterator[None]:
     except (ParameterError, ExpressionError, PathError):
         raise
     except (RecursionError, ValueError, OverflowError, MemoryError) as error:
-        message = " ".join(str(error).split())[:200] or type(error).__name__
+        message = one_line(str(error))[:200] or type(error).__name__
         raise ParameterError(f"{what}: the law is too complex to derive or compile "
                              f"({message})") from None
 

@@ -20,6 +20,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu import Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
+from ..controllers.errors import one_line
 from ..controllers.law import ControlLaw
 from ..plants.integrate import step_held
 from ..plants.model import PlantModel, PlantParameterError
@@ -36,7 +37,7 @@ def escape_log(message: str) -> str:
     ``%`` would be read as a conversion and can crash the host. The text is
     also kept to one line.
     """
-    return " ".join(str(message).split()).replace("%", "%%")
+    return one_line(str(message)).replace("%", "%%")
 
 
 class FmuAdapter(Fmi2Slave):

@@ -19,6 +19,7 @@ from lxml import etree
 
 from . import ssp
 from .controllers.expressions import parse_expression
+from .controllers.errors import one_line
 from .controllers.law import ControlLaw
 from .controllers.path_setup import path_only
 from .controllers.paths import Path
@@ -46,7 +47,7 @@ def scenario_summary(name: str) -> str:
     """Return the one-line description of a scenario (its SSD ``description``)."""
     root = etree.parse(str(SCENARIO_DIR / f"{name}.ssd"),
                        etree.XMLParser(resolve_entities=False, no_network=True)).getroot()
-    return " ".join(root.get("description", "").split())
+    return one_line(root.get("description", ""))
 
 
 @dataclass(frozen=True)

@@ -19,9 +19,9 @@ import tempfile
 import unicodedata
 import zipfile
 import zlib
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 
-from .errors import ArchiveError, SystemDescriptionError
+from .errors import ArchiveError
 
 __all__ = ["extracted", "safe_extract", "check_entry_name", "CHUNK"]
 

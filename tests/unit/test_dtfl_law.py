@@ -30,10 +30,10 @@ import pytest
 import scipy.integrate
 import sympy
 
+from pathfollow.closed_loop import sampled_loop
 from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
 from pathfollow.controllers.errors import ExpressionError, ParameterError
 from pathfollow.controllers.lie import lie_derivative
-from pathfollow.plants import step_held
 
 CIRCLE: dict = {}  # the defaults: unit circle, closed, l in [0, 2 pi)
 COS = {"path_x": "l", "path_y": "cos(l)", "path_implicit": "y - cos(x)",
@@ -715,14 +715,11 @@ def test_standstill_on_the_path(cls, ref):
     assert "decoupling matrix" in ev.warning and "margin" in ev.warning
     # u1 accelerates towards the reference speed, away from standstill
     assert ev.hold[0] * ref > 0.1
-    # and the closed loop restarts, staying on the path (path invariance)
-    params = plant_params(law)
-    h = 0.01
-    for k in range(100):
-        ev = law.evaluate(k * h, y, z)
-        v, omega = ev.values[:2]
-        y = step_held(law.plant, k * h, y, (v, omega), params, h)
-        z = law.advance(z, ev.hold, h)
+    # and the closed loop restarts from standstill, staying on the path (path invariance)
+    standing = fresh(cls, speed_ref=str(ref), zeta1_0=-law.v_nominal)
+    run = sampled_loop(cls.plant, plant_params(law), y, standing, 0.01, 1.0)
+    z, y = run.law_states[-1], run.states[-1]
+    assert run.failure is None
     assert law.v_nominal + z[0] == pytest.approx(ref, abs=0.9 * abs(ref))
     assert (law.v_nominal + z[0]) * ref > 0.05
     assert math.hypot(y[0], y[1]) == pytest.approx(1.0, abs=1e-9)
