@@ -164,11 +164,10 @@ class DynamicTransverseLaw(PathFollowingLaw):
         w = (self._tangential(t, eta1, eta_rest) - b_pi,
              sum(k * e for k, e in zip(self.k_transversal, xi)) - b_alpha)
         u1, omega, margin = damped_solve(((d11, d12), (d21, d22)), w, self.margin_warn)
-        v = self.v_nominal + z[0]
-        return Command(omega, margin,
-                       f"decoupling matrix nearly singular (margin {margin:.3g} < margin_warn "
-                       f"{self.margin_warn:g}, speed v = {v:.3g}); damped inverse, |u1| <= "
-                       f"{self.u1_max:g}, |omega| <= {self.omega_max:g}", rates=(u1,))
+        return Command(omega, margin, lambda: (
+            f"decoupling matrix nearly singular (margin {margin:.3g} < margin_warn "
+            f"{self.margin_warn:g}, speed v = {self.v_nominal + z[0]:.3g}); damped inverse, "
+            f"|u1| <= {self.u1_max:g}, |omega| <= {self.omega_max:g}"), (u1,))
 
     def _outputs(self, y: Sequence[float], z: Sequence[float], diagnostics: Sequence[float],
                  eta1: float, command: Command, tube: float) -> tuple[float, ...]:

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar, Mapping, Sequence
+from typing import Any, Callable, ClassVar, Mapping, NamedTuple, Sequence
 
 import sympy
 
@@ -158,8 +158,7 @@ def symbolic_model(plant: PlantModel, model_params: Mapping[str, float], speed: 
                          opaque.alpha, lam, lam_rate, tuple(sigma))
 
 
-@dataclass(frozen=True)
-class Command:
+class Command(NamedTuple):
     """What a law's control asks for, before the shared limits.
 
     Attributes
@@ -168,8 +167,10 @@ class Command:
         The plant's turn or steering rate.
     margin : float
         The law's singularity margin (1 fine, 0 singular).
-    margin_note : str
-        What to log when the margin falls below ``margin_warn``.
+    margin_note : callable
+        Returns what to log when the margin falls below ``margin_warn``
+        (called only then: formatting it at every step would cost more
+        than the law's arithmetic).
     rates : tuple of float
         Rates of the law's internal states held over the next step
         (the dynamic extension's ``u1``); limited by ``rate_limits``.
@@ -177,7 +178,7 @@ class Command:
 
     omega: float
     margin: float
-    margin_note: str = ""
+    margin_note: Callable[[], str] = str
     rates: tuple[float, ...] = ()
 
 
@@ -299,10 +300,10 @@ class PathFollowingLaw(ControlLaw):
             command = self._control(t, y, z, values, self._eta1)
             if self._alarms["margin"].update(command.margin < self.margin_warn,
                                              command.margin > 2.0 * self.margin_warn):
-                notes.append(command.margin_note)
+                notes.append(command.margin_note())
         command = self._limit(y, command, notes)
         outputs = self._outputs(y, z, self._diagnostics, self._eta1, command, tube)
-        return Evaluation(tuple(float(o) for o in outputs), "; ".join(notes) or None,
+        return Evaluation(tuple(map(float, outputs)), "; ".join(notes) or None,
                           hold=command.rates)
 
     def _measure(self, y: Sequence[float], z: Sequence[float],
@@ -315,7 +316,7 @@ class PathFollowingLaw(ControlLaw):
         evaluated (the robot left its domain) a PathError is raised.
         """
         state = self._alarms["state"]
-        if not all(math.isfinite(w) for w in (*y, *z)):
+        if not (all(map(math.isfinite, y)) and all(map(math.isfinite, z))):
             if state.update(True, False):
                 notes.append("non-finite plant or law state; driving straight on")
             return None, None, 0.0
@@ -340,7 +341,7 @@ class PathFollowingLaw(ControlLaw):
         except (ArithmeticError, ValueError) as error:
             raise PathError(f"{self.form.name}: cannot evaluate s and its derivatives at the "
                             f"output of state {tuple(round(v, 6) for v in y)}: {error}") from None
-        finite = all(math.isfinite(w) for w in values)
+        finite = all(map(math.isfinite, values))
         if state.update(not finite, finite):
             notes.append("the law's chain is not finite here; driving straight on")
         return (values if finite else None), lam, tube
@@ -353,12 +354,12 @@ class PathFollowingLaw(ControlLaw):
 
     def _limit(self, y: Sequence[float], command: Command, notes: list[str]) -> Command:
         """The shared limits: rates, ``omega_max``, then the steering limit."""
-        raw = (*command.rates, command.omega)
-        limits = (*self.rate_limits, self.omega_max)
-        limited = tuple(saturate(v, m) for v, m in zip(raw, limits))
-        rates, omega = limited[:-1], limited[-1]
-        if self._limits.update(limited != raw):
+        omega = saturate(command.omega, self.omega_max)
+        rates = tuple(map(saturate, command.rates, self.rate_limits))
+        if self._limits.update(omega != command.omega or rates != command.rates):
             names = [*(f"u{i + 1}" for i in range(len(rates))), "omega"]
+            raw = (*command.rates, command.omega)
+            limits = (*self.rate_limits, self.omega_max)
             listing = ", ".join(f"{n} = {v:.3g} (|{n}| <= {m:g})"
                                 for n, v, m in zip(names, raw, limits))
             notes.append(f"command limited: {listing} ({self._limits.totals()})")

@@ -109,10 +109,10 @@ class TransverseFeedbackLaw(PathFollowingLaw):
         numerator = v_t - lf_r
         # Exactly singular: the largest turn, towards reducing the error.
         omega = numerator / lg_lf if lg_lf != 0.0 else math.copysign(self.omega_max, numerator)
-        return Command(omega, margin,
-                       f"heading nearly normal to the path (margin {margin:.3g} < margin_warn "
-                       f"{self.margin_warn:g}, L_g L_f^{r - 1} alpha = {lg_lf:.3g}); omega "
-                       f"limited to +-{self.omega_max:g}")
+        return Command(omega, margin, lambda: (
+            f"heading nearly normal to the path (margin {margin:.3g} < margin_warn "
+            f"{self.margin_warn:g}, L_g L_f^{r - 1} alpha = {lg_lf:.3g}); omega limited to "
+            f"+-{self.omega_max:g}"))
 
     def _outputs(self, y: Sequence[float], z: Sequence[float], diagnostics: Sequence[float],
                  eta1: float, command: Command, tube: float) -> tuple[float, ...]:
