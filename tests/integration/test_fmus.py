@@ -23,6 +23,14 @@ PLANT_START = {"Unicycle": {"x0": 0.5, "y0": -0.2, "theta0": 0.3},
 PLANTS = plants()
 
 
+def plant_case(model: str) -> tuple[tuple[float, float], dict[str, float]]:
+    """Inputs and start values for a plant's FMU: the tabled ones, or generic
+    ones from its declaration (a plant added to the registry is tested too)."""
+    plant = PLANTS[model]
+    generic = {f"{s}0": 0.1 * (k + 1) for k, s in enumerate(plant.states)}
+    return PLANT_INPUTS.get(model, (1.0, 0.05)), PLANT_START.get(model, generic)
+
+
 @pytest.mark.parametrize("model", model_names())
 def test_fmu_validates_clean(fmu_dir, model):
     assert validate_fmu(str(fmu_dir / f"{model}.fmu")) == []
@@ -45,8 +53,7 @@ def test_output_dependencies_are_declared(fmu_dir, model):
 @pytest.mark.parametrize("h", [1e-3, 1e-2, 0.1])
 def test_plant_fmu_matches_solve_ivp_under_constant_inputs(fmu_dir, model, h):
     plant = PLANTS[model]
-    v, omega = PLANT_INPUTS[model]
-    start = PLANT_START[model]
+    (v, omega), start = plant_case(model)
     inputs = np.array([(0.0, v, omega)], dtype=[("time", float), ("v", float), ("omega", float)])
     result = simulate_fmu(str(fmu_dir / f"{model}.fmu"), stop_time=10.0, step_size=h,
                           output_interval=h, start_values=start, input=inputs,
@@ -63,7 +70,7 @@ def test_plant_fmu_matches_solve_ivp_under_constant_inputs(fmu_dir, model, h):
 
 @pytest.mark.parametrize("model", sorted(PLANTS))
 def test_plant_outputs_are_right_at_t0(fmu_dir, model):
-    start = PLANT_START[model]
+    _, start = plant_case(model)
     result = simulate_fmu(str(fmu_dir / f"{model}.fmu"), stop_time=0.1, step_size=0.1,
                           output_interval=0.1, start_values=start)
     for state in PLANTS[model].states:
