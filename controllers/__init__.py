@@ -16,9 +16,10 @@ from .path_law import Command, PathFollowingLaw
 from . import approximation, implicitization  # noqa: F401  (chapter 5 forms)
 from .dtfl import CarDTFL, DynamicTransverseLaw, UnicycleDTFL
 from .tfl import CarTFL, TransverseFeedbackLaw, UnicycleTFL
+from .atfl import TrailerADTFL, TrailerATFL
 
 __all__ = ["CarDTFL", "CarTFL", "Command", "ControlLaw", "DynamicTransverseLaw", "Evaluation",
            "ExpressionError", "LawOutput", "LawParameter", "Linearization", "ParameterError",
            "Path", "PathError", "PathFollowingLaw", "PathSpec", "Projection",
-           "TransversalChain", "TransverseFeedbackLaw", "UnicycleDTFL", "UnicycleTFL",
+           "TrailerADTFL", "TrailerATFL", "TransversalChain", "TransverseFeedbackLaw", "UnicycleDTFL", "UnicycleTFL",
            "lie_derivative", "linearize", "parse_expression", "transversal_chain"]

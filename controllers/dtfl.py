@@ -52,7 +52,7 @@ at speed changes.
 from __future__ import annotations
 
 import math
-from typing import Callable, Sequence
+from typing import Callable, ClassVar, Sequence
 
 import sympy
 
@@ -68,7 +68,7 @@ from .path_law import (POLICY_PARAMETERS, STEERING_PARAMETERS, Command, PathFoll
 from .path_setup import PATH_PARAMETERS
 from .policy import damped_solve
 
-__all__ = ["DynamicTransverseLaw", "UnicycleDTFL", "CarDTFL"]
+__all__ = ["DynamicTransverseLaw", "UnicycleDTFL", "CarDTFL", "dynamic_outputs", "dynamic_parameters"]
 
 
 class DynamicTransverseLaw(PathFollowingLaw):
@@ -81,6 +81,15 @@ class DynamicTransverseLaw(PathFollowingLaw):
     transversal_gains: tuple[str, ...]
     tangential_gains: tuple[str, ...]
     tracks_arc_length = True
+    extension_order: ClassVar[int | None] = None
+    """Integrators of the dynamic extension (2.13, 3.5, 4.15); default ``r - 1``,
+    so that ``pi`` and ``alpha`` have the vector relative degree ``{r, r}``. The
+    tangential chain is ``eta2 .. eta_{k+1}``."""
+
+    @property
+    def order(self) -> int:
+        """``k``, the number of extension states (and of tangential states after eta1)."""
+        return self.extension_order or self.relative_degree - 1
 
     def _configure(self) -> None:
         p = self.params
@@ -96,7 +105,8 @@ class DynamicTransverseLaw(PathFollowingLaw):
 
     @property
     def diagnostic_count(self) -> int:  # type: ignore[override]
-        return 2 * self.relative_degree - 1  # xi, then eta2..eta_r
+        # xi, then eta2..eta_{k+1}, then the law's diagnostics
+        return self.relative_degree + self.order + len(self.diagnostic_outputs)
 
     def _speed_reference(self, text: str) -> Callable[..., Sequence[float]]:
         """Compile eta2_ref(t, eta1) and its time derivatives along the tangential chain.
@@ -106,44 +116,45 @@ class DynamicTransverseLaw(PathFollowingLaw):
         ``eta2_ref`` up to its ``(r-1)``-th derivative (the car's is
         ``d_tt + 2 d_te eta2 + d_ee eta2^2 + d_e eta3``).
         """
-        r = self.relative_degree
+        n = self.order + 1
         t = sympy.Symbol("t", real=True)
-        eta = sympy.symbols([f"eta{i + 1}" for i in range(r)], real=True)
+        eta = sympy.symbols([f"eta{i + 1}" for i in range(n)], real=True)
         ref = parse_expression(text, ["t", "eta1"], what="speed_ref")
         derivatives = [ref]
-        for _ in range(r - 1):
+        for _ in range(n - 1):
             e = derivatives[-1]
             derivatives.append(differentiate(e, t) + sum(
-                (differentiate(e, eta[i]) * eta[i + 1] for i in range(r - 1)), sympy.S.Zero))
+                (differentiate(e, eta[i]) * eta[i + 1] for i in range(n - 1)), sympy.S.Zero))
         return sympy.lambdify([t, *eta], derivatives, modules="math", cse=True)
 
     def _derive(self) -> Callable[..., Sequence[float]]:
         """The virtual-output chains (2.14-2.22, 3.8-3.15), compiled once.
 
         ``pi`` enters through its rate ``eta2 = |sigma'| lambda'`` (cf. 3.21):
-        its chain starts there, one shorter than the transversal one.
+        its chain starts there, ``k`` long; the transversal one is ``r`` long.
         """
-        r = self.relative_degree
-        zeta = sympy.symbols([f"zeta{i + 1}" for i in range(r - 1)], real=True)
+        r, k = self.relative_degree, self.order
+        zeta = sympy.symbols([f"zeta{i + 1}" for i in range(k)], real=True)
         model = self._symbolic_model(self.v_nominal + zeta[0], zeta)
         d1 = [sympy.diff(c, model.lam) for c in model.sigma]
         eta2 = sympy.sqrt(d1[0] ** 2 + d1[1] ** 2) * model.lam_rate
-        terms = linearize([eta2, model.alpha], [r - 1, r], model.drift, model.inputs,
+        terms = linearize([eta2, model.alpha], [k, r], model.drift, model.inputs,
                           model.states)
         eta, xi = terms.chains
         (d11, d12), (d21, d22) = terms.decoupling
         g1, g2 = model.inputs
         self.symbols = {"states": model.states, "f": model.drift, "g1": g1, "g2": g2,
                         "xi": list(xi), "eta": list(eta), "sigma": model.sigma}
-        return self._compile([*xi, *eta, *terms.drift, d11, d12, d21, d22], model)
+        return self._compile([*xi, *eta, *self._diagnostic_terms(model, terms), *terms.drift,
+                              d11, d12, d21, d22], model)
 
     def initial_state(self) -> list[float]:
         """Return the extension states at t0 (parameters ``zeta1_0``...)."""
-        return [float(self.params[f"zeta{i + 1}_0"]) for i in range(self.relative_degree - 1)]
+        return [float(self.params[f"zeta{i + 1}_0"]) for i in range(self.order)]
 
     @property
     def state_names(self) -> tuple[str, ...]:
-        return tuple(f"zeta{i + 1}" for i in range(self.relative_degree - 1))
+        return tuple(f"zeta{i + 1}" for i in range(self.order))
 
     def advance(self, z: Sequence[float], hold: Sequence[float], h: float) -> list[float]:
         """Integrate the extension chain exactly over ``h`` with ``u1`` held.
@@ -158,9 +169,9 @@ class DynamicTransverseLaw(PathFollowingLaw):
     def _control(self, t: float, y: Sequence[float], z: Sequence[float],
                  values: Sequence[float], eta1: float) -> Command:
         """``u = D^{-1} (v - b)`` (2.22, 3.15) with the tangential and transversal laws."""
-        r = self.relative_degree
-        xi, eta_rest = values[:r], values[r:2 * r - 1]
-        b_pi, b_alpha, d11, d12, d21, d22 = values[2 * r - 1:2 * r + 5]
+        r, n = self.relative_degree, self.diagnostic_count
+        xi, eta_rest = values[:r], values[r:r + self.order]
+        b_pi, b_alpha, d11, d12, d21, d22 = values[n:n + 6]
         w = (self._tangential(t, eta1, eta_rest) - b_pi,
              sum(k * e for k, e in zip(self.k_transversal, xi)) - b_alpha)
         u1, omega, margin = damped_solve(((d11, d12), (d21, d22)), w, self.margin_warn)
@@ -171,10 +182,10 @@ class DynamicTransverseLaw(PathFollowingLaw):
 
     def _outputs(self, y: Sequence[float], z: Sequence[float], diagnostics: Sequence[float],
                  eta1: float, command: Command, tube: float) -> tuple[float, ...]:
-        r = self.relative_degree
+        r, k = self.relative_degree, self.order
         finite = [w if math.isfinite(w) else 0.0 for w in (self.v_nominal + z[0], *z)]
-        return (finite[0], command.omega, *diagnostics[:r], eta1, *diagnostics[r:],
-                command.margin, tube, *finite[1:])
+        return (finite[0], command.omega, *diagnostics[:r], eta1, *diagnostics[r:r + k],
+                command.margin, tube, *finite[1:], *diagnostics[r + k:])
 
     def _tangential(self, t: float, eta1: float, eta_rest: Sequence[float]) -> float:
         """Tangential law (2.24, 3.18 with k4 = 0), with optional feedforward.
@@ -204,7 +215,7 @@ class DynamicTransverseLaw(PathFollowingLaw):
         return (-sum(math.comb(n, i) * z[i] for i in range(n)),)
 
 
-def _common_parameters(gains: tuple[tuple[str, float, str], ...]) -> tuple:
+def dynamic_parameters(gains: tuple[tuple[str, float, str], ...]) -> tuple:
     return (
         *PATH_PARAMETERS,
         LawParameter("v_nominal", "Real", 1.0, "Nominal speed: v = v_nominal + zeta1 [m/s]",
@@ -223,7 +234,12 @@ def _common_parameters(gains: tuple[tuple[str, float, str], ...]) -> tuple:
     )
 
 
-def _outputs(r: int, omega_text: str) -> tuple[LawOutput, ...]:
+def dynamic_outputs(r: int, omega_text: str, k: int | None = None) -> tuple[LawOutput, ...]:
+    """The outputs of a dynamic law: ``r`` transversal states, extension of order ``k``.
+
+    ``k`` defaults to ``r - 1``; the tangential states are ``eta1 .. eta_{k+1}``.
+    """
+    k = r - 1 if k is None else k
     return (LawOutput("v", "Translational speed command v = v_nominal + zeta1 [m/s]"),
             LawOutput("omega", omega_text),
             *(LawOutput(f"xi{i + 1}", f"Transversal state xi{i + 1} = L_f^{i} alpha")
@@ -231,12 +247,12 @@ def _outputs(r: int, omega_text: str) -> tuple[LawOutput, ...]:
             LawOutput("eta1", "Tangential state eta1: arc length of the closest point [m]"),
             LawOutput("eta2", "Tangential state eta2: speed along the path [m/s]"),
             *(LawOutput(f"eta{i + 1}", f"Tangential state eta{i + 1} = L_f^{i} pi")
-              for i in range(2, r)),
+              for i in range(2, k + 1)),
             LawOutput("margin", "Decoupling margin |det D| / (|row 1| |row 2|): 0 where D "
                       "is singular [-]"),
             LawOutput("tube_margin", "(|sigma'|^2 + (sigma - y).sigma'') / |sigma'|^2: 1 on "
                       "the path, 0 at a centre of curvature [-]"),
-            *(LawOutput(f"zeta{i + 1}", f"Extension state zeta{i + 1}") for i in range(r - 1)))
+            *(LawOutput(f"zeta{i + 1}", f"Extension state zeta{i + 1}") for i in range(k)))
 
 
 class UnicycleDTFL(DynamicTransverseLaw):
@@ -249,9 +265,9 @@ class UnicycleDTFL(DynamicTransverseLaw):
     relative_degree = 2
     transversal_gains = ("k1", "k2")
     tangential_gains = ("k3",)
-    outputs = _outputs(2, "Turn rate command omega = u2, eq. 2.22 [rad/s]")
+    outputs = dynamic_outputs(2, "Turn rate command omega = u2, eq. 2.22 [rad/s]")
     parameters = (
-        *_common_parameters((
+        *dynamic_parameters((
             ("k1", -9.0, "Transversal gain k1 < 0 in v_t = k1 xi1 + k2 xi2 (2.12) [1/s^2]"),
             ("k2", -6.0, "Transversal gain k2 < 0 (2.12) [1/s]"),
             ("k3", -1.0, "Tangential gain k3 < 0 in v_| = k3 (eta2 - eta2_ref) (2.24) [1/s]"),
@@ -270,9 +286,9 @@ class CarDTFL(DynamicTransverseLaw):
     relative_degree = 3
     transversal_gains = ("k1", "k2", "k3")
     tangential_gains = ("k5", "k6")
-    outputs = _outputs(3, "Steering-rate command omega = u2, eq. 3.15 [rad/s]")
+    outputs = dynamic_outputs(3, "Steering-rate command omega = u2, eq. 3.15 [rad/s]")
     parameters = (
-        *_common_parameters((
+        *dynamic_parameters((
             ("k1", -8.0, "Transversal gain k1 < 0 in v_t = k1 xi1 + k2 xi2 + k3 xi3 (3.17) "
              "[1/s^3]"),
             ("k2", -12.0, "Transversal gain k2 < 0 (3.17) [1/s^2]"),

@@ -32,8 +32,10 @@ import sympy
 from ..plants.model import PlantModel
 from .errors import PathError
 from .implicit_forms import law_jet
-from .law import POSITIVE, ControlLaw, Evaluation, Interval, LawParameter, symbolic_work
-from .lie import closest_point_rate, compile_with_jet, lie_derivative, opaque_curve, opaque_output
+from .law import (POSITIVE, ControlLaw, Evaluation, Interval, LawOutput, LawParameter,
+                  symbolic_work)
+from .lie import (Linearization, closest_point_rate, compile_with_jet, lie_derivative,
+                  opaque_curve, opaque_output)
 from .path_setup import form_messages, path_from_params
 from .policy import Alarm, Episodes, limit_steering, saturate
 
@@ -199,6 +201,8 @@ class PathFollowingLaw(ControlLaw):
     """Whether the law needs the closest point whatever the form (``eta1``)."""
     diagnostic_count: ClassVar[int]
     """How many leading compiled values are diagnostics to repeat while escaping."""
+    diagnostic_outputs: ClassVar[tuple[LawOutput, ...]] = ()
+    """Outputs after the law's standard ones, computed by :meth:`_diagnostic_terms`."""
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -242,6 +246,10 @@ class PathFollowingLaw(ControlLaw):
                  values: Sequence[float], eta1: float) -> Command:
         """The law's command from the compiled ``values`` at a trusted point."""
         raise NotImplementedError
+
+    def _diagnostic_terms(self, model: SymbolicModel, terms: Linearization) -> list[sympy.Expr]:
+        """Expressions for :attr:`diagnostic_outputs` (none by default)."""
+        return []
 
     def _escape_rates(self, z: Sequence[float]) -> tuple[float, ...]:
         """Rates of the internal states while the law escapes (none by default)."""

@@ -47,9 +47,9 @@ from .path_law import (POLICY_PARAMETERS, STEERING_PARAMETERS, Command, PathFoll
                        model_parameters)
 from .path_setup import PATH_PARAMETERS
 
-__all__ = ["TransverseFeedbackLaw", "UnicycleTFL", "CarTFL"]
+__all__ = ["TransverseFeedbackLaw", "UnicycleTFL", "CarTFL", "fixed_speed_outputs", "APPROACH"]
 
-_APPROACH = LawParameter("max_approach", "Real", 0.8,
+APPROACH = LawParameter("max_approach", "Real", 0.8,
                          "Bounded approach: largest |L_f alpha| / (|v| |grad s|) the "
                          "transversal law asks for, in (0, 1) [-]", bounds=Interval(0.0, 1.0))
 
@@ -76,35 +76,44 @@ class TransverseFeedbackLaw(PathFollowingLaw):
         self.k_transversal = chain_gains(self.params, [f"k{i + 1}" for i in range(r)],
                                          "transversal", self.model_name, self.gain_sign)
         self.max_approach = float(self.params["max_approach"])
-        self._approach_ratio = self.k_transversal[1] / self.k_transversal[0]
 
     @property
     def diagnostic_count(self) -> int:  # type: ignore[override]
-        return self.relative_degree
+        return self.relative_degree + len(self.diagnostic_outputs)
 
     def _derive(self) -> Callable[..., Sequence[float]]:
-        """``xi, L_f^r alpha, L_g L_f^{r-1} alpha, ds/dX, ds/dY`` (2.8-2.10, 3.31)."""
+        """``xi, diagnostics, L_f^r alpha, L_g L_f^{r-1} alpha, ds/dX, ds/dY`` (2.8-2.10, 3.31)."""
         model = self._symbolic_model(self.v_nominal)
         x_out, y_out = model.alpha.args[:2]
         terms = linearize([model.alpha], [self.relative_degree], model.drift, model.inputs,
                           model.states)
         grad = [model.alpha.diff(x_out), model.alpha.diff(y_out)]
-        return self._compile([*terms.chains[0], terms.drift[0], terms.decoupling[0][0],
-                              *grad], model)
+        return self._compile([*terms.chains[0], *self._diagnostic_terms(model, terms),
+                              terms.drift[0], terms.decoupling[0][0], *grad], model)
 
     def _control(self, t: float, y: Sequence[float], z: Sequence[float],
                  values: Sequence[float], eta1: float) -> Command:
         """The feedback (2.10) / (3.32) with the bounded approach (policy 1)."""
         r = self.relative_degree
         xi = values[:r]
-        lf_r, lg_lf, sx, sy = values[r:r + 4]
+        lf_r, lg_lf, sx, sy = values[self.diagnostic_count:self.diagnostic_count + 4]
+        return self._transversal_command(xi, self.k_transversal, lf_r, lg_lf, sx, sy, y)
+
+    def _transversal_command(self, xi: Sequence[float], k: Sequence[float], lf_r: float,
+                             lg_lf: float, sx: float, sy: float, y: Sequence[float]) -> Command:
+        """``u = (v_t - L_f^r alpha) / L_g L_f^{r-1} alpha`` with ``v_t = k . xi``.
+
+        ``r = len(xi)``; the bounded approach saturates ``xi1`` (policy 1).
+        """
+        r = len(xi)
         grad_norm = math.hypot(sx, sy)
-        theta = y[self.plant.heading]
+        heading = self.plant.heading if self.plant.output_heading is None \
+            else self.plant.output_heading  # the direction the output point moves in
+        theta = y[heading]
         margin = abs(sy * math.cos(theta) - sx * math.sin(theta)) / grad_norm \
             if grad_norm > 0.0 else 0.0
-        limit = self.max_approach * abs(self.v_nominal) * grad_norm * self._approach_ratio
+        limit = self.max_approach * abs(self.v_nominal) * grad_norm * (k[1] / k[0])
         xi1 = min(max(xi[0], -limit), limit)
-        k = self.k_transversal
         v_t = k[0] * xi1 + sum(ki * xii for ki, xii in zip(k[1:], xi[1:]))
         numerator = v_t - lf_r
         # Exactly singular: the largest turn, towards reducing the error.
@@ -116,10 +125,13 @@ class TransverseFeedbackLaw(PathFollowingLaw):
 
     def _outputs(self, y: Sequence[float], z: Sequence[float], diagnostics: Sequence[float],
                  eta1: float, command: Command, tube: float) -> tuple[float, ...]:
-        return (self.v_nominal, command.omega, *diagnostics, command.margin)
+        r = self.relative_degree
+        return (self.v_nominal, command.omega, *diagnostics[:r], command.margin,
+                *diagnostics[r:])
 
 
-def _outputs(r: int, omega_text: str) -> tuple[LawOutput, ...]:
+def fixed_speed_outputs(r: int, omega_text: str) -> tuple[LawOutput, ...]:
+    """The outputs of a fixed-speed law with ``r`` transversal states."""
     return (LawOutput("v", "Translational speed command v = v_nominal [m/s]"),
             LawOutput("omega", omega_text),
             *(LawOutput(f"xi{i + 1}", f"Transversal state xi{i + 1} = L_f^{i} alpha")
@@ -137,7 +149,7 @@ class UnicycleTFL(TransverseFeedbackLaw):
     plant = UNICYCLE
     relative_degree = 2
     gain_sign = +1
-    outputs = _outputs(2, "Turn rate command omega, eq. 2.10 [rad/s]")
+    outputs = fixed_speed_outputs(2, "Turn rate command omega, eq. 2.10 [rad/s]")
     parameters = (
         *PATH_PARAMETERS,
         _speed("the relative degree is defined only for v != 0"),
@@ -148,7 +160,7 @@ class UnicycleTFL(TransverseFeedbackLaw):
         LawParameter("k2", "Real", -6.0, "Transversal gain k2 < 0 in v_t = k1 xi1 + k2 xi2 "
                      "(eq. 2.12) [1/s]"),
         *design_parameters("transversal"),
-        _APPROACH,
+        APPROACH,
         *POLICY_PARAMETERS,
     )
 
@@ -162,7 +174,7 @@ class CarTFL(TransverseFeedbackLaw):
     plant = CAR
     relative_degree = 3
     gain_sign = -1
-    outputs = _outputs(3, "Steering-rate command omega, eq. 3.32 [rad/s]")
+    outputs = fixed_speed_outputs(3, "Steering-rate command omega, eq. 3.32 [rad/s]")
     parameters = (
         *PATH_PARAMETERS,
         _speed("the relative degree is defined only for v != 0"),
@@ -173,6 +185,6 @@ class CarTFL(TransverseFeedbackLaw):
         LawParameter("k2", "Real", 12.0, "Transversal gain k2 > 0 (eq. 3.32) [1/s^2]"),
         LawParameter("k3", "Real", 6.0, "Transversal gain k3 > 0 (eq. 3.32) [1/s]"),
         *design_parameters("transversal"),
-        _APPROACH,
+        APPROACH,
         *POLICY_PARAMETERS,
     )

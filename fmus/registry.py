@@ -66,6 +66,8 @@ FMUS: tuple[FmuEntry, ...] = (
     _law("CarTFL", "controllers.tfl"),
     _law("UnicycleDTFL", "controllers.dtfl"),
     _law("CarDTFL", "controllers.dtfl"),
+    _law("TrailerATFL", "controllers.atfl"),
+    _law("TrailerADTFL", "controllers.atfl"),
 )
 """Every FMU of the project, plants first."""
 

@@ -63,6 +63,9 @@ class PlantModel:
     heading : int
         Index of the heading angle among the states (the laws measure their
         singularity margin against it).
+    output_heading : int or None
+        Index of the angle along which the output point moves (the
+        trailer's heading for the trailer); None: the heading.
     steering : int or None
         Index of the steering angle, for plants steered through a steering
         rate (car, trailer); None where ``omega`` turns the heading directly.
@@ -87,6 +90,7 @@ class PlantModel:
     output: OutputMap
     heading: int = 2
     steering: Optional[int] = None
+    output_heading: Optional[int] = None
     angle_states: tuple[int, ...] = field(default=())
     flow: Optional[Flow] = None
 

@@ -68,5 +68,6 @@ TRAILER = PlantModel(
     output=output,
     heading=2,
     steering=3,
+    output_heading=4,
     angle_states=(2, 3, 4),
 )
