@@ -67,7 +67,7 @@ class TrailerATFL(TransverseFeedbackLaw):
     )
     outputs = (*fixed_speed_outputs(4, "Steering-rate command omega, eq. 4.12 [rad/s]"),
                *diagnostic_outputs,
-               LawOutput("mode", "Law in use: 0 approximate (relative degree 4), 1 exact "
+               LawOutput("exact_law", "Law in use: 0 approximate (relative degree 4), 1 exact "
                          "(relative degree 3) [-]"))
     parameters = (
         *PATH_PARAMETERS,

@@ -139,7 +139,10 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
     trajectory with the robot drawn, the transversal states ``xi_i``, and
     the speed (the command ``v`` and the speed along the path). Dynamic laws
     (Figs. 2.7, 3.5-3.8) add the speed along the path ``eta2`` against its
-    reference, ``eta1`` against time, and ``eta2`` against ``eta1``.
+    reference, ``eta1`` against time, and ``eta2`` against ``eta1``. The
+    trailer's laws add what their approximation neglects: the entries of the
+    exact decoupling matrix (4.18) and its determinant beside the inverted
+    one's (Figs. 4.4, 4.5), or ``L_g L_f^2 alpha`` (fixed speed).
 
     Parameters
     ----------
@@ -165,7 +168,9 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
     t = result.column("time")
     px, py = result.column("plant.px"), result.column("plant.py")
     dynamic = "controller.eta2" in result.columns
-    rows = 3 if dynamic else 2
+    exact_matrix = "controller.d11" in result.columns
+    neglected = "controller.neglected" in result.columns
+    rows = (3 if dynamic else 2) + (exact_matrix or neglected)
     fig = plt.figure(figsize=(12, 4.2 * rows))
     grid = fig.add_gridspec(rows, 2, height_ratios=(1.2,) + (1.0,) * (rows - 1))
     ax = fig.add_subplot(grid[0, :])
@@ -225,6 +230,28 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
         ax.set_xlabel("eta1 [m]")
         ax.set_ylabel("eta2 [m/s]")
         ax.set_title("speed along the path against arc length")
+        ax.legend(loc="best")
+    if exact_matrix:
+        ax = fig.add_subplot(grid[rows - 1, 0])
+        for name, tex in (("d11", "L_g1 L_f^2 pi"), ("d12", "L_g2 L_f^2 pi"),
+                          ("d21", "L_g1 L_f^2 alpha"), ("d22", "L_g2 L_f^2 alpha")):
+            ax.plot(t, result.column(f"controller.{name}"), label=f"{name} = {tex}")
+        ax.set_xlabel("t [s]")
+        ax.set_title("exact decoupling matrix (4.18) (Fig. 4.4)")
+        ax.legend(loc="best", fontsize="small")
+        ax = fig.add_subplot(grid[rows - 1, 1])
+        ax.plot(t, result.column("controller.det_exact"), label="det of (4.18), exact")
+        ax.plot(t, result.column("controller.det"), label="det of (4.19), inverted")
+        ax.set_xlabel("t [s]")
+        ax.set_title("determinants (Fig. 4.5)")
+        ax.legend(loc="best")
+    elif neglected:
+        ax = fig.add_subplot(grid[rows - 1, :])
+        ax.plot(t, result.column("controller.neglected"), label="L_g L_f^2 alpha (neglected)")
+        if "controller.exact_law" in result.columns:
+            ax.plot(t, result.column("controller.exact_law"), ":", label="exact law in use")
+        ax.set_xlabel("t [s]")
+        ax.set_title("the neglected term (4.6)")
         ax.legend(loc="best")
     if title:
         fig.suptitle(title)

@@ -190,6 +190,70 @@ SCENARIOS: tuple[Scenario, ...] = (
         stop_time=30,
     ),
     Scenario(
+        name="trailer_adtfl_circle",
+        description=(
+            "Figs. 4.6, 4.7: car with one trailer, approximate dynamic TFL (4.15-4.19) on the "
+            "unit circle, speed ref -0.2 then -0.4 at t = 20"),
+        comment=(
+            "Thesis Figs. 4.6, 4.7, start x01 of 4.4.1 (x02: --set plant.x0=1.1). The thesis "
+            "gives no d1, l or v: x01 puts the trailer axle on the unit circle, tangent to it, "
+            "with the car turning steadily, only for d1 = 0.1 and l near 0.1 (hitch_length = "
+            "wheelbase = 0.1). Its reference -0.2, -0.4 with x6 = zeta1 = 0.1 reads "
+            "consistently as forward driving at 0.2 then 0.4 m/s counterclockwise along a "
+            "circle parametrized clockwise, sigma = (cos l, -sin l), so eta2 = -v: v_nominal "
+            "= 0.1, zeta1_0 = 0.1. Read literally (sigma counterclockwise) the speed must "
+            "pass through zero, where D is singular, and the trailer would reverse; see "
+            "docs/trailer.md."),
+        plant="Trailer",
+        plant_parameters=dict(x0=1.0, y0=0.1, theta0=1.6705, phi0=0.1042, theta_trailer0=1.5708,
+            wheelbase=0.1, hitch_length=0.1),
+        controller="TrailerADTFL",
+        controller_parameters=dict(path_x="cos(l)", path_y="-sin(l)",
+            path_implicit="x**2 + y**2 - 1", path_l0=0.0, path_l1=2 * math.pi, path_closed=True,
+            v_nominal=0.1, speed_ref="-0.2 - 0.2*step(t - 20)", wheelbase=0.1,
+            hitch_length=0.1, zeta1_0=0.1, zeta2_0=0.0),
+        stop_time=40,
+    ),
+    Scenario(
+        name="trailer_adtfl_sine",
+        description=(
+            "Beyond chapter 4: car with one trailer, approximate dynamic TFL on y = cos(x), "
+            "speed ref 0.3"),
+        comment=(
+            "Beyond the thesis: the trailer laws on the sinusoid of chapter 3 (radius of "
+            "curvature 1 at the crests, ten times d1 = l = 0.1). Start with the trailer axle "
+            "0.1 m below the crest at x = 0, car and trailer heading +x, driving forward at "
+            "the reference 0.3 m/s."),
+        plant="Trailer",
+        plant_parameters=dict(x0=0.1, y0=0.9, theta0=0.0, phi0=0.0, theta_trailer0=0.0,
+            wheelbase=0.1, hitch_length=0.1),
+        controller="TrailerADTFL",
+        controller_parameters=dict(path_x="l", path_y="cos(l)", path_implicit="y - cos(x)",
+            path_l0=-10.0, path_l1=60.0, path_closed=False, v_nominal=0.3, speed_ref="0.3",
+            wheelbase=0.1, hitch_length=0.1, zeta1_0=0.0, zeta2_0=0.0),
+        stop_time=40,
+    ),
+    Scenario(
+        name="trailer_atfl_circle",
+        description=(
+            "Figs. 4.2, 4.3: car with one trailer, approximate TFL (4.12, 4.14) on the unit "
+            "circle, v = 0.2"),
+        comment=(
+            "Thesis Figs. 4.2, 4.3, start x01 of 4.3.1 (x02: --set plant.x0=1.2). The thesis "
+            "gives no d1, l or v: x01 puts the trailer axle on the unit circle, tangent to it, "
+            "with the car turning steadily, only for d1 = 0.1 and l near 0.1 (hitch_length = "
+            "wheelbase = 0.1); v = 0.2 forward (counterclockwise, the direction x01 heads), "
+            "the first speed of section 4.4.1. Transversal poles -2 (k = -16, -32, -24, -8)."),
+        plant="Trailer",
+        plant_parameters=dict(x0=1.0, y0=0.1, theta0=1.67, phi0=0.1, theta_trailer0=1.57,
+            wheelbase=0.1, hitch_length=0.1),
+        controller="TrailerATFL",
+        controller_parameters=dict(path_x="cos(l)", path_y="sin(l)",
+            path_implicit="x**2 + y**2 - 1", path_l0=0.0, path_l1=2 * math.pi, path_closed=True,
+            v_nominal=0.2, wheelbase=0.1, hitch_length=0.1),
+        stop_time=40,
+    ),
+    Scenario(
         name="unicycle_dtfl_circle",
         description=(
             "Fig. 2.7: unicycle, dynamic TFL (2.22, 2.12, 2.24) on the unit circle, speed ref "

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from pathfollow.controllers.errors import ParameterError
+from pathfollow.fmus import registry
 from pathfollow.controllers.law import POSITIVE, ControlLaw, Interval, LawParameter
 from pathfollow.controllers.policy import (STEERING_TIME, Alarm, Episodes, damped_solve,
                                            limit_steering, saturate)
@@ -109,3 +110,12 @@ def test_declarations_accept_good_values():
     law = _Law({"gain": -3.0, "limit": 1e-9, "ratio": 0.999, "angle": 1.5, "speed": -1.0,
                 "label": "anything"})
     assert law.params["gain"] == -3.0 and law.params["label"] == "anything"
+
+
+@pytest.mark.parametrize("model", sorted(registry.laws()))
+def test_every_law_names_each_variable_once(model):
+    """Inputs, outputs and parameters share one FMU namespace."""
+    law = registry.laws()[model]
+    names = [*law.inputs, *(o.name for o in law.outputs), *(p.name for p in law.parameters)]
+    assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
+    assert len(law.input_descriptions) == len(law.inputs)
