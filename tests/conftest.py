@@ -1,6 +1,8 @@
 """Shared fixtures: the real FMUs, built once per test session."""
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -14,3 +16,26 @@ def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("fmus")
     build_all(folder)
     return folder
+
+
+_EXIT_STATUS: list[int] = []
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    _EXIT_STATUS.append(int(exitstatus))
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config: pytest.Config) -> None:
+    """End the process with pytest's status once everything is reported.
+
+    pythonfmu's native library has been seen to abort the interpreter's
+    teardown ("corrupted double-linked list") after a session that loaded
+    many FMUs, which would turn a passing run into SIGABRT after its summary
+    was printed (the `pathfollow` command ends the same way, for the same
+    reason). Everything is written and flushed by now.
+    """
+    if _EXIT_STATUS:
+        for stream in (sys.stdout, sys.stderr):
+            stream.flush()
+        os._exit(_EXIT_STATUS[-1])
