@@ -1,18 +1,20 @@
-"""Set-up and per-step cost of the car's dynamic TFL (CarDTFL), law and FMU.
+"""Set-up and per-step cost of the dynamic laws (CarDTFL, the trailer's), law and FMU.
 
 Usage::
 
     python benchmarks/bench_dtfl.py [--steps 10000] [--step-size 0.01] [--cold-runs 3]
                                     [--build-dir DIR] [--no-fmu] [--quick]
 
-Two curves, with the parameters of their scenarios (``car_dtfl_sine``:
-sigma = (l, cos l); ``car_dtfl_poly``: the quartic of Example 3.4.1). Only
+Scenarios, each with its law and parameters (``car_dtfl_sine``: CarDTFL on
+sigma = (l, cos l); ``car_dtfl_poly``: the quartic of Example 3.4.1;
+``trailer_adtfl_circle`` and ``trailer_atfl_circle``: the trailer's laws,
+chapter 4). Only
 public interfaces are used (the law's ``evaluate``, the closed loop of
 :mod:`pathfollow.closed_loop`, the built FMU through fmpy); where the time
 goes inside is read from cProfile, by function name, so renaming a private
 piece of the law changes a row label, not whether the script runs.
 
-1. Set-up: ``CarDTFL(params)`` cold, in fresh processes (the import timed
+1. Set-up: ``Law(params)`` cold, in fresh processes (the import timed
    apart from the construction), and warm (again in this process); the
    construction's phases from a cProfile of one more cold construction; the
    import split (``python -X importtime``); the built FMU's cold set-up
@@ -51,7 +53,9 @@ from pathlib import Path as FilePath
 from typing import Any
 
 ROOT = FilePath(__file__).resolve().parents[1]
-SCENARIOS = {"sine": "car_dtfl_sine", "quartic": "car_dtfl_poly"}
+SCENARIOS = {"sine": "car_dtfl_sine", "quartic": "car_dtfl_poly",
+             "trailer": "trailer_adtfl_circle", "trailer-atfl": "trailer_atfl_circle"}
+"""Label -> scenario; each runs the law and plant its .ssd names (the registry's classes)."""
 COLD_CALLS = 10
 TARGET_SETUP_S, TARGET_STEP_US = 2.0, 50.0
 
@@ -78,14 +82,15 @@ STEP_PHASES = {
 CHILD = r'''
 import cProfile, json, marshal, sys, time
 t0 = time.perf_counter()
-from pathfollow.controllers.dtfl import CarDTFL
+from pathfollow.fmus.registry import entry
+law_class = entry(sys.argv[3]).load()
 t1 = time.perf_counter()
 params, profile_to = json.loads(sys.argv[1]), sys.argv[2]
 profiler = cProfile.Profile() if profile_to else None
 t2 = time.perf_counter()
 if profiler:
     profiler.enable()
-CarDTFL(params)
+law_class(params)
 if profiler:
     profiler.disable()
     profiler.dump_stats(profile_to)
@@ -184,29 +189,35 @@ class Scenario:
     """Parameters, start and FMU of one scenario; its recorded closed loop."""
 
     def __init__(self, label: str, name: str, build_dir: FilePath) -> None:
-        from pathfollow.plants import CAR
+        from fmpy import read_model_description
+
+        from pathfollow.fmus import registry
         from pathfollow.scenarios import component_parameters, open_target
 
-        self.label, self.name, self.plant = label, name, CAR
+        self.label, self.name = label, name
         with open_target(name, build_dir) as target:
             self.law_params = component_parameters(target, "controller")
             plant_params = component_parameters(target, "plant")
             self.fmu = target.fmus["controller"]
+            models = {c: read_model_description(str(target.fmus[c]), validate=False).modelName
+                      for c in ("plant", "controller")}
             experiment = target.system.default_experiment
             self.start = float(experiment.start_time or 0.0)
             self.stop = float(experiment.stop_time)
-        self.physical = {p.name: float(plant_params[p.name]) for p in CAR.parameters}
-        self.x0 = [float(plant_params[f"{s}0"]) for s in CAR.states]
+        self.model = models["controller"]
+        self.law_class = registry.entry(self.model).load()
+        self.plant = registry.entry(models["plant"]).load()
+        self.physical = {p.name: float(plant_params[p.name]) for p in self.plant.parameters}
+        self.x0 = [float(plant_params[f"{s}0"]) for s in self.plant.states]
 
     def record(self, steps: int, h: float) -> list:
         """Closed-loop runs from the start until ``steps`` rows: [(LoopResult, rows)]."""
         from pathfollow.closed_loop import sampled_loop
-        from pathfollow.controllers.dtfl import CarDTFL
 
         runs, left = [], steps
         while left > 0:
             n = min(left, round((self.stop - self.start) / h))
-            loop = sampled_loop(self.plant, self.physical, self.x0, CarDTFL(self.law_params),
+            loop = sampled_loop(self.plant, self.physical, self.x0, self.law_class(self.law_params),
                                 h, self.start + n * h, start_time=self.start)
             if loop.failure:
                 raise RuntimeError(f"{self.label}: {loop.failure}")
@@ -216,11 +227,9 @@ class Scenario:
 
     def replay_law(self, runs, profiler: cProfile.Profile | None = None) -> list[float]:
         """evaluate on the recorded rows, in order, one fresh law per run [us per call]."""
-        from pathfollow.controllers.dtfl import CarDTFL
-
         us, clock = [], time.perf_counter_ns
         for loop, n in runs:
-            law = CarDTFL(self.law_params)
+            law = self.law_class(self.law_params)
             for k in range(n):
                 t, x, z = loop.time[k], list(loop.states[k]), list(loop.law_states[k])
                 if profiler:
@@ -293,7 +302,7 @@ class Scenario:
 def import_split() -> dict[str, float]:
     """Cumulative import time [s] of some modules at their first import (-X importtime)."""
     proc = subprocess.run([sys.executable, "-X", "importtime", "-c",
-                           "from pathfollow.controllers.dtfl import CarDTFL"], cwd=str(ROOT),
+                           "import pathfollow.controllers.dtfl"], cwd=str(ROOT),
                           capture_output=True, text=True, check=False)
     out = {}
     for line in proc.stderr.splitlines():
@@ -344,33 +353,31 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         scenarios = {label: Scenario(label, SCENARIOS[label], build_dir)
                      for label in args.curves}
-        print(f"CarDTFL benchmark: {', '.join(f'{k} ({SCENARIOS[k]})' for k in scenarios)}; "
+        print(f"Controller benchmark: {', '.join(f'{k} ({SCENARIOS[k]})' for k in scenarios)}; "
               f"FMUs ready in {time.perf_counter() - t0:.1f} s")
         print(f"python {platform.python_version()}, {platform.machine()}, {os.cpu_count()} "
               f"CPUs, load average before: {', '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
         # -- 1. set-up ---------------------------------------------------------------
-        print(f"\n1. CarDTFL set-up [s]: cold = {args.cold_runs or 'no'} fresh processes per "
+        print(f"\n1. Controller set-up [s]: cold = {args.cold_runs or 'no'} fresh processes per "
               "curve, median [min-max]" + ("" if args.cold_runs else " (only the profiled one, "
                                             "its construction inflated by cProfile)")
               + "; warm = again in this process")
-        from pathfollow.controllers.dtfl import CarDTFL
-
         cold, setup_phases, setup_totals = {}, {}, {}
         for label, sc in scenarios.items():
             arg = json.dumps(sc.law_params)
-            cold[label] = [child(CHILD, arg, "") for _ in range(args.cold_runs)]
+            cold[label] = [child(CHILD, arg, "", sc.model) for _ in range(args.cold_runs)]
             dump = work / f"setup-{label}.prof"
-            profiled = child(CHILD, arg, str(dump))
+            profiled = child(CHILD, arg, str(dump), sc.model)
             cold[label] = cold[label] or [profiled]
             stats = pstats.Stats(str(dump))
             setup_phases[label] = phase_times(stats, SETUP_PHASES)
             setup_totals[label] = stats.total_tt
         warm = {}
         for label, sc in scenarios.items():
-            CarDTFL(sc.law_params)  # this process's first build of the curve
+            sc.law_class(sc.law_params)  # this process's first build of the curve
             start = time.perf_counter()
-            CarDTFL(sc.law_params)
+            sc.law_class(sc.law_params)
             warm[label] = time.perf_counter() - start
         print(f"  {'curve':8s} {'import':>18s} {'construct':>18s} {'process wall':>18s} "
               f"{'warm':>7s}")
@@ -410,7 +417,7 @@ def main(argv: list[str] | None = None) -> int:
         records, checks = {}, []
         for label, sc in scenarios.items():
             records[label] = sc.record(steps, h)
-            timings = {"CarDTFL.evaluate": sc.replay_law(records[label])}
+            timings = {f"{sc.model}.evaluate": sc.replay_law(records[label])}
             if label in specs:
                 timings["built FMU (fmpy C calls)"], gap = sc.replay_fmu(specs[label],
                                                                          records[label])
@@ -460,6 +467,21 @@ def main(argv: list[str] | None = None) -> int:
                 if curve == label:
                     print(f"  {'':8s} {engine} {us:.1f} us "
                           f"{'MET' if us < TARGET_STEP_US else 'MISSED'}")
+        # The trailer issue's targets, as ratios within this one run (the machines are noisy).
+        car = {e.split(".")[0]: us for (c, e), us in warm_step.items() if c == "sine"}
+        trailer = {e.split(".")[0]: us for (c, e), us in warm_step.items() if c == "trailer"}
+        if car and trailer:
+            for engine in ("CarDTFL", "built FMU (fmpy C calls)"):
+                other = "TrailerADTFL" if engine == "CarDTFL" else engine
+                if engine in car and other in trailer:
+                    ratio = trailer[other] / car[engine]
+                    print(f"  trailer/car per step ({engine if engine != 'CarDTFL' else 'evaluate'}"
+                          f"): {ratio:.2f} {'MET' if ratio <= 1.5 else 'MISSED'} (target <= 1.5)")
+        for label in ("trailer", "trailer-atfl"):
+            if label in cold:
+                both = med([r["import"] + r["construct"] for r in cold[label]])
+                print(f"  {label} import + construction {both:.2f} s cold "
+                      f"{'MET' if both < 3.0 else 'MISSED'} (target < 3 s)")
         print(f"  load average after: {', '.join(f'{v:.2f}' for v in os.getloadavg())}")
     return 0
 
