@@ -186,10 +186,9 @@ class TrailerADTFL(DynamicTransverseLaw):
     )
 
     def _diagnostic_terms(self, model: SymbolicModel, terms: Linearization) -> list[sympy.Expr]:
-        eta, xi = terms.chains
-        g1, g2 = model.inputs
-        top_pi = eta[-1]  # eta3 = L_f^2 pi
-        d11, d12 = (lie_derivative(top_pi, g, model.states) for g in (g1, g2))
-        d21, d22 = (lie_derivative(xi[2], g, model.states) for g in (g1, g2))
-        (a11, a12), (a21, a22) = terms.decoupling
-        return [d11, d12, d21, d22, d11 * d22 - d12 * d21, a11 * a22 - a12 * a21]
+        xi = terms.chains[1]
+        # The pi row of (4.18) is the one the law inverts (eta3 = L_f^2 pi tops its
+        # chain); the alpha row is the neglected L_g L_f^2 alpha.
+        (d11, d12), (a21, a22) = terms.decoupling
+        d21, d22 = (lie_derivative(xi[2], g, model.states) for g in model.inputs)
+        return [d11, d12, d21, d22, d11 * d22 - d12 * d21, d11 * a22 - d12 * a21]
