@@ -152,11 +152,11 @@ class DistanceForm(ImplicitForm):
                 if order:
                     term = sympy.diff(term, variable, order)
             parts.append(term)
-        compiled, _, _ = compile_with_jet(parts, [x, y, l], sympy.S.Zero, sigma)
+        compiled, _, order = compile_with_jet(parts, [x, y, l], sympy.S.Zero, sigma)
         curve_jet = self.path.curve_jet
 
         def jet(px: float, py: float, pl: float) -> tuple[float, ...]:
-            return compiled(px, py, pl, *curve_jet(pl))
+            return compiled(px, py, pl, *curve_jet(pl, order))
         return jet
 
 

@@ -23,7 +23,8 @@ __all__ = ["lie_derivative", "lie_chain", "Linearization", "linearize", "Transve
            "closest_point_rate", "compile_with_jet"]
 
 CURVE_ORDER = 4
-"""Highest derivative of sigma a compiled law may take (Path.curve_jet)."""
+"""Derivatives of sigma every compiled law takes at least (``Path.curve_jet(l, 4)``); a law
+that needs more (the trailer's, relative degree 4, with the signed distance) takes more."""
 
 Index = tuple[int, int, int]
 """Orders ``(i, j, k)`` of a partial derivative d^(i+j+k) s / dx^i dy^j dl^k."""
@@ -220,16 +221,17 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
     Every ``s`` and partial derivative of ``s`` in ``exprs`` becomes one
     argument after ``args``, then every derivative of the opaque curve
     ``sigma1, sigma2`` (:func:`opaque_curve`): if ``curve`` is given the
-    function takes the whole ``Path.curve_jet(l)`` last.
+    function takes the whole ``Path.curve_jet(l, order)`` last.
 
     Returns
     -------
     function : callable
-        ``function(*args, *s_jet, *Path.curve_jet(l))``.
+        ``function(*args, *s_jet, *Path.curve_jet(l, order))``.
     jet : tuple of Index
         The partials of ``s`` it takes, in order (ask the form for them).
-    curve : int
-        How many curve values it takes (0, or all of ``Path.curve_jet``).
+    order : int
+        The derivatives of sigma it takes (at least :data:`CURVE_ORDER`), or -1
+        for none.
     """
     mapping: dict[sympy.Expr, sympy.Symbol] = {}
     indices: tuple[Index, ...] = ()
@@ -251,24 +253,24 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
         indices = tuple(orders(t) for t in terms)
         jet = list(sympy.symbols([f"s_{i}{j}{k}" for i, j, k in indices], real=True))
         mapping.update(zip(terms, jet))
-    # The whole of Path.curve_jet is taken (unused values ignored): passing
-    # the tuple on costs less than picking from it at every step.
-    curve_symbols = [sympy.Symbol(f"sigma{c + 1}_{order}", real=True)
-                     for order in range(CURVE_ORDER + 1) for c in range(2)] if curve else []
-    for component, function in enumerate(curve):
-        terms = {function} | {d for e in exprs for d in e.atoms(sympy.Derivative)
-                              if d.expr == function}
+    # The whole of Path.curve_jet(l, order) is taken (unused values ignored):
+    # passing the tuple on costs less than picking from it at every step.
+    curve_terms = [{function} | {d for e in exprs for d in e.atoms(sympy.Derivative)
+                                 if d.expr == function} for function in curve]
+    needed = max((0 if term in curve else term.derivative_count
+                  for terms in curve_terms for term in terms), default=0)
+    order = max(CURVE_ORDER, needed) if curve else -1
+    curve_symbols = [sympy.Symbol(f"sigma{c + 1}_{k}", real=True)
+                     for k in range(order + 1) for c in range(2)]
+    for component, terms in enumerate(curve_terms):
         for term in terms:
-            order = 0 if term == function else term.derivative_count
-            if order > CURVE_ORDER:
-                raise ValueError(f"the law needs sigma^({order}); Path.curve_jet stops at "
-                                 f"{CURVE_ORDER}")
-            mapping[term] = curve_symbols[2 * order + component]
+            k = 0 if term == curve[component] else term.derivative_count
+            mapping[term] = curve_symbols[2 * k + component]
     replaced = [sympy.sympify(e).xreplace(mapping) for e in exprs]
     # cse shares the many common subterms of the nested derivatives.
     function = sympy.lambdify([*args, *jet, *curve_symbols], replaced, modules="math",
                               cse=True)
-    return function, indices, len(curve_symbols)
+    return function, indices, order
 
 
 @dataclass(frozen=True)
@@ -290,7 +292,7 @@ class TransversalChain:
     jet : tuple of Index
         The partial derivatives of ``s`` that ``function`` takes after ``args``.
     curve : int
-        Then how many values of ``Path.curve_jet`` it takes (0 or all).
+        Then the order of ``Path.curve_jet`` it takes (-1: none).
     """
 
     xi: tuple[sympy.Expr, ...]

@@ -274,7 +274,8 @@ class PathFollowingLaw(ControlLaw):
 
         The compiled function takes ``(*y, *z, [lambda], *jet, [*curve_jet])``.
         """
-        function, jet, _ = compile_with_jet(exprs, model.args, model.alpha, model.sigma)
+        function, jet, self._curve_order = compile_with_jet(exprs, model.args, model.alpha,
+                                                            model.sigma)
         self._jet = law_jet(self.form, jet, self.path)
         return function
 
@@ -344,7 +345,7 @@ class PathFollowingLaw(ControlLaw):
                 return None, lam, tube
         try:
             jet = self._jet(point[0], point[1], lam if lam is not None else 0.0)
-            curve = self.path.curve_jet(lam) if lam is not None else ()
+            curve = self.path.curve_jet(lam, self._curve_order) if lam is not None else ()
             values = self._compiled(*y, *z, *(() if lam is None else (lam,)), *jet, *curve)
         except (ArithmeticError, ValueError) as error:
             raise PathError(f"{self.form.name}: cannot evaluate s and its derivatives at the "

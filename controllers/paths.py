@@ -179,8 +179,8 @@ class Path:
         # One scalar function for all 8 numbers: called every control step.
         self._f: Callable[[float], tuple] = sympy.lambdify(l, interleaved, modules="math", cse=True)
         self._fvec = sympy.lambdify(l, interleaved[:4], modules="numpy")
-        self._jet4: Callable[[float], tuple] | None = None
-        self._jet4_last: tuple[float, tuple[float, ...]] = (math.nan, ())
+        self._jets: dict[int, Callable[[float], tuple]] = {}
+        self._jet_last: dict[int, tuple[float, tuple[float, ...]]] = {}
         self._speed_f = sympy.lambdify(
             l, sympy.sqrt(self._dx[1] ** 2 + self._dy[1] ** 2), modules="math")
 
@@ -528,30 +528,37 @@ class Path:
             ls = self.l0 + np.mod(ls - self.l0, self.period)
         return self._vector_sigma(ls)[:2]
 
-    def curve_jet(self, l: float) -> tuple[float, ...]:
-        """sigma and its first four derivatives at l, interleaved (10 numbers).
+    def curve_jet(self, l: float, order: int = 4) -> tuple[float, ...]:
+        """sigma and its first ``order`` derivatives at l, interleaved.
 
-        ``(s1, s2, s1', s2', ..., s1, s2)``, wrapped for closed
-        curves: what the laws, derived with sigma opaque, take at each step.
-        The fourth derivatives are derived and compiled on first use.
+        ``(s1, s2, s1', s2', ..., s1^(order), s2^(order))`` (``2 (order + 1)``
+        numbers), wrapped for closed curves: what the laws, derived with sigma
+        opaque, take at each step. Derivatives beyond the third are derived
+        and compiled on first use.
         """
-        if self._jet4 is None:
-            fourth = [differentiate(self._dx[3], self.l_symbol, what="path_x"),
-                      differentiate(self._dy[3], self.l_symbol, what="path_y")]
-            exprs = [e for pair in zip(self._dx, self._dy) for e in pair] + fourth
-            self._jet4 = sympy.lambdify(self.l_symbol, exprs, modules="math", cse=True)
+        jet = self._jets.get(order)
+        if jet is None:
+            derivatives = [(self._dx[k], self._dy[k]) for k in range(min(order, 3) + 1)]
+            while len(derivatives) <= order:
+                dx, dy = derivatives[-1]
+                derivatives.append((differentiate(dx, self.l_symbol, what="path_x"),
+                                    differentiate(dy, self.l_symbol, what="path_y")))
+            exprs = [e for pair in derivatives for e in pair]
+            jet = self._jets[order] = sympy.lambdify(self.l_symbol, exprs, modules="math",
+                                                     cse=True)
         l = float(l)
         if self.period is not None:
             l = self._wrap(l)
-        if l == self._jet4_last[0]:  # the law and its form ask for the same l
-            return self._jet4_last[1]
+        last = self._jet_last.get(order)
+        if last is not None and l == last[0]:  # the law and its form ask for the same l
+            return last[1]
         try:
-            vals = _real_tuple(self._jet4(l))
+            vals = _real_tuple(jet(l))
         except _EVAL_ERRORS as exc:
             raise self._eval_error(l, exc) from None
         if vals is None:
             raise self._eval_error(l, None)
-        self._jet4_last = (l, vals)
+        self._jet_last[order] = (l, vals)
         return vals
 
     def tube_margin(self, l: float, p: Sequence[float] | np.ndarray) -> float:

@@ -27,6 +27,7 @@ RUNS = {
     "bench_implicit_forms": ["--quick"],
     "scenario_table": ["--stop-time", "1", "--build-dir", "{fmus}", "unicycle_tfl_circle"],
     "chapter5_tables": ["--samples", "401"],
+    "trailer_neglected_term": ["--quick", "--out", "{work}"],
 }
 
 
@@ -37,7 +38,7 @@ def runs(fmu_dir, tmp_path_factory) -> dict[str, subprocess.CompletedProcess]:
     started = {}
     for name, options in RUNS.items():
         command = [sys.executable, str(BENCHMARKS / f"{name}.py"),
-                   *(o.format(fmus=fmu_dir) for o in options)]
+                   *(o.format(fmus=fmu_dir, work=work) for o in options)]
         started[name] = (command, subprocess.Popen(command, cwd=work, stdout=subprocess.PIPE,
                                                    stderr=subprocess.PIPE, text=True))
     done = {}
@@ -66,7 +67,7 @@ def test_every_benchmark_script_has_a_smoke_run():
 
 def test_bench_dtfl(runs):
     out = finished(runs, "bench_dtfl")
-    for section in ("1. CarDTFL set-up", "import split", "construction phases",
+    for section in ("1. Controller set-up", "import split", "construction phases",
                     "built FMU, cold", "2. Controller time per step",
                     "3. Where evaluate's time goes", "top functions by own time", "4. Targets"):
         assert section in out, section
@@ -110,3 +111,12 @@ def test_chapter5_tables(runs):
     assert "== Tables 5.1-5.9" in out and "== Methods side by side ==" in out
     assert re.search(r"^Table 5\.1: curve \(5\.8\)", out, re.M)
     assert re.search(r"^   1  \[ 0\.0000,  6\.2832\] +0\.24160 +14 +0\.2416 +14  =$", out, re.M)
+
+
+def test_trailer_neglected_term(runs):
+    """The symbolic facts of docs/trailer.md, as the script checks them."""
+    out = finished(runs, "trailer_neglected_term")
+    for fact in ("L_g L_f^2 alpha == c(x) L_f alpha, c = -(v/l) sec^2 x4 tan(x3-x5): True",
+                 "det D(4.18) (pi row first) == 0 identically, for any s and q: True"):
+        assert fact in out, fact
+    assert "locally exponentially stable" in out
