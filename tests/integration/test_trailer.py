@@ -156,3 +156,18 @@ def test_adtfl_on_the_sinusoid(fmu_dir):
     d = distances(result, path)
     assert d[t >= 10.0].max() < 1e-3
     assert np.abs(result.column("controller.eta2") - 0.3)[t >= 10.0].max() < 1e-2
+
+
+def test_literal_reading_of_the_speed_reference_passes_zero_speed_guarded(fmu_dir):
+    """sigma counterclockwise, v_nominal + zeta1 = 0.2 > 0 and eta2_ref = -0.2: the speed
+    must cross zero, where the decoupling matrix is singular. The damped inverse carries
+    it through (logged once), the car reverses pushing the trailer, nothing is NaN."""
+    result, path = run("trailer_adtfl_circle", fmu_dir,
+                       overrides={("controller", "path_y"): "sin(l)"})
+    assert result.error is None and np.all(np.isfinite(result.rows))
+    v = result.column("controller.v")
+    assert v[0] > 0.0 and v[-1] < 0.0
+    assert any("decoupling matrix nearly singular" in r.message for r in result.log)
+    t = result.column("time")
+    assert distances(result, path)[t >= 10.0].max() < 1e-6
+    assert abs(result.column("controller.eta2")[-1] + 0.4) < 1e-4
