@@ -28,6 +28,7 @@ RUNS = {
     "scenario_table": ["--stop-time", "1", "--build-dir", "{fmus}", "unicycle_tfl_circle"],
     "chapter5_tables": ["--samples", "401"],
     "trailer_neglected_term": ["--quick", "--out", "{work}"],
+    "trailer_runs": ["--quick", "--build-dir", "{fmus}"],
 }
 
 
@@ -120,3 +121,11 @@ def test_trailer_neglected_term(runs):
                  "det D(4.18) (pi row first) == 0 identically, for any s and q: True"):
         assert fact in out, fact
     assert "locally exponentially stable" in out
+
+
+def test_trailer_runs(runs):
+    out = finished(runs, "trailer_runs")
+    rows = [line for line in out.splitlines() if line.startswith("| ATFL x01 |")
+            or line.startswith("| ADTFL x01 |")]
+    assert len(rows) == 2, out
+    assert all(float(r.split("|")[2]) < 1e-3 for r in rows), rows  # on the circle
