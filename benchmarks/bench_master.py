@@ -17,6 +17,9 @@ stop time of 100 s) of:
   the scenario's path anyway);
 * ecos (ecospy): ``step()`` + ``get_real`` of every output each step, and one
   ``step(n)`` call without recording;
+* OSP libcosim (libcosimpy): one ``step(n)`` call with a time-series
+  observer of every output, and one without recording (a last-value
+  observer read at the end);
 * the same sampled closed loop in-process without FMUs
   (:func:`pathfollow.closed_loop.sampled_loop`: the plant's ``step_held``
   and the law's ``evaluate`` with the Gauss-Seidel sampling
@@ -57,7 +60,7 @@ from pathfollow.fmus.build import ensure_built  # noqa: E402
 from pathfollow.fmus.registry import plants
 from pathfollow.closed_loop import continuous_loop, sampled_loop  # noqa: E402
 from pathfollow.ssp.packing import pack  # noqa: E402
-from interop import run_ecos, run_simulate_ssp  # noqa: E402
+from interop import run_ecos, run_libcosim, run_simulate_ssp  # noqa: E402
 from pathfollow.ssp.master import RunOptions, simulate  # noqa: E402
 from pathfollow.scenarios import component_parameters, open_target  # noqa: E402
 
@@ -101,6 +104,13 @@ class Bench:
         def run(steps: int) -> np.ndarray:
             columns, rows = run_ecos(self.ssp, self.columns, steps, self.h, self.work,
                                      record=record)
+            return np.array([rows[-1, columns.index(f"plant.{v}")] for v in ("x", "y", "theta")])
+        return run
+
+    def libcosim(self, record: bool) -> Callable[[int], np.ndarray]:
+        def run(steps: int) -> np.ndarray:
+            columns, rows = run_libcosim(self.ssp, self.columns, steps, self.h, self.work,
+                                         record=record, log_level="error")
             return np.array([rows[-1, columns.index(f"plant.{v}")] for v in ("x", "y", "theta")])
         return run
 
@@ -164,6 +174,8 @@ def main(argv: list[str] | None = None) -> int:
             ("fmpy simulate_ssp", bench.fmpy),
             ("ecos, step() + get_real", bench.ecos(record=True)),
             ("ecos, step(n), no recording", bench.ecos(record=False)),
+            ("libcosim, step(n) + series", bench.libcosim(record=True)),
+            ("libcosim, step(n), no record", bench.libcosim(record=False)),
             ("in-process loop (floor)", bench.floor),
         ]
         if not args.no_ivp:
@@ -225,6 +237,10 @@ def main(argv: list[str] | None = None) -> int:
                 "our master, jacobi"][2],
             "ecos step(n) vs our jacobi": results["ecos, step(n), no recording"][2] - results[
                 "our master, jacobi"][2],
+            "libcosim vs our jacobi": results["libcosim, step(n) + series"][2] - results[
+                "our master, jacobi"][2],
+            "libcosim step(n) vs our jacobi": results["libcosim, step(n), no record"][2]
+            - results["our master, jacobi"][2],
         }
         print("same computation, max |final (x, y, theta) difference|: " + "; ".join(
             f"{k} {np.abs(v).max():.1e}" for k, v in checks.items()))

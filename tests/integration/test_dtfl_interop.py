@@ -1,9 +1,10 @@
-"""The DTFL scenarios as packed ``.ssp`` archives in ecos (ecospy) and fmpy.
+"""The DTFL scenarios as packed ``.ssp`` archives in ecos, libcosim and fmpy.
 
 Every DTFL scenario is packed with :func:`ssp.archive.pack` and run by our
-master in ``jacobi`` mode, by ecos and by ``fmpy.ssp.simulation.simulate_ssp``
+master in ``jacobi`` mode, by ecos (ecospy), by OSP libcosim (libcosimpy)
+and by ``fmpy.ssp.simulation.simulate_ssp``
 at ``h = 0.01`` up to the SSD's stop time (the helpers are copies of those
-in ``test_interop.py``, whose notes on both engines apply here too).
+in ``test_interop.py``, whose notes on the engines apply here too).
 
 The controllers are dynamic: each ``doStep`` advances the extension states
 ``zeta`` with the rate ``u1`` (``Evaluation.hold``) of the controller's
@@ -23,6 +24,9 @@ ecos
     9.99999999999983 at row 1000), so a reference ``step(t - 10)`` switches
     one row later than on our grid ``k h``: the two are compared up to that
     row;
+OSP libcosim
+    our jacobi loop exactly, without a refresh, on the integer-nanosecond
+    grid ``k h``: equal to ours on every row, the reference step included;
 fmpy ``simulate_ssp``
     the same loop from zero connectors (the controller first evaluates at
     the origin, the centre of its default unit circle: tube margin 0) and
@@ -54,7 +58,7 @@ from pathfollow.ssp.packing import pack
 from pathfollow.ssp.master import RunOptions, SimulationResult, simulate
 from pathfollow.results import path_distance
 from support import UNIT_CIRCLE, Table, ecos_class, run_ecos
-from interop import fmpy_parameter_set, run_simulate_ssp
+from interop import fmpy_parameter_set, run_libcosim, run_simulate_ssp
 from pathfollow.scenarios import component_parameters, controller_path, open_target
 
 PLANTS = plants()
@@ -90,6 +94,7 @@ class Scenario:
     _ours: SimulationResult | None = None
     _ecos: Table | None = None
     _fmpy: np.ndarray | None = None
+    _libcosim: Table | None = None
 
     @property
     def steps(self) -> int:
@@ -123,6 +128,13 @@ class Scenario:
         if self._fmpy is None:
             self._fmpy = run_simulate_ssp(self.ssp, self.steps, H)
         return self._fmpy
+
+    @property
+    def libcosim(self) -> Table:
+        if self._libcosim is None:
+            self._libcosim = Table(*run_libcosim(self.ssp, self.ours.columns, self.steps, H,
+                                                 self.folder))
+        return self._libcosim
 
     @property
     def plant_states(self) -> tuple[str, ...]:
@@ -374,6 +386,33 @@ def test_controller_fmu_state_does_not_depend_on_output_reads(fmu_dir, tmp_path)
     fmu = fmu_dir / "UnicycleDTFL.fmu"
     without, with_read = (zeta_after_steps(fmu, tmp_path, read) for read in (False, True))
     assert without == pytest.approx(with_read, abs=1e-12), (without, with_read)
+
+
+# -- OSP libcosim ------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_libcosim_equals_our_jacobi_run_row_by_row(scenarios, name):
+    """libcosim's whole table (plant, extension states, every controller
+    output) equals our jacobi master's on the same row to 1e-9 over the
+    whole run, across the reference steps at t = 10 too: libcosim's time is
+    an integer number of nanoseconds, exactly 10.0 at row 1000 as on our
+    grid. Measured largest difference: 4.2e-14 circle, 4.7e-14 sine,
+    1.8e-13 decay, 2.0e-12 pathspeed (eta3), 1.8e-12 poly (xi1), 1.1e-13
+    cassini; row 0 bit-identical."""
+    s = scenarios(name)
+    ours, lc = s.ours, s.libcosim
+    assert lc.columns == ours.columns
+    assert lc.rows.shape == ours.rows.shape == (s.steps + 1, len(ours.columns))
+    np.testing.assert_allclose(lc.column("time"), ours.column("time"), rtol=0, atol=1e-12)
+    if name in STEP_AT:
+        k = round(STEP_AT[name] / H)
+        assert lc.column("time")[k] == STEP_AT[name] == ours.column("time")[k]
+    assert np.array_equal(lc.rows[0], ours.rows[0])  # x0, zeta_0 and law(0, x0, zeta_0)
+    diff = np.abs(lc.rows - ours.rows)
+    gap = diff.max(axis=0)
+    worst = int(gap.argmax())
+    assert gap.max() < 1e-9, (f"{name}: {ours.columns[worst]} differs by {gap.max():.3g} "
+                              f"(first at row {int(np.argmax(diff[:, worst] >= 1e-9))})")
 
 
 # -- fmpy simulate_ssp -------------------------------------------------------------

@@ -1,8 +1,9 @@
-"""Our packed ``.ssp`` archives in other SSP engines: ecos (ecospy) and fmpy.
+"""Our packed ``.ssp`` archives in other SSP engines: ecos, libcosim and fmpy.
 
 Every scenario is packed with :func:`ssp.archive.pack`, then run by our
-master in ``jacobi`` mode, by ecos and by ``fmpy.ssp.simulation.simulate_ssp``
-at ``h = 0.01`` up to the SSD's stop time.
+master in ``jacobi`` mode, by ecos (ecospy), by OSP libcosim (libcosimpy)
+and by ``fmpy.ssp.simulation.simulate_ssp`` at ``h = 0.01`` up to the SSD's
+stop time.
 
 ecos
     Its fixed-step loop steps all components in parallel, reads their
@@ -20,6 +21,19 @@ ecos
     ``scenario``), ignores FMU failures, accumulates time (``t += h``) and
     leaves ``ecos_ssp_<uuid>`` behind in ``$TMPDIR`` (pointed at a pytest
     folder here).
+
+OSP libcosim (libcosimpy)
+    Its ``fixed_step_algorithm`` initializes (in initialization mode) by as
+    many set-inputs/get-outputs passes with transfers as there are
+    components, exits initialization and transfers once more; each step
+    sets the inputs last transferred, calls ``doStep`` on all components in
+    parallel, reads their outputs and transfers them (no refresh). That is
+    our Jacobi scheme exactly: every column equals ours on the same row,
+    row 0 included. Time is an integer number of nanoseconds (``k h``).
+    It applies the *first* component-level parameter set of each
+    component whatever its name (it cannot select one), with Real,
+    Integer, Boolean and String values (``test_libcosim.py``), and it
+    reports a failed ``doStep``.
 
 fmpy ``simulate_ssp``
     Ignores SSD bindings unless given a parameter set, cannot set String
@@ -49,7 +63,7 @@ from pathfollow.ssp.packing import pack
 from pathfollow.ssp.master import RunOptions, SimulationResult, simulate
 from pathfollow.results import path_distance
 from support import UNIT_CIRCLE, Table, ecos_class, run_ecos
-from interop import fmpy_parameter_set, run_simulate_ssp
+from interop import fmpy_parameter_set, run_libcosim, run_simulate_ssp
 from pathfollow.scenarios import component_parameters, controller_path, open_target
 
 PLANTS = plants()
@@ -80,6 +94,7 @@ class Scenario:
     _ours: SimulationResult | None = None
     _ecos: Table | None = None
     _fmpy: np.ndarray | None = None
+    _libcosim: Table | None = None
 
     @property
     def steps(self) -> int:
@@ -106,6 +121,13 @@ class Scenario:
         if self._fmpy is None:
             self._fmpy = run_simulate_ssp(self.ssp, self.steps, H)
         return self._fmpy
+
+    @property
+    def libcosim(self) -> Table:
+        if self._libcosim is None:
+            self._libcosim = Table(*run_libcosim(self.ssp, self.ours.columns, self.steps, H,
+                                                 self.folder))
+        return self._libcosim
 
     @property
     def plant_states(self) -> tuple[str, ...]:
@@ -241,6 +263,50 @@ def test_ecos_applies_only_the_named_parameter_set(scenarios):
         assert list(ecos.rows[0, 1:4]) == [0.0, 0.0, 0.0], parameter_set
     bound = run_ecos(s.ssp, columns, 1, H, s.folder, parameter_set="scenario")
     assert list(bound.rows[0, 1:4]) == [0.0, -2.0, 0.0]
+
+
+# -- OSP libcosim ------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_libcosim_equals_our_jacobi_run_row_by_row(scenarios, name):
+    """libcosim's whole table equals our jacobi master's, row for row, to
+    1e-9: every plant and controller column, no shift (measured largest
+    difference 2.3e-14 circle, 3.0e-14 line, 2.7e-14 sine, 4.8e-14 car;
+    time within 1e-14, libcosim's integer nanoseconds against our k h);
+    row 0 is bit-identical."""
+    s = scenarios(name)
+    ours, lc = s.ours, s.libcosim
+    assert lc.columns == ours.columns
+    assert lc.rows.shape == ours.rows.shape == (s.steps + 1, len(ours.columns))
+    np.testing.assert_allclose(lc.column("time"), ours.column("time"), rtol=0, atol=1e-12)
+    assert lc.column("time")[-1] == pytest.approx(s.stop_time, abs=1e-12)
+    assert np.array_equal(lc.rows[0], ours.rows[0])  # both start from x0 and law(x0)
+    gap = np.abs(lc.rows - ours.rows).max(axis=0)
+    worst = int(gap.argmax())
+    assert gap.max() < 1e-9, (ours.columns[worst], gap.max(),
+                              int(np.abs(lc.rows - ours.rows)[:, worst].argmax()))
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_libcosim_controller_rows_are_the_commands_held(scenarios, name):
+    """libcosim reads outputs right after ``doStep`` and sets the transferred
+    inputs only at the next step, without a refresh: its controller row
+    k >= 1 is law(x_k-1), the command held over [t_k, t_k+1] (to 1e-9),
+    and row 0 law(x_0), held over the first two steps as in ours. ecos's
+    one-row shift does not apply (shifted, omega differs by > 1e-3)."""
+    s = scenarios(name)
+    lc = s.libcosim
+    law = LAWS[s.law_model](s.law_params)
+    states = np.column_stack([lc.column(f"plant.{v}") for v in s.plant_states])
+    t = lc.column("time")
+    for k in (0, 1, 2, s.steps // 2, s.steps):
+        expected = law.evaluate(t[k], list(states[max(k - 1, 0)])).values
+        got = [lc.column(f"controller.{out.name}")[k] for out in law.outputs]
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9, err_msg=f"row {k}")
+    for column in s.controller_columns:
+        assert lc.column(column)[0] == lc.column(column)[1], column
+    omega, ours = lc.column("controller.omega"), s.ours.column("controller.omega")
+    assert np.abs(omega[:-1] - ours[1:]).max() > 1e-3
 
 
 # -- fmpy simulate_ssp -------------------------------------------------------------
