@@ -52,7 +52,7 @@ import pytest
 
 from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
 from pathfollow.controllers.paths import Path
-from pathfollow.fmus.registry import plants
+from pathfollow.fmus.registry import laws, plants
 from pathfollow.closed_loop import sampled_loop
 from pathfollow.ssp.packing import pack
 from pathfollow.ssp.master import RunOptions, SimulationResult, simulate
@@ -67,16 +67,20 @@ pytestmark = pytest.mark.integration
 
 H = 0.01
 SCENARIOS = ("unicycle_dtfl_circle", "car_dtfl_sine", "car_dtfl_sine_decay",
-             "car_dtfl_sine_pathspeed", "car_dtfl_poly", "car_dtfl_cassini")
+             "car_dtfl_sine_pathspeed", "car_dtfl_poly", "car_dtfl_cassini",
+             "trailer_adtfl_circle", "trailer_adtfl_sine")
 # References with a step at t = 10, which ecos's accumulated time sees one
 # row late: the engines are compared up to that row.
 STEP_AT = {"unicycle_dtfl_circle": 10.0, "car_dtfl_sine": 10.0}
+# (trailer_adtfl_circle's step at t = 20 is not one of them: 2000 additions of
+# 0.01 overshoot 20, so ecos sees it on its row.)
 # The issue's bounds on the tail distance (test_dtfl.py); ecos and our jacobi
 # loops carry one more step of delay than the Gauss-Seidel default.
 TAIL_LIMITS = {"unicycle_dtfl_circle": 1e-6, "car_dtfl_sine": 2e-3,
                "car_dtfl_sine_decay": 2e-3, "car_dtfl_sine_pathspeed": 5e-3,
-               "car_dtfl_poly": 1e-6, "car_dtfl_cassini": 1e-3}
-LAWS = {"UnicycleDTFL": UnicycleDTFL, "CarDTFL": CarDTFL}
+               "car_dtfl_poly": 1e-6, "car_dtfl_cassini": 1e-3,
+               "trailer_adtfl_circle": 1e-6, "trailer_adtfl_sine": 1e-3}
+LAWS = laws()
 @dataclass
 class Scenario:
     """One packed scenario and its runs (each computed once, on demand)."""

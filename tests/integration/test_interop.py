@@ -57,7 +57,7 @@ import pytest
 
 from pathfollow.controllers.paths import Path
 from pathfollow.controllers.tfl import CarTFL, UnicycleTFL
-from pathfollow.fmus.registry import plants
+from pathfollow.fmus.registry import laws, plants
 from pathfollow.closed_loop import sampled_loop
 from pathfollow.ssp.packing import pack
 from pathfollow.ssp.master import RunOptions, SimulationResult, simulate
@@ -71,12 +71,15 @@ PLANTS = plants()
 pytestmark = pytest.mark.integration
 
 H = 0.01
-SCENARIOS = ("unicycle_tfl_circle", "unicycle_tfl_line", "unicycle_tfl_sine", "car_tfl_sine")
+SCENARIOS = ("unicycle_tfl_circle", "unicycle_tfl_line", "unicycle_tfl_sine", "car_tfl_sine",
+             "trailer_atfl_circle")
+# The thesis's trailer start x01 is within 1e-4 of the path: no approach to see.
+APPROACHING = SCENARIOS[:4]
 # The foundation's bounds on the distance to the path at the end of a scenario
 # (tests/integration/test_closed_loop.py, TAIL_LIMITS).
 TAIL_LIMITS = {"unicycle_tfl_circle": 1e-6, "unicycle_tfl_line": 1e-6,
                "unicycle_tfl_sine": 2e-3, "car_tfl_sine": 2e-3}
-LAWS = {"UnicycleTFL": UnicycleTFL, "CarTFL": CarTFL}
+LAWS = laws()
 @dataclass
 class Scenario:
     """One packed scenario and its runs (each computed once, on demand)."""
@@ -191,7 +194,7 @@ def test_ecos_plant_outputs_equal_our_jacobi_run(scenarios, name):
         assert gap.max() < 1e-9, (column, gap.max(), int(gap.argmax()))
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("name", APPROACHING)
 def test_ecos_controller_outputs_run_one_row_ahead_of_ours(scenarios, name):
     """ecos's controller column at row k equals ours at row k + 1 (to 1e-9).
 
@@ -219,7 +222,7 @@ def test_ecos_controller_outputs_run_one_row_ahead_of_ours(scenarios, name):
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("name", APPROACHING)
 def test_ecos_run_converges_onto_the_path(scenarios, name):
     """At the SSD stop time ecos's robot is on the path: the foundation's bounds.
 
@@ -287,7 +290,7 @@ def test_libcosim_equals_our_jacobi_run_row_by_row(scenarios, name):
                               int(np.abs(lc.rows - ours.rows)[:, worst].argmax()))
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("name", APPROACHING)
 def test_libcosim_controller_rows_are_the_commands_held(scenarios, name):
     """libcosim reads outputs right after ``doStep`` and sets the transferred
     inputs only at the next step, without a refresh: its controller row
