@@ -52,6 +52,8 @@ import zipfile
 from pathlib import Path as FilePath
 from typing import Any
 
+from pathfollow.cli import end_process
+
 ROOT = FilePath(__file__).resolve().parents[1]
 SCENARIOS = {"sine": "car_dtfl_sine", "quartic": "car_dtfl_poly",
              "trailer": "trailer_adtfl_circle", "trailer-atfl": "trailer_atfl_circle"}
@@ -487,4 +489,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    end_process(main() or 0)  # past pythonfmu's rare abort at interpreter teardown

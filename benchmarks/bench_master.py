@@ -63,6 +63,7 @@ from pathfollow.ssp.packing import pack  # noqa: E402
 from interop import run_ecos, run_libcosim, run_simulate_ssp  # noqa: E402
 from pathfollow.ssp.master import RunOptions, simulate  # noqa: E402
 from pathfollow.scenarios import component_parameters, open_target  # noqa: E402
+from pathfollow.cli import end_process  # noqa: E402
 
 PLANTS = plants()
 
@@ -253,4 +254,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    end_process(main() or 0)  # past pythonfmu's rare abort at interpreter teardown

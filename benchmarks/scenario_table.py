@@ -29,6 +29,7 @@ from pathfollow.ssp.master import RunOptions, simulate  # noqa: E402
 from pathfollow.results import path_distance  # noqa: E402
 from pathfollow.scenarios import (component_parameters, controller_path, open_target,  # noqa: E402
                            scenario_names)
+from pathfollow.cli import end_process  # noqa: E402
 
 
 def figures(name: str, h: float, stop_time: float | None = None,
@@ -86,4 +87,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    end_process(main() or 0)  # past pythonfmu's rare abort at interpreter teardown

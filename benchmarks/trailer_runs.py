@@ -14,11 +14,11 @@ the switching law used the exact one. ``docs/trailer.md`` quotes it.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path as FilePath
 
 import numpy as np
 
+from pathfollow.cli import end_process
 from pathfollow.fmus.build import DEFAULT_BUILD_DIR
 from pathfollow.results import path_distance
 from pathfollow.scenarios import controller_path, open_target
@@ -96,4 +96,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    end_process(main())  # past pythonfmu's rare abort at interpreter teardown

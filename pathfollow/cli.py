@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-__all__ = ["main"]
+__all__ = ["main", "console", "end_process"]
 
 DEMO_SCENARIO = "car_dtfl_sine"
 """The headline scenario ``pathfollow demo`` runs."""
@@ -306,22 +306,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
-def console() -> None:
-    """The ``pathfollow`` command: :func:`main`, then end the process at once.
+def end_process(status: int) -> None:
+    """Flush the standard streams and end the process at once with ``status``.
 
-    Everything is written and flushed when ``main`` returns. The process then
-    ends with ``os._exit``, without the interpreter's teardown: pythonfmu's
-    native library has been seen (rarely, after an FMU reported fmi2Discard)
-    to abort with a corrupted heap while Python finalizes, which would turn
-    a clean exit status into SIGABRT after the results were written.
+    Skips the interpreter's teardown: pythonfmu's native library has been
+    seen (rarely, after a session with many FMUs) to abort with a corrupted
+    heap while Python finalizes, which would turn a clean exit status into
+    SIGABRT after the results were written. Everything must be written
+    before this is called.
     """
-    status = main()
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
         except (OSError, ValueError):  # a closed pipe: nothing more to say
             pass
     os._exit(status)
+
+
+def console() -> None:
+    """The ``pathfollow`` command: :func:`main`, then :func:`end_process`."""
+    end_process(main())
 
 
 if __name__ == "__main__":

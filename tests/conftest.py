@@ -1,12 +1,11 @@
 """Shared fixtures: the real FMUs, built once per test session."""
 from __future__ import annotations
 
-import os
-import sys
 from pathlib import Path
 
 import pytest
 
+from pathfollow.cli import end_process
 from pathfollow.fmus.build import build_all
 
 
@@ -33,9 +32,7 @@ def pytest_unconfigure(config: pytest.Config) -> None:
     teardown ("corrupted double-linked list") after a session that loaded
     many FMUs, which would turn a passing run into SIGABRT after its summary
     was printed (the `pathfollow` command ends the same way, for the same
-    reason). Everything is written and flushed by now.
+    reason, :func:`pathfollow.cli.end_process`). Everything is written by now.
     """
     if _EXIT_STATUS:
-        for stream in (sys.stdout, sys.stderr):
-            stream.flush()
-        os._exit(_EXIT_STATUS[-1])
+        end_process(_EXIT_STATUS[-1])
