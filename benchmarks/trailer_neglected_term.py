@@ -419,12 +419,7 @@ def plot_atfl(runs, out, law):
         xs = sol.y.T
         pts = np.array([output(x, {"wheelbase": 0.1, "hitch_length": 0.1}) for x in xs])
         fig, ax = plt.subplots(1, 2, figsize=(11, 4.8))
-        th = np.linspace(0, 2 * np.pi, 400)
-        ax[0].plot(np.cos(th), np.sin(th), "k--", lw=0.8, label="path")
-        ax[0].plot(pts[:, 0], pts[:, 1], label="trailer axle")
-        ax[0].plot(xs[:, 0], xs[:, 1], lw=0.8, label="car rear axle")
-        ax[0].set_aspect("equal")
-        ax[0].legend()
+        draw_on_circle(ax[0], xs, pts)
         ax[0].set_title(f"ATFL from {name}, v = {vv} ({law_label})")
         xi = np.array([law.xi(x, (vv, 0.1, 0.1)) for x in xs])
         for i in range(4):
@@ -602,12 +597,7 @@ def plot_adtfl(runs, readings, out):
         ref = np.array([lg[1] for lg in run["logs"]])
         xi = np.array([lg[0][1] for lg in run["logs"]])
         fig, ax = plt.subplots(1, 3, figsize=(15, 4.6))
-        th = np.linspace(0, 2 * np.pi, 400)
-        ax[0].plot(np.cos(th), np.sin(th), "k--", lw=0.8, label="path")
-        ax[0].plot(pts[:, 0], pts[:, 1], label="trailer axle")
-        ax[0].plot(xs[:, 0], xs[:, 1], lw=0.8, label="car rear axle")
-        ax[0].set_aspect("equal")
-        ax[0].legend()
+        draw_on_circle(ax[0], xs, pts)
         ax[0].set_title(f"ADTFL, reading {rname}, from {name}")
         ax[1].plot(t, eta[:, 0], label="eta2")
         ax[1].plot(t, ref, "k--", label="eta2_ref")
@@ -625,6 +615,16 @@ def plot_adtfl(runs, readings, out):
         fig.savefig(fn, dpi=110)
         plt.close(fig)
         print(f"  figure: {fn}")
+
+
+def draw_on_circle(ax, xs, pts) -> None:
+    """The unit circle, the trailer axle's and the car's rear axle's paths."""
+    th = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(np.cos(th), np.sin(th), "k--", lw=0.8, label="path")
+    ax.plot(pts[:, 0], pts[:, 1], label="trailer axle")
+    ax.plot(xs[:, 0], xs[:, 1], lw=0.8, label="car rear axle")
+    ax.set_aspect("equal")
+    ax.legend()
 
 
 def main(argv=None) -> int:

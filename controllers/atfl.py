@@ -178,11 +178,9 @@ class TrailerADTFL(DynamicTransverseLaw):
             ("k5", -1.0, "Tangential gain k5 < 0 in v_| = k5 (eta2 - eta2_ref) + k6 eta3 "
              "(as 3.18) [1/s^2]"),
             ("k6", -2.0, "Tangential gain k6 < 0 [1/s]"),
-        )),
+        ), 2),  # zeta1, zeta2 are the thesis's x6, x7 (4.15)
         *model_parameters(TRAILER),
         *STEERING_PARAMETERS,
-        LawParameter("zeta1_0", "Real", 0.0, "Initial extension state zeta1 (x6) [m/s]"),
-        LawParameter("zeta2_0", "Real", 0.0, "Initial extension state zeta2 (x7) [m/s^2]"),
     )
 
     def _diagnostic_terms(self, model: SymbolicModel, terms: Linearization) -> list[sympy.Expr]:

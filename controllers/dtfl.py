@@ -215,7 +215,13 @@ class DynamicTransverseLaw(PathFollowingLaw):
         return (-sum(math.comb(n, i) * z[i] for i in range(n)),)
 
 
-def dynamic_parameters(gains: tuple[tuple[str, float, str], ...]) -> tuple:
+def dynamic_parameters(gains: tuple[tuple[str, float, str], ...], order: int) -> tuple:
+    """The parameters of a dynamic law: path, speed, gains, design, limits, extension starts.
+
+    ``gains`` are ``(name, default, description)`` of the named gains; ``order``
+    the number of extension states (``zeta1_0 .. zeta<order>_0``).
+    """
+    units = ("m/s", "m/s^2", "m/s^3", "m/s^4")
     return (
         *PATH_PARAMETERS,
         LawParameter("v_nominal", "Real", 1.0, "Nominal speed: v = v_nominal + zeta1 [m/s]",
@@ -231,6 +237,8 @@ def dynamic_parameters(gains: tuple[tuple[str, float, str], ...]) -> tuple:
         LawParameter("u1_max", "Real", 20.0, "Limit |u1| <= u1_max on the rate of the last "
                      "extension state [m/s^r]", bounds=POSITIVE),
         *POLICY_PARAMETERS,
+        *(LawParameter(f"zeta{i + 1}_0", "Real", 0.0,
+                       f"Initial extension state zeta{i + 1} [{units[i]}]") for i in range(order)),
     )
 
 
@@ -271,8 +279,7 @@ class UnicycleDTFL(DynamicTransverseLaw):
             ("k1", -9.0, "Transversal gain k1 < 0 in v_t = k1 xi1 + k2 xi2 (2.12) [1/s^2]"),
             ("k2", -6.0, "Transversal gain k2 < 0 (2.12) [1/s]"),
             ("k3", -1.0, "Tangential gain k3 < 0 in v_| = k3 (eta2 - eta2_ref) (2.24) [1/s]"),
-        )),
-        LawParameter("zeta1_0", "Real", 0.0, "Initial extension state zeta1 [m/s]"),
+        ), 1),
     )
 
 
@@ -296,9 +303,7 @@ class CarDTFL(DynamicTransverseLaw):
             ("k5", -1.0, "Tangential gain k5 < 0 in v_| = k5 (eta2 - eta2_ref) + k6 eta3 "
              "(3.18, k4 = 0) [1/s^2]"),
             ("k6", -2.0, "Tangential gain k6 < 0 (3.18) [1/s]"),
-        )),
+        ), 2),
         *model_parameters(CAR),
         *STEERING_PARAMETERS,
-        LawParameter("zeta1_0", "Real", 0.0, "Initial extension state zeta1 [m/s]"),
-        LawParameter("zeta2_0", "Real", 0.0, "Initial extension state zeta2 [m/s^2]"),
     )
