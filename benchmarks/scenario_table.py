@@ -6,7 +6,8 @@ Usage::
                                         [--build-dir DIR] [NAME ...]
 
 For each scenario (all by default) it runs our master in both modes and
-prints: the time at which the distance to the path first falls below 1e-3,
+prints: the time at which the distance to the path (for a trajectory tracker:
+to its moving target) first falls below 1e-3,
 the largest distance over the last 20 % of the run (Gauss-Seidel, and
 Jacobi as ecos runs it), for the dynamic laws the largest speed error
 |eta2 - eta2_ref| over the last 20 %, and the smallest singularity margins
@@ -45,14 +46,18 @@ def figures(name: str, h: float, stop_time: float | None = None,
         if result.error:
             raise SystemExit(f"{name} ({mode}): {result.error}")
         t = result.column("time")
-        d = path_distance(path, result.column("plant.px"), result.column("plant.py"))
+        if path is not None:
+            d = path_distance(path, result.column("plant.px"), result.column("plant.py"))
+        else:  # a trajectory tracker: the distance to its moving target
+            d = np.hypot(result.column("controller.x_e"), result.column("controller.y_e"))
         tail = slice(int(0.8 * (len(t) - 1)), None)
         out[f"tail {mode}"] = float(d[tail].max())
         if mode == "jacobi":
             continue
         reached = np.flatnonzero(d < 1e-3)
         out["reach"] = float(t[reached[0]]) if reached.size else float("nan")
-        out["margin"] = float(result.column("controller.margin").min())
+        if "controller.margin" in result.columns:
+            out["margin"] = float(result.column("controller.margin").min())
         if "controller.tube_margin" in result.columns:
             out["tube"] = float(result.column("controller.tube_margin").min())
         if "speed_ref" in params:
@@ -82,8 +87,9 @@ def main() -> None:
         f = figures(name, args.step_size, args.stop_time, args.build_dir)
         speed = f"{f['speed']:.1e}" if "speed" in f else "-"
         tube = f"{f['tube']:.2f}" if "tube" in f else "-"
+        margin = f"{f['margin']:.2f}" if "margin" in f else "-"
         print(f"| `{name}` | {f['reach']:.1f} s | {f['tail gauss-seidel']:.1e} "
-              f"| {f['tail jacobi']:.1e} | {speed} | {f['margin']:.2f} | {tube} |")
+              f"| {f['tail jacobi']:.1e} | {speed} | {margin} | {tube} |")
 
 
 if __name__ == "__main__":

@@ -17,9 +17,10 @@ from . import approximation, implicitization  # noqa: F401  (chapter 5 forms)
 from .dtfl import CarDTFL, DynamicTransverseLaw, UnicycleDTFL
 from .tfl import CarTFL, TransverseFeedbackLaw, UnicycleTFL
 from .atfl import TrailerADTFL, TrailerATFL
+from .tracking import UnicycleTracking
 
 __all__ = ["CarDTFL", "CarTFL", "Command", "ControlLaw", "DynamicTransverseLaw", "Evaluation",
            "ExpressionError", "LawOutput", "LawParameter", "Linearization", "ParameterError",
            "Path", "PathError", "PathFollowingLaw", "PathSpec", "Projection",
-           "TrailerADTFL", "TrailerATFL", "TransversalChain", "TransverseFeedbackLaw", "UnicycleDTFL", "UnicycleTFL",
+           "TrailerADTFL", "TrailerATFL", "TransversalChain", "TransverseFeedbackLaw", "UnicycleDTFL", "UnicycleTFL", "UnicycleTracking",
            "lie_derivative", "linearize", "parse_expression", "transversal_chain"]

@@ -68,6 +68,7 @@ FMUS: tuple[FmuEntry, ...] = (
     _law("CarDTFL", "controllers.dtfl"),
     _law("TrailerATFL", "controllers.atfl"),
     _law("TrailerADTFL", "controllers.atfl"),
+    _law("UnicycleTracking", "controllers.tracking"),
 )
 """Every FMU of the project, plants first."""
 

@@ -195,11 +195,18 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
     ax.set_title("output space")
 
     ax = fig.add_subplot(grid[1, 0])
-    for name in (c for c in result.columns if c.startswith("controller.xi")):
+    states = [c for c in result.columns if c.startswith("controller.xi")]
+    panel = "transversal states"
+    if not states:  # a trajectory tracker: its errors in the robot's frame (2.28)
+        states = [f"controller.{n}" for n in ("x_e", "y_e", "theta_e")
+                  if f"controller.{n}" in result.columns]
+        panel = "tracking errors"
+    for name in states:
         ax.plot(t, result.column(name), label=name.split(".")[1])
     ax.set_xlabel("t [s]")
-    ax.set_title("transversal states")
-    ax.legend(loc="best")
+    ax.set_title(panel)
+    if states:
+        ax.legend(loc="best")
 
     ax = fig.add_subplot(grid[1, 1])
     if "controller.v" in result.columns:

@@ -309,5 +309,21 @@ SCENARIOS: tuple[Scenario, ...] = (
             path_l0=-10.0, path_l1=40.0, path_closed=False, v_nominal=1.0),
         stop_time=20,
     ),
+    Scenario(
+        name="unicycle_tracking_circle",
+        description=(
+            "Fig. 2.9: unicycle, trajectory tracking (Kanayama, thesis 2.3.1) of (cos t, sin t) "
+            "from (0, 1.2): the comparison law"),
+        comment=(
+            "Thesis Fig. 2.9: reference (x_r, y_r) = (cos t, sin t), start x(0) = 0, y(0) = "
+            "1.2; the thesis gives no heading or gains: theta0 = 0, the published law of [30] "
+            "with k_x = 2, k_y = 4, k_theta = 4 (error poles near -2 at v_r = 1); its (2.30) "
+            "is garbled (docs/errata.md)."),
+        plant="Unicycle",
+        plant_parameters=dict(x0=0.0, y0=1.2, theta0=0.0),
+        controller="UnicycleTracking",
+        controller_parameters=dict(ref_x="cos(t)", ref_y="sin(t)"),
+        stop_time=20,
+    ),
 )
 """Every shipped scenario, in file-name order."""
