@@ -115,3 +115,17 @@ def test_fmus_run_their_own_embedded_sources(fmu_dir, tmp_path):
     ours, runtime, location = done.stdout.split()
     assert ours == "0" and int(runtime) > 5
     assert "/resources/pathfollow_rt_" in location
+
+
+def test_tracking_scenario_through_the_fmus(fmu_dir):
+    """Fig. 2.9's tracker under our master: the target is reached (tracking error
+    below 1e-6 after 10 s) and the robot then runs on the unit circle."""
+    from support import run
+
+    result, path = run("unicycle_tracking_circle", fmu_dir)
+    assert path is None and result.error is None
+    t = result.column("time")
+    error = np.hypot(result.column("controller.x_e"), result.column("controller.y_e"))
+    assert error[0] > 1.0 and error[t >= 10.0].max() < 1e-6
+    radius = np.hypot(result.column("plant.px"), result.column("plant.py"))
+    assert np.abs(radius[t >= 10.0] - 1.0).max() < 1e-6

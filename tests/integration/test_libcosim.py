@@ -90,7 +90,7 @@ def test_libcosimpy_and_its_native_library_load():
 # One scenario per controller model (the others differ only in values; all
 # run in libcosim in test_interop.py and test_dtfl_interop.py).
 ONE_PER_MODEL = ("unicycle_tfl_line", "car_tfl_sine", "unicycle_dtfl_circle", "car_dtfl_sine",
-                 "trailer_atfl_circle", "trailer_adtfl_circle")
+                 "trailer_atfl_circle", "trailer_adtfl_circle", "unicycle_tracking_circle")
 
 
 def test_one_per_model_covers_every_model(fmu_dir):
