@@ -18,9 +18,13 @@ from .dtfl import CarDTFL, DynamicTransverseLaw, UnicycleDTFL
 from .tfl import CarTFL, TransverseFeedbackLaw, UnicycleTFL
 from .atfl import TrailerADTFL, TrailerATFL
 from .tracking import UnicycleTracking
+from .sliding_mode import UnicycleSlidingMode
+from .pursuit import CarPurePursuit, CarStanley
 
-__all__ = ["CarDTFL", "CarTFL", "Command", "ControlLaw", "DynamicTransverseLaw", "Evaluation",
-           "ExpressionError", "LawOutput", "LawParameter", "Linearization", "ParameterError",
-           "Path", "PathError", "PathFollowingLaw", "PathSpec", "Projection",
-           "TrailerADTFL", "TrailerATFL", "TransversalChain", "TransverseFeedbackLaw", "UnicycleDTFL", "UnicycleTFL", "UnicycleTracking",
-           "lie_derivative", "linearize", "parse_expression", "transversal_chain"]
+__all__ = ["CarDTFL", "CarPurePursuit", "CarStanley", "CarTFL", "Command", "ControlLaw",
+           "DynamicTransverseLaw", "Evaluation", "ExpressionError", "LawOutput",
+           "LawParameter", "Linearization", "ParameterError", "Path", "PathError",
+           "PathFollowingLaw", "PathSpec", "Projection", "TrailerADTFL", "TrailerATFL",
+           "TransversalChain", "TransverseFeedbackLaw", "UnicycleDTFL", "UnicycleSlidingMode",
+           "UnicycleTFL", "UnicycleTracking", "lie_derivative", "linearize",
+           "parse_expression", "transversal_chain"]

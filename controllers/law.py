@@ -14,8 +14,8 @@ from typing import Any, ClassVar, Iterator, Literal, Mapping, Sequence
 
 from .errors import ExpressionError, ParameterError, PathError, one_line
 
-__all__ = ["Interval", "POSITIVE", "LawParameter", "LawOutput", "Evaluation", "ControlLaw",
-           "symbolic_work"]
+__all__ = ["Interval", "POSITIVE", "NONNEGATIVE", "LawParameter", "LawOutput", "Evaluation",
+           "ControlLaw", "symbolic_work"]
 
 ParameterType = Literal["Real", "Integer", "Boolean", "String"]
 
@@ -40,12 +40,14 @@ def symbolic_work(what: str) -> Iterator[None]:
 
 @dataclass(frozen=True)
 class Interval:
-    """An open interval a Real parameter must lie in.
+    """An interval a Real parameter must lie in, open unless ``low_closed``.
 
     Attributes
     ----------
     low, high : float
         The bounds (excluded); ``math.inf`` for none.
+    low_closed : bool
+        Whether ``low`` itself is allowed (a gain that may be switched off).
     text : str, optional
         How the message writes the interval (``"(0, pi/2)"``); by default
         ``(low, high)``, or "positive" for ``(0, inf)``.
@@ -54,19 +56,23 @@ class Interval:
     low: float = -math.inf
     high: float = math.inf
     text: str | None = None
+    low_closed: bool = False
 
     def problem(self, value: float) -> str | None:
         """Return what is wrong with ``value`` (``"must be positive, got 0"``), or None."""
-        if self.low < value < self.high:
+        if self.low < value < self.high or (self.low_closed and value == self.low):
             return None
         if self.text is None and self.low == 0.0 and self.high == math.inf:
-            return f"must be positive, got {value:g}"
-        text = self.text or f"({self.low:g}, {self.high:g})"
+            return f"must be {'>= 0' if self.low_closed else 'positive'}, got {value:g}"
+        text = self.text or f"{'[' if self.low_closed else '('}{self.low:g}, {self.high:g})"
         return f"must lie in {text}, got {value:g}"
 
 
 POSITIVE = Interval(0.0, math.inf)
 """The interval of a positive parameter (a limit, a length)."""
+
+NONNEGATIVE = Interval(0.0, math.inf, low_closed=True)
+"""The interval of a parameter that may be 0 (a gain that may be switched off)."""
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ from .law import (POSITIVE, ControlLaw, Evaluation, Interval, LawOutput, LawPara
 from .lie import (Linearization, closest_point_rate, compile_with_jet, lie_derivative,
                   opaque_curve, opaque_output)
 from .path_setup import form_messages, path_from_params
-from .policy import Alarm, Episodes, limit_steering, saturate
+from .policy import Alarm, CommandLimits
 
 __all__ = ["SymbolicModel", "symbolic_model", "Command", "PathFollowingLaw",
            "POLICY_PARAMETERS", "STEERING_PARAMETERS", "model_parameters"]
@@ -231,8 +231,9 @@ class PathFollowingLaw(ControlLaw):
         # Last finite diagnostics, reported while the law escapes: NaN never leaves it.
         self._diagnostics: tuple[float, ...] = (0.0,) * self.diagnostic_count
         self._eta1 = 0.0
-        self._alarms = {k: Alarm() for k in ("margin", "tube", "state", "steering")}
-        self._limits = Episodes()
+        self._alarms = {k: Alarm() for k in ("margin", "tube", "state")}
+        self._limits = CommandLimits(self.omega_max, self.rate_limits, self.phi_max,
+                                     self.plant.steering)
 
     # -- what a law module provides -------------------------------------------
     def _configure(self) -> None:
@@ -362,21 +363,6 @@ class PathFollowingLaw(ControlLaw):
         return -y[self.plant.steering]
 
     def _limit(self, y: Sequence[float], command: Command, notes: list[str]) -> Command:
-        """The shared limits: rates, ``omega_max``, then the steering limit."""
-        omega = saturate(command.omega, self.omega_max)
-        rates = tuple(map(saturate, command.rates, self.rate_limits))
-        if self._limits.update(omega != command.omega or rates != command.rates):
-            names = [*(f"u{i + 1}" for i in range(len(rates))), "omega"]
-            raw = (*command.rates, command.omega)
-            limits = (*self.rate_limits, self.omega_max)
-            listing = ", ".join(f"{n} = {v:.3g} (|{n}| <= {m:g})"
-                                for n, v, m in zip(names, raw, limits))
-            notes.append(f"command limited: {listing} ({self._limits.totals()})")
-        if self.phi_max is not None and math.isfinite(y[self.plant.steering]):
-            phi = y[self.plant.steering]
-            omega, active = limit_steering(phi, omega, self.phi_max)
-            if self._alarms["steering"].update(active, not active):
-                notes.append(f"steering rate limited at steering angle {phi:.3g} to keep "
-                             f"|phi| below phi_max = {self.phi_max:g}")
+        """The shared limits (:class:`~controllers.policy.CommandLimits`)."""
+        omega, rates = self._limits.apply(y, command.omega, command.rates, notes)
         return Command(omega, command.margin, command.margin_note, rates)
-

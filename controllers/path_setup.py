@@ -16,7 +16,7 @@ from .implicitization import piecewise_implicit
 from .law import LawParameter, symbolic_work
 from .paths import Path, PathSpec
 
-__all__ = ["PATH_PARAMETERS", "IMPLICIT_METHODS", "implicit_form", "path_from_params",
+__all__ = ["PATH_PARAMETERS", "CURVE_PARAMETERS", "IMPLICIT_METHODS", "implicit_form", "path_from_params",
            "path_only", "form_messages"]
 
 IMPLICIT_METHODS = ("distance", "chebyshev", "bernstein-lsq", "bernstein")
@@ -46,6 +46,11 @@ PATH_PARAMETERS = (
                  "piece [m]"),
 )
 """Path parameters shared by every path-following law (contract)."""
+
+CURVE_PARAMETERS = tuple(p for p in PATH_PARAMETERS
+                         if p.name in ("path_x", "path_y", "path_l0", "path_l1", "path_closed"))
+"""The path parameters of a law that needs only the curve, not its implicit form
+(the geometric comparison laws: sliding mode, pure pursuit, Stanley)."""
 
 
 def implicit_form(path: Path, method: str = "distance", pieces: int = 0,
@@ -113,7 +118,7 @@ def path_only(p: Mapping[str, Any], name: str) -> Path:
     take seconds.
     """
     with symbolic_work(name):
-        return Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p["path_implicit"],
+        return Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p.get("path_implicit", ""),
                              l0=float(p["path_l0"]), l1=float(p["path_l1"]),
                              closed=bool(p["path_closed"])))
 

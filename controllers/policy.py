@@ -9,6 +9,8 @@ never as NaN. The pieces here are the policy's parts; the base
   singularity at ``+-pi/2``;
 * :func:`damped_solve` inverts a decoupling matrix, damped where it is
   nearly singular;
+* :class:`CommandLimits` applies the rate limits, ``omega_max`` and the
+  steering limit to a law's command and says when they acted;
 * :class:`Alarm` logs a condition once when it starts and re-arms once it
   has clearly cleared (hysteresis); :class:`Episodes` logs a recurring one
   on its 1st, 10th, 100th... episode with totals.
@@ -18,7 +20,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-__all__ = ["Alarm", "Episodes", "STEERING_TIME", "limit_steering", "saturate", "damped_solve"]
+__all__ = ["Alarm", "Episodes", "CommandLimits", "STEERING_TIME", "limit_steering", "saturate", "damped_solve"]
 
 
 class Alarm:
@@ -144,3 +146,53 @@ def damped_solve(d: Sequence[Sequence[float]], w: Sequence[float],
     y1 = (m22 * w[0] - m12 * w[1]) / det_m
     y2 = (m11 * w[1] - m12 * w[0]) / det_m
     return a * y1 + c * y2, b * y1 + e * y2, margin
+
+
+class CommandLimits:
+    """The limits on every law's command, applied in one place, logged per episode.
+
+    Parameters
+    ----------
+    omega_max : float
+        ``|omega| <= omega_max`` (the plant's turn or steering rate).
+    rate_limits : sequence of float
+        Limits of the rates of the law's internal states (``u1``...).
+    phi_max : float, optional
+        The steering limit (:func:`limit_steering`), for a plant that steers.
+    steering : int, optional
+        Index of the steering angle in the plant state.
+    """
+
+    def __init__(self, omega_max: float, rate_limits: Sequence[float] = (),
+                 phi_max: float | None = None, steering: int | None = None) -> None:
+        self.omega_max = omega_max
+        self.rate_limits = tuple(rate_limits)
+        self.phi_max = phi_max if steering is not None else None
+        self.steering = steering
+        self._episodes = Episodes()
+        self._steering_alarm = Alarm()
+
+    def apply(self, y: Sequence[float], omega: float, rates: Sequence[float],
+              notes: list[str]) -> tuple[float, tuple[float, ...]]:
+        """Return ``(omega, rates)`` limited at plant state ``y``; append log lines to ``notes``.
+
+        The rates and ``omega`` are clipped to their limits (NaN becomes 0),
+        then the steering rate is cut near ``phi_max``.
+        """
+        rates = tuple(rates)
+        limited = saturate(omega, self.omega_max)
+        limited_rates = tuple(map(saturate, rates, self.rate_limits))
+        if self._episodes.update(limited != omega or limited_rates != rates):
+            names = [*(f"u{i + 1}" for i in range(len(rates))), "omega"]
+            raw = (*rates, omega)
+            limits = (*self.rate_limits, self.omega_max)
+            listing = ", ".join(f"{n} = {v:.3g} (|{n}| <= {m:g})"
+                                for n, v, m in zip(names, raw, limits))
+            notes.append(f"command limited: {listing} ({self._episodes.totals()})")
+        if self.phi_max is not None and math.isfinite(y[self.steering]):
+            phi = y[self.steering]
+            limited, active = limit_steering(phi, limited, self.phi_max)
+            if self._steering_alarm.update(active, not active):
+                notes.append(f"steering rate limited at steering angle {phi:.3g} to keep "
+                             f"|phi| below phi_max = {self.phi_max:g}")
+        return limited, limited_rates

@@ -28,7 +28,7 @@ from ..plants.unicycle import UNICYCLE
 from .errors import ParameterError, PathError
 from .expressions import differentiate, parse_expression
 from .law import POSITIVE, ControlLaw, Evaluation, LawOutput, LawParameter, symbolic_work
-from .policy import Episodes, saturate
+from .policy import CommandLimits
 
 __all__ = ["UnicycleTracking"]
 
@@ -83,7 +83,7 @@ class UnicycleTracking(ControlLaw):
             self._reference = sympy.lambdify([t], exprs, modules="math", cse=True)
         self.k_x, self.k_y, self.k_theta = (float(p[k]) for k in ("k_x", "k_y", "k_theta"))
         self.omega_max = float(p["omega_max"])
-        self._limits = Episodes()
+        self._limits = CommandLimits(self.omega_max)
         if self._targets(0.0)[2] < _MIN_SPEED:
             raise ParameterError(f"{self.model_name}: ref_x, ref_y: the reference trajectory "
                                  "does not move at t = 0 (zero speed: its heading theta_r and "
@@ -114,9 +114,6 @@ class UnicycleTracking(ControlLaw):
         theta_e = math.atan2(math.sin(theta_r - theta), math.cos(theta_r - theta))
         v = v_r * math.cos(theta_e) + self.k_x * x_e
         omega_raw = omega_r + v_r * (self.k_y * y_e + self.k_theta * math.sin(theta_e))
-        omega = saturate(omega_raw, self.omega_max)
-        warning = None
-        if self._limits.update(omega != omega_raw):
-            warning = (f"command limited: omega = {omega_raw:.3g} (|omega| <= "
-                       f"{self.omega_max:g}) ({self._limits.totals()})")
-        return Evaluation((v, omega, x_e, y_e, theta_e, x_r, y_r), warning)
+        notes: list[str] = []
+        omega, _ = self._limits.apply(y, omega_raw, (), notes)
+        return Evaluation((v, omega, x_e, y_e, theta_e, x_r, y_r), "; ".join(notes) or None)

@@ -69,6 +69,9 @@ FMUS: tuple[FmuEntry, ...] = (
     _law("TrailerATFL", "controllers.atfl"),
     _law("TrailerADTFL", "controllers.atfl"),
     _law("UnicycleTracking", "controllers.tracking"),
+    _law("UnicycleSlidingMode", "controllers.sliding_mode"),
+    _law("CarPurePursuit", "controllers.pursuit"),
+    _law("CarStanley", "controllers.pursuit"),
 )
 """Every FMU of the project, plants first."""
 

@@ -173,6 +173,45 @@ SCENARIOS: tuple[Scenario, ...] = (
         stop_time=20,
     ),
     Scenario(
+        name="car_purepursuit_sine",
+        description=(
+            "Beyond 2.3: car-like robot, pure pursuit on sigma = (l, cos l), speed ref (3.26) as "
+            "car_dtfl_sine: the comparison law"),
+        comment=(
+            "Pure pursuit (Coulter 1992) against car_dtfl_sine: the same path, start, model and "
+            "speed reference (3.26), -0.5 then -1 at t = 10 (negative: travel towards -x). "
+            "Tuned on a grid (lookahead 0.3, 0.5, 1 m x lookahead_gain 0, 0.1, 0.25 s; this "
+            "reference and -2 m/s from plant.y0 = 1.3; h = 0.01 and 0.05): 0.3 m + 0.1 s |v| "
+            "is the smallest tail error that stays stable in all four (0.3 m alone diverges at "
+            "2 m/s, h = 0.05). Steering servo gain 10 1/s. The 2 m/s comparison: README, "
+            "pathfollow compare."),
+        plant="Car",
+        plant_parameters=dict(x0=0.0, y0=0.3, theta0=math.pi, phi0=0.0, wheelbase=1.0),
+        controller="CarPurePursuit",
+        controller_parameters=dict(path_x="l", path_y="cos(l)", path_closed=False,
+            path_l0=-40.0, path_l1=10.0, speed_ref="-0.5 - 0.5*step(t - 10)", wheelbase=1.0,
+            lookahead=0.3, lookahead_gain=0.1),
+        stop_time=20,
+    ),
+    Scenario(
+        name="car_stanley_sine",
+        description=(
+            "Beyond 2.3: car-like robot, Stanley on sigma = (l, cos l), speed ref (3.26) as "
+            "car_dtfl_sine: the comparison law"),
+        comment=(
+            "Stanley (Thrun et al. 2006) against car_dtfl_sine: the same path, start, model and "
+            "speed reference (3.26), -0.5 then -1 at t = 10. Cross-track gain 1 1/s, softening "
+            "0.1 m/s, steering servo gain 10 1/s. Stanley steers the front axle onto the path; "
+            "the path error is measured, as for every law, at the rear axle (the car's output "
+            "point (3.2))."),
+        plant="Car",
+        plant_parameters=dict(x0=0.0, y0=0.3, theta0=math.pi, phi0=0.0, wheelbase=1.0),
+        controller="CarStanley",
+        controller_parameters=dict(path_x="l", path_y="cos(l)", path_closed=False,
+            path_l0=-40.0, path_l1=10.0, speed_ref="-0.5 - 0.5*step(t - 10)", wheelbase=1.0),
+        stop_time=20,
+    ),
+    Scenario(
         name="car_tfl_sine",
         description=(
             "Fig. 3.9: car-like robot, fixed-speed TFL (3.32) on y = cos(x), v = 1; robustness "
@@ -270,6 +309,25 @@ SCENARIOS: tuple[Scenario, ...] = (
         stop_time=20,
     ),
     Scenario(
+        name="unicycle_smc_sine",
+        description=(
+            "Fig. 2.10: unicycle, sliding-mode path following (thesis 2.3.2) on y = sin(x), v = "
+            "1, from the start of unicycle_tfl_sine: the comparison law"),
+        comment=(
+            "Thesis Fig. 2.10: the thesis states neither start nor gains; the start is "
+            "unicycle_tfl_sine's (1 m above the curve at x = 0, heading +x), so that the two "
+            "compare directly. omega = -M sgn(s_theta) with M = 3 rad/s (above max "
+            "|theta_ref'|, about 2 rad/s here) and theta_ref = psi - atan(c e), c = 1 1/m (the "
+            "thesis leaves theta_ref open). The boundary-layer variants: --set "
+            "controller.switching=tanh (or sat)."),
+        plant="Unicycle",
+        plant_parameters=dict(x0=0.0, y0=1.0, theta0=0.0),
+        controller="UnicycleSlidingMode",
+        controller_parameters=dict(path_x="l", path_y="sin(l)", path_l0=-10.0, path_l1=40.0,
+            path_closed=False, v_nominal=1.0, M=3.0, c=1.0, switching="sign"),
+        stop_time=20,
+    ),
+    Scenario(
         name="unicycle_tfl_circle",
         description="Fig. 2.4: unicycle, fixed-speed TFL (2.10, 2.12) on the unit circle, v = 1",
         comment=(
@@ -277,6 +335,23 @@ SCENARIOS: tuple[Scenario, ...] = (
             "starts outside the circle, below it, heading +x."),
         plant="Unicycle",
         plant_parameters=dict(x0=0.3, y0=-1.5, theta0=0.0),
+        controller="UnicycleTFL",
+        controller_parameters=dict(path_x="cos(l)", path_y="sin(l)",
+            path_implicit="x**2 + y**2 - 1", path_l0=0.0, path_l1=2 * math.pi, path_closed=True,
+            v_nominal=1.0),
+        stop_time=20,
+    ),
+    Scenario(
+        name="unicycle_tfl_circle_fig29",
+        description=(
+            "Fig. 2.9: unicycle, fixed-speed TFL on the unit circle from the tracker's start (0, "
+            "1.2): the path-following side of the comparison"),
+        comment=(
+            "Thesis Fig. 2.9, the TFL run beside unicycle_tracking_circle: the same start x(0) "
+            "= 0, y(0) = 1.2, theta0 = 0, v = 1 (the tracker's reference speed), the default "
+            "transversal gains."),
+        plant="Unicycle",
+        plant_parameters=dict(x0=0.0, y0=1.2, theta0=0.0),
         controller="UnicycleTFL",
         controller_parameters=dict(path_x="cos(l)", path_y="sin(l)",
             path_implicit="x**2 + y**2 - 1", path_l0=0.0, path_l1=2 * math.pi, path_closed=True,

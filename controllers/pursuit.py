@@ -1,0 +1,225 @@
+"""Pure pursuit and Stanley for the car-like robot: the trackers robotics users reach for.
+
+Beyond the thesis. Both compute a *steering angle* from the path frame:
+
+* **Pure pursuit** (Coulter 1992; MATLAB's ``controllerPurePursuit``,
+  PythonRobotics' ``pure_pursuit``): the goal point ``g`` lies a lookahead
+  distance ``L_d = lookahead + lookahead_gain |v|`` of arc length ahead of
+  the rear axle's closest point; the circle through the rear axle, tangent
+  to the heading, through ``g`` has curvature ``2 sin(alpha) / |g - p|``
+  (``alpha`` the bearing of ``g`` from the heading), so
+  ``phi_ref = atan(l 2 sin(alpha) / |g - p|)``.
+* **Stanley** (Thrun et al. 2006; MATLAB's ``lateralControllerStanley``,
+  PythonRobotics' ``stanley_controller``): at the front axle, the heading
+  error plus a cross-track term, ``phi_ref = psi - theta - atan(k e_f /
+  (k_soft + |v|))`` (``e_f`` the front axle's offset, left positive).
+
+Our car (3.1) is steered through the steering *rate*, so the angle is
+servoed: ``omega = k_steer (phi_ref - phi)`` with ``|phi_ref| <= phi_max``,
+then the shared limits (``omega_max``, the steering limit).
+
+Speed. Both follow the same speed reference as the dynamic TFL laws,
+``speed_ref`` = ``eta2_ref(t, eta1)``, the signed speed of the closest point
+along the path (its sign the direction of travel; the car drives forward).
+The loop is the reference fed forward with an integral correction on the
+measured path speed,
+
+    v = clip(|eta2_ref| + zeta, 0, speed_max),   zeta' = k_speed (|eta2_ref| - |eta2|),
+
+``eta2 = v (t . heading) / (1 - kappa d)`` the closest point's speed, so
+that off the path (heading error, offset on a bend) the path speed still
+converges to the reference; the integral stops while ``v`` is at a bound.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Mapping, Sequence
+
+import sympy
+
+from ..plants.car import CAR
+from .errors import ParameterError
+from .expressions import parse_expression
+from .geometric import GeometricPathLaw, PathFrame, wrap_angle
+from .law import NONNEGATIVE, POSITIVE, Evaluation, LawOutput, LawParameter, symbolic_work
+from .path_law import STEERING_PARAMETERS, model_parameters
+from .path_setup import CURVE_PARAMETERS
+
+__all__ = ["SteeringAngleLaw", "CarPurePursuit", "CarStanley"]
+
+SPEED_PARAMETERS = (
+    LawParameter("speed_ref", "String", "1", "eta2_ref(t, eta1): the signed speed of the "
+                 "closest point along the path, as for the dynamic TFL laws; its sign is the "
+                 "direction of travel (the car drives forward) [m/s]"),
+    LawParameter("k_speed", "Real", 2.0, "Integral gain of the speed loop zeta' = k_speed "
+                 "(|eta2_ref| - |eta2|); 0: the reference fed forward only [1/s]",
+                 bounds=NONNEGATIVE),
+    LawParameter("speed_max", "Real", 5.0, "Speed limit: 0 <= v <= speed_max [m/s]",
+                 bounds=POSITIVE),
+    LawParameter("zeta0", "Real", 0.0, "Initial state of the speed loop's integral [m/s]"),
+)
+
+SERVO_PARAMETERS = (
+    *model_parameters(CAR),
+    LawParameter("k_steer", "Real", 10.0, "Steering servo gain: omega = k_steer (phi_ref - "
+                 "phi) [1/s]", bounds=POSITIVE),
+    *STEERING_PARAMETERS,
+    LawParameter("omega_max", "Real", 10.0, "Rate limit: |omega| <= omega_max [rad/s]",
+                 bounds=POSITIVE),
+)
+
+
+def speed_outputs() -> tuple[LawOutput, ...]:
+    """The outputs every steering-angle law shares, after its own."""
+    return (
+        LawOutput("phi_ref", "Steering angle the law asks for, |phi_ref| <= phi_max [rad]"),
+        LawOutput("offset", "Signed distance of the law's reference point to the path, "
+                  "positive to the left of the direction of travel [m]"),
+        LawOutput("heading_error", "Path heading minus car heading at the reference "
+                  "point's closest point, wrapped to (-pi, pi] [rad]"),
+        LawOutput("eta1", "Arc length of the rear axle's closest point [m]"),
+        LawOutput("eta2", "Speed of the rear axle's closest point along the path [m/s]"),
+        LawOutput("zeta", "State of the speed loop's integral [m/s]"),
+    )
+
+
+class SteeringAngleLaw(GeometricPathLaw):
+    """A car law that asks for a steering angle: speed loop and steering servo.
+
+    Subclasses implement :meth:`_steering` (the angle from the frames).
+    """
+
+    plant = CAR
+
+    def __init__(self, params: Mapping[str, Any]) -> None:
+        super().__init__(params)
+        p = self.params
+        self.k_speed, self.speed_max, self.k_steer, self.phi_max = (
+            float(p[k]) for k in ("k_speed", "speed_max", "k_steer", "phi_max"))
+        self.wheelbase = self.model_params["wheelbase"]
+        self._reference = self._compile_reference(str(p["speed_ref"]))
+        self._direction = 1
+
+    def _compile_reference(self, text: str) -> Callable[[float, float], float]:
+        with symbolic_work(self.model_name):
+            expr = parse_expression(text, ["t", "eta1"], what="speed_ref")
+            return sympy.lambdify(sympy.symbols("t eta1", real=True), expr, modules="math")
+
+    def _speed_ref(self, t: float, eta1: float) -> float:
+        try:
+            value = complex(self._reference(t, eta1))
+        except (ArithmeticError, ValueError, TypeError) as error:
+            raise ParameterError(f"speed_ref: cannot evaluate at t = {t:.6g}, eta1 = "
+                                 f"{eta1:.6g}: {error}") from None
+        if value.imag != 0.0 or not math.isfinite(value.real):
+            raise ParameterError(f"speed_ref is not a finite real number at t = {t:.6g}, "
+                                 f"eta1 = {eta1:.6g}")
+        return value.real
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return ("zeta",)
+
+    def initial_state(self) -> list[float]:
+        return [float(self.params["zeta0"])]
+
+    def advance(self, z: Sequence[float], hold: Sequence[float], h: float) -> list[float]:
+        """The speed loop's integral over ``h`` with its rate held."""
+        return [z[0] + h * hold[0]] if hold else list(z)
+
+    def _steering(self, y: Sequence[float], rear: PathFrame, speed: float,
+                  direction: int) -> tuple[float, PathFrame, tuple[float, ...]]:
+        """The steering angle asked for, the frame of the law's reference point, extras."""
+        raise NotImplementedError
+
+    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = ()) -> Evaluation:
+        """Return the outputs: ``v, omega``, the law's own, then :func:`speed_outputs`."""
+        z = list(z) if len(z) else self.initial_state()
+        x, yy, theta, phi = y
+        # The direction is the reference's sign; a zero reference keeps the last one.
+        rear = self.frame((x, yy), self._direction)
+        ref = self._speed_ref(t, rear.eta1)
+        if ref != 0.0 and int(math.copysign(1, ref)) != self._direction:
+            self._direction = -self._direction
+            rear = self.frame((x, yy), self._direction)
+        direction = self._direction
+        raw = abs(ref) + z[0]
+        v = min(max(raw, 0.0), self.speed_max)
+        eta2 = rear.closest_point_speed((v * math.cos(theta), v * math.sin(theta)), direction)
+        rate = self.k_speed * (abs(ref) - direction * eta2)
+        if (raw <= 0.0 and rate < 0.0) or (raw >= self.speed_max and rate > 0.0):
+            rate = 0.0  # anti-windup: v is at a bound
+        phi_ref, point, extras = self._steering(y, rear, v, direction)
+        phi_ref = min(max(phi_ref, -self.phi_max), self.phi_max)
+        notes: list[str] = []
+        omega, _ = self.limits.apply(y, self.k_steer * (phi_ref - phi), (), notes)
+        heading_error = wrap_angle(point.heading - theta)
+        return Evaluation((v, omega, *extras, phi_ref, point.offset, heading_error, rear.eta1,
+                           eta2, z[0]), "; ".join(notes) or None, hold=(rate,))
+
+
+class CarPurePursuit(SteeringAngleLaw):
+    """Pure pursuit of a goal point a lookahead ahead on the path (Coulter 1992)."""
+
+    model_name = "CarPurePursuit"
+    description = ("Pure pursuit path tracking of the car-like robot (Coulter 1992), with a "
+                   "speed loop on speed_ref: a comparison law beyond the thesis")
+    outputs = (
+        LawOutput("v", "Speed command v = clip(|speed_ref| + zeta, 0, speed_max) [m/s]"),
+        LawOutput("omega", "Steering-rate command omega = k_steer (phi_ref - phi) [rad/s]"),
+        LawOutput("goal_x", "Goal point on the path, lookahead ahead of the closest point [m]"),
+        LawOutput("goal_y", "Goal point on the path, lookahead ahead of the closest point [m]"),
+        *speed_outputs(),
+    )
+    parameters = (
+        *CURVE_PARAMETERS,
+        *SPEED_PARAMETERS,
+        LawParameter("lookahead", "Real", 0.5, "Lookahead distance at standstill: L_d = "
+                     "lookahead + lookahead_gain |v| [m]", bounds=POSITIVE),
+        LawParameter("lookahead_gain", "Real", 0.1, "Growth of the lookahead with speed "
+                     "[s]", bounds=NONNEGATIVE),
+        *SERVO_PARAMETERS,
+    )
+
+    def _steering(self, y: Sequence[float], rear: PathFrame, speed: float,
+                  direction: int) -> tuple[float, PathFrame, tuple[float, ...]]:
+        x, yy, theta = y[0], y[1], y[2]
+        lookahead = float(self.params["lookahead"]) + float(self.params["lookahead_gain"]) * speed
+        gx, gy = self.point_ahead(rear, lookahead, direction)
+        distance = math.hypot(gx - x, gy - yy)
+        if distance == 0.0:  # at the goal (the end of an open path): wheels straight
+            return 0.0, rear, (gx, gy)
+        alpha = math.atan2(gy - yy, gx - x) - theta
+        return math.atan(2.0 * self.wheelbase * math.sin(alpha) / distance), rear, (gx, gy)
+
+
+class CarStanley(SteeringAngleLaw):
+    """Stanley's front-axle law: heading error plus cross-track term (Thrun et al. 2006)."""
+
+    model_name = "CarStanley"
+    description = ("Stanley path tracking of the car-like robot (Thrun et al. 2006), with a "
+                   "speed loop on speed_ref: a comparison law beyond the thesis")
+    outputs = (
+        LawOutput("v", "Speed command v = clip(|speed_ref| + zeta, 0, speed_max) [m/s]"),
+        LawOutput("omega", "Steering-rate command omega = k_steer (phi_ref - phi) [rad/s]"),
+        *speed_outputs(),
+    )
+    parameters = (
+        *CURVE_PARAMETERS,
+        *SPEED_PARAMETERS,
+        LawParameter("k_stanley", "Real", 1.0, "Cross-track gain k in phi_ref = psi - theta - "
+                     "atan(k e_f / (k_soft + |v|)) [1/s]", bounds=POSITIVE),
+        LawParameter("k_soft", "Real", 0.1, "Softening speed of the cross-track term (keeps "
+                     "it bounded at low speed) [m/s]", bounds=NONNEGATIVE),
+        *SERVO_PARAMETERS,
+    )
+
+    def _steering(self, y: Sequence[float], rear: PathFrame, speed: float,
+                  direction: int) -> tuple[float, PathFrame, tuple[float, ...]]:
+        x, yy, theta = y[0], y[1], y[2]
+        front = (x + self.wheelbase * math.cos(theta), yy + self.wheelbase * math.sin(theta))
+        frame = self.frame(front, direction, key="front")
+        k, soft = float(self.params["k_stanley"]), float(self.params["k_soft"])
+        cross = math.atan2(k * frame.offset, soft + speed) if soft + speed > 0.0 else \
+            math.copysign(math.pi / 2, frame.offset)
+        return wrap_angle(frame.heading - theta) - cross, frame, ()
