@@ -86,13 +86,6 @@ class GeometricPathLaw(ControlLaw):
 
     plant: ClassVar[PlantModel]
 
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        plant = cls.__dict__.get("plant")
-        if plant is not None and "inputs" not in cls.__dict__:
-            cls.inputs = plant.states
-            cls.input_descriptions = plant.state_descriptions
-
     def __init__(self, params: Mapping[str, Any]) -> None:
         super().__init__(params)
         p = self.params
@@ -153,9 +146,3 @@ class GeometricPathLaw(ControlLaw):
             raise PathError(f"cannot find the path point at arc length {target:.6g}")
         x, y = self.path.point(l)
         return float(x), float(y)
-
-    def _straighten(self, y: Sequence[float]) -> float:
-        """Wheels straight (car), no turn (unicycle)."""
-        if self.plant.steering is None:
-            return 0.0
-        return -y[self.plant.steering]

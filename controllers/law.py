@@ -155,6 +155,14 @@ class ControlLaw:
     outputs: ClassVar[tuple[LawOutput, ...]]
     parameters: ClassVar[tuple[LawParameter, ...]]
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        # A law for a plant reads the plant's states unless it says otherwise.
+        super().__init_subclass__(**kwargs)
+        plant = cls.__dict__.get("plant")
+        if plant is not None and "inputs" not in cls.__dict__:
+            cls.inputs = plant.states
+            cls.input_descriptions = plant.state_descriptions
+
     def __init__(self, params: Mapping[str, Any]) -> None:
         known = {p.name: p for p in self.parameters}
         unknown = sorted(set(params) - set(known))

@@ -204,13 +204,6 @@ class PathFollowingLaw(ControlLaw):
     diagnostic_outputs: ClassVar[tuple[LawOutput, ...]] = ()
     """Outputs after the law's standard ones, computed by :meth:`_diagnostic_terms`."""
 
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        plant = cls.__dict__.get("plant")
-        if plant is not None and "inputs" not in cls.__dict__:
-            cls.inputs = plant.states
-            cls.input_descriptions = plant.state_descriptions
-
     def __init__(self, params: Mapping[str, Any]) -> None:
         super().__init__(params)
         p = self.params

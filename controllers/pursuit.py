@@ -69,9 +69,12 @@ SERVO_PARAMETERS = (
 )
 
 
-def speed_outputs() -> tuple[LawOutput, ...]:
-    """The outputs every steering-angle law shares, after its own."""
+def steering_outputs(*own: LawOutput) -> tuple[LawOutput, ...]:
+    """The outputs of a steering-angle law: the commands, its ``own``, then the shared ones."""
     return (
+        LawOutput("v", "Speed command v = clip(|speed_ref| + zeta, 0, speed_max) [m/s]"),
+        LawOutput("omega", "Steering-rate command omega = k_steer (phi_ref - phi) [rad/s]"),
+        *own,
         LawOutput("phi_ref", "Steering angle the law asks for, |phi_ref| <= phi_max [rad]"),
         LawOutput("offset", "Signed distance of the law's reference point to the path, "
                   "positive to the left of the direction of travel [m]"),
@@ -133,7 +136,7 @@ class SteeringAngleLaw(GeometricPathLaw):
         raise NotImplementedError
 
     def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = ()) -> Evaluation:
-        """Return the outputs: ``v, omega``, the law's own, then :func:`speed_outputs`."""
+        """Return the outputs in the order of :func:`steering_outputs`."""
         z = list(z) if len(z) else self.initial_state()
         x, yy, theta, phi = y
         # The direction is the reference's sign; a zero reference keeps the last one.
@@ -164,13 +167,9 @@ class CarPurePursuit(SteeringAngleLaw):
     model_name = "CarPurePursuit"
     description = ("Pure pursuit path tracking of the car-like robot (Coulter 1992), with a "
                    "speed loop on speed_ref: a comparison law beyond the thesis")
-    outputs = (
-        LawOutput("v", "Speed command v = clip(|speed_ref| + zeta, 0, speed_max) [m/s]"),
-        LawOutput("omega", "Steering-rate command omega = k_steer (phi_ref - phi) [rad/s]"),
+    outputs = steering_outputs(
         LawOutput("goal_x", "Goal point on the path, lookahead ahead of the closest point [m]"),
-        LawOutput("goal_y", "Goal point on the path, lookahead ahead of the closest point [m]"),
-        *speed_outputs(),
-    )
+        LawOutput("goal_y", "Goal point on the path, lookahead ahead of the closest point [m]"))
     parameters = (
         *CURVE_PARAMETERS,
         *SPEED_PARAMETERS,
@@ -199,11 +198,7 @@ class CarStanley(SteeringAngleLaw):
     model_name = "CarStanley"
     description = ("Stanley path tracking of the car-like robot (Thrun et al. 2006), with a "
                    "speed loop on speed_ref: a comparison law beyond the thesis")
-    outputs = (
-        LawOutput("v", "Speed command v = clip(|speed_ref| + zeta, 0, speed_max) [m/s]"),
-        LawOutput("omega", "Steering-rate command omega = k_steer (phi_ref - phi) [rad/s]"),
-        *speed_outputs(),
-    )
+    outputs = steering_outputs()
     parameters = (
         *CURVE_PARAMETERS,
         *SPEED_PARAMETERS,

@@ -90,7 +90,8 @@ def test_libcosimpy_and_its_native_library_load():
 # One scenario per controller model (the others differ only in values; all
 # run in libcosim in test_interop.py and test_dtfl_interop.py).
 ONE_PER_MODEL = ("unicycle_tfl_line", "car_tfl_sine", "unicycle_dtfl_circle", "car_dtfl_sine",
-                 "trailer_atfl_circle", "trailer_adtfl_circle", "unicycle_tracking_circle")
+                 "trailer_atfl_circle", "trailer_adtfl_circle", "unicycle_tracking_circle",
+                 "unicycle_smc_sine", "car_purepursuit_sine", "car_stanley_sine")
 
 
 def test_one_per_model_covers_every_model(fmu_dir):
