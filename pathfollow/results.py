@@ -10,7 +10,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .controllers.paths import Path
-
+from .metrics import closest_points, path_speed
 from .ssp.master import SimulationResult
 
 __all__ = ["write_csv", "read_csv", "path_distance", "tangential_speed", "plot_result"]
@@ -62,10 +62,14 @@ def read_csv(path: str | os.PathLike) -> tuple[list[str], np.ndarray]:
 
 
 def path_distance(path: Path, px: Sequence[float], py: Sequence[float]) -> np.ndarray:
-    """Return the distance of each output point to the path.
+    """Return the distance of each output point to the closest point it follows.
 
     The projection is warm-started from the previous point, as a robot's
-    controller would do, after a global search for the first point.
+    controller would do, after a global search for the first point: within
+    the tubular neighbourhood of the path this is the point-to-set distance
+    (:func:`pathfollow.metrics.path_error`, which searches globally at every
+    point), outside it a local minimum. Computed by
+    :func:`pathfollow.metrics.closest_points` with ``exact=False``.
 
     Parameters
     ----------
@@ -78,13 +82,7 @@ def path_distance(path: Path, px: Sequence[float], py: Sequence[float]) -> np.nd
     -------
     ndarray, shape (n,)
     """
-    distances = np.empty(len(px))
-    guess = None
-    for k, point in enumerate(zip(px, py)):
-        projection = path.project(np.asarray(point), guess)
-        distances[k] = projection.distance
-        guess = projection.l
-    return distances
+    return closest_points(path, px, py, exact=False).distance
 
 
 def tangential_speed(path: Path, time: Sequence[float], px: Sequence[float],
@@ -101,15 +99,11 @@ def tangential_speed(path: Path, time: Sequence[float], px: Sequence[float],
     Returns
     -------
     ndarray, shape (n,)
-        Central differences of the arc length ``eta1`` of the closest point.
+        Central differences of the arc length ``eta1`` of the closest point
+        followed as :func:`path_distance` follows it
+        (:func:`pathfollow.metrics.path_speed`).
     """
-    eta1 = np.empty(len(px))
-    guess = None
-    for k, point in enumerate(zip(px, py)):
-        projection = path.project(np.asarray(point), guess)
-        guess = projection.l
-        eta1[k] = path.arc_length(guess)
-    return np.gradient(eta1, np.asarray(time, dtype=float))
+    return path_speed(time, closest_points(path, px, py, exact=False).eta1)
 
 
 def _draw_robots(ax, result: SimulationResult, count: int = 8) -> None:
