@@ -6,7 +6,8 @@ Usage::
                                         [--build-dir DIR] [NAME ...]
 
 For each scenario (all by default) it runs our master in both modes and
-prints: the time at which the distance to the path (for a trajectory tracker:
+prints: the time at which the point-to-set distance to the path
+(:func:`pathfollow.metrics.path_error`; for a trajectory tracker:
 to its moving target) first falls below 1e-3,
 the largest distance over the last 20 % of the run (Gauss-Seidel, and
 Jacobi as ecos runs it), for the dynamic laws the largest speed error
@@ -21,16 +22,13 @@ import argparse
 from pathlib import Path as FilePath
 
 import numpy as np
-import sympy
 
-
-from pathfollow.controllers.expressions import parse_expression  # noqa: E402
-from pathfollow.fmus.build import DEFAULT_BUILD_DIR  # noqa: E402
-from pathfollow.ssp.master import RunOptions, simulate  # noqa: E402
-from pathfollow.results import path_distance  # noqa: E402
-from pathfollow.scenarios import (component_parameters, controller_path, open_target,  # noqa: E402
-                           scenario_names)
-from pathfollow.cli import end_process  # noqa: E402
+from pathfollow.fmus.build import DEFAULT_BUILD_DIR
+from pathfollow.metrics import first_time_below, path_error, peak, settled
+from pathfollow.ssp.master import RunOptions, simulate
+from pathfollow.scenarios import (component_parameters, controller_path, open_target,
+                                  scenario_names, speed_reference)
+from pathfollow.cli import end_process
 
 
 def figures(name: str, h: float, stop_time: float | None = None,
@@ -46,27 +44,24 @@ def figures(name: str, h: float, stop_time: float | None = None,
         if result.error:
             raise SystemExit(f"{name} ({mode}): {result.error}")
         t = result.column("time")
-        if path is not None:
-            d = path_distance(path, result.column("plant.px"), result.column("plant.py"))
+        if path is not None:  # point-to-set, as `pathfollow compare` measures it
+            d = path_error(path, result.column("plant.px"), result.column("plant.py"))
         else:  # a trajectory tracker: the distance to its moving target
             d = np.hypot(result.column("controller.x_e"), result.column("controller.y_e"))
-        tail = slice(int(0.8 * (len(t) - 1)), None)
-        out[f"tail {mode}"] = float(d[tail].max())
+        tail = settled(t, t[int(0.8 * (len(t) - 1))])
+        out[f"tail {mode}"] = peak(d[tail])
         if mode == "jacobi":
             continue
-        reached = np.flatnonzero(d < 1e-3)
-        out["reach"] = float(t[reached[0]]) if reached.size else float("nan")
+        out["reach"] = first_time_below(t, d, 1e-3)
         if "controller.margin" in result.columns:
             out["margin"] = float(result.column("controller.margin").min())
         if "controller.tube_margin" in result.columns:
             out["tube"] = float(result.column("controller.tube_margin").min())
-        if "speed_ref" in params:
-            ref = sympy.lambdify(sympy.symbols("t eta1", real=True),
-                                 parse_expression(params["speed_ref"], ["t", "eta1"]), "numpy")
+        if "speed_ref" in params:  # the law's own eta2, against its reference
             eta1 = result.column("controller.eta1")
-            error = np.abs(result.column("controller.eta2")
-                           - np.broadcast_to(ref(t, eta1), t.shape))
-            out["speed"] = float(error[tail].max())
+            reference = speed_reference(params["speed_ref"])(t, eta1)
+            error = result.column("controller.eta2") - reference
+            out["speed"] = peak(error[tail])
     return out
 
 
