@@ -103,6 +103,29 @@ def _cmd_demo(args: argparse.Namespace) -> int:
                 out / f"{DEMO_SCENARIO}.png")
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import ComparisonError, CompareSettings, run_comparison
+
+    def echo(label: str, record) -> None:
+        if record.status != "ok":
+            print(f"[{record.status}] {label}: {record.message}", file=sys.stderr)
+
+    settings = CompareSettings(step_size=args.step_size, stop_time=args.stop_time,
+                               mode=args.master, overrides=_parse_set(args.set or []),
+                               settle_time=args.settle_time, build_dir=args.build_dir)
+    try:
+        comparison = run_comparison(args.targets, settings, args.output_dir, echo=echo)
+    except ComparisonError as error:
+        raise UsageError(str(error)) from None
+    print(comparison.markdown, end="")
+    for path in comparison.files:
+        print(f"wrote {path}")
+    for run in comparison.failed:
+        print(f"pathfollow: target '{run.label}': run stopped early: {run.result.error}",
+              file=sys.stderr)
+    return 1 if comparison.failed else 0
+
+
 def _cmd_pack(args: argparse.Namespace) -> int:
     from .ssp.packing import pack
     from .scenarios import open_target
@@ -223,6 +246,25 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--output", type=Path, default=None, help="result CSV")
     run.add_argument("--plot", type=Path, default=None, help="plot PNG")
     run.set_defaults(func=_cmd_run)
+
+    compare = sub.add_parser(
+        "compare", help="run scenarios on one robot and path: one figure, one table",
+        description="Run every TARGET (same robot, same path) with the same step, stop time "
+                    "and --set values (each applied to the targets that have it), and write "
+                    "comparison.png, comparison.md and comparison.csv (and runs/<name>.csv) "
+                    "with the same metrics for every controller, computed from plant.px, "
+                    "plant.py, controller.v and controller.omega only. A target without a "
+                    "path (a trajectory tracker) is measured against the others' path.")
+    compare.add_argument("targets", nargs="+", metavar="TARGET",
+                         help="scenario name, .ssd file or .ssp archive")
+    run_options(compare)
+    compare.add_argument("--settle-time", type=float, default=None, metavar="T",
+                         help="start of the window of the RMS, max and variation figures "
+                              "[s] (default: the middle of the run)")
+    compare.add_argument("--output-dir", type=Path, default=Path("results") / "compare",
+                         metavar="DIR", help="folder for the figure and tables "
+                                             "(default results/compare/)")
+    compare.set_defaults(func=_cmd_compare)
 
     pack = sub.add_parser("pack", help="write an SSP 1.0 archive")
     pack.add_argument("target", help="scenario name or .ssd file")

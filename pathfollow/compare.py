@@ -1,0 +1,634 @@
+"""``pathfollow compare``: several controllers, one robot, one path, one yardstick.
+
+Each target (a scenario name, an ``.ssd`` or an ``.ssp``) is run by our
+master with the same step size, stop time and stepping order; the metrics of
+:mod:`pathfollow.metrics` are computed for every run from the recorded
+``plant.px``, ``plant.py``, ``controller.v``, ``controller.omega`` and
+``time`` alone, and written as one figure and one table (Markdown and CSV).
+
+What a comparison requires, checked before any FMU starts (else bad input,
+exit status 2, one line naming the targets and the reason):
+
+- every target has a ``plant`` component with outputs ``px``, ``py`` and a
+  ``controller`` with outputs ``v``, ``omega``; all plants are the same
+  model (one robot);
+- the controllers that have a path (``path_*`` parameters) have the same one
+  after the overrides (``path_x``, ``path_y`` as expressions, ``path_l0``,
+  ``path_l1``, ``path_closed``), and at least one has it; a controller
+  without a path (the trajectory tracker) is measured against that path;
+- every ``--set COMPONENT.VARIABLE=VALUE`` names a variable that at least
+  one target's component has; it is applied to each target that has it.
+
+A run that stops early keeps its rows: it is reported in the table with a
+note, and the command exits 1 once everything is written.
+"""
+from __future__ import annotations
+
+import contextlib
+import csv
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path as FilePath
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+from fmpy import read_model_description
+
+from .controllers.errors import ExpressionError, ParameterError, PathError, one_line
+from .controllers.paths import Path
+from .metrics import (THRESHOLDS, ClosestPoints, Metrics, closest_points, compute_metrics,
+                      first_time_below)
+from .plants import PlantParameterError
+from .results import write_csv
+from .scenarios import (Target, component_parameters, controller_path, controller_speed_ref,
+                        open_target, preflight)
+from .ssp.errors import SystemDescriptionError
+from .ssp.master import LogRecord, RunOptions, SimulationResult, simulate, time_grid
+
+__all__ = ["ComparisonError", "CompareSettings", "Run", "Comparison", "DEFAULT_OUTPUT_DIR",
+           "run_comparison", "markdown_table", "write_table_csv", "plot_comparison"]
+
+DEFAULT_OUTPUT_DIR = FilePath("results") / "compare"
+"""Where ``pathfollow compare`` writes when no ``--output-dir`` is given."""
+
+FIGURE_NAME, MARKDOWN_NAME, CSV_NAME = "comparison.png", "comparison.md", "comparison.csv"
+RUNS_FOLDER = "runs"
+"""Subfolder of the output folder for each run's own result CSV (``<label>.csv``)."""
+
+_BAD_INPUT = (SystemDescriptionError, ExpressionError, PathError, ParameterError,
+              PlantParameterError)
+
+
+class ComparisonError(ValueError):
+    """Targets that cannot be compared, or bad options: bad input (exit 2)."""
+
+
+@dataclass(frozen=True)
+class CompareSettings:
+    """How every target of a comparison is run and measured.
+
+    Attributes
+    ----------
+    step_size : float
+        Communication step [s].
+    stop_time : float or None
+        Stop time [s]; None: the targets' DefaultExperiment (the longest, if
+        they differ, so that every run covers the same window).
+    mode : {"gauss-seidel", "jacobi"}
+        Stepping order.
+    overrides : mapping
+        ``(component, variable) -> value``, applied to each target that has it.
+    settle_time : float or None
+        Start of the settled window [s]; None: the middle of the run
+        (:func:`pathfollow.metrics.default_settle_time`).
+    build_dir : path or None
+        Where our FMUs are built on demand (None: the default).
+    """
+
+    step_size: float = 0.01
+    stop_time: float | None = None
+    mode: str = "gauss-seidel"
+    overrides: Mapping[tuple[str, str], Any] = field(default_factory=dict)
+    settle_time: float | None = None
+    build_dir: FilePath | None = None
+
+
+@dataclass(eq=False)
+class Run:
+    """One target of a comparison, before and after its run.
+
+    Attributes
+    ----------
+    label : str
+        The target's name (the stem of a file target): legend and table row.
+    target : str
+        The target as given.
+    controller, plant : str
+        FMU model names of the ``controller`` and ``plant`` components.
+    overrides : dict
+        The ``--set`` values this target has.
+    own_path : Path or None
+        The controller's own path (None: a trajectory tracker, or not ours).
+    speed_ref : callable or None
+        ``speed_ref(t, eta1)`` of the controller, if it has one.
+    start_time : float
+        Start time of the run [s].
+    result : SimulationResult or None
+        The recorded run (None before it ran).
+    closest : ClosestPoints or None
+        The closest points of the output trajectory on the common path.
+    metrics : Metrics or None
+        Its figures.
+    notes : list of str
+        What the table's note column says.
+    """
+
+    label: str
+    target: str
+    controller: str
+    plant: str
+    overrides: dict[tuple[str, str], Any]
+    own_path: Path | None
+    speed_ref: Callable[[np.ndarray, np.ndarray], np.ndarray] | None
+    start_time: float
+    result: SimulationResult | None = None
+    closest: ClosestPoints | None = None
+    metrics: Metrics | None = None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def failed(self) -> bool:
+        """Whether the run stopped early."""
+        return self.result is not None and self.result.error is not None
+
+    @property
+    def name(self) -> str:
+        """``label (ControllerModel)``, for legends."""
+        return f"{self.label} ({self.controller})"
+
+
+@dataclass(eq=False)
+class Comparison:
+    """A finished comparison.
+
+    Attributes
+    ----------
+    runs : list of Run
+    path : Path
+        The common path.
+    plant : str
+        The common plant model.
+    settings : CompareSettings
+    stop_time, settle_time : float
+        As used [s].
+    markdown : str
+        The Markdown document (settings line and table).
+    files : list of pathlib.Path
+        Everything written, figure and tables first.
+    """
+
+    runs: list[Run]
+    path: Path
+    plant: str
+    settings: CompareSettings
+    stop_time: float
+    settle_time: float
+    markdown: str = ""
+    files: list[FilePath] = field(default_factory=list)
+
+    @property
+    def failed(self) -> list[Run]:
+        """The runs that stopped early."""
+        return [run for run in self.runs if run.failed]
+
+
+# ---------------------------------------------------------------------- checks
+
+def _labels(targets: Sequence[str]) -> list[str]:
+    """Target names: the stem of each file, the argument itself if stems clash."""
+    if len(set(targets)) != len(targets):
+        twice = next(t for t in targets if targets.count(t) > 1)
+        raise ComparisonError(f"target '{twice}' is given twice")
+    stems = [FilePath(t).stem if FilePath(t).suffix.lower() in (".ssd", ".ssp") else t
+             for t in targets]
+    return stems if len(set(stems)) == len(stems) else list(targets)
+
+
+def _interface(target: Target, label: str) -> dict[str, tuple[str, set[str], set[str]]]:
+    """Component -> (model name, variable names, output names)."""
+    found = {}
+    for component, fmu in target.fmus.items():
+        md = read_model_description(str(fmu), validate=False)
+        names = {v.name for v in md.modelVariables}
+        outputs = {v.name for v in md.modelVariables if v.causality == "output"}
+        found[component] = (md.modelName, names, outputs)
+    for component, needed in (("plant", ("px", "py")), ("controller", ("v", "omega"))):
+        if component not in found:
+            raise ComparisonError(f"target '{label}': no component '{component}' (compare "
+                                  "needs a 'plant' and a 'controller')")
+        missing = [n for n in needed if n not in found[component][2]]
+        if missing:
+            raise ComparisonError(f"target '{label}': component '{component}' has no output "
+                                  f"'{missing[0]}' (compare measures {component}."
+                                  f"{needed[0]} and {component}.{needed[1]})")
+    return found
+
+
+def _describe(path: Path) -> str:
+    spec = path.spec
+    kind = "closed" if path.closed else "open"
+    return (f"path_x='{spec.x}', path_y='{spec.y}', l in [{path.l0:.6g}, {path.l1:.6g}], "
+            f"{kind}")
+
+
+def _same_path(a: Path, b: Path) -> bool:
+    """The same curve as the user gave it: expressions, interval, closure."""
+    return (a.sigma_expr == b.sigma_expr and a.closed == b.closed
+            and math.isclose(a.l0, b.l0, rel_tol=1e-12, abs_tol=1e-12)
+            and math.isclose(a.l1, b.l1, rel_tol=1e-12, abs_tol=1e-12))
+
+
+def _prepare(stack: contextlib.ExitStack, targets: Sequence[str], settings: CompareSettings
+             ) -> tuple[list[Run], dict[str, Target], Path, float, float]:
+    """Open and check every target; nothing runs yet."""
+    if not targets:
+        raise ComparisonError("no target to compare")
+    labels = _labels(targets)
+    opened: dict[str, Target] = {}
+    interfaces = {}
+    for label, name in zip(labels, targets):
+        try:
+            if settings.build_dir is None:
+                opened[label] = stack.enter_context(open_target(name))
+            else:
+                opened[label] = stack.enter_context(open_target(name, settings.build_dir))
+        except SystemDescriptionError as error:
+            raise ComparisonError(f"target '{label}': {one_line(error)}") from None
+        interfaces[label] = _interface(opened[label], label)
+
+    # --set: to each target whose component has the variable, to one at least
+    per_target: dict[str, dict[tuple[str, str], Any]] = {label: {} for label in labels}
+    for (component, variable), value in settings.overrides.items():
+        users = [label for label in labels if component in interfaces[label]
+                 and variable in interfaces[label][component][1]]
+        if not users:
+            raise ComparisonError(
+                f"--set {component}.{variable}={value}: no target has a variable "
+                f"'{variable}' in a component '{component}' ({', '.join(labels)})")
+        for label in users:
+            per_target[label][(component, variable)] = value
+
+    runs: list[Run] = []
+    for label, name in zip(labels, targets):
+        target, overrides = opened[label], per_target[label]
+        try:
+            laws = preflight(target, overrides)
+            path = controller_path(target, overrides, laws=laws)
+            speed_ref = controller_speed_ref(target, overrides, laws=laws)
+        except _BAD_INPUT as error:
+            raise ComparisonError(f"target '{label}': {one_line(error)}") from None
+        models = interfaces[label]
+        runs.append(Run(label, name, models["controller"][0], models["plant"][0], overrides,
+                        path, speed_ref, target.system.default_experiment.start_time))
+
+    first = runs[0]
+    for run in runs[1:]:
+        if run.plant != first.plant:
+            raise ComparisonError(
+                f"targets '{first.label}' and '{run.label}' run different plants ("
+                f"{first.plant}, {run.plant}): compare needs one robot")
+    with_path = [run for run in runs if run.own_path is not None]
+    if not with_path:
+        raise ComparisonError(
+            f"no target has a path ({', '.join(labels)}): compare measures the distance to "
+            "the path of a path-following controller (its path_* parameters)")
+    reference = with_path[0]
+    for run in with_path[1:]:
+        if not _same_path(reference.own_path, run.own_path):
+            raise ComparisonError(
+                f"targets '{reference.label}' and '{run.label}' follow different paths "
+                f"({_describe(reference.own_path)}; {_describe(run.own_path)})")
+    for run in runs:
+        if run.own_path is None:
+            run.notes.append("no path of its own: measured to the others' path")
+
+    stop = settings.stop_time
+    if stop is None:
+        stops = {run.label: opened[run.label].system.default_experiment.stop_time
+                 for run in runs}
+        missing = [label for label, value in stops.items() if value is None]
+        if missing:
+            raise ComparisonError(f"target '{missing[0]}': no stop time (give --stop-time or a "
+                                  "DefaultExperiment stopTime)")
+        stop = max(stops.values())
+        if len(set(stops.values())) > 1:
+            print(f"pathfollow: note: the targets' stop times differ "
+                  f"({', '.join(f'{k} {v:g} s' for k, v in stops.items())}); "
+                  f"all run to {stop:g} s", file=sys.stderr)
+    start = min(run.start_time for run in runs)
+    try:
+        for run in runs:
+            time_grid(run.start_time, stop, settings.step_size)  # refused as the run would
+    except SystemDescriptionError as error:
+        raise ComparisonError(f"target '{run.label}': {one_line(error)}") from None
+    settle = settings.settle_time
+    if settle is None:
+        settle = start + 0.5 * (stop - start)
+    elif not (math.isfinite(settle) and start <= settle < stop):
+        raise ComparisonError(f"--settle-time {settle:g}: must be in [{start:g}, {stop:g}), "
+                              "the start and stop time of the runs")
+    _note_plant_differences(runs, opened)
+    return runs, opened, reference.own_path, stop, settle
+
+
+def _note_plant_differences(runs: list[Run], opened: Mapping[str, Target]) -> None:
+    """One stderr line if the robots start (or are built) differently: allowed, but
+    probably not meant."""
+    values = {run.label: component_parameters(opened[run.label], "plant", run.overrides)
+              for run in runs}
+    first = runs[0].label
+    differ = [name for name in values[first]
+              if any(values[label].get(name) != values[first][name] for label in values)]
+    if differ:
+        detail = "; ".join(f"{name} (" + ", ".join(f"{label}: {values[label].get(name)!r}"
+                                                   for label in values) + ")"
+                           for name in differ)
+        print(f"pathfollow: note: the plants' parameters differ: {detail}", file=sys.stderr)
+
+
+# ------------------------------------------------------------------------ runs
+
+def run_comparison(targets: Sequence[str], settings: CompareSettings,
+                   output_dir: FilePath | str = DEFAULT_OUTPUT_DIR,
+                   echo: Callable[[str, LogRecord], None] | None = None) -> Comparison:
+    """Check, run and measure the targets; write the figure and the tables.
+
+    Parameters
+    ----------
+    targets : sequence of str
+        Scenario names, ``.ssd`` or ``.ssp`` files.
+    settings : CompareSettings
+        Step size, stop time, stepping order, overrides, settling time.
+    output_dir : path
+        Folder for ``comparison.png``, ``comparison.md``, ``comparison.csv``
+        and ``runs/<label>.csv``.
+    echo : callable, optional
+        ``echo(label, record)`` for every FMU log record as it arrives.
+
+    Returns
+    -------
+    Comparison
+        Also when runs stopped early (see :attr:`Comparison.failed`).
+
+    Raises
+    ------
+    ComparisonError
+        Bad input, before anything runs or is written.
+    """
+    output_dir = FilePath(output_dir)
+    with contextlib.ExitStack() as stack:
+        runs, opened, path, stop, settle = _prepare(stack, targets, settings)
+        for run in runs:
+            target = opened[run.label]
+            options = RunOptions(step_size=settings.step_size, stop_time=stop,
+                                 mode=settings.mode, overrides=run.overrides)
+            report = (lambda record, label=run.label: echo(label, record)) if echo else None
+            run.result = simulate(target.system, target.fmus, options, echo=report)
+    comparison = Comparison(runs, path, runs[0].plant, settings, stop, settle)
+    for run in runs:
+        result = run.result
+        t = result.column("time")
+        run.closest = closest_points(path, result.column("plant.px"), result.column("plant.py"))
+        run.metrics = compute_metrics(t, result.column("plant.px"), result.column("plant.py"),
+                                      result.column("controller.v"),
+                                      result.column("controller.omega"), path,
+                                      speed_ref=run.speed_ref, settle_time=settle,
+                                      closest=run.closest)
+        if result.error:
+            reached = f"{t[-1]:g} s" if len(t) else "the start"
+            run.notes.insert(0, f"stopped at {reached}: {one_line(result.error)}")
+
+    output_dir.mkdir(parents=True, exist_ok=True)
+    comparison.markdown = markdown_table(comparison)
+    figure = plot_comparison(comparison, output_dir / FIGURE_NAME)
+    markdown = output_dir / MARKDOWN_NAME
+    markdown.write_text(comparison.markdown)
+    table = write_table_csv(comparison, output_dir / CSV_NAME)
+    comparison.files = [figure, markdown, table]
+    for run in runs:
+        comparison.files.append(write_csv(run.result, output_dir / RUNS_FOLDER
+                                          / f"{run.label}.csv"))
+    return comparison
+
+
+# ---------------------------------------------------------------------- tables
+
+def _columns(comparison: Comparison) -> list[tuple[str, str, Callable[[Run], Any]]]:
+    """(CSV name, Markdown header, value) of every column, in order."""
+    def metric(name: str) -> Callable[[Run], Any]:
+        return lambda run: getattr(run.metrics, name)
+
+    columns: list[tuple[str, str, Callable[[Run], Any]]] = [
+        ("target", "target", lambda run: run.label),
+        ("controller", "controller", lambda run: run.controller),
+        ("path_error_rms", "path error RMS [m]", metric("path_error_rms")),
+        ("path_error_max", "path error max [m]", metric("path_error_max")),
+    ]
+    for k, threshold in enumerate(THRESHOLDS):
+        columns.append((f"time_below_{threshold:g}", f"stays < {threshold:g} m after [s]",
+                        lambda run, k=k: run.metrics.times_below[k]))
+    columns += [
+        ("speed_error_rms", "speed error RMS [m/s]", metric("speed_error_rms")),
+        ("speed_error_max", "speed error max [m/s]", metric("speed_error_max")),
+        ("omega_variation", "TV(omega) per s", metric("omega_variation")),
+        ("max_abs_v", "max \\|v\\|", metric("max_abs_v")),
+        ("max_abs_omega", "max \\|omega\\|", metric("max_abs_omega")),
+        ("note", "note", lambda run: "; ".join(run.notes)),
+    ]
+    return columns
+
+
+def _cell(csv_name: str, value: Any) -> str:
+    """A Markdown cell: errors and rates in 3 significant digits, times in s."""
+    if value is None:
+        return "-"
+    if isinstance(value, str):
+        return value.replace("|", "\\|")
+    if math.isnan(value):
+        return "never" if csv_name.startswith("time_below") else "nan"
+    if csv_name.startswith("time_below"):
+        return f"{value:.2f}"
+    if csv_name.startswith("max_abs"):
+        return f"{value:.3g}"
+    return f"{value:.2e}"
+
+
+def markdown_table(comparison: Comparison) -> str:
+    """Return the Markdown document: what was compared, then one row per run."""
+    path, s = comparison.path, comparison.settings
+    lines = [
+        f"Compared on plant {comparison.plant}, {_describe(path)}; step {s.step_size:g} s, "
+        f"stop {comparison.stop_time:g} s, {s.mode}. RMS, max and TV(omega) (total "
+        f"variation of omega per second) after the settle time {comparison.settle_time:g} s; "
+        "path error: distance of (plant.px, plant.py) to the path; speed error: d(arc length "
+        "of the closest point)/dt - speed_ref; stays below: from then to the end.",
+        "",
+    ]
+    columns = _columns(comparison)
+    lines.append("| " + " | ".join(header for _, header, _ in columns) + " |")
+    lines.append("|" + " --- |" * len(columns))
+    for run in comparison.runs:
+        cells = [_cell(name, value(run)) for name, _, value in columns]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_table_csv(comparison: Comparison, output: FilePath | str) -> FilePath:
+    """Write the table as CSV: one row per run, full precision.
+
+    Also the columns ``plant``, ``settle_time`` and ``end_time`` (the last
+    recorded time). A time to stay below that is never reached is ``nan``;
+    a speed error without a reference is empty.
+    """
+    output = FilePath(output)
+    columns = _columns(comparison)
+    names = [name for name, _, _ in columns]
+    names[2:2] = ["plant", "settle_time", "end_time"]
+    with open(output, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(names)
+        for run in comparison.runs:
+            values = [value(run) for _, _, value in columns]
+            values[2:2] = [run.plant, run.metrics.settle_time, run.metrics.end_time]
+            writer.writerow(["" if v is None else v if isinstance(v, str) else repr(float(v))
+                             for v in values])
+    return output
+
+
+# ---------------------------------------------------------------------- figure
+
+def _frame(runs: Sequence[Run]) -> tuple[float, float, float, float]:
+    px = np.concatenate([r.result.column("plant.px") for r in runs if len(r.result.rows)])
+    py = np.concatenate([r.result.column("plant.py") for r in runs if len(r.result.rows)])
+    px, py = px[np.isfinite(px)], py[np.isfinite(py)]
+    if px.size == 0:
+        return (-1.0, 1.0, -1.0, 1.0)
+    pad = 0.15 * max(np.ptp(px), np.ptp(py), 1.0)
+    return (px.min() - pad, px.max() + pad, py.min() - pad, py.max() + pad)
+
+
+def _zoom(runs: Sequence[Run], size: float) -> tuple[tuple[float, float, float, float], str] | None:
+    """The part of the plane the zoomed panel shows, and why.
+
+    Where the runs differ at a glance: if some run's largest error after
+    settling is visible at a tenfold zoom (above 0.2 % of the frame, as a
+    chattering law's is), a window of ten times that error around where it
+    occurs; otherwise the approach, the window around the points where each
+    run first comes within 5 % of the frame of the path, at least 20 % of
+    the frame wide.
+    """
+    measured = [r for r in runs if r.metrics is not None and len(r.result.rows)]
+    worst = max(measured, key=lambda r: np.nan_to_num(r.metrics.path_error_max, nan=-1.0),
+                default=None)
+    if worst is not None and worst.metrics.path_error_max > 2e-3 * size:
+        t = worst.result.column("time")
+        window = t >= worst.metrics.settle_time - 1e-9 * max(1.0, abs(worst.metrics.settle_time))
+        k = int(np.flatnonzero(window)[np.nanargmax(worst.closest.distance[window])])
+        half = min(max(10 * worst.metrics.path_error_max, 0.02 * size), 0.25 * size)
+        x, y = worst.result.column("plant.px")[k], worst.result.column("plant.py")[k]
+        return (x - half, x + half, y - half, y + half), \
+            f"zoom: largest error after settling ({worst.label})"
+    near = 0.05 * size
+    joins = []
+    for r in measured:
+        t = r.result.column("time")
+        when = first_time_below(t, r.closest.distance, near)
+        if math.isfinite(when):
+            k = int(np.searchsorted(t, when))
+            joins.append((r.result.column("plant.px")[k], r.result.column("plant.py")[k]))
+    if not joins:
+        return None
+    xs, ys = zip(*joins)
+    cx, cy = 0.5 * (min(xs) + max(xs)), 0.5 * (min(ys) + max(ys))
+    half = max(0.5 * (max(xs) - min(xs)) + near, 0.5 * (max(ys) - min(ys)) + near, 2 * near)
+    return (cx - half, cx + half, cy - half, cy + half), "zoom: where the runs reach the path"
+
+
+def _draw_path(ax, path: Path, box: tuple[float, float, float, float], n: int) -> None:
+    curve = path.sample(n)
+    inside = ((curve[:, 0] >= box[0]) & (curve[:, 0] <= box[1])
+              & (curve[:, 1] >= box[2]) & (curve[:, 1] <= box[3]))
+    curve = np.where(inside[:, None], curve, np.nan)  # gaps outside the frame
+    # dashed, over the trajectories: a run on the path must not hide it
+    ax.plot(curve[:, 0], curve[:, 1], "k--", lw=0.9, label="path", zorder=3)
+
+
+def plot_comparison(comparison: Comparison, output: FilePath | str) -> FilePath:
+    """Draw the comparison and save it as PNG.
+
+    Panels: the output trajectories over the path with the zoom window
+    marked, the zoomed window (:func:`_zoom`), the path error against time
+    on a log axis (with the thresholds and the settle time), and the
+    commands omega and v against time.
+    """
+    import matplotlib
+    matplotlib.use("Agg")  # files only: the machines have no screen
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    runs = [r for r in comparison.runs if len(r.result.rows)]
+    path = comparison.path
+    colours = {r.label: f"C{k % 10}" for k, r in enumerate(comparison.runs)}
+    fig = plt.figure(figsize=(13, 13))
+    grid = fig.add_gridspec(3, 2, height_ratios=(1.3, 1.0, 1.0))
+    box = _frame(runs)
+    size = max(box[1] - box[0], box[3] - box[2])
+    samples = int(min(max(4000, 200 * path.length / max(size, 1e-9)), 200_000))
+
+    ax = fig.add_subplot(grid[0, 0])
+    for r in runs:
+        px, py = r.result.column("plant.px"), r.result.column("plant.py")
+        ax.plot(px, py, "-", color=colours[r.label], lw=1.6, label=r.name)
+        ax.plot(px[0], py[0], "o", color=colours[r.label])
+    _draw_path(ax, path, box, samples)
+    ax.set_xlim(box[0], box[1])
+    ax.set_ylim(box[2], box[3])
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("px [m]")
+    ax.set_ylabel("py [m]")
+    ax.set_title("output point (solid) and path (dashed)")  # the legend is the error panel's
+
+    zoom = _zoom(runs, size)
+    zax = fig.add_subplot(grid[0, 1])
+    if zoom is None:
+        zax.text(0.5, 0.5, "no run comes near the path", ha="center", va="center",
+                 transform=zax.transAxes)
+        zax.set_axis_off()
+    else:
+        zbox, why = zoom
+        ax.add_patch(Rectangle((zbox[0], zbox[2]), zbox[1] - zbox[0], zbox[3] - zbox[2],
+                               fill=False, ec="0.4", ls="--", lw=0.8))
+        for r in runs:
+            px, py = r.result.column("plant.px"), r.result.column("plant.py")
+            zax.plot(px, py, "-", color=colours[r.label], lw=1.6, label=r.name)
+            zax.plot(px[0], py[0], "o", color=colours[r.label])
+        magnified = size / (zbox[1] - zbox[0])
+        _draw_path(zax, path, zbox, int(min(samples * max(magnified, 1.0), 400_000)))
+        zax.set_xlim(zbox[0], zbox[1])
+        zax.set_ylim(zbox[2], zbox[3])
+        zax.set_aspect("equal", adjustable="box")
+        zax.set_xlabel("px [m]")
+        zax.set_ylabel("py [m]")
+        zax.set_title(why)
+
+    eax = fig.add_subplot(grid[1, :])
+    for r in runs:
+        d = r.closest.distance
+        eax.semilogy(r.result.column("time"), np.maximum(d, 1e-16), color=colours[r.label],
+                     label=r.name)
+    for threshold in THRESHOLDS:
+        eax.axhline(threshold, color="0.5", ls=":", lw=0.8)
+    eax.axvline(comparison.settle_time, color="0.3", ls="--", lw=0.8, label="settle time")
+    eax.set_xlabel("t [s]")
+    eax.set_ylabel("distance to the path [m]")
+    eax.set_title("path error (point-to-set)")
+    eax.legend(loc="best", fontsize="small")
+
+    for column, (name, unit) in enumerate((("omega", "controller.omega"),
+                                           ("v", "controller.v"))):
+        cax = fig.add_subplot(grid[2, column])
+        for r in runs:
+            cax.plot(r.result.column("time"), r.result.column(unit), color=colours[r.label],
+                     lw=1.0, label=r.name)
+        cax.set_xlabel("t [s]")
+        cax.set_title(f"command {name}")
+        cax.legend(loc="best", fontsize="small")
+    fig.suptitle(f"comparison on plant {comparison.plant}: "
+                 + ", ".join(r.label for r in comparison.runs))
+    fig.tight_layout()
+    output = FilePath(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(output, dpi=100)
+    plt.close(fig)
+    return output
