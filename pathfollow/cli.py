@@ -254,7 +254,8 @@ def _parser() -> argparse.ArgumentParser:
                     "comparison.png, comparison.md and comparison.csv (and runs/<name>.csv) "
                     "with the same metrics for every controller, computed from plant.px, "
                     "plant.py, controller.v and controller.omega only. A target without a "
-                    "path (a trajectory tracker) is measured against the others' path.")
+                    "path (a trajectory tracker) is measured against the others' path. "
+                    "--stop-time defaults to the longest DefaultExperiment of the targets.")
     compare.add_argument("targets", nargs="+", metavar="TARGET",
                          help="scenario name, .ssd file or .ssp archive")
     run_options(compare)
