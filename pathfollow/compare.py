@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import math
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
@@ -54,7 +55,8 @@ DEFAULT_OUTPUT_DIR = FilePath("results") / "compare"
 
 FIGURE_NAME, MARKDOWN_NAME, CSV_NAME = "comparison.png", "comparison.md", "comparison.csv"
 RUNS_FOLDER = "runs"
-"""Subfolder of the output folder for each run's own result CSV (``<label>.csv``)."""
+"""Subfolder of the output folder for each run's own result CSV (``<label>.csv``,
+characters other than letters, digits and ``._+-`` made ``_``)."""
 
 _BAD_INPUT = (SystemDescriptionError, ExpressionError, PathError, ParameterError,
               PlantParameterError)
@@ -195,6 +197,11 @@ def _labels(targets: Sequence[str]) -> list[str]:
     return stems if len(set(stems)) == len(stems) else list(targets)
 
 
+def _file_name(label: str) -> str:
+    """A label as one file name: a scenario name as is, a path's separators as ``_``."""
+    return re.sub(r"[^A-Za-z0-9._+-]+", "_", label).strip("._") or "run"
+
+
 def _interface(target: Target, label: str) -> dict[str, tuple[str, set[str], set[str]]]:
     """Component -> (model name, variable names, output names)."""
     found = {}
@@ -293,6 +300,7 @@ def _prepare(stack: contextlib.ExitStack, targets: Sequence[str], settings: Comp
         if run.own_path is None:
             run.notes.append("no path of its own: measured to the others' path")
 
+    notes: list[str] = []  # printed once every check has passed: exit 2 is one line
     stop = settings.stop_time
     if stop is None:
         stops = {run.label: opened[run.label].system.default_experiment.stop_time
@@ -303,9 +311,9 @@ def _prepare(stack: contextlib.ExitStack, targets: Sequence[str], settings: Comp
                                   "DefaultExperiment stopTime)")
         stop = max(stops.values())
         if len(set(stops.values())) > 1:
-            print(f"pathfollow: note: the targets' stop times differ "
-                  f"({', '.join(f'{k} {v:g} s' for k, v in stops.items())}); "
-                  f"all run to {stop:g} s", file=sys.stderr)
+            notes.append(f"the targets' stop times differ ("
+                         f"{', '.join(f'{k} {v:g} s' for k, v in stops.items())}); "
+                         f"all run to {stop:g} s")
     start = min(run.start_time for run in runs)
     try:
         for run in runs:
@@ -318,12 +326,14 @@ def _prepare(stack: contextlib.ExitStack, targets: Sequence[str], settings: Comp
     elif not (math.isfinite(settle) and start <= settle < stop):
         raise ComparisonError(f"--settle-time {settle:g}: must be in [{start:g}, {stop:g}), "
                               "the start and stop time of the runs")
-    _note_plant_differences(runs, opened)
+    notes += _plant_differences(runs, opened)
+    for note in notes:
+        print(f"pathfollow: note: {note}", file=sys.stderr)
     return runs, opened, reference.own_path, stop, settle
 
 
-def _note_plant_differences(runs: list[Run], opened: Mapping[str, Target]) -> None:
-    """One stderr line if the robots start (or are built) differently: allowed, but
+def _plant_differences(runs: list[Run], opened: Mapping[str, Target]) -> list[str]:
+    """A note if the robots start (or are built) differently: allowed, but
     probably not meant."""
     values = {run.label: component_parameters(opened[run.label], "plant", run.overrides)
               for run in runs}
@@ -334,7 +344,8 @@ def _note_plant_differences(runs: list[Run], opened: Mapping[str, Target]) -> No
         detail = "; ".join(f"{name} (" + ", ".join(f"{label}: {values[label].get(name)!r}"
                                                    for label in values) + ")"
                            for name in differ)
-        print(f"pathfollow: note: the plants' parameters differ: {detail}", file=sys.stderr)
+        return [f"the plants' parameters differ: {detail}"]
+    return []
 
 
 # ------------------------------------------------------------------------ runs
@@ -398,7 +409,7 @@ def run_comparison(targets: Sequence[str], settings: CompareSettings,
     comparison.files = [figure, markdown, table]
     for run in runs:
         comparison.files.append(write_csv(run.result, output_dir / RUNS_FOLDER
-                                          / f"{run.label}.csv"))
+                                          / f"{_file_name(run.label)}.csv"))
     return comparison
 
 
@@ -488,9 +499,13 @@ def write_table_csv(comparison: Comparison, output: FilePath | str) -> FilePath:
 
 # ---------------------------------------------------------------------- figure
 
-def _frame(runs: Sequence[Run]) -> tuple[float, float, float, float]:
-    px = np.concatenate([r.result.column("plant.px") for r in runs if len(r.result.rows)])
-    py = np.concatenate([r.result.column("plant.py") for r in runs if len(r.result.rows)])
+Box = tuple[float, float, float, float]
+"""``(x_min, x_max, y_min, y_max)`` of a panel."""
+
+
+def _frame(runs: Sequence[Run]) -> Box:
+    px = np.concatenate([[]] + [r.result.column("plant.px") for r in runs])
+    py = np.concatenate([[]] + [r.result.column("plant.py") for r in runs])
     px, py = px[np.isfinite(px)], py[np.isfinite(py)]
     if px.size == 0:
         return (-1.0, 1.0, -1.0, 1.0)
@@ -498,7 +513,7 @@ def _frame(runs: Sequence[Run]) -> tuple[float, float, float, float]:
     return (px.min() - pad, px.max() + pad, py.min() - pad, py.max() + pad)
 
 
-def _zoom(runs: Sequence[Run], size: float) -> tuple[tuple[float, float, float, float], str] | None:
+def _zoom(runs: Sequence[Run], size: float) -> tuple[Box, str] | None:
     """The part of the plane the zoomed panel shows, and why.
 
     Where the runs differ at a glance: if some run's largest error after
@@ -535,7 +550,7 @@ def _zoom(runs: Sequence[Run], size: float) -> tuple[tuple[float, float, float, 
     return (cx - half, cx + half, cy - half, cy + half), "zoom: where the runs reach the path"
 
 
-def _draw_path(ax, path: Path, box: tuple[float, float, float, float], n: int) -> None:
+def _draw_path(ax, path: Path, box: Box, n: int) -> None:
     curve = path.sample(n)
     inside = ((curve[:, 0] >= box[0]) & (curve[:, 0] <= box[1])
               & (curve[:, 1] >= box[2]) & (curve[:, 1] <= box[3]))
@@ -623,7 +638,8 @@ def plot_comparison(comparison: Comparison, output: FilePath | str) -> FilePath:
                      lw=1.0, label=r.name)
         cax.set_xlabel("t [s]")
         cax.set_title(f"command {name}")
-        cax.legend(loc="best", fontsize="small")
+        if runs:
+            cax.legend(loc="best", fontsize="small")
     fig.suptitle(f"comparison on plant {comparison.plant}: "
                  + ", ".join(r.label for r in comparison.runs))
     fig.tight_layout()

@@ -16,6 +16,7 @@ import pytest
 
 from pathfollow.cli import main
 from pathfollow.results import read_csv
+from pathfollow.scenarios import SCENARIO_DIR
 
 pytestmark = pytest.mark.integration
 
@@ -156,15 +157,17 @@ def test_compare_speed_error_from_the_trajectory(fmu_dir, tmp_path, capsys):
 
 def test_compare_reports_a_run_that_stops_early(fmu_dir, tmp_path, capsys):
     """Driving off the domain of s (log of x <= 0): the table is written with a
-    note, the exit status is 1."""
+    note, the exit status is 1. The target is given as its .ssd file: its
+    label is the file's stem."""
     out = tmp_path / "failed"
     sets = ["controller.path_x=l", "controller.path_y=log(l)",
             "controller.path_implicit=y - log(x)", "controller.path_l0=0.1",
             "controller.path_l1=40", "controller.path_closed=false",
             "plant.x0=0.05", "plant.y0=-3.0", "plant.theta0=3.14159"]
     args = [a for item in sets for a in ("--set", item)]
-    status, stdout, err = compare("unicycle_tfl_circle", *args, "--stop-time", "1",
-                                  "--output-dir", str(out), fmu_dir=fmu_dir, capsys=capsys)
+    status, stdout, err = compare(str(SCENARIO_DIR / "unicycle_tfl_circle.ssd"), *args,
+                                  "--stop-time", "1", "--output-dir", str(out),
+                                  fmu_dir=fmu_dir, capsys=capsys)
     assert status == 1
     assert "run stopped early" in err.strip().splitlines()[-1]
     _, rows = table(out / "comparison.csv")
@@ -172,6 +175,7 @@ def test_compare_reports_a_run_that_stops_early(fmu_dir, tmp_path, capsys):
     assert row["note"].startswith("stopped at ") and "path_implicit" in row["note"]
     assert float(row["end_time"]) < 1.0
     assert (out / "comparison.png").is_file() and (out / "comparison.md").is_file()
+    assert (out / "runs" / "unicycle_tfl_circle.csv").is_file()
 
 
 BAD = {
