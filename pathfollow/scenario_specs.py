@@ -319,7 +319,8 @@ SCENARIOS: tuple[Scenario, ...] = (
             "compare directly. omega = -M sgn(s_theta) with M = 3 rad/s (above max "
             "|theta_ref'|, about 2 rad/s here) and theta_ref = psi - atan(c e), c = 1 1/m (the "
             "thesis leaves theta_ref open). The boundary-layer variants: --set "
-            "controller.switching=tanh (or sat)."),
+            "controller.switching=tanh (or sat). pathfollow compare unicycle_smc_sine "
+            "unicycle_tfl_sine draws Fig. 2.10."),
         plant="Unicycle",
         plant_parameters=dict(x0=0.0, y0=1.0, theta0=0.0),
         controller="UnicycleSlidingMode",
@@ -348,10 +349,12 @@ SCENARIOS: tuple[Scenario, ...] = (
             "1.2): the path-following side of the comparison"),
         comment=(
             "Thesis Fig. 2.9, the TFL run beside unicycle_tracking_circle: the same start x(0) "
-            "= 0, y(0) = 1.2, theta0 = 0, v = 1 (the tracker's reference speed), the default "
-            "transversal gains."),
+            "= 0, y(0) = 1.2, theta0 = pi (so both go round counterclockwise, as the tracker's "
+            "target does), v = 1 (the target's speed), the default transversal gains. "
+            "pathfollow compare unicycle_tracking_circle unicycle_tfl_circle_fig29 draws Fig. "
+            "2.9."),
         plant="Unicycle",
-        plant_parameters=dict(x0=0.0, y0=1.2, theta0=0.0),
+        plant_parameters=dict(x0=0.0, y0=1.2, theta0=math.pi),
         controller="UnicycleTFL",
         controller_parameters=dict(path_x="cos(l)", path_y="sin(l)",
             path_implicit="x**2 + y**2 - 1", path_l0=0.0, path_l1=2 * math.pi, path_closed=True,
@@ -391,11 +394,12 @@ SCENARIOS: tuple[Scenario, ...] = (
             "from (0, 1.2): the comparison law"),
         comment=(
             "Thesis Fig. 2.9: reference (x_r, y_r) = (cos t, sin t), start x(0) = 0, y(0) = "
-            "1.2; the thesis gives no heading or gains: theta0 = 0, the published law of [30] "
+            "1.2; the thesis gives no heading or gains: theta0 = pi (heading the way the target "
+            "circles, counterclockwise), the published law of [30] "
             "with k_x = 2, k_y = 4, k_theta = 4 (error poles near -2 at v_r = 1); its (2.30) "
             "is garbled (docs/errata.md)."),
         plant="Unicycle",
-        plant_parameters=dict(x0=0.0, y0=1.2, theta0=0.0),
+        plant_parameters=dict(x0=0.0, y0=1.2, theta0=math.pi),
         controller="UnicycleTracking",
         controller_parameters=dict(ref_x="cos(t)", ref_y="sin(t)"),
         stop_time=20,
