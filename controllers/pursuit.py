@@ -106,6 +106,10 @@ class SteeringAngleLaw(GeometricPathLaw):
     def _compile_reference(self, text: str) -> Callable[[float, float], float]:
         with symbolic_work(self.model_name):
             expr = parse_expression(text, ["t", "eta1"], what="speed_ref")
+            if not expr.free_symbols and not (expr.is_real and expr.is_finite):
+                # A constant is checked now: bad input, not a failed first step.
+                raise ParameterError(f"{self.model_name}: speed_ref = {text!r} is not a "
+                                     "finite real number")
             return sympy.lambdify(sympy.symbols("t eta1", real=True), expr, modules="math")
 
     def _speed_ref(self, t: float, eta1: float) -> float:

@@ -146,6 +146,7 @@ def test_speed_loop_holds_the_path_speed_where_the_geometry_changes_it():
     (CarPurePursuit, {"lookahead_gain": -0.1}, ParameterError, r"lookahead_gain must be >= 0"),
     (CarPurePursuit, {"speed_ref": "sin(t"}, ExpressionError, r"^speed_ref: "),
     (CarPurePursuit, {"k_speed": -1.0}, ParameterError, r"k_speed must be >= 0"),
+    (CarPurePursuit, {"speed_ref": "sqrt(-1)"}, ParameterError, r"speed_ref"),
     (CarStanley, {"k_stanley": 0.0}, ParameterError, r"k_stanley must be positive"),
     (CarStanley, {"wheelbase": -1.0}, ParameterError, r"wheelbase must be positive"),
     (CarStanley, {"phi_max": 2.0}, ParameterError, r"phi_max must lie in"),
