@@ -13,6 +13,8 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from . import interrupts
+
 __all__ = ["main", "console", "end_process"]
 
 DEMO_SCENARIO = "car_dtfl_sine"
@@ -70,30 +72,61 @@ def _run(target_name: str, args: argparse.Namespace, csv_path: Path | None,
 
     overrides = _parse_set(args.set or [])
     options = RunOptions(step_size=args.step_size, stop_time=args.stop_time,
-                         mode=args.master, overrides=overrides)
+                         mode=args.master, overrides=overrides,
+                         stop_requested=interrupts.stop_reason)
     with open_target(target_name, args.build_dir) as target:
         # Bad parameters are bad input (exit 2), not a failed run.
         laws = preflight(target, overrides)
         path = getattr(laws.get("controller"), "path", None)
         speed_ref = controller_speed_ref(target, overrides, laws=laws)
-        result = simulate(target.system, target.fmus, options, echo=_echo)
+        with interrupts.deferred():
+            result = simulate(target.system, target.fmus, options, echo=_echo)
         if csv_path is not None:
             write_csv(result, csv_path)
-            print(f"wrote {csv_path} ({len(result.rows)} rows)")
+            # With --output - the CSV is standard output: the note goes to stderr.
+            print(f"wrote {csv_path} ({len(result.rows)} rows)",
+                  file=sys.stderr if str(csv_path) == "-" else sys.stdout)
         if png_path is not None and len(result.rows) > 1:
             plot_result(result, path, png_path, title=Path(target_name).stem,
                         speed_ref=speed_ref)
             print(f"wrote {png_path}")
+    signum = interrupts.pending()
+    if signum is not None:  # the rows so far are written; end as the signal asks
+        print(f"pathfollow: {result.error or interrupts.describe(signum)} "
+              f"({len(result.rows)} rows kept)", file=sys.stderr)
+        return 128 + signum
     if result.error:
         print(f"pathfollow: run stopped early: {result.error}", file=sys.stderr)
         return 1
     return 0
 
 
+def check_output(path: Path) -> None:
+    """:func:`pathfollow.ssp.output_files.check_output`, imported when used."""
+    from .ssp.output_files import check_output as check
+    check(path)
+
+
+def _check_plot(path: Path | None) -> None:
+    """Refuse a --plot name matplotlib cannot write, before any run."""
+    if path is None:
+        return
+    from matplotlib.backend_bases import FigureCanvasBase
+    formats = FigureCanvasBase.get_supported_filetypes()
+    suffix = path.suffix.lower().lstrip(".")
+    if path.is_dir() or suffix not in formats:
+        raise UsageError(f"--plot {str(path)!r}: needs a file name ending in an image "
+                         f"format ({', '.join('.' + f for f in ('png', 'pdf', 'svg'))}, ...; "
+                         f"matplotlib writes {', '.join(sorted(formats))})")
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     csv_path = args.output
     if csv_path is None and args.plot is None:
         csv_path = Path("results") / f"{Path(args.target).stem}.csv"
+    _check_plot(args.plot)
+    if csv_path is not None and str(csv_path) != "-":
+        check_output(csv_path)  # before the run: a bad destination loses no result
     return _run(args.target, args, csv_path, args.plot)
 
 
@@ -123,19 +156,21 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     for run in comparison.failed:
         print(f"pathfollow: target '{run.label}': run stopped early: {run.result.error}",
               file=sys.stderr)
+    signum = interrupts.pending()
+    if signum is not None:
+        return 128 + signum
     return 1 if comparison.failed else 0
 
 
 def _cmd_pack(args: argparse.Namespace) -> int:
     from .ssp.packing import pack
-    from .scenarios import open_target
-    from .ssp.validation import FmuInterface, validate_system
+    if str(args.output) == "-":
+        raise UsageError("pack --output -: an archive is not written to standard output; "
+                         "give a file name")
+    from .scenarios import check_target, open_target
+    check_output(args.output)
     with open_target(args.target, args.build_dir) as target:
-        interfaces = {name: FmuInterface.from_fmu(fmu) for name, fmu in target.fmus.items()}
-        problems = validate_system(target.system, interfaces)
-        if problems:
-            more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
-            raise UsageError(problems[0] + more)
+        check_target(target)
         path = pack(target.system.file, target.resources, args.output)
     print(f"wrote {path}")
     return 0
@@ -344,8 +379,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as error:
         print(f"pathfollow: {error.filename or ''}: {error.strerror or error}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("pathfollow: interrupted", file=sys.stderr)
+    except interrupts.Interrupted as interrupt:
+        print(f"pathfollow: {interrupts.describe(interrupt.signum)}", file=sys.stderr)
+        return interrupt.status
+    except KeyboardInterrupt:  # a SIGINT before the handlers were installed
+        print("pathfollow: interrupted (SIGINT)", file=sys.stderr)
         return 130
 
 
@@ -368,7 +406,13 @@ def end_process(status: int) -> None:
 
 def console() -> None:
     """The ``pathfollow`` command: :func:`main`, then :func:`end_process`."""
-    end_process(main())
+    interrupts.install()
+    try:
+        status = main()
+    except (interrupts.Interrupted, KeyboardInterrupt) as interrupt:  # during start-up
+        status = getattr(interrupt, "status", 130)
+        print("pathfollow: interrupted", file=sys.stderr)
+    end_process(status)
 
 
 if __name__ == "__main__":

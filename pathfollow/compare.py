@@ -36,6 +36,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 from fmpy import read_model_description
 
+from . import interrupts
 from .controllers.errors import ExpressionError, ParameterError, PathError, one_line
 from .controllers.paths import Path
 from .metrics import (THRESHOLDS, ClosestPoints, Metrics, closest_points, compute_metrics,
@@ -383,9 +384,11 @@ def run_comparison(targets: Sequence[str], settings: CompareSettings,
         for run in runs:
             target = opened[run.label]
             options = RunOptions(step_size=settings.step_size, stop_time=stop,
-                                 mode=settings.mode, overrides=run.overrides)
+                                 mode=settings.mode, overrides=run.overrides,
+                                 stop_requested=interrupts.stop_reason)
             report = (lambda record, label=run.label: echo(label, record)) if echo else None
-            run.result = simulate(target.system, target.fmus, options, echo=report)
+            with interrupts.deferred():  # an interrupt ends the runs; the tables are written
+                run.result = simulate(target.system, target.fmus, options, echo=report)
     comparison = Comparison(runs, path, runs[0].plant, settings, stop, settle)
     for run in runs:
         result = run.result

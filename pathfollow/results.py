@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import csv
 import os
-import tempfile
+import sys
 from pathlib import Path as FilePath
 from typing import Callable, Sequence
 
@@ -12,6 +12,7 @@ import numpy as np
 from .controllers.paths import Path
 from .metrics import closest_points, path_speed
 from .ssp.master import SimulationResult
+from .ssp.output_files import open_output
 
 __all__ = ["write_csv", "read_csv", "path_distance", "tangential_speed", "plot_result"]
 
@@ -20,36 +21,37 @@ def write_csv(result: SimulationResult, path: str | os.PathLike) -> FilePath:
     """Write the result as the contract's CSV (``time``, ``comp.var``, ...).
 
     The file is written next to its destination and renamed into place, so
-    an interrupted write never leaves a truncated file behind.
+    an interrupted write never leaves a truncated file behind; a device, a
+    FIFO or a symbolic link is written through, never replaced
+    (:func:`pathfollow.ssp.output_files.open_output`). ``"-"`` is the
+    standard output.
 
     Parameters
     ----------
     result : SimulationResult
         Columns and rows to write (all rows reached, also after a failure).
     path : path-like
-        Destination file.
+        Destination file, or ``"-"``.
 
     Returns
     -------
     pathlib.Path
     """
     path = FilePath(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # as a plain open() would create it, not mkstemp's 0600
-    try:
-        with os.fdopen(fd, "w", newline="") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(result.columns)
-            for row in result.rows:
-                writer.writerow([repr(float(v)) for v in row])
-        os.replace(tmp, path)
-    except BaseException:
-        FilePath(tmp).unlink(missing_ok=True)
-        raise
+    if str(path) == "-":
+        _write_rows(result, sys.stdout)
+        sys.stdout.flush()
+        return path
+    with open_output(path) as handle:
+        _write_rows(result, handle)
     return path
+
+
+def _write_rows(result: SimulationResult, handle) -> None:
+    writer = csv.writer(handle)
+    writer.writerow(result.columns)
+    for row in result.rows:
+        writer.writerow([repr(float(v)) for v in row])
 
 
 def read_csv(path: str | os.PathLike) -> tuple[list[str], np.ndarray]:

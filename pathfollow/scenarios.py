@@ -8,6 +8,7 @@ of that model name is taken from the build folder and built on demand
 from __future__ import annotations
 
 import contextlib
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Any, Callable, Iterator, Mapping
@@ -28,11 +29,12 @@ from .fmus.build import DEFAULT_BUILD_DIR, ensure_built
 from .ssp.description import SystemDescription
 from .ssp.errors import SystemDescriptionError
 from .ssp.reader import open_system
-from .ssp.start_values import check_override_components, start_values
+from .ssp.start_values import check_override_components, check_override_inputs, start_values
+from .ssp.validation import FmuInterface, validate_system
 
 __all__ = ["SCENARIO_DIR", "Target", "scenario_names", "scenario_summary", "open_target",
            "component_parameters", "controller_path", "controller_speed_ref", "speed_reference",
-           "preflight"]
+           "check_target", "preflight"]
 
 SCENARIO_DIR = FilePath(ssp.__file__).resolve().parent
 """The folder of the scenario ``.ssd`` files."""
@@ -69,6 +71,36 @@ class Target:
     resources: dict[str, FilePath]
 
 
+MODEL_DESCRIPTION_MAX = 64 * 1024 * 1024
+"""Largest ``modelDescription.xml`` read [bytes]: far above any real one, below a zip bomb."""
+
+
+def _check_readable(path: FilePath, component: str, source: str,
+                    system: SystemDescription) -> None:
+    """Refuse an FMU whose model description cannot be read, in one line naming it.
+
+    A text file renamed ``.fmu``, an empty file, a zip without
+    ``modelDescription.xml`` or with malformed XML would otherwise surface
+    as fmpy's traceback wherever the description is first read.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            size = archive.getinfo("modelDescription.xml").file_size
+        if size > MODEL_DESCRIPTION_MAX:
+            raise ValueError(f"modelDescription.xml has {size} bytes")
+        read_model_description(str(path), validate=False)
+    except KeyError:
+        reason = "it has no modelDescription.xml"
+    except zipfile.BadZipFile:
+        reason = "it is not a zip archive"
+    except Exception as error:  # noqa: BLE001 - fmpy and lxml raise many kinds
+        reason = one_line(str(error)) or type(error).__name__
+    else:
+        return
+    raise SystemDescriptionError(f"component '{component}': FMU '{source}' cannot be read: "
+                                 f"{reason}", file=system.file)
+
+
 def _resolve_fmus(system: SystemDescription, build_dir: FilePath, archive: bool) -> Target:
     fmus: dict[str, FilePath] = {}
     resources: dict[str, FilePath] = {}
@@ -77,6 +109,7 @@ def _resolve_fmus(system: SystemDescription, build_dir: FilePath, archive: bool)
         local = system.resolve(source)
         if local.is_file():
             path = local
+            _check_readable(path, component.name, source, system)
         elif archive:  # an .ssp is self-contained: never substitute our own build
             raise SystemDescriptionError(f"component '{component.name}': the archive has no "
                                          f"'{source}'", file=system.file)
@@ -150,6 +183,7 @@ def component_parameters(target: Target, component: str,
     """
     overrides = overrides or {}
     check_override_components(overrides, [c.name for c in target.system.components])
+    check_override_inputs(overrides, target.system)
     md = read_model_description(str(target.fmus[component]), validate=False)
     variables = {v.name: v for v in md.modelVariables}
     return start_values(target.system, component, variables, parameter_set, overrides)
@@ -261,6 +295,25 @@ def controller_speed_ref(target: Target, overrides: Mapping[tuple[str, str], Any
     return speed_reference(params["speed_ref"])
 
 
+def check_target(target: Target) -> None:
+    """Refuse a system that does not validate, with its first problem.
+
+    Run before anything reads parameters: a duplicate component name, say,
+    would otherwise be reported as whatever it breaks first.
+
+    Raises
+    ------
+    SystemDescriptionError
+        The first problem of :func:`~pathfollow.ssp.validation.validate_system`
+        and how many more there are.
+    """
+    interfaces = {name: FmuInterface.from_fmu(fmu) for name, fmu in target.fmus.items()}
+    problems = validate_system(target.system, interfaces)
+    if problems:
+        more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
+        raise SystemDescriptionError(problems[0] + more)
+
+
 def preflight(target: Target, overrides: Mapping[tuple[str, str], Any] | None = None,
               parameter_set: str | None = None) -> dict[str, ControlLaw]:
     """Check the parameters of our FMUs in-process, before any FMU starts.
@@ -275,6 +328,7 @@ def preflight(target: Target, overrides: Mapping[tuple[str, str], Any] | None = 
         Component name -> the law built from its parameters, for the
         components that run one of our control laws.
     """
+    check_target(target)
     laws: dict[str, ControlLaw] = {}
     for name, fmu in target.fmus.items():
         model = read_model_description(str(fmu), validate=False).modelName

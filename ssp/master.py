@@ -49,7 +49,8 @@ from fmpy.fmi2 import calloc, fmi2Real, fmi2ValueReference, free
 from .archive import safe_extract
 from .description import SystemDescription
 from .errors import SimulationError, SystemDescriptionError
-from .start_values import bound_values, check_override_components, convert_value
+from .start_values import (bound_values, check_override_components, check_override_inputs,
+                           convert_value)
 from .validation import FmuInterface, validate_system
 
 __all__ = ["Mode", "RunOptions", "LogRecord", "SimulationResult", "Instance", "Simulation",
@@ -79,6 +80,10 @@ class RunOptions:
         Name of the parameter set to apply; all bindings when None.
     overrides : mapping
         ``(component, variable) -> value`` applied after the bindings.
+    stop_requested : callable, optional
+        Asked before each step; a non-empty string (why) ends the run
+        there, as a failure would: the rows so far are kept and ``error``
+        is that string (a caller's interrupt handling).
     """
 
     step_size: float = 0.01
@@ -87,6 +92,7 @@ class RunOptions:
     mode: Mode = "gauss-seidel"
     parameter_set: str | None = None
     overrides: Mapping[tuple[str, str], Any] = field(default_factory=dict)
+    stop_requested: Callable[[], str | None] | None = None
 
 
 @dataclass(frozen=True)
@@ -322,6 +328,14 @@ def time_grid(start: float, stop: float, step_size: float) -> np.ndarray:
     if steps > MAX_STEPS:
         raise SystemDescriptionError(f"{steps} steps from {start} to {stop} at step size "
                                      f"{h} (more than {MAX_STEPS}); use a larger step")
+    # Doubles near t are ulp(t) apart: a step not far above that collapses
+    # or distorts the grid (t0 = 1e16 and h = 0.01 give steps of 0 and 2 s).
+    resolution = math.ulp(max(abs(start), abs(stop)))
+    if resolution > 1e-6 * h:
+        raise SystemDescriptionError(f"step size {h:g} is below the time resolution near "
+                                     f"t = {max(abs(start), abs(stop)):g} (times there are "
+                                     f"{resolution:g} s apart): the steps would not be {h:g} "
+                                     "long")
     times = start + np.arange(steps + 1) * h
     # The last point is the stop time itself: t0 + n h may miss it by a
     # rounding error either way (or by less than 1e-9 h, taken as none).
@@ -472,6 +486,7 @@ class Simulation:
             if values:
                 inst.set_values(values)
         check_override_components(self.options.overrides, self._index)
+        check_override_inputs(self.options.overrides, self.system)
 
     # -- running ---------------------------------------------------------------
     def _failure(self, inst: Instance, function: str, status: int, t: float,
@@ -607,7 +622,11 @@ class Simulation:
             record(0, start)
             rows = 1
             grid = times.tolist()  # Python floats: the FMI calls take doubles
+            stop_requested = self.options.stop_requested
             for k in range(steps):
+                if stop_requested is not None and (reason := stop_requested()):
+                    error = f"{reason} at t = {grid[k]:.6g}"
+                    break
                 self._advance(grid[k], grid[k + 1])
                 record(k + 1, grid[k + 1])
                 rows = k + 2

@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
-import contextlib
+import io
 import os
 import pathlib
 import shutil
 import stat
-import tempfile
 import zipfile
 from collections.abc import Mapping
 
 from .archive import CHUNK, check_entry_name
 from .errors import ArchiveError, SystemDescriptionError
+from .output_files import open_output
 from .reader import read_ssd
 
 __all__ = ["pack"]
@@ -29,7 +29,9 @@ def pack(
     unchanged), ``resources/<name>`` for each FMU, and the external
     ``.ssv`` files the SSD references, at their relative paths.  It
     is written to a temporary file next to `output` and renamed, so
-    a failure never leaves a partial archive behind.
+    a failure never leaves a partial archive behind; a device, FIFO or
+    symbolic link is written through, never replaced
+    (:func:`~ssp.output_files.open_output`).
 
     Parameters
     ----------
@@ -92,18 +94,15 @@ def pack(
             path = desc.resolve(binding.source)
             members.setdefault(path.relative_to(base).as_posix(), path)
 
-    fd, tmp = tempfile.mkstemp(prefix=f".{output.name}.", suffix=".tmp", dir=output.parent)
-    try:
-        with os.fdopen(fd, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as zf:
+    # zipfile needs a seekable file: a device or FIFO gets the archive built in memory.
+    with open_output(output, binary=True) as f:
+        buffer = f if f.seekable() else io.BytesIO()
+        with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as zf:
             _add(zf, "SystemStructure.ssd", ssd_path)
             for entry, path in members.items():
                 _add(zf, entry, path)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private to the owner
-        os.replace(tmp, output)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+        if buffer is not f:
+            f.write(buffer.getvalue())
     return output
 
 

@@ -12,13 +12,14 @@ then the overrides. Text values are converted by :func:`convert_value`.
 from __future__ import annotations
 
 import math
+import re
 from typing import Any, Iterable, Mapping, Protocol
 
 from .description import SystemDescription
 from .errors import SystemDescriptionError
 
 __all__ = ["ModelVariable", "convert_value", "bound_values", "start_values",
-           "check_override_components"]
+           "check_override_components", "check_override_inputs"]
 
 
 class ModelVariable(Protocol):
@@ -28,6 +29,11 @@ class ModelVariable(Protocol):
     type: str
     causality: str
     start: Any
+
+
+_REAL = re.compile(r"[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?", re.ASCII)
+"""A Real as written in XML and on the command line: ASCII digits, no ``_``."""
+_INTEGER = re.compile(r"[+-]?[0-9]+", re.ASCII)
 
 
 def convert_value(text: str, type_name: str, what: str) -> Any:
@@ -54,11 +60,16 @@ def convert_value(text: str, type_name: str, what: str) -> Any:
     """
     try:
         if type_name == "Real":
+            # float() would also take "1_0" (10) and non-ASCII digits.
+            if not _REAL.fullmatch(str(text).strip()):
+                raise ValueError
             value = float(text)
             if not math.isfinite(value):
                 raise ValueError
             return value
         if type_name == "Integer":
+            if not _INTEGER.fullmatch(str(text).strip()):
+                raise ValueError
             return int(text)
         if type_name == "Boolean":
             lowered = str(text).strip().lower()
@@ -189,3 +200,24 @@ def check_override_components(overrides: Mapping[tuple[str, str], Any],
     if unknown:
         raise SystemDescriptionError(f"--set: no component named '{sorted(unknown)[0]}' "
                                      f"(components: {', '.join(names)})")
+
+
+def check_override_inputs(overrides: Mapping[tuple[str, str], Any],
+                          system: SystemDescription) -> None:
+    """Refuse overrides of a connected input: the connection would overwrite them.
+
+    Raises
+    ------
+    SystemDescriptionError
+        ``--set <c>.<v>: the input is connected (from <source>) ...``, for the
+        first such override in sorted order.
+    """
+    driven = {(c.end_element, c.end_connector): c for c in system.connections}
+    for component, variable in sorted(overrides):
+        connection = driven.get((component, variable))
+        if connection is not None:
+            source = ".".join(p for p in (connection.start_element,
+                                          connection.start_connector) if p)
+            raise SystemDescriptionError(f"--set {component}.{variable}: the input is "
+                                         f"connected (from {source}), so a value set on it "
+                                         "would be overwritten at the first step")

@@ -1,0 +1,133 @@
+"""Writing an output file without ever destroying what the name points at.
+
+A result or archive is written to a temporary file next to its destination
+and renamed into place, so an interrupted write leaves no truncated file.
+Renaming onto a name that is not a regular file would replace it, though:
+``--output /dev/null`` run as root would turn the device into a plain file,
+and a symbolic link would become a file instead of updating its target.
+So:
+
+* a **symbolic link** is followed: its target is written (and renamed
+  into place there), the link stays a link;
+* a **character device or FIFO** (``/dev/null``, ``/dev/stdout``, a named
+  pipe) is written through, in place; a FIFO without a reader is refused
+  instead of blocking forever;
+* a **directory, block device or socket** is refused.
+"""
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import stat
+import tempfile
+from pathlib import Path
+from typing import IO, Iterator
+
+__all__ = ["open_output", "check_output"]
+
+
+@contextlib.contextmanager
+def open_output(path: str | os.PathLike[str], binary: bool = False) -> Iterator[IO]:
+    """Open ``path`` for writing a whole file; commit it when the block ends.
+
+    Parameters
+    ----------
+    path : path-like
+        The destination. A missing parent folder is created.
+    binary : bool
+        Binary (``"wb"``) or text (``"w"``, no newline translation).
+
+    Yields
+    ------
+    file object
+        Written to a temporary file renamed onto the destination at the
+        end of the block (removed if the block raises), or the special file
+        itself.
+
+    Raises
+    ------
+    OSError
+        With the destination as ``filename``: a directory, a block device
+        or socket, a FIFO nobody reads, or the write's own failure (a full
+        device: ``ENOSPC``).
+    """
+    given = Path(path)
+    target, info = check_output(given)
+    mode, newline = ("wb", None) if binary else ("w", "")
+    if info is not None and not stat.S_ISREG(info.st_mode):  # a device or FIFO
+        with _open_special(target, given, info) as fd:
+            with open(fd, mode, newline=newline, closefd=False) as handle:
+                yield handle
+        return
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        # The mode a plain open() would give (or the replaced file's), not mkstemp's 0600.
+        if info is not None:
+            os.chmod(tmp, stat.S_IMODE(info.st_mode))
+        else:
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
+        with os.fdopen(fd, mode, newline=newline) as handle:
+            yield handle
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def check_output(path: str | os.PathLike[str]) -> tuple[Path, os.stat_result | None]:
+    """Refuse, before anything is computed, a destination :func:`open_output` cannot write.
+
+    Returns
+    -------
+    target : pathlib.Path
+        What will be written: the link's target for a symbolic link.
+    info : os.stat_result or None
+        Its status, None if it does not exist yet.
+
+    Raises
+    ------
+    OSError
+        With ``path`` as ``filename``: a directory, a block device or a socket.
+    """
+    given = Path(path)
+    target = Path(os.path.realpath(given))  # a link's target; the name itself otherwise
+    try:
+        info = os.stat(target)
+    except FileNotFoundError:
+        return target, None
+    if stat.S_ISDIR(info.st_mode):
+        raise IsADirectoryError(errno.EISDIR, "is a directory, not a file", str(given))
+    if not (stat.S_ISREG(info.st_mode) or stat.S_ISCHR(info.st_mode)
+            or stat.S_ISFIFO(info.st_mode)):
+        raise OSError(errno.EINVAL, "is a special file (block device or socket); refusing "
+                      "to write to it", str(given))
+    return target, info
+
+
+@contextlib.contextmanager
+def _open_special(target: Path, given: Path, info: os.stat_result) -> Iterator[int]:
+    """A descriptor on a character device or FIFO, opened without blocking on a FIFO."""
+    flags = os.O_WRONLY
+    if stat.S_ISFIFO(info.st_mode):
+        flags |= os.O_NONBLOCK  # ENXIO at once when nobody reads, instead of a hang
+    try:
+        fd = os.open(target, flags)
+    except OSError as error:
+        if error.errno == errno.ENXIO:
+            raise OSError(errno.ENXIO, "is a FIFO that nobody reads", str(given)) from None
+        raise OSError(error.errno, error.strerror, str(given)) from None
+    try:
+        if flags & os.O_NONBLOCK:
+            os.set_blocking(fd, True)
+        yield fd
+    except OSError as error:
+        if error.filename is None:  # a failed write (ENOSPC on /dev/full): name the file
+            raise OSError(error.errno, error.strerror, str(given)) from None
+        raise
+    finally:
+        os.close(fd)
