@@ -16,7 +16,8 @@ import contextlib
 import signal
 from typing import Iterator
 
-__all__ = ["Interrupted", "install", "deferred", "pending", "describe", "stop_reason"]
+__all__ = ["Interrupted", "install", "deferred", "pending", "describe", "stop_reason",
+           "clear"]
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _state: dict[str, object] = {"deferred": 0, "pending": None}
@@ -64,6 +65,11 @@ def stop_reason() -> str | None:
 def describe(signum: int) -> str:
     """``"interrupted (SIGINT)"``, for the run's message."""
     return f"interrupted ({signal.Signals(signum).name})"
+
+
+def clear() -> None:
+    """Forget a pending signal (for a caller that goes on after handling one)."""
+    _state["pending"] = None
 
 
 @contextlib.contextmanager

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Any
@@ -74,9 +75,8 @@ def closed_loop_reference(plant: PlantModel, law_class: type[ControlLaw], plant_
 # -- other SSP engines (ecos, fmpy's simulate_ssp) ----------------------------
 
 
-ECOSPY_MISSING = ("ecospy is not importable ({error}); install the test extra with "
-                  "pip install -e '.[test]' (and Debian's libtbb12): the interoperability "
-                  "tests must run, they are never skipped")
+ECOSPY_MISSING = ("ecospy is not importable ({error}); it needs Debian's libtbb12 "
+                  "(apt-get install libtbb12) and the test extra (pip install -e '.[test]')")
 
 # The controller FMUs' default path, which simulate_ssp cannot change (it
 # cannot set String parameters).
@@ -96,12 +96,20 @@ class Table:
 
 
 def ecos_class():
-    """Return ``ecospy.EcosSimulation``, or fail the test (never skip)."""
+    """Return ``ecospy.EcosSimulation``; without it, skip with the reason, or fail under CI.
+
+    A newcomer's ``pytest`` on a machine without Debian's libtbb12 skips the
+    ecos tests and says which package is missing; CI (``CI=true``), whose
+    ``.ci/run`` installs it, fails instead, so the interoperability tests
+    never go silently missing there.
+    """
     try:
         from ecospy import EcosSimulation
     except Exception as error:  # noqa: BLE001 - ImportError or a broken native library
-        pytest.fail(ECOSPY_MISSING.format(error=f"{type(error).__name__}: {error}"),
-                    pytrace=False)
+        reason = ECOSPY_MISSING.format(error=f"{type(error).__name__}: {error}")
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(reason, pytrace=False)
+        pytest.skip(reason)
     return EcosSimulation
 
 

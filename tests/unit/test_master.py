@@ -263,6 +263,9 @@ def test_convert_value(text, type_name, value):
 @pytest.mark.parametrize("text, type_name", [
     ("inf", "Real"), ("-inf", "Real"), ("nan", "Real"), ("abc", "Real"), ("", "Real"),
     ("1.5", "Integer"), ("one", "Integer"), ("yes", "Boolean"), ("2", "Boolean"),
+    # float() and int() take these; a user means neither (issue 11)
+    ("1_0", "Real"), ("1_0", "Integer"), ("\u0661", "Real"), ("\u0661", "Integer"),
+    ("\uff11.5", "Real"), ("0x10", "Integer"), ("1e400", "Real"),
 ])
 def test_bad_value_text_is_refused(text, type_name):
     with pytest.raises(SystemDescriptionError) as caught:
@@ -327,3 +330,24 @@ def test_override_of_an_unknown_component_is_refused():
                                                      r"\(components: plant, controller\)$"):
         check_override_components({("robot", "x0"): "1", ("plant", "x0"): "1"},
                                   ["plant", "controller"])
+
+
+def test_a_step_below_the_time_resolution_is_refused():
+    """At t = 1e16 doubles are 2 s apart: h = 0.01 would give steps of 0 and 2 s."""
+    from pathfollow.ssp.master import time_grid
+    with pytest.raises(SystemDescriptionError, match=r"step size"):
+        time_grid(1e16, 1e16 + 100.0, 0.01)
+    grid = time_grid(1e6, 1e6 + 1.0, 0.01)   # ulp 1.2e-10: fine
+    assert len(grid) == 101
+
+
+def test_an_override_of_a_connected_input_is_refused():
+    from pathfollow.ssp.description import Connection
+    from pathfollow.ssp.start_values import check_override_inputs
+
+    class System:
+        connections = (Connection("controller", "v", "plant", "v"),)
+
+    check_override_inputs({("plant", "x0"): "1", ("controller", "v"): "2"}, System())
+    with pytest.raises(SystemDescriptionError, match=r"plant\.v.*controller\.v"):
+        check_override_inputs({("plant", "v"): "2"}, System())
