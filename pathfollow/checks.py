@@ -3,7 +3,9 @@
 FMUs get fmpy's validation plus what masters rely on and fmpy does not
 check: declared output dependencies. System descriptions get the SSP 1.0
 XSD and the semantic checks of :mod:`ssp.validation` against the FMUs
-they reference. Problems are collected, one line each, never stopping at
+they reference, with what our master needs to run them (``for_master``):
+the checks the master makes before a run, so that ``validate`` and ``run``
+accept and refuse the same files with the same one-line problem. Problems are collected, one line each, never stopping at
 the first.
 """
 from __future__ import annotations
@@ -20,7 +22,7 @@ from .fmus.build import BuildError, ensure_built
 from .ssp.archive import extracted
 from .ssp.errors import ArchiveError, SystemDescriptionError
 from .scenarios import SCENARIO_DIR, open_target, scenario_names
-from .ssp.validation import FmuInterface, validate_system
+from .ssp.validation import read_interfaces, validate_system
 
 __all__ = ["check_fmu", "check_system", "validate_paths"]
 
@@ -50,8 +52,10 @@ def check_system(path: Path, build_dir: Path) -> list[str]:
     """Return the problems of one ``.ssd`` or ``.ssp``."""
     try:
         with open_target(str(path), build_dir) as target:
-            interfaces = {name: FmuInterface.from_fmu(fmu) for name, fmu in target.fmus.items()}
-            return validate_system(target.system, interfaces)
+            # What the master checks before a run, in its words: validate and
+            # run accept and refuse the same files.
+            interfaces = read_interfaces(target.system, target.fmus)
+            return validate_system(target.system, interfaces, for_master=True)
     except (SystemDescriptionError, ArchiveError, BuildError) as error:
         return [str(error)]
     except Exception as error:  # noqa: BLE001 - a broken FMU inside: report, go on

@@ -129,9 +129,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _cmd_pack(args: argparse.Namespace) -> int:
     from .ssp.packing import pack
     from .scenarios import open_target
-    from .ssp.validation import FmuInterface, validate_system
+    from .ssp.validation import read_interfaces, validate_system
     with open_target(args.target, args.build_dir) as target:
-        interfaces = {name: FmuInterface.from_fmu(fmu) for name, fmu in target.fmus.items()}
+        interfaces = read_interfaces(target.system, target.fmus)
         problems = validate_system(target.system, interfaces)
         if problems:
             more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""

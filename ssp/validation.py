@@ -1,25 +1,37 @@
 """Consistency checks of a system, optionally against FMUs.
 
 Like ``fmpy.validation.validate_fmu``, the validators collect every
-problem they find and return them as one-line messages; an empty
-list means the system is usable by our master.
+problem they find and return them as one-line messages. With the FMUs'
+interfaces and ``for_master=True`` (what ``pathfollow validate`` and the
+master itself check), an empty list means the system is usable by our
+master: the master refuses a system with the first of these problems and
+nothing else about the files, so the two cannot disagree.
+
+Connections join connectors of the same type (Real, Integer, Boolean,
+String, or Enumeration: FMI 2.0's types). SSP 1.0 defines no conversion
+between types: a connector's type must be that of its FMU variable, and
+its transformations (not supported here) map values within one type.
 """
 
 from __future__ import annotations
 
 import collections
+import math
 import os
 import posixpath
 import types
+import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import fmpy
 
 from .description import Component, Connection, Connector, SystemDescription
 from .errors import SystemDescriptionError
+from .ordering import AlgebraicLoopError, dependency_order, has_feedthrough
 
-__all__ = ["FmuInterface", "validate_system"]
+__all__ = ["FmuInterface", "read_interfaces", "validate_system"]
 
 _FMU_TYPE = "application/x-fmu-sharedlibrary"
 
@@ -35,10 +47,22 @@ class FmuInterface:
     variables : Mapping of str to (str, str)
         Variable name to ``(causality, type)``, e.g.
         ``("input", "Real")``; read-only.
+    co_simulation : str or None
+        The co-simulation ``modelIdentifier``; None for an FMU without a
+        co-simulation interface.
+    feedthrough : bool
+        Whether an output depends directly on an input
+        (:func:`~ssp.ordering.has_feedthrough`).
+    binary : bool
+        Whether the FMU holds the shared library fmpy loads on this
+        platform (``binaries/<platform>/<modelIdentifier><extension>``).
     """
 
     model_name: str
     variables: Mapping[str, tuple[str, str]]
+    co_simulation: str | None
+    feedthrough: bool
+    binary: bool
 
     @classmethod
     def from_fmu(cls, path: str | os.PathLike[str]) -> FmuInterface:
@@ -55,7 +79,57 @@ class FmuInterface:
         """
         md = fmpy.read_model_description(os.fspath(path), validate=False)
         variables = {v.name: (v.causality, v.type) for v in md.modelVariables}
-        return cls(model_name=md.modelName, variables=types.MappingProxyType(variables))
+        identifier = md.coSimulation.modelIdentifier if md.coSimulation is not None else None
+        binary = identifier is not None and _has_binary(Path(path), identifier)
+        return cls(model_name=md.modelName, variables=types.MappingProxyType(variables),
+                   co_simulation=identifier, feedthrough=has_feedthrough(md), binary=binary)
+
+
+def _binary_name(identifier: str) -> str:
+    return f"binaries/{fmpy.platform}/{identifier}{fmpy.sharedLibraryExtension}"
+
+
+def _has_binary(path: Path, identifier: str) -> bool:
+    name = _binary_name(identifier)
+    if path.is_dir():
+        return (path / name).is_file()
+    with zipfile.ZipFile(path) as archive:
+        return name in archive.namelist()
+
+
+def read_interfaces(desc: SystemDescription,
+                    fmus: Mapping[str, str | os.PathLike[str]]) -> dict[str, FmuInterface]:
+    """Read the interfaces of the system's components from their FMUs.
+
+    Parameters
+    ----------
+    desc : SystemDescription
+        The system; FMUs of names it has no component of are skipped.
+    fmus : Mapping of str to path
+        Component name to its ``.fmu`` file (or extracted folder).
+
+    Returns
+    -------
+    dict of str to FmuInterface
+
+    Raises
+    ------
+    SystemDescriptionError
+        Naming the component and FMU whose model description cannot be read.
+    """
+    names = {c.name for c in desc.components}
+    interfaces = {}
+    for name, path in fmus.items():
+        if name not in names:
+            continue
+        try:
+            interfaces[name] = FmuInterface.from_fmu(path)
+        except Exception as error:  # noqa: BLE001 - fmpy raises bare Exceptions
+            reason = " ".join(str(error).split()) or type(error).__name__
+            raise SystemDescriptionError(f"component '{name}': cannot read the model "
+                                         f"description of {Path(path).name}: {reason}",
+                                         file=desc.file) from None
+    return interfaces
 
 
 def _where(desc: SystemDescription, line: int | None) -> str:
@@ -63,7 +137,10 @@ def _where(desc: SystemDescription, line: int | None) -> str:
 
 
 def validate_system(
-    desc: SystemDescription, interfaces: Mapping[str, FmuInterface] | None = None
+    desc: SystemDescription,
+    interfaces: Mapping[str, FmuInterface] | None = None,
+    *,
+    for_master: bool = False,
 ) -> list[str]:
     """Check a system description; return every problem found.
 
@@ -71,9 +148,15 @@ def validate_system(
     existing connectors in the right direction (from a component
     output or system input to a component input or system output)
     with matching types, that no input is connected twice, that
-    every system-level parameter applies to some element, and that
-    component sources exist.  With `interfaces`, every connector and
-    bound parameter is also checked against the component's FMU.
+    every system-level parameter applies to some element, that
+    component sources exist and that the default experiment's stop
+    time (if any) follows its start time.  With `interfaces`, every
+    connector and bound parameter is also checked against the
+    component's FMU.  With `for_master`, also what our master needs
+    beyond SSP 1.0: connections between components only (none to the
+    system's own connectors), FMUs with a co-simulation interface and
+    a binary for this platform, and no algebraic loop between
+    components with direct feedthrough.
 
     Parameters
     ----------
@@ -83,6 +166,8 @@ def validate_system(
         Component name to the interface of its FMU.  A component
         listed here is checked against it instead of for the
         existence of its source file.
+    for_master : bool
+        Also report what our master cannot run (see above).
 
     Returns
     -------
@@ -94,9 +179,58 @@ def validate_system(
     problems += _check_components(desc, interfaces)
     problems += _check_connections(desc, interfaces)
     problems += _check_parameters(desc)
+    problems += _check_experiment(desc)
     for component in desc.components:
         if component.name in interfaces:
             problems += _check_against_fmu(desc, component, interfaces[component.name])
+    if for_master:
+        problems += _check_for_master(desc, interfaces)
+    return problems
+
+
+def _check_experiment(desc: SystemDescription) -> list[str]:
+    experiment = desc.default_experiment
+    start, stop = experiment.start_time, experiment.stop_time
+    where = f"{desc.file.name}: DefaultExperiment"
+    if not math.isfinite(start):
+        return [f"{where}: startTime {start} is not finite"]
+    if stop is not None and not (math.isfinite(stop) and stop > start):
+        return [f"{where}: stopTime {stop} is not after startTime {start}"]
+    return []
+
+
+def _check_for_master(
+    desc: SystemDescription, interfaces: Mapping[str, FmuInterface]
+) -> list[str]:
+    """What our master needs beyond SSP 1.0 (the master refuses the rest)."""
+    problems = []
+    for connection in desc.connections:
+        if connection.start_element is None or connection.end_element is None:
+            problems.append(
+                f"{_where(desc, connection.line)}: connection {connection}: connections to "
+                "the system's own connectors are not supported"
+            )
+    for component in desc.components:
+        interface = interfaces.get(component.name)
+        if interface is None:
+            continue
+        fmu = posixpath.basename(component.source) or interface.model_name
+        where = f"{_where(desc, component.line)}: component {component.name!r}"
+        if interface.co_simulation is None:
+            problems.append(f"{where}: {fmu} is not a co-simulation FMU")
+        elif not interface.binary:
+            problems.append(f"{where}: {fmu} has no binary for this platform "
+                            f"({_binary_name(interface.co_simulation)})")
+    names = [c.name for c in desc.components]
+    if names and all(n in interfaces for n in names) and len(set(names)) == len(names):
+        index = {n: i for i, n in enumerate(names)}
+        links = [(index[c.start_element], index[c.end_element]) for c in desc.connections
+                 if c.start_element in index and c.end_element in index]
+        try:
+            dependency_order(names, [interfaces[n].feedthrough for n in names], links,
+                             desc.file)
+        except AlgebraicLoopError as error:
+            problems.append(str(error))
     return problems
 
 

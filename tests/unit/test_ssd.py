@@ -9,6 +9,7 @@ import re
 import shutil
 import zipfile
 
+import fmpy
 import pytest
 from lxml import etree
 
@@ -241,6 +242,7 @@ def test_system_description_error_attributes():
     assert (str(bare), bare.file, bare.line) == ("circle.ssd: no stop time", None, None)
     assert str(SystemDescriptionError("bad", element="ssd:System")) == "<ssd:System>: bad"
     failure = pickle.loads(pickle.dumps(SimulationError("plant: doStep failed", component="plant", time=1.5)))
+    assert failure.variable is None
     assert (str(failure), failure.component, failure.time) == ("plant: doStep failed", "plant", 1.5)
 
 
@@ -554,6 +556,94 @@ def test_untyped_connector_takes_the_fmu_type(tmp_path):
     controller = replace_variable(CONTROLLER_VARIABLES, "x", type_="Integer")
     problems = validate_system(desc, interfaces(tmp_path, controller=controller))
     assert problems == ["good.ssd:62: connection plant.x -> controller.x: type mismatch, Real -> Integer"]
+
+
+def runnable(found: dict[str, FmuInterface], **changes) -> dict[str, FmuInterface]:
+    """The fake FMUs' interfaces as if they had a binary (and ``changes``)."""
+    return {name: dataclasses.replace(i, binary=True, **changes.get(name, {}))
+            for name, i in found.items()}
+
+
+def test_the_master_checks_are_only_made_for_the_master(tmp_path):
+    desc = read_ssd(write_scenario(tmp_path))
+    found = interfaces(tmp_path)  # fake FMUs: a model description, no binary
+    assert validate_system(desc, found) == []
+    binaries = f"binaries/{fmpy.platform}"
+    assert validate_system(desc, found, for_master=True) == [
+        "good.ssd:25: component 'plant': Unicycle.fmu has no binary for this platform "
+        f"({binaries}/Unicycle{fmpy.sharedLibraryExtension})",
+        "good.ssd:49: component 'controller': UnicycleTFL.fmu has no binary for this platform "
+        f"({binaries}/UnicycleTFL{fmpy.sharedLibraryExtension})",
+    ]
+    assert validate_system(desc, runnable(found), for_master=True) == []
+
+
+def test_an_fmu_without_co_simulation_is_not_for_the_master(tmp_path):
+    desc = read_ssd(write_scenario(tmp_path))
+    found = runnable(interfaces(tmp_path), plant={"co_simulation": None})
+    assert validate_system(desc, found, for_master=True) == [
+        "good.ssd:25: component 'plant': Unicycle.fmu is not a co-simulation FMU"]
+
+
+def test_an_algebraic_loop_is_refused_as_the_master_refuses_it(tmp_path):
+    desc = read_ssd(write_scenario(tmp_path))
+    both = {"feedthrough": True}
+    found = runnable(interfaces(tmp_path), plant=both, controller=both)
+    assert validate_system(desc, found) == []
+    assert validate_system(desc, found, for_master=True) == [
+        "good.ssd: algebraic loop between components plant, controller"]
+    found = runnable(interfaces(tmp_path), controller=both)  # the plant breaks the loop
+    assert validate_system(desc, found, for_master=True) == []
+
+
+def test_connections_to_system_connectors_are_not_for_the_master(tmp_path):
+    path = write_scenario(
+        tmp_path,
+        SYSTEM_CONNECTORS,
+        ("</ssd:Connections>", '<ssd:Connection startElement="plant" startConnector="px" endConnector="px"/></ssd:Connections>'),
+    )
+    desc = read_ssd(path)
+    found = runnable(interfaces(tmp_path))
+    assert validate_system(desc, found) == []
+    assert validate_system(desc, found, for_master=True) == [
+        "good.ssd:67: connection plant.px -> px: connections to the system's own connectors "
+        "are not supported"]
+
+
+@pytest.mark.parametrize("experiment, problem", [
+    ('startTime="0" stopTime="0"', "stopTime 0.0 is not after startTime 0.0"),
+    ('startTime="5" stopTime="2"', "stopTime 2.0 is not after startTime 5.0"),
+    ('startTime="0" stopTime="INF"', "stopTime inf is not after startTime 0.0"),
+    ('startTime="NaN" stopTime="1"', "startTime nan is not finite"),
+])
+def test_a_default_experiment_that_cannot_run_is_reported(tmp_path, experiment, problem):
+    path = write_scenario(tmp_path, ('startTime="0" stopTime="20"', experiment))
+    add_resources(tmp_path)
+    assert validate_system(read_ssd(path)) == [f"good.ssd: DefaultExperiment: {problem}"]
+
+
+def test_interfaces_that_cannot_be_read_name_the_component(tmp_path):
+    from pathfollow.ssp.validation import read_interfaces
+    desc = read_ssd(write_scenario(tmp_path))
+    broken = tmp_path / "Broken.fmu"
+    with zipfile.ZipFile(broken, "w") as zf:
+        zf.writestr("modelDescription.xml", "<fmiModelDescription")
+    fmus = {"plant": make_fmu(tmp_path / "Unicycle.fmu", "Unicycle", PLANT_VARIABLES),
+            "controller": broken, "other": broken}
+    with pytest.raises(SystemDescriptionError, match=r"^good\.ssd: component 'controller': "
+                                                     r"cannot read the model description of "
+                                                     r"Broken\.fmu: "):
+        read_interfaces(desc, fmus)
+    del fmus["controller"]
+    assert list(read_interfaces(desc, fmus)) == ["plant"]  # 'other' is no component
+
+
+def test_the_interface_tells_co_simulation_feedthrough_and_binary(tmp_path):
+    found = FmuInterface.from_fmu(make_fmu(tmp_path / "Unicycle.fmu", "Unicycle", PLANT_VARIABLES))
+    assert (found.co_simulation, found.feedthrough, found.binary) == ("Unicycle", False, False)
+    with zipfile.ZipFile(tmp_path / "Unicycle.fmu", "a") as zf:
+        zf.writestr(f"binaries/{fmpy.platform}/Unicycle{fmpy.sharedLibraryExtension}", b"")
+    assert FmuInterface.from_fmu(tmp_path / "Unicycle.fmu").binary is True
 
 
 def test_open_system_on_ssd_file():
