@@ -13,11 +13,21 @@ from .controllers.paths import Path
 from .metrics import closest_points, path_speed
 from .ssp.master import SimulationResult
 
-__all__ = ["write_csv", "read_csv", "path_distance", "tangential_speed", "plot_result"]
+__all__ = ["write_csv", "read_csv", "read_csv_strings", "path_distance", "tangential_speed", "plot_result"]
+
+
+_INTEGER_TYPES = ("Integer", "Enumeration", "Boolean")
 
 
 def write_csv(result: SimulationResult, path: str | os.PathLike) -> FilePath:
     """Write the result as the contract's CSV (``time``, ``comp.var``, ...).
+
+    Real values are written as Python's shortest round-trip ``repr``;
+    Integer and Enumeration values as integers, Booleans as 0 or 1 (their
+    types are the result's :attr:`~SimulationResult.types`). String outputs
+    follow the numeric columns, always in double quotes (a quote inside
+    doubled, as CSV does), so that a String "1" is not the number 1; their
+    header names are not quoted.
 
     The file is written next to its destination and renamed into place, so
     an interrupted write never leaves a truncated file behind.
@@ -39,12 +49,18 @@ def write_csv(result: SimulationResult, path: str | os.PathLike) -> FilePath:
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(tmp, 0o666 & ~umask)  # as a plain open() would create it, not mkstemp's 0600
+    integers = [k for k, name in enumerate(result.columns)
+                if result.types.get(name, "Real") in _INTEGER_TYPES]
+    texts = list(result.strings.values())
     try:
         with os.fdopen(fd, "w", newline="") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(result.columns)
-            for row in result.rows:
-                writer.writerow([repr(float(v)) for v in row])
+            csv.writer(handle).writerow([*result.columns, *result.strings])
+            # Numbers unquoted (floats as repr), every str quoted.
+            writer = csv.writer(handle, quoting=csv.QUOTE_NONNUMERIC)
+            for k, row in enumerate(result.rows.tolist()):
+                for j in integers:
+                    row[j] = int(row[j])
+                writer.writerow([*row, *(values[k] for values in texts)])
         os.replace(tmp, path)
     except BaseException:
         FilePath(tmp).unlink(missing_ok=True)
@@ -52,13 +68,34 @@ def write_csv(result: SimulationResult, path: str | os.PathLike) -> FilePath:
     return path
 
 
-def read_csv(path: str | os.PathLike) -> tuple[list[str], np.ndarray]:
-    """Read a result CSV back: ``(columns, rows)``."""
+def _read_fields(path: str | os.PathLike) -> tuple[list[str], list[list[float | str]]]:
     with open(path, newline="") as handle:
-        reader = csv.reader(handle)
-        columns = next(reader)
-        rows = np.array([[float(v) for v in row] for row in reader], dtype=float)
-    return columns, rows.reshape(-1, len(columns))
+        columns = next(csv.reader(handle))
+        # Unquoted fields are numbers, quoted ones (String outputs) text.
+        rows = list(csv.reader(handle, quoting=csv.QUOTE_NONNUMERIC))
+    return columns, rows
+
+
+def read_csv(path: str | os.PathLike) -> tuple[list[str], np.ndarray]:
+    """Read a result CSV back: ``(columns, rows)`` of its numeric columns.
+
+    Integer and Boolean columns come back as floats (exactly); String
+    columns (quoted values) are left out, :func:`read_csv_strings` reads
+    them.
+    """
+    columns, rows = _read_fields(path)
+    keep = [k for k in range(len(columns)) if not rows or not isinstance(rows[0][k], str)]
+    table = np.array([[row[k] for k in keep] for row in rows], dtype=float)
+    return [columns[k] for k in keep], table.reshape(-1, len(keep))
+
+
+def read_csv_strings(path: str | os.PathLike) -> dict[str, list[str]]:
+    """Read the String columns of a result CSV: name -> one value per row."""
+    columns, rows = _read_fields(path)
+    if not rows:
+        return {}
+    return {name: [row[k] for row in rows] for k, name in enumerate(columns)
+            if isinstance(rows[0][k], str)}
 
 
 def path_distance(path: Path, px: Sequence[float], py: Sequence[float]) -> np.ndarray:

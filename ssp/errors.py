@@ -109,10 +109,11 @@ class ArchiveError(ValueError):
 
 
 class SimulationError(RuntimeError):
-    """A component failed during a run (FMI status discard, error or fatal).
+    """A component failed during a run (FMI status discard, error or fatal,
+    or an output that is not finite).
 
-    The message names the component, the FMI function, the time and the
-    FMU's own last log message.
+    The message names the component, the FMI function (or the output),
+    the time and the FMU's own last log message.
 
     Parameters
     ----------
@@ -122,13 +123,18 @@ class SimulationError(RuntimeError):
         Name of the failing component.
     time : float
         Communication point at which it failed.
+    variable : str, optional
+        The output that was not finite, if that was the failure.
     """
 
-    def __init__(self, message: str, *, component: str, time: float) -> None:
+    def __init__(self, message: str, *, component: str, time: float,
+                 variable: str | None = None) -> None:
         super().__init__(message)
         self.component = component
         self.time = time
+        self.variable = variable
 
     def __reduce__(self):  # keyword-only arguments would break pickling
-        rebuild = functools.partial(type(self), component=self.component, time=self.time)
+        rebuild = functools.partial(type(self), component=self.component, time=self.time,
+                                    variable=self.variable)
         return rebuild, (str(self),)

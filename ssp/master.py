@@ -28,6 +28,17 @@ to end exactly at the stop time). Two orders are offered:
 In both modes connected outputs are exchanged during initialization in
 dependency order, so the row at ``t0`` is consistent. Each step costs one
 ``set`` and one ``get`` call per FMU and variable type.
+
+Values and recording
+--------------------
+Connections carry every FMI 2.0 type (Real, Integer, Enumeration, Boolean,
+String) between connectors of the same type (:mod:`ssp.validation` refuses
+others, before any FMU starts). Every output of every component is
+recorded: Real, Integer, Enumeration and Boolean outputs as columns of the
+numeric table (integers exactly, Booleans as 0 or 1), String outputs beside
+it (:attr:`SimulationResult.strings`). A Real output that is not finite
+(NaN or infinite) stops the run at the communication point it appeared,
+naming component, variable and time; the rows before it are kept.
 """
 from __future__ import annotations
 
@@ -37,20 +48,22 @@ import tempfile
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Literal, Mapping, Sequence
+from typing import Any, Callable, Literal, Mapping, Sequence
 
 import numpy as np
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-from fmpy.fmi2 import calloc, fmi2Real, fmi2ValueReference, free
+from fmpy.fmi2 import (calloc, fmi2Boolean, fmi2Integer, fmi2Real, fmi2String,
+                       fmi2ValueReference, free)
 
 from .archive import safe_extract
 from .description import SystemDescription
 from .errors import SimulationError, SystemDescriptionError
+from .ordering import AlgebraicLoopError, dependency_order, has_feedthrough
 from .start_values import bound_values, check_override_components, convert_value
-from .validation import FmuInterface, validate_system
+from .validation import read_interfaces, validate_system
 
 __all__ = ["Mode", "RunOptions", "LogRecord", "SimulationResult", "Instance", "Simulation",
            "AlgebraicLoopError", "simulate", "convert_value", "time_grid", "dependency_order"]
@@ -59,6 +72,10 @@ Mode = Literal["gauss-seidel", "jacobi"]
 MAX_STEPS = 10_000_000
 """Most communication steps one run may take (every row is kept in memory)."""
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+_KIND = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean",
+         "String": "String"}
+"""FMI 2.0 variable type -> the C type it is exchanged as (fmi2Get<kind>, fmi2Set<kind>)."""
+_C_TYPE = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean, "String": fmi2String}
 
 
 @dataclass(frozen=True)
@@ -106,22 +123,38 @@ class SimulationResult:
     Attributes
     ----------
     columns : list of str
-        ``time`` then ``<component>.<variable>`` for every output.
+        ``time`` then ``<component>.<variable>`` for every Real, Integer,
+        Enumeration and Boolean output, each component's in the order of
+        its model description.
     rows : ndarray, shape (n, len(columns))
         One row per communication point reached, from the start time.
+        Integers are exact (FMI 2.0's are 32 bits), Booleans 0.0 or 1.0.
     error : str or None
         Message of the failure that ended the run early, else None.
     log : list of LogRecord
         Every message the FMUs logged.
+    types : dict of str to str
+        Column name -> FMI 2.0 type of its variable, for every output
+        (those of ``columns`` and of ``strings``); a name not listed is Real.
+    strings : dict of str to list of str
+        String outputs, ``<component>.<variable>`` -> one value per row
+        (they are not numbers, so not columns of ``rows``).
     """
 
     columns: list[str]
     rows: np.ndarray
     error: str | None = None
     log: list[LogRecord] = field(default_factory=list)
+    types: dict[str, str] = field(default_factory=dict)
+    strings: dict[str, list[str]] = field(default_factory=dict)
 
     def column(self, name: str) -> np.ndarray:
-        """Return one column by name (``time`` or ``component.variable``)."""
+        """Return one column by name (``time`` or ``component.variable``).
+
+        A String output is returned as an array of ``str`` objects.
+        """
+        if name in self.strings:
+            return np.array(self.strings[name], dtype=object)
         try:
             return self.rows[:, self.columns.index(name)]
         except ValueError:
@@ -168,14 +201,9 @@ class Instance:
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         from fmpy.logging import addLoggerProxy  # formats the C varargs for us
         addLoggerProxy(byref(self._callbacks))
-        self.feedthrough = self._has_feedthrough()
-
-    def _has_feedthrough(self) -> bool:
-        # Outputs without a dependencies attribute depend on every input.
-        for unknown in self.description.outputs:
-            if unknown.dependencies is None or unknown.dependencies:
-                return True
-        return False
+        self.feedthrough = has_feedthrough(self.description)
+        self.readers: list[_Channel] = []
+        self.writers: list[_Channel] = []
 
     def _on_log(self, env, instance_name, status, category, message) -> None:
         name = (instance_name or b"").decode("utf-8", "replace")
@@ -223,18 +251,37 @@ class Instance:
             else:
                 self.slave.setString(vrs, [str(v) for v in vals])
 
-    def bind(self, output_vrs: Sequence[int], input_vrs: Sequence[int]) -> None:
+    def bind(self, outputs: Mapping[str, Sequence[str]],
+             inputs: Mapping[str, Sequence[str]]) -> dict[str, "_Channel"]:
         """Prepare the per-step calls: the typed C functions, fixed arrays.
 
-        The time loop then costs one C call per set, step and get, without
-        fmpy's per-call wrapper or any allocation.
+        Parameters
+        ----------
+        outputs, inputs : mapping
+            Kind (``Real``, ``Integer``, ``Boolean``, ``String``) -> the
+            names of the outputs read each step, of the inputs written.
+
+        Returns
+        -------
+        dict
+            Kind -> the :class:`_Channel` of this instance; its readers
+            and writers are those with outputs, with inputs. The time
+            loop then costs one C call per set, step and get and kind,
+            without fmpy's per-call wrapper or any allocation.
         """
         dll = self.slave.dll  # functions typed by fmpy when it loaded them
-        self.c_get, self.c_set, self.c_step = dll.fmi2GetReal, dll.fmi2SetReal, dll.fmi2DoStep
-        self.out_vr = (fmi2ValueReference * len(output_vrs))(*output_vrs)
-        self.out = (fmi2Real * len(output_vrs))()
-        self.in_vr = (fmi2ValueReference * len(input_vrs))(*input_vrs)
-        self.inputs = (fmi2Real * len(input_vrs))()
+        self.c_step = dll.fmi2DoStep
+        channels = {}
+        for kind in _C_TYPE:
+            out_names, in_names = list(outputs.get(kind, ())), list(inputs.get(kind, ()))
+            if out_names or in_names:
+                channels[kind] = _Channel(
+                    kind, getattr(dll, f"fmi2Get{kind}"), getattr(dll, f"fmi2Set{kind}"),
+                    out_names, [self.variables[n].valueReference for n in out_names],
+                    [self.variables[n].valueReference for n in in_names])
+        self.readers = [c for c in channels.values() if c.n_out]
+        self.writers = [c for c in channels.values() if c.n_in]
+        return channels
 
     def free(self) -> None:
         if self.instantiated:
@@ -257,32 +304,44 @@ def _ascii(text: str) -> str:
     return "".join(c if c.isascii() and (c.isalnum() or c in "_-") else "_" for c in text)
 
 
-@dataclass(frozen=True)
-class _Link:
-    """A connection resolved to instances and value references."""
+class _Channel:
+    """The values of one C type that one instance exchanges each step.
 
-    source: int          # index of the source instance
-    source_slot: int     # position of the value in the source's output vector
-    target: int
-    target_vr: int
-
-
-class AlgebraicLoopError(SystemDescriptionError):
-    """Components whose outputs depend on their inputs feed each other in a cycle.
-
-    Attributes
-    ----------
-    components : tuple of str
-        The components left unordered (those in or behind the cycle).
+    ``out`` holds the outputs read by ``get`` (``values`` is what the
+    connections and the record read: ``out`` itself, or for Strings a
+    copy of the text taken right after the call, as FMI 2.0 keeps the
+    FMU's string buffers valid only until its next call); ``inputs`` is
+    filled from ``sources`` (one ``(channel, slot)`` per connected input)
+    and passed to ``set``.
     """
 
-    def __init__(self, components: Sequence[str], file: Path | None = None) -> None:
-        self.components = tuple(components)
-        super().__init__(f"algebraic loop between components {', '.join(self.components)}",
-                         file=file)
+    def __init__(self, kind: str, get: Callable, set_: Callable, out_names: Sequence[str],
+                 out_vrs: Sequence[int], in_vrs: Sequence[int]) -> None:
+        ctype = _C_TYPE[kind]
+        self.kind = kind
+        self.get, self.set = get, set_
+        self.get_name, self.set_name = f"fmi2Get{kind}", f"fmi2Set{kind}"
+        self.out_names = list(out_names)
+        self.n_out, self.n_in = len(out_vrs), len(in_vrs)
+        self.out_vr = (fmi2ValueReference * self.n_out)(*out_vrs)
+        self.out = (ctype * self.n_out)()
+        self.in_vr = (fmi2ValueReference * self.n_in)(*in_vrs)
+        self.inputs = (ctype * self.n_in)()
+        self.sources: list[tuple[_Channel, int]] = []
+        self.values: Any = [b""] * self.n_out if kind == "String" else self.out
+        self.real = kind == "Real"
+        self.text = kind == "String"
 
-    def __reduce__(self):  # keyword-only arguments would break pickling
-        return type(self), (self.components, self.file)
+
+@dataclass(frozen=True)
+class _Link:
+    """A connection resolved to instances, kinds and slots."""
+
+    source: int          # index of the source instance
+    kind: str            # the C type it is exchanged as
+    source_slot: int     # position of the value among the source's outputs of that kind
+    target: int
+    target_name: str     # the input it sets
 
 
 def time_grid(start: float, stop: float, step_size: float) -> np.ndarray:
@@ -329,50 +388,6 @@ def time_grid(start: float, stop: float, step_size: float) -> np.ndarray:
     return times
 
 
-def dependency_order(names: Sequence[str], feedthrough: Sequence[bool],
-                     links: Iterable[tuple[int, int]], file: Path | None = None) -> list[int]:
-    """Order components so that each one with direct feedthrough follows its sources.
-
-    Components whose outputs do not depend on their inputs (the plants) can
-    step first whatever feeds them; a feedthrough component must wait for
-    every component it reads from. Among the ready ones the first in system
-    order goes first, so the order is deterministic.
-
-    Parameters
-    ----------
-    names : sequence of str
-        Component names, in system order.
-    feedthrough : sequence of bool
-        Per component: whether an output depends directly on an input.
-    links : iterable of (int, int)
-        ``(source, target)`` component indices of each connection.
-    file : pathlib.Path, optional
-        The SSD, named in the error.
-
-    Returns
-    -------
-    list of int
-        Component indices in stepping order.
-
-    Raises
-    ------
-    AlgebraicLoopError
-        When feedthrough components feed each other in a cycle.
-    """
-    n = len(names)
-    needs: dict[int, set[int]] = {i: set() for i in range(n)}
-    for source, target in links:
-        if feedthrough[target] and source != target:
-            needs[target].add(source)
-    order: list[int] = []
-    while len(order) < n:
-        ready = [i for i in range(n) if i not in order and needs[i] <= set(order)]
-        if not ready:
-            raise AlgebraicLoopError([names[i] for i in range(n) if i not in order], file)
-        order.append(ready[0])
-    return order
-
-
 class Simulation:
     """A run of one system: instances, connections, the time loop."""
 
@@ -403,10 +418,13 @@ class Simulation:
         return time_grid(start, stop, self.options.step_size)
 
     def _check(self) -> None:
-        """Refuse a system with any problem before starting an FMU."""
-        interfaces = {name: FmuInterface.from_fmu(path) for name, path in self._fmus.items()
-                      if name in {c.name for c in self.system.components}}
-        problems = validate_system(self.system, interfaces)
+        """Refuse a system with any problem before starting an FMU.
+
+        The checks of ``pathfollow validate`` (``for_master``): every
+        refusal of a system's files comes from here, in the same words.
+        """
+        interfaces = read_interfaces(self.system, self._fmus)
+        problems = validate_system(self.system, interfaces, for_master=True)
         if problems:
             more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
             raise SystemDescriptionError(problems[0] + more)
@@ -427,35 +445,44 @@ class Simulation:
             self.instances.append(Instance(component.name, Path(path), self._root,
                                            self.log, self._echo, self._registry))
         self._index = {inst.name: i for i, inst in enumerate(self.instances)}
-        # Every output of every component is recorded, one get per step.
-        self._outputs: list[list[str]] = []
+        # Every output of every component is recorded, one get per kind and step;
+        # per instance: kind -> output names, in model-description order.
+        self._outputs: list[dict[str, list[str]]] = []
         for inst in self.instances:
-            names = [v.name for v in inst.description.modelVariables
-                     if v.causality == "output" and v.type == "Real"]
-            self._outputs.append(names)
-        self._output_vrs = [[inst.variables[n].valueReference for n in names]
-                            for inst, names in zip(self.instances, self._outputs)]
+            by_kind: dict[str, list[str]] = {}
+            for v in inst.description.modelVariables:
+                if v.causality == "output" and v.type in _KIND:
+                    by_kind.setdefault(_KIND[v.type], []).append(v.name)
+            self._outputs.append(by_kind)
         self._links = self._resolve_links()
         self._order = self._dependency_order()
 
     def _resolve_links(self) -> list[_Link]:
+        """Connections as (instance, kind, slot) pairs.
+
+        Directions, causalities and types were checked by :meth:`_check`
+        (an output to an input of the same type); what is left here cannot
+        fail for a validated system and is refused only as a safeguard.
+        """
         links = []
         for c in self.system.connections:
+            where = f"{self.system.file.name}: connection {c}"
             if c.start_element is None or c.end_element is None:
-                raise SystemDescriptionError(f"{self.system.file.name}: connections to the "
-                                             "system's own connectors are not supported")
-            where = f"{self.system.file.name}: connection {c.start_element}.{c.start_connector}"\
-                    f" -> {c.end_element}.{c.end_connector}"
+                raise SystemDescriptionError(f"{where}: connections to the system's own "
+                                             "connectors are not supported")
             source = self._index[c.start_element]
             target = self._index[c.end_element]
             src_var = self.instances[source].variable(c.start_connector, where)
             dst_var = self.instances[target].variable(c.end_connector, where)
-            if src_var.causality != "output" or src_var.type != "Real":
-                raise SystemDescriptionError(f"{where}: start must be a Real output")
-            if dst_var.causality != "input" or dst_var.type != "Real":
-                raise SystemDescriptionError(f"{where}: end must be a Real input")
-            slot = self._outputs[source].index(c.start_connector)
-            links.append(_Link(source, slot, target, dst_var.valueReference))
+            if (src_var.causality, dst_var.causality) != ("output", "input") \
+                    or src_var.type != dst_var.type or src_var.type not in _KIND:
+                raise SystemDescriptionError(f"{where}: expected an output and an input of "
+                                             f"one type, not {src_var.causality} "
+                                             f"{src_var.type} -> {dst_var.causality} "
+                                             f"{dst_var.type}")
+            kind = _KIND[src_var.type]
+            slot = self._outputs[source][kind].index(c.start_connector)
+            links.append(_Link(source, kind, slot, target, c.end_connector))
         return links
 
     def _dependency_order(self) -> list[int]:
@@ -491,30 +518,49 @@ class Simulation:
             raise self._failure(inst, error.function, error.status, t, what) from None
 
     def _bind(self) -> None:
-        """Resolve every input to the (instance, slot) it reads from."""
-        self._sources: list[list[tuple[Instance, int]]] = []
-        for i, inst in enumerate(self.instances):
-            links = [l for l in self._links if l.target == i]
-            inst.bind(self._output_vrs[i], [l.target_vr for l in links])
-            self._sources.append([(self.instances[l.source], l.source_slot) for l in links])
+        """Create every instance's channels; resolve each input to its source slot."""
+        inputs: list[dict[str, list[str]]] = [{} for _ in self.instances]
+        for link in self._links:
+            inputs[link.target].setdefault(link.kind, []).append(link.target_name)
+        channels = [inst.bind(self._outputs[i], inputs[i])
+                    for i, inst in enumerate(self.instances)]
+        for link in self._links:  # in the order of inputs[]: each channel's inputs in turn
+            channels[link.target][link.kind].sources.append(
+                (channels[link.source][link.kind], link.source_slot))
+        # Per instance: the instances it reads from.
+        self._feeds = [{link.source for link in self._links if link.target == i}
+                       for i in range(len(self.instances))]
 
     def _write(self, i: int, t: float, what: str) -> None:
         inst = self.instances[i]
-        sources = self._sources[i]
-        if not sources:
-            return
-        buffer = inst.inputs
-        for j, (source, slot) in enumerate(sources):
-            buffer[j] = source.out[slot]
-        status = inst.c_set(inst.slave.component, inst.in_vr, len(sources), buffer)
-        if status > 1:
-            raise self._failure(inst, "fmi2SetReal", status, t, what)
+        for channel in inst.writers:
+            buffer = channel.inputs
+            for j, (source, slot) in enumerate(channel.sources):
+                buffer[j] = source.values[slot]
+            status = channel.set(inst.slave.component, channel.in_vr, channel.n_in, buffer)
+            if status > 1:
+                raise self._failure(inst, channel.set_name, status, t, what)
 
     def _read(self, i: int, t: float, what: str) -> None:
         inst = self.instances[i]
-        status = inst.c_get(inst.slave.component, inst.out_vr, len(inst.out), inst.out)
-        if status > 1:
-            raise self._failure(inst, "fmi2GetReal", status, t, what)
+        for channel in inst.readers:
+            out = channel.out
+            status = channel.get(inst.slave.component, channel.out_vr, channel.n_out, out)
+            if status > 1:
+                raise self._failure(inst, channel.get_name, status, t, what)
+            if channel.real:
+                # A sum is finite exactly when every term is, or overflowed.
+                if not math.isfinite(sum(out)):
+                    self._check_finite(inst, channel, t, what)
+            elif channel.text:
+                channel.values = [b or b"" for b in out]
+
+    def _check_finite(self, inst: Instance, channel: _Channel, t: float, what: str) -> None:
+        for name, value in zip(channel.out_names, channel.out):
+            if not math.isfinite(value):
+                raise SimulationError(f"component '{inst.name}': output '{name}' is {value} "
+                                      f"at t = {t:.6g} during {what}: outputs must be finite",
+                                      component=inst.name, time=t, variable=name)
 
     def _step(self, i: int, t: float, h: float) -> None:
         inst = self.instances[i]
@@ -549,7 +595,7 @@ class Simulation:
         # read yet keeps its start value until the second pass.
         done: set[int] = set()
         for i in self._order:
-            if all(self._index[s.name] in done for s, _ in self._sources[i]):
+            if self._feeds[i] <= done:
                 self._write(i, start, "initialization")
             self._read(i, start, "initialization")
             done.add(i)
@@ -578,29 +624,51 @@ class Simulation:
         times = self._time_grid()
         steps = len(times) - 1
         columns = ["time"]
+        types: dict[str, str] = {}
+        text: dict[str, list[bytes]] = {}
         table = np.empty((0, 1))
         rows = 0
         error = None
         try:
             self._check()
             self._open()
-            for i, inst in enumerate(self.instances):
-                columns += [f"{inst.name}.{n}" for n in self._outputs[i]]
-            self._bind()
-            # Column slices of each instance's outputs in the result table,
-            # and NumPy views of its output buffer to copy them from.
-            slices, views, offset = [], [], 1
             for inst in self.instances:
-                slices.append(slice(offset, offset + len(inst.out)))
-                views.append(np.ctypeslib.as_array(inst.out) if len(inst.out) else None)
-                offset += len(inst.out)
+                for v in inst.description.modelVariables:
+                    if v.causality == "output" and v.type in _KIND:
+                        name = f"{inst.name}.{v.name}"
+                        types[name] = v.type
+                        if v.type == "String":
+                            text[name] = []
+                        else:
+                            columns.append(name)
+            self._bind()
+            # Per channel: its columns in the result table (a slice when
+            # contiguous, as for FMUs with Real outputs only) and a NumPy
+            # view of its output buffer to copy them from.
+            position = {name: k for k, name in enumerate(columns)}
+            numeric: list[tuple[Any, np.ndarray, bool]] = []
+            strings: list[tuple[list[list[bytes]], _Channel]] = []
+            for inst in self.instances:
+                for channel in inst.readers:
+                    names = [f"{inst.name}.{n}" for n in channel.out_names]
+                    if channel.text:
+                        strings.append(([text[n] for n in names], channel))
+                        continue
+                    cols = [position[n] for n in names]
+                    where: Any = cols
+                    if cols == list(range(cols[0], cols[0] + len(cols))):
+                        where = slice(cols[0], cols[0] + len(cols))
+                    numeric.append((where, np.ctypeslib.as_array(channel.out),
+                                    channel.kind == "Boolean"))
             table = np.empty((steps + 1, len(columns)))
 
             def record(k: int, t: float) -> None:
                 table[k, 0] = t
-                for sl, view in zip(slices, views):
-                    if view is not None:
-                        table[k, sl] = view
+                for where, view, boolean in numeric:
+                    table[k, where] = view != 0 if boolean else view
+                for lists, channel in strings:
+                    for values, value in zip(lists, channel.values):
+                        values.append(value)
 
             start = float(times[0])
             self._initialize(start)
@@ -617,7 +685,9 @@ class Simulation:
             error = str(failure)
         finally:
             self.close()
-        return SimulationResult(columns, table[:rows].copy(), error, self.log)
+        decoded = {name: [b.decode("utf-8", "replace") for b in values[:rows]]
+                   for name, values in text.items()}
+        return SimulationResult(columns, table[:rows].copy(), error, self.log, types, decoded)
 
     def close(self) -> None:
         """Free every FMU and remove the unpack folder.

@@ -37,8 +37,8 @@ def convert_value(text: str, type_name: str, what: str) -> Any:
     ----------
     text : str
         The value as given.
-    type_name : {"Real", "Integer", "Boolean", "String"}
-        Variable type.
+    type_name : {"Real", "Integer", "Enumeration", "Boolean", "String"}
+        Variable type (an Enumeration's value is its Integer).
     what : str
         Name used in the error message.
 
@@ -58,7 +58,7 @@ def convert_value(text: str, type_name: str, what: str) -> Any:
             if not math.isfinite(value):
                 raise ValueError
             return value
-        if type_name == "Integer":
+        if type_name in ("Integer", "Enumeration"):
             return int(text)
         if type_name == "Boolean":
             lowered = str(text).strip().lower()

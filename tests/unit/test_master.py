@@ -133,6 +133,27 @@ def test_feedthrough_cycle_is_an_algebraic_loop():
 
 # -- the stepping order, with in-process fake components ---------------------------
 
+class _FakeChannel:
+    """The Real channel of a fake component: plain lists for the C arrays."""
+
+    def __init__(self, owner, names, n_in, kind="Real"):
+        self.owner, self.kind = owner, kind
+        self.real, self.text = kind == "Real", kind == "String"
+        self.get_name, self.set_name = f"fmi2Get{kind}", f"fmi2Set{kind}"
+        self.out_names = list(names)
+        self.n_out, self.n_in = len(names), n_in
+        self.out_vr, self.out = list(range(self.n_out)), [0.0] * self.n_out
+        self.in_vr, self.inputs = list(range(n_in)), [0.0] * n_in
+        self.values = self.out
+        self.sources = []
+
+    def set(self, component, vrs, n, buffer):
+        return self.owner.c_set(component, vrs, n, buffer)
+
+    def get(self, component, vrs, n, out):
+        return self.owner.c_get(component, vrs, n, out)
+
+
 class _Fake:
     """A component with the per-step C interface the master binds.
 
@@ -145,11 +166,16 @@ class _Fake:
         self.name, self.calls, self.state = name, calls, list(state)
         self.rate, self.law, self.feedthrough = rate, law, feedthrough
         self.slave = SimpleNamespace(component=name)
-        self.in_vr, self.inputs = list(range(n_in)), [0.0] * n_in
-        self.out_vr, self.out = list(range(n_out)), [0.0] * n_out
+        self.channel = _FakeChannel(self, [f"out{j}" for j in range(n_out)], n_in)
+        self.readers = [self.channel] if n_out else []
+        self.writers = [self.channel] if n_in else []
         self.last_error = None
         self.fail_at: float | None = None
         self.received: list[list[float]] = []
+
+    @property
+    def out(self):
+        return self.channel.out
 
     def c_set(self, component, vrs, n, buffer):
         self.calls.append((self.name, "set"))
@@ -167,7 +193,8 @@ class _Fake:
 
     def c_get(self, component, vrs, n, out):
         self.calls.append((self.name, "get"))
-        out[:] = self.law(self.received[-1] if self.received else self.inputs, self.state)
+        out[:] = self.law(self.received[-1] if self.received else self.channel.inputs,
+                          self.state)
         return 0
 
 
@@ -182,7 +209,8 @@ def _loop(mode, system_order=("plant", "controller")):
     sim.instances = [by_name[n] for n in system_order]
     index = {n: i for i, n in enumerate(system_order)}
     other = {"plant": "controller", "controller": "plant"}
-    sim._sources = [[(by_name[other[n]], 0)] for n in system_order]
+    for n in system_order:
+        by_name[n].channel.sources = [(by_name[other[n]].channel, 0)]
     sim._order = dependency_order(list(system_order), [i.feedthrough for i in sim.instances],
                                   [(index[other[n]], index[n]) for n in system_order])
     plant.out[:] = [1.0]        # as after initialization: x(t0) = 1, u(t0) = -1
@@ -246,11 +274,139 @@ def test_a_failing_step_names_component_function_and_time():
         assert (error.component, error.time) == ("controller", 0.2)
 
 
+@pytest.mark.parametrize("mode", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_output_stops_the_run_naming_component_variable_and_time(mode, bad):
+    sim, plant, controller, calls = _loop(mode)
+    sim._advance(0.0, 0.1)
+    controller.law = lambda y, z: [bad]
+    with pytest.raises(SimulationError) as caught:
+        sim._advance(0.1, 0.2)
+    error = caught.value
+    assert str(error) == (f"component 'controller': output 'out0' is {bad} at t = 0.2 during "
+                          "doStep: outputs must be finite")
+    assert (error.component, error.variable, error.time) == ("controller", "out0", 0.2)
+    copy = pickle.loads(pickle.dumps(error))
+    assert (str(copy), copy.component, copy.variable, copy.time) == (
+        str(error), "controller", "out0", 0.2)
+    assert calls[-1] == ("controller", "get")  # stopped right after the read
+
+
+def test_finite_outputs_whose_sum_overflows_run_on():
+    sim, plant, controller, _ = _loop("gauss-seidel")
+    controller.channel = _FakeChannel(controller, ["a", "b"], 1)
+    controller.readers = controller.writers = [controller.channel]
+    controller.channel.sources = [(plant.channel, 0)]
+    controller.law = lambda y, z: [1e308, 1e308]
+    sim._read(1, 0.1, "doStep")  # 2e308 overflows; both values are finite
+    assert controller.out == [1e308, 1e308]
+
+
+class _Typed:
+    """A fake component with one channel per kind, values by output name."""
+
+    def __init__(self, name, calls, outputs, inputs, feedthrough=False):
+        self.name, self.calls, self.feedthrough = name, calls, feedthrough
+        self.slave = SimpleNamespace(component=name)
+        self.last_error = None
+        self.outputs = dict(outputs)          # name -> (kind, value)
+        self.set_values: dict[str, list] = {}
+        kinds = dict.fromkeys([k for k, _ in outputs.values()] + [k for k, _ in inputs])
+        self.channels = {}
+        for kind in kinds:
+            channel = _FakeChannel(self, [n for n, (k, _) in outputs.items() if k == kind],
+                                   sum(k == kind for k, _ in inputs), kind)
+            channel.set = self._setter(channel)
+            channel.get = self._getter(channel)
+            self.channels[kind] = channel
+        self.readers = [c for c in self.channels.values() if c.n_out]
+        self.writers = [c for c in self.channels.values() if c.n_in]
+
+    def _setter(self, channel):
+        def set_(component, vrs, n, buffer):
+            self.calls.append((self.name, channel.set_name))
+            self.set_values.setdefault(channel.kind, []).append(list(buffer[:n]))
+            return 0
+        return set_
+
+    def _getter(self, channel):
+        def get(component, vrs, n, out):
+            self.calls.append((self.name, channel.get_name))
+            out[:] = [self.outputs[name][1] for name in channel.out_names]
+            return 0
+        return get
+
+    def c_step(self, component, t, h, no_set_prior):
+        self.calls.append((self.name, "fmi2DoStep"))
+        return 0
+
+
+def test_every_kind_is_read_and_written_with_its_own_call():
+    calls: list[tuple[str, str]] = []
+    counter = _Typed("counter", calls, {"ramp": ("Real", 1.5), "count": ("Integer", 3),
+                                        "even": ("Boolean", 0), "parity": ("String", b"odd")},
+                     [])
+    gain = _Typed("gain", calls, {"y": ("Real", 0.0)},
+                  [("Real", "u"), ("Integer", "i"), ("Boolean", "b"), ("String", "s")], True)
+    for kind, slot in (("Real", 0), ("Integer", 0), ("Boolean", 0), ("String", 0)):
+        gain.channels[kind].sources = [(counter.channels[kind], slot)]
+    sim = Simulation(_system(), {}, RunOptions())
+    sim.instances, sim._order = [counter, gain], [0, 1]
+    sim._advance(0.0, 0.1)
+    assert calls == [("counter", "fmi2DoStep"), ("counter", "fmi2GetReal"),
+                     ("counter", "fmi2GetInteger"), ("counter", "fmi2GetBoolean"),
+                     ("counter", "fmi2GetString"),
+                     ("gain", "fmi2SetReal"), ("gain", "fmi2SetInteger"),
+                     ("gain", "fmi2SetBoolean"), ("gain", "fmi2SetString"),
+                     ("gain", "fmi2DoStep"), ("gain", "fmi2GetReal")]
+    assert gain.set_values == {"Real": [[1.5]], "Integer": [[3]], "Boolean": [[0]],
+                               "String": [[b"odd"]]}
+    # Strings are copied right after the get: the FMU's buffer may change at its next call
+    assert counter.channels["String"].values == [b"odd"]
+    assert counter.channels["String"].values is not counter.channels["String"].out
+
+
+def test_a_failing_set_names_the_function_of_its_kind():
+    calls: list[tuple[str, str]] = []
+    counter = _Typed("counter", calls, {"count": ("Integer", 3)}, [])
+    gain = _Typed("gain", calls, {}, [("Integer", "i")], True)
+    gain.channels["Integer"].sources = [(counter.channels["Integer"], 0)]
+    gain.channels["Integer"].set = lambda *args: 3
+    gain.last_error = "'i' is out of range"
+    sim = Simulation(_system(), {}, RunOptions())
+    sim.instances, sim._order = [counter, gain], [0, 1]
+    with pytest.raises(SimulationError, match=r"^component 'gain': fmi2SetInteger returned "
+                                              r"error at t = 0 during doStep: 'i' is out of "):
+        sim._advance(0.0, 0.1)
+
+
+@pytest.mark.parametrize("dependencies, feedthrough", [
+    ([None], True),        # no dependencies attribute: on every input
+    ([[]], False),         # dependencies="": on none
+    ([[], [3]], True),
+    ([], False),           # no outputs
+])
+def test_feedthrough_is_read_from_the_output_dependencies(dependencies, feedthrough):
+    from pathfollow.ssp.ordering import has_feedthrough
+    md = SimpleNamespace(outputs=[SimpleNamespace(dependencies=d) for d in dependencies])
+    assert has_feedthrough(md) is feedthrough
+
+
+def test_string_outputs_are_columns_beside_the_table():
+    result = master.SimulationResult(["time", "c.n"], np.array([[0.0, 1.0], [0.1, 2.0]]),
+                                     types={"c.n": "Integer", "c.s": "String"},
+                                     strings={"c.s": ["a", "b"]})
+    assert result.column("c.n").tolist() == [1.0, 2.0]
+    assert result.column("c.s").tolist() == ["a", "b"]
+    with pytest.raises(KeyError, match="no column 'c.x'"):
+        result.column("c.x")
+
+
 # -- value conversion ----------------------------------------------------------
 
 @pytest.mark.parametrize("text, type_name, value", [
     ("1.5", "Real", 1.5), ("-2", "Real", -2.0), ("1e-3", "Real", 1e-3),
-    ("3", "Integer", 3), ("-0", "Integer", 0),
+    ("3", "Integer", 3), ("-0", "Integer", 0), ("2", "Enumeration", 2),
     ("true", "Boolean", True), (" TRUE ", "Boolean", True), ("1", "Boolean", True),
     ("false", "Boolean", False), ("0", "Boolean", False),
     ("cos(l)", "String", "cos(l)"), ("", "String", ""),
