@@ -170,7 +170,7 @@ def _cmd_pack(args: argparse.Namespace) -> int:
     from .scenarios import check_target, open_target
     check_output(args.output)
     with open_target(args.target, args.build_dir) as target:
-        check_target(target)
+        check_target(target, for_master=False)  # packing needs SSP, not a runnable system
         path = pack(target.system.file, target.resources, args.output)
     print(f"wrote {path}")
     return 0

@@ -30,7 +30,7 @@ from .ssp.description import SystemDescription
 from .ssp.errors import SystemDescriptionError
 from .ssp.reader import open_system
 from .ssp.start_values import check_override_components, check_override_inputs, start_values
-from .ssp.validation import FmuInterface, validate_system
+from .ssp.validation import read_interfaces, validate_system
 
 __all__ = ["SCENARIO_DIR", "Target", "scenario_names", "scenario_summary", "open_target",
            "component_parameters", "controller_path", "controller_speed_ref", "speed_reference",
@@ -295,11 +295,19 @@ def controller_speed_ref(target: Target, overrides: Mapping[tuple[str, str], Any
     return speed_reference(params["speed_ref"])
 
 
-def check_target(target: Target) -> None:
+def check_target(target: Target, for_master: bool = True) -> None:
     """Refuse a system that does not validate, with its first problem.
 
     Run before anything reads parameters: a duplicate component name, say,
     would otherwise be reported as whatever it breaks first.
+
+    Parameters
+    ----------
+    target : Target
+        The opened system.
+    for_master : bool
+        Also what our master needs to run it (True: ``run``, as ``validate``
+        checks); False: SSP 1.0 alone (``pack``).
 
     Raises
     ------
@@ -307,8 +315,8 @@ def check_target(target: Target) -> None:
         The first problem of :func:`~pathfollow.ssp.validation.validate_system`
         and how many more there are.
     """
-    interfaces = {name: FmuInterface.from_fmu(fmu) for name, fmu in target.fmus.items()}
-    problems = validate_system(target.system, interfaces)
+    interfaces = read_interfaces(target.system, target.fmus)
+    problems = validate_system(target.system, interfaces, for_master=for_master)
     if problems:
         more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
         raise SystemDescriptionError(problems[0] + more)

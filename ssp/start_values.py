@@ -43,8 +43,8 @@ def convert_value(text: str, type_name: str, what: str) -> Any:
     ----------
     text : str
         The value as given.
-    type_name : {"Real", "Integer", "Boolean", "String"}
-        Variable type.
+    type_name : {"Real", "Integer", "Enumeration", "Boolean", "String"}
+        Variable type (an Enumeration's value is its Integer).
     what : str
         Name used in the error message.
 
@@ -67,7 +67,7 @@ def convert_value(text: str, type_name: str, what: str) -> Any:
             if not math.isfinite(value):
                 raise ValueError
             return value
-        if type_name == "Integer":
+        if type_name in ("Integer", "Enumeration"):
             if not _INTEGER.fullmatch(str(text).strip()):
                 raise ValueError
             return int(text)
