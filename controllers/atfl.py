@@ -112,8 +112,14 @@ class TrailerATFL(TransverseFeedbackLaw):
                                  f"below switch_on ({self.switch_on:g})")
         # |L_g L_f^2 alpha| is measured against v^2 |grad s| / (l d1), its size
         # away from the path (it carries v^2 and the two lengths).
-        self._scale = self.v_nominal ** 2 / (self.model_params["wheelbase"]
-                                             * self.model_params["hitch_length"])
+        self._scale = (self.v_nominal * self.v_nominal
+                       / (self.model_params["wheelbase"] * self.model_params["hitch_length"]))
+        if not 0.0 < self._scale < math.inf:  # float products: inf or 0, never an exception
+            raise ParameterError(f"{self.model_name}: v_nominal^2 / (wheelbase hitch_length) "
+                                 f"= {self._scale:g} is out of range (v_nominal = "
+                                 f"{self.v_nominal:g}, wheelbase = "
+                                 f"{self.model_params['wheelbase']:g}, hitch_length = "
+                                 f"{self.model_params['hitch_length']:g})")
         self._exact = self.mode == "exact"
 
     def _diagnostic_terms(self, model: SymbolicModel, terms: Linearization) -> list[sympy.Expr]:

@@ -8,15 +8,26 @@ negative (``k_i < 0``, eqs. 2.12, 2.24, 3.17, 3.18).
 """
 from __future__ import annotations
 
+import warnings
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .errors import ParameterError
+from .errors import ParameterError, one_line
 from .law import LawParameter
 
-__all__ = ["integrator_chain", "gains_from_poles", "gains_from_lqr", "parse_numbers",
-           "chain_poles", "chain_gains", "design_parameters"]
+__all__ = ["MAX_POLE", "integrator_chain", "gains_from_poles", "gains_from_lqr",
+           "parse_numbers", "chain_poles", "chain_gains", "design_parameters"]
+
+MAX_POLE = 1e6
+"""The fastest closed-loop pole a chain may have, ``|p| <= MAX_POLE`` [1/s].
+
+A time constant below a microsecond is beyond any communication step these
+robots are co-simulated with: the sampled law would only saturate, and the
+gains (up to ``MAX_POLE ** r``) would soon overflow the command. Poles, LQR
+weights and named gains that put a pole beyond it are refused at build,
+with the parameter named, instead of running to a meaningless result.
+"""
 
 
 def integrator_chain(order: int) -> tuple[np.ndarray, np.ndarray]:
@@ -71,7 +82,7 @@ def gains_from_lqr(weights: Sequence[float]) -> list[float]:
     -------
     list of float, shape (r,)
     """
-    import control  # heavy: only when gains are designed
+    import control  # heavy: only when gains are designed (ImportError if absent)
 
     *q, r = weights
     a, b = integrator_chain(len(q))
@@ -127,34 +138,94 @@ def chain_gains(params: Mapping[str, Any], names: Sequence[str], kind: str, mode
     Returns
     -------
     list of float, shape (r,)
-        ``k_1 .. k_r`` with ``w = k . z``: all Hurwitz.
+        ``k_1 .. k_r`` with ``w = k . z``: finite, Hurwitz, every closed-loop
+        pole within ``|p| <= MAX_POLE``.
 
     Raises
     ------
     ParameterError
-        Malformed poles or weights, or gains that do not stabilize the chain.
+        One line naming the parameter: malformed poles or weights, a pole
+        beyond :data:`MAX_POLE`, an LQR design that fails or cannot run
+        (python-control not importable), designed gains that are not finite
+        or do not stabilize the chain, named gains that do not stabilize it.
     """
     order = len(names)
     poles_text = str(params.get(f"{kind}_poles", "")).strip()
     lqr_text = str(params.get(f"{kind}_lqr", "")).strip()
     if poles_text:
-        poles = parse_numbers(poles_text, order, f"{model}: {kind}_poles")
+        what = f"{model}: {kind}_poles"
+        poles = parse_numbers(poles_text, order, what)
         if any(q >= 0.0 for q in poles):
             raise ParameterError(f"{model}: {kind}_poles must be negative, got {poles}")
-        return gains_from_poles(poles)
+        fastest = max(abs(q) for q in poles)
+        if fastest > MAX_POLE:
+            raise ParameterError(f"{what}: pole {-fastest:g} is faster than the fastest "
+                                 f"accepted, |p| <= {MAX_POLE:g} 1/s")
+        gains = gains_from_poles(poles)
+        if not all(np.isfinite(gains)):  # the bound keeps them finite: belt and braces
+            raise ParameterError(f"{what}: the designed gains are not finite ({gains})")
+        return gains
     if lqr_text:
-        weights = parse_numbers(lqr_text, order + 1, f"{model}: {kind}_lqr")
+        what = f"{model}: {kind}_lqr"
+        weights = parse_numbers(lqr_text, order + 1, what)
         if any(w <= 0.0 for w in weights):
             raise ParameterError(f"{model}: {kind}_lqr weights must be positive, got {weights}")
-        return gains_from_lqr(weights)
+        try:
+            with warnings.catch_warnings():  # extreme weights: scipy's casts warn, then fail
+                warnings.simplefilter("ignore", RuntimeWarning)
+                gains = gains_from_lqr(weights)
+        except ImportError as error:
+            raise ParameterError(f"{what} needs python-control, which cannot be imported "
+                                 f"here ({one_line(str(error))})") from None
+        except Exception as error:  # noqa: BLE001 - control and scipy raise many kinds
+            raise ParameterError(f"{what}: the LQR design fails for weights {weights} "
+                                 f"({type(error).__name__}: {one_line(str(error))})") from None
+        return _checked(gains, what)
     given = [float(params[n]) for n in names]
     gains = [sign * k for k in given]
-    poles = chain_poles(gains)
-    if not np.all(poles.real < 0.0):
-        listing = ", ".join(f"{n} = {k:g}" for n, k in zip(names, given))
+    listing = ", ".join(f"{n} = {k:g}" for n, k in zip(names, given))
+    poles = _poles_or_none(gains)
+    if poles is None or not np.all(poles.real < 0.0):
+        shown = "not finite" if poles is None else np.round(poles, 4).tolist()
         raise ParameterError(f"{model}: gains {listing} do not stabilize the {kind} chain "
-                             f"(poles {np.round(poles, 4).tolist()}); the thesis convention "
+                             f"(poles {shown}); the thesis convention "
                              f"needs k_i {'<' if sign > 0 else '>'} 0")
+    if np.max(np.abs(poles)) > MAX_POLE:
+        raise ParameterError(f"{model}: gains {listing} put a pole of the {kind} chain at "
+                             f"|p| = {np.max(np.abs(poles)):.3g}, faster than the fastest "
+                             f"accepted, |p| <= {MAX_POLE:g} 1/s")
+    return gains
+
+
+def _poles_or_none(gains: Sequence[float]) -> np.ndarray | None:
+    """The chain's closed-loop poles, or None where they cannot be computed finitely."""
+    if not all(np.isfinite(gains)):
+        return None
+    try:
+        poles = chain_poles(gains)
+    except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+        return None
+    return poles if np.all(np.isfinite(poles)) else None
+
+
+def _checked(gains: Sequence[float], what: str) -> list[float]:
+    """Return LQR ``gains`` if they are finite, stabilize the chain and keep
+    its poles within :data:`MAX_POLE`; else raise naming the design parameter.
+
+    The optimal gains always stabilize the chain, but ``control.lqr`` for
+    extreme weights returns gains that do not (``1e300, 1, 1``: poles
+    +-0.71); the round trip through :func:`chain_poles` catches that. (Given
+    poles need no round trip: they are known exactly, and a very slow one
+    such as -1e-300 would come back as 0 from the eigenvalue solver.)
+    """
+    gains = [float(k) for k in gains]
+    poles = _poles_or_none(gains)
+    if poles is None:
+        raise ParameterError(f"{what}: the designed gains are not finite ({gains})")
+    if not np.all(poles.real < 0.0) or np.max(np.abs(poles)) > MAX_POLE:
+        raise ParameterError(f"{what}: the designed gains {np.round(gains, 6).tolist()} put "
+                             f"the chain's poles at {np.round(poles, 4).tolist()}, not in the "
+                             f"left half plane within |p| <= {MAX_POLE:g} 1/s")
     return gains
 
 

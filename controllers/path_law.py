@@ -46,7 +46,8 @@ POLICY_PARAMETERS = (
     LawParameter("omega_max", "Real", 10.0, "Rate limit: |omega| <= omega_max [rad/s]",
                  bounds=POSITIVE),
     LawParameter("margin_warn", "Real", 0.05,
-                 "Singularity margin below which the law is guarded and a warning logged [-]"),
+                 "Singularity margin below which the law is guarded and a warning logged, "
+                 "in (0, 1) (the margin lies in [0, 1]) [-]", bounds=Interval(0.0, 1.0)),
     LawParameter("tube_min", "Real", 0.05,
                  "Tube margin 1 - kappa d below which the closest point is not trusted and "
                  "the robot drives straight on [-]", bounds=Interval(0.0, 1.0)),
