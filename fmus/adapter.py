@@ -9,6 +9,29 @@ log lines, and write a model description that tells the truth:
 * ``ModelStructure/Outputs`` declares the real ``dependencies`` on inputs
   (plants: none; the static laws: their inputs), so masters see no false
   algebraic loop (pythonfmu issue 258).
+
+How pythonfmu 0.7 turns Python into FMI status, and what follows for us:
+
+* ``do_step`` returning True is fmi2OK; False is fmi2Discard (and the wrapper
+  then answers ``fmi2GetRealStatus(fmi2LastSuccessfulTime)`` with the
+  step's start and ``fmi2GetBooleanStatus(fmi2Terminated)`` with true, for
+  the rest of the instance's life). A Python status of fmi2Error is not
+  reachable: the wrapper has no path for it.
+* Any exception out of a Python method is fmi2Fatal, and the wrapper then
+  releases the Python instance (later calls on it are undefined). So no
+  exception leaves these adapters: every refused call is a False from
+  ``do_step`` with an fmi2Error log line saying why.
+* ``fmi2Reset`` constructs a new Python instance of the slave class (every
+  variable back to its start value, the lifecycle back to instantiated).
+
+The lifecycle is checked here (:class:`FmuAdapter`): a ``do_step`` before
+``exitInitializationMode`` or after ``terminate``, with a step size that
+is not positive and finite, or at a communication point that is not the
+end of the last successful step (within :data:`TIME_TOLERANCE` relative to
+the time scale) is refused, as is a step with a non-finite input (the log
+names it). A refused step changes nothing: the instance stays at the
+communication point it had, and a master that retries that point (finite
+inputs set) goes on from there.
 """
 from __future__ import annotations
 
@@ -25,9 +48,31 @@ from ..controllers.law import ControlLaw
 from ..plants.integrate import step_held
 from ..plants.model import PlantModel, PlantParameterError
 
-__all__ = ["FmuAdapter", "PlantSlave", "ControllerSlave", "escape_log"]
+__all__ = ["FmuAdapter", "PlantSlave", "ControllerSlave", "escape_log", "TIME_TOLERANCE"]
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+
+TIME_TOLERANCE = 1e-9
+"""How far ``currentCommunicationPoint`` may lie from the end of the last
+step, relative to ``max(1, |t|)``: masters that accumulate ``t += h`` (ecos)
+or compute ``t0 + k h`` (ours, libcosim) differ from our ``t + h`` by a few
+rounding errors of ``t``, far below this; a skipped or repeated step is far
+above it."""
+
+
+def non_finite(names: Sequence[str], values: Sequence[float]) -> str | None:
+    """Return ``"omega = nan"`` for the first value that is not finite, or None."""
+    for name, value in zip(names, values):
+        if not math.isfinite(value):
+            return f"{name} = {value}"
+    return None
+
+
+def _describe(error: BaseException) -> str:
+    """``str(error)``, prefixed with its type where that is not a plain value error."""
+    if isinstance(error, (ValueError, ArithmeticError)):
+        return str(error)
+    return f"{type(error).__name__}: {error}"
 
 
 def escape_log(message: str) -> str:
@@ -47,6 +92,75 @@ class FmuAdapter(Fmi2Slave):
         super().__init__(**kwargs)
         # output name -> (names it depends on directly, at initialization)
         self._dependencies: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {}
+        self._phase = "instantiated"  # -> "initialization" -> "stepping" -> "terminated"
+        self._start_time = 0.0
+        self._next_time = math.nan  # where the next do_step must start
+        self._broken: str | None = None  # an unexpected failure: every step is refused
+
+    # -- lifecycle -----------------------------------------------------------
+    # pythonfmu calls these; none may raise (an exception is fmi2Fatal).
+    def setup_experiment(self, start_time: float, stop_time: float | None = None,
+                         tolerance: float | None = None) -> None:
+        self._start_time = start_time
+
+    def enter_initialization_mode(self) -> None:
+        self._phase = "initialization"
+
+    def exit_initialization_mode(self) -> None:
+        self._phase = "stepping"
+        self._next_time = self._start_time
+        try:
+            self._initialized()
+        except Exception as error:  # noqa: BLE001 - never fmi2Fatal; refused at do_step
+            self._broken = f"initialization failed: {_describe(error)}"
+            self._log(self._broken, Fmi2Status.error)
+
+    def terminate(self) -> None:
+        self._phase = "terminated"
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        """Check the call against the FMI lifecycle, then :meth:`_step`.
+
+        Returns False (fmi2Discard) with an fmi2Error log line for a call
+        the FMU refuses; the instance then stays where it was.
+        """
+        problem = self._step_problem(current_time, step_size)
+        if problem is None and self._broken is not None:
+            problem = self._broken
+        if problem is not None:
+            self._log(problem, Fmi2Status.error)
+            return False
+        try:
+            done = self._step(current_time, step_size)
+        except Exception as error:  # noqa: BLE001 - never fmi2Fatal
+            self._fail(f"step failed at t = {current_time:.6g}", error)
+            return False
+        if done:
+            self._next_time = current_time + step_size
+        return done
+
+    def _step_problem(self, t: float, h: float) -> str | None:
+        """Why ``do_step(t, h)`` is not a legal call now, or None."""
+        if self._phase != "stepping":
+            when = "after terminate" if self._phase == "terminated" \
+                else "before exitInitializationMode"
+            return f"doStep called {when}; the step is refused"
+        if not (math.isfinite(h) and h > 0.0):
+            return f"communication step size must be positive and finite, got h = {h!r}"
+        expected = self._next_time
+        if not (math.isfinite(t)
+                and abs(t - expected) <= TIME_TOLERANCE * max(1.0, abs(expected))):
+            return (f"currentCommunicationPoint {t!r} is not the end of the last step "
+                    f"({expected!r}); this FMU can neither skip ahead nor go back "
+                    "(canGetAndSetFMUstate = false)")
+        return None
+
+    def _initialized(self) -> None:
+        """What the adapter does when initialization ends (may raise)."""
+
+    def _step(self, current_time: float, step_size: float) -> bool:
+        """One legal communication step; False refuses it, leaving the state as it was."""
+        raise NotImplementedError
 
     # -- registration -------------------------------------------------------
     def _add_input(self, name: str, description: str, setter: Callable[[float], None],
@@ -95,7 +209,7 @@ class FmuAdapter(Fmi2Slave):
         self.log(escape_log(f"{self.instance_name}: {message}"), status)
 
     def _fail(self, where: str, error: BaseException) -> None:
-        self._log(f"{where}: {error}", Fmi2Status.error)
+        self._log(f"{where}: {_describe(error)}", Fmi2Status.error)
 
 
 class PlantSlave(FmuAdapter):
@@ -125,8 +239,7 @@ class PlantSlave(FmuAdapter):
                              initial_depends_on=(f"{name}0",))
         for i, name in enumerate(("px", "py")):
             self._add_output(name, f"Output point {'xy'[i]} coordinate, the point that "
-                             "follows the path [m]",
-                             getter=lambda i=i: model.output(self._state(), self._params)[i],
+                             "follows the path [m]", getter=lambda i=i: self._point(i),
                              depends_on=(), initial_depends_on=self._output_dependencies(i))
         for state, text in zip(model.states, model.state_descriptions):
             name = f"{state}0"
@@ -148,6 +261,14 @@ class PlantSlave(FmuAdapter):
             return [self._initial[f"{s}0"] for s in self.model.states]
         return self._x
 
+    def _point(self, i: int) -> float:
+        # A getter must not raise (fmi2Fatal): start values the first step
+        # will refuse (an infinite angle, say) read as NaN until then.
+        try:
+            return self.model.output(self._state(), self._params)[i]
+        except (ArithmeticError, ValueError):
+            return math.nan
+
     def _output_dependencies(self, i: int) -> tuple[str, ...]:
         # Which parameters the output point depends on, found by perturbing
         # each one at a generic state: exact for these smooth output maps.
@@ -167,10 +288,9 @@ class PlantSlave(FmuAdapter):
                 names.append(p.name)
         return tuple(names)
 
-    def exit_initialization_mode(self) -> None:
-        # A Python exception here would become fmi2Fatal, after which a
-        # master may call nothing; a bad parameter fails the first step
-        # (fmi2Discard) instead, with the reason in the log.
+    def _initialized(self) -> None:
+        # A bad parameter fails every step (fmi2Discard) with the reason in the
+        # log; an exception here would be fmi2Fatal.
         try:
             self.model.check_params({**self._initial, **self._params})
             self._invalid = None
@@ -179,13 +299,14 @@ class PlantSlave(FmuAdapter):
             self._log(self._invalid, Fmi2Status.error)
         self._x = list(self._state())
 
-    def do_step(self, current_time: float, step_size: float) -> bool:
+    def _step(self, current_time: float, step_size: float) -> bool:
         if self._invalid:
             self._log(self._invalid, Fmi2Status.error)
             return False
-        if not all(math.isfinite(u) for u in self._u):
-            self._log(f"non-finite input {dict(zip(self.model.inputs, self._u))} "
-                      f"at t = {current_time:.6g}", Fmi2Status.error)
+        problem = non_finite(self.model.inputs, self._u)
+        if problem is not None:
+            self._log(f"non-finite input {problem} at t = {current_time:.6g}",
+                      Fmi2Status.error)
             return False
         try:
             x = step_held(self.model, current_time, self._x, self._u, self._params, step_size)
@@ -228,6 +349,7 @@ class ControllerSlave(FmuAdapter):
         self._instance: ControlLaw | None = None
         self._z: list[float] = []      # the law's internal states (dynamic laws)
         self._hold: tuple[float, ...] = ()
+        self._held = False  # _hold comes from a successful communication point
         self._stale = True
         self._failure: str | None = None      # why the last evaluation failed
         self._build_error: str | None = None  # why the law cannot be built
@@ -262,6 +384,7 @@ class ControllerSlave(FmuAdapter):
 
     def setup_experiment(self, start_time: float, stop_time: float | None = None,
                          tolerance: float | None = None) -> None:
+        super().setup_experiment(start_time, stop_time, tolerance)
         self._time = start_time
 
     def _output(self, i: int) -> float:
@@ -280,6 +403,9 @@ class ControllerSlave(FmuAdapter):
 
         A law that cannot be built is not rebuilt (nor logged again) until a
         parameter changes; the failure is reported by the next ``do_step``.
+        Nothing raises out of here (a getter calls it): a law that cannot be
+        built for another reason than its parameters (python-control missing
+        for an ``*_lqr`` design, say) is reported the same way.
         """
         self._stale = False  # also on failure: one attempt per new input
         if self._build_error is not None:
@@ -288,16 +414,26 @@ class ControllerSlave(FmuAdapter):
             if self._instance is None:
                 self._instance = self.law(self._params)
                 self._z = self._instance.initial_state()
+                self._hold, self._held = (), False
                 for is_warning, text in self._instance.setup_messages:
                     self._log(text, Fmi2Status.warning if is_warning else Fmi2Status.ok)
         except (ArithmeticError, ValueError, RecursionError) as error:
             self._build_error = self._failure = f"invalid parameters: {error}"
             self._log(self._failure, Fmi2Status.error)
             return False
+        except Exception as error:  # noqa: BLE001 - ImportError and the like: never fmi2Fatal
+            self._build_error = self._failure = f"cannot build the law: {_describe(error)}"
+            self._log(self._failure, Fmi2Status.error)
+            return False
+        problem = non_finite(self.law.inputs, self._y)
+        if problem is not None:
+            self._failure = f"non-finite input {problem} at t = {self._time:.6g}"
+            self._log(self._failure, Fmi2Status.error)
+            return False
         try:
             result = self._instance.evaluate(self._time, self._y, self._z)
-        except (ArithmeticError, ValueError) as error:
-            self._failure = f"control law failed at t = {self._time:.6g}: {error}"
+        except Exception as error:  # noqa: BLE001 - a getter must not raise
+            self._failure = f"control law failed at t = {self._time:.6g}: {_describe(error)}"
             self._log(self._failure, Fmi2Status.error)
             return False
         if result.warning:
@@ -309,20 +445,25 @@ class ControllerSlave(FmuAdapter):
         self._failure = None
         self._out = list(result.values)
         if at_step:
-            self._hold = result.hold
+            self._hold, self._held = result.hold, True
         return True
 
-    def exit_initialization_mode(self) -> None:
-        # Never raise here: a Python exception becomes fmi2Fatal, after
-        # which a master may call nothing. A failure is reported by the
-        # first do_step (fmi2Discard), its reason already in the log.
+    def _initialized(self) -> None:
+        # A failure is reported by the first do_step (fmi2Discard), its
+        # reason already in the log.
         self._stale = True
         self._evaluate(at_step=True)
 
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        if self._instance is None or self._failure is not None:
-            # Not built yet, or failed before: try again with the current
-            # parameters and inputs (a corrected parameter clears it).
+    def _step(self, current_time: float, step_size: float) -> bool:
+        problem = non_finite(self.law.inputs, self._y)
+        if problem is not None:
+            self._log(f"non-finite input {problem} at t = {current_time:.6g}",
+                      Fmi2Status.error)
+            return False
+        if self._instance is None or not self._held:
+            # Not built yet, or no communication point evaluated yet: try
+            # again with the current parameters and inputs (a corrected
+            # parameter clears a failure).
             self._stale = True
             if not self._evaluate(at_step=True):
                 if self._build_error is not None:  # logged once already: repeat it
@@ -330,7 +471,11 @@ class ControllerSlave(FmuAdapter):
                 return False
         # Internal states advance with the rates held since the last
         # communication point; the plant meanwhile held our outputs.
+        saved = self._z, self._time, self._out
         self._z = self._instance.advance(self._z, self._hold, step_size)
         self._time = current_time + step_size
         self._stale = True
-        return self._evaluate(at_step=True)
+        if self._evaluate(at_step=True):
+            return True
+        self._z, self._time, self._out = saved  # refused: still at current_time
+        return False

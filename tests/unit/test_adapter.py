@@ -238,7 +238,8 @@ def test_controller_invalid_expression_fails_the_first_step():
     assert len(errors) == 1 and "path_y" in errors[0]
     assert slave.do_step(0.0, 0.1) is False
     slave.set_string([r["path_y"]], ["sin(l)"])
-    assert slave.do_step(0.1, 0.1) is True
+    assert slave.do_step(0.1, 0.1) is False  # a refused step did not advance the time ...
+    assert slave.do_step(0.0, 0.1) is True   # ... the retry of its point goes on
 
 
 def test_controller_warning_is_logged_once():
@@ -275,3 +276,83 @@ def test_controller_log_escapes_user_text():
     for msg in logged:
         assert "%" not in msg.replace("%%", ""), msg  # no lone conversion left
         assert "\n" not in msg
+
+
+# ---------------------------------------------------------------------------
+# nothing raises out of the adapters (pythonfmu: an exception is fmi2Fatal)
+# ---------------------------------------------------------------------------
+def errors(slave):
+    return [msg for status, msg in messages(slave) if status == Fmi2Status.error]
+
+
+def test_law_that_cannot_be_imported_fails_the_first_step():
+    """ImportError while the law is built (python-control absent for an
+    ``*_lqr`` design, say): exitInitializationMode and the getters return,
+    the first step is refused, the failure is in the log."""
+    class Unbuildable(UnicycleLaw):
+        def __init__(self, params):
+            raise ModuleNotFoundError("No module named 'control'")
+
+    slave = make(UnicycleTFL)
+    slave.law = Unbuildable
+    slave.exit_initialization_mode()
+    assert len(errors(slave)) == 1
+    get(slave, *OUTPUTS)                      # no exception from a getter either
+    assert slave.do_step(0.0, 0.1) is False
+    assert slave.do_step(0.0, 0.1) is False   # and again: reported every step
+    assert len(errors(slave)) == 3
+
+
+def test_law_that_raises_while_evaluating_fails_the_step():
+    class Broken(UnicycleLaw):
+        calls = 0
+
+        def evaluate(self, t, y, z=()):
+            Broken.calls += 1
+            if Broken.calls > 1:
+                raise TypeError("unexpected")
+            return super().evaluate(t, y, z)
+
+    slave = make(UnicycleTFL)
+    slave.law = Broken
+    set_reals(slave, x=1.1, y=0.2, theta=1.0)
+    slave.exit_initialization_mode()
+    before = get(slave, *OUTPUTS)
+    assert slave.do_step(0.0, 0.1) is False
+    assert get(slave, *OUTPUTS) == before     # last finite outputs kept
+    assert errors(slave)
+
+
+def test_plant_integration_that_raises_fails_the_step(monkeypatch):
+    import pathfollow.fmus.adapter as adapter
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("unexpected")
+
+    slave = make(Unicycle)
+    slave.exit_initialization_mode()
+    monkeypatch.setattr(adapter, "step_held", broken)
+    assert slave.do_step(0.0, 0.1) is False
+    assert errors(slave)
+    monkeypatch.undo()
+    assert slave.do_step(0.0, 0.1) is True    # the refused step changed nothing
+
+
+def test_plant_getters_never_raise_on_bad_start_values():
+    slave = make(Trailer)
+    set_reals(slave, theta_trailer0=math.inf)  # cos(inf) raises in the output map
+    assert all(math.isnan(v) for v in get(slave, "px", "py"))
+    slave.exit_initialization_mode()
+    assert any("theta_trailer0" in e for e in errors(slave))
+    assert slave.do_step(0.0, 0.1) is False
+
+
+def test_setup_experiment_sets_the_first_communication_point():
+    slave = make(UnicycleTFL)
+    set_reals(slave, x=1.1, y=0.2, theta=1.0)
+    slave.setup_experiment(2.0, None, None)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    assert slave.do_step(0.0, 0.1) is False
+    assert slave.do_step(2.0, 0.1) is True
+    assert slave.do_step(2.1, 0.1) is True
