@@ -89,6 +89,18 @@ BAD_INPUTS = {
                   r"COMPONENT\.VARIABLE=VALUE"),
     "unknown variable": (lambda d: ["run", "unicycle_tfl_circle", "--set", "plant.nope=1"],
                          r"'nope' is not a variable of component 'plant'"),
+    # Law parameters outside their domain (issue 11): these ran to exit 0 with
+    # "u1 = -inf, omega = nan" in the log, or ended in a traceback.
+    "extreme poles": (lambda d: ["run", "car_dtfl_sine", "--set",
+                                 "controller.transversal_poles=-1e200, -1, -1"],
+                      r"transversal_poles"),
+    "LQR weights the design cannot use": (lambda d: ["run", "car_tfl_sine", "--set",
+                                                     "controller.transversal_lqr=1e300, 1, 1, 1"],
+                                          r"transversal_lqr"),
+    "controller wheelbase": (lambda d: ["run", "car_tfl_sine", "--set", "controller.wheelbase=0"],
+                             r"wheelbase"),
+    "overflowing trailer speed": (lambda d: ["run", "trailer_atfl_circle", "--set",
+                                             "controller.v_nominal=1e200"], r"v_nominal"),
 }
 
 
