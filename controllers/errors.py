@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-__all__ = ["ExpressionError", "ImplicitFormError", "ParameterError", "PathError",
+__all__ = ["error_text", "ExpressionError", "ImplicitFormError", "ParameterError", "PathError",
            "one_line"]
 
 
@@ -130,3 +130,35 @@ class ParameterError(ValueError):
     The message is one line and names the model and the parameter, e.g.
     ``"UnicycleTFL: parameter k1 = 2.0 must be negative"``.
     """
+
+
+_WORDS = {
+    "math domain error": "math domain error (the log or square root of a negative number, "
+                         "say)",
+    "math range error": "numerical overflow (a value beyond 1.8e308)",
+    "(34, 'Numerical result out of range')": "numerical overflow (a value beyond 1.8e308)",
+}
+
+
+def error_text(error: BaseException) -> str:
+    """One line saying in words what an arithmetic failure was.
+
+    Python words an overflow in ``**`` as ``(34, 'Numerical result out of
+    range')`` and one in ``exp`` as ``math range error``; a user should read
+    "numerical overflow" for both.
+
+    Parameters
+    ----------
+    error : BaseException
+        The failure (usually an ArithmeticError or ValueError).
+
+    Returns
+    -------
+    str
+    """
+    if isinstance(error, ZeroDivisionError):
+        return "division by zero"
+    text = one_line(str(error))
+    if isinstance(error, OverflowError) and text not in _WORDS:
+        return f"numerical overflow ({text})" if text else "numerical overflow"
+    return _WORDS.get(text, text or type(error).__name__)

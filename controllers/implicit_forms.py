@@ -30,7 +30,7 @@ from typing import Callable, Sequence
 
 import sympy
 
-from .errors import PathError
+from .errors import PathError, error_text
 from .expressions import differentiate
 from .lie import Index, compile_with_jet, opaque_curve
 from .paths import Path
@@ -112,7 +112,7 @@ class ExpressionForm(ImplicitForm):
                 return compiled(px, py, pl)
             except _EVAL_ERRORS as error:
                 raise PathError(f"{name}: cannot evaluate s and its derivatives at "
-                                f"(x, y) = ({px:.6g}, {py:.6g}): {error}") from None
+                                f"(x, y) = ({px:.6g}, {py:.6g}): {error_text(error)}") from None
         return jet
 
 

@@ -30,7 +30,7 @@ from typing import Any, Callable, ClassVar, Mapping, NamedTuple, Sequence
 import sympy
 
 from ..plants.model import PlantModel
-from .errors import PathError
+from .errors import PathError, error_text
 from .implicit_forms import law_jet
 from .law import (POSITIVE, ControlLaw, Evaluation, Interval, LawOutput, LawParameter,
                   symbolic_work)
@@ -344,7 +344,8 @@ class PathFollowingLaw(ControlLaw):
             values = self._compiled(*y, *z, *(() if lam is None else (lam,)), *jet, *curve)
         except (ArithmeticError, ValueError) as error:
             raise PathError(f"{self.form.name}: cannot evaluate s and its derivatives at the "
-                            f"output of state {tuple(round(v, 6) for v in y)}: {error}") from None
+                            f"output of state {tuple(round(v, 6) for v in y)}: "
+                            f"{error_text(error)}") from None
         finite = all(map(math.isfinite, values))
         if state.update(not finite, finite):
             notes.append("the law's chain is not finite here; driving straight on")

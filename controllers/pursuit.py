@@ -38,7 +38,7 @@ from typing import Any, Callable, Mapping, Sequence
 import sympy
 
 from ..plants.car import CAR
-from .errors import ParameterError
+from .errors import ParameterError, error_text
 from .expressions import parse_expression
 from .geometric import GeometricPathLaw, PathFrame, wrap_angle
 from .law import NONNEGATIVE, POSITIVE, Evaluation, LawOutput, LawParameter, symbolic_work
@@ -117,7 +117,7 @@ class SteeringAngleLaw(GeometricPathLaw):
             value = complex(self._reference(t, eta1))
         except (ArithmeticError, ValueError, TypeError) as error:
             raise ParameterError(f"speed_ref: cannot evaluate at t = {t:.6g}, eta1 = "
-                                 f"{eta1:.6g}: {error}") from None
+                                 f"{eta1:.6g}: {error_text(error)}") from None
         if value.imag != 0.0 or not math.isfinite(value.real):
             raise ParameterError(f"speed_ref is not a finite real number at t = {t:.6g}, "
                                  f"eta1 = {eta1:.6g}")

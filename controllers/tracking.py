@@ -25,7 +25,7 @@ from typing import Any, Mapping, Sequence
 import sympy
 
 from ..plants.unicycle import UNICYCLE
-from .errors import ParameterError, PathError
+from .errors import ParameterError, PathError, error_text
 from .expressions import differentiate, parse_expression
 from .law import POSITIVE, ControlLaw, Evaluation, LawOutput, LawParameter, symbolic_work
 from .policy import CommandLimits
@@ -94,7 +94,8 @@ class UnicycleTracking(ControlLaw):
         try:
             x, dx, ddx, y, dy, ddy = self._reference(t)
         except (ArithmeticError, ValueError) as error:
-            raise PathError(f"ref_x, ref_y: cannot evaluate at t = {t:.6g}: {error}") from None
+            raise PathError(f"ref_x, ref_y: cannot evaluate at t = {t:.6g}: "
+                            f"{error_text(error)}") from None
         speed2 = dx * dx + dy * dy
         v_r = math.sqrt(speed2)
         if v_r < _MIN_SPEED:

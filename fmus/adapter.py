@@ -35,15 +35,17 @@ inputs set) goes on from there.
 """
 from __future__ import annotations
 
+import contextlib
 import math
-from typing import Any, Callable, ClassVar, Sequence
+import warnings
+from typing import Any, Callable, ClassVar, Iterator, Sequence
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
 from pythonfmu import Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
-from ..controllers.errors import one_line
+from ..controllers.errors import error_text, one_line
 from ..controllers.law import ControlLaw
 from ..plants.integrate import step_held
 from ..plants.model import PlantModel, PlantParameterError
@@ -71,7 +73,7 @@ def non_finite(names: Sequence[str], values: Sequence[float]) -> str | None:
 def _describe(error: BaseException) -> str:
     """``str(error)``, prefixed with its type where that is not a plain value error."""
     if isinstance(error, (ValueError, ArithmeticError)):
-        return str(error)
+        return error_text(error)
     return f"{type(error).__name__}: {error}"
 
 
@@ -96,6 +98,7 @@ class FmuAdapter(Fmi2Slave):
         self._start_time = 0.0
         self._next_time = math.nan  # where the next do_step must start
         self._broken: str | None = None  # an unexpected failure: every step is refused
+        self._warned: set[str] = set()  # numerical warnings logged already
 
     # -- lifecycle -----------------------------------------------------------
     # pythonfmu calls these; none may raise (an exception is fmi2Fatal).
@@ -110,7 +113,8 @@ class FmuAdapter(Fmi2Slave):
         self._phase = "stepping"
         self._next_time = self._start_time
         try:
-            self._initialized()
+            with self._numerics():
+                self._initialized()
         except Exception as error:  # noqa: BLE001 - never fmi2Fatal; refused at do_step
             self._broken = f"initialization failed: {_describe(error)}"
             self._log(self._broken, Fmi2Status.error)
@@ -131,7 +135,8 @@ class FmuAdapter(Fmi2Slave):
             self._log(problem, Fmi2Status.error)
             return False
         try:
-            done = self._step(current_time, step_size)
+            with self._numerics():
+                done = self._step(current_time, step_size)
         except Exception as error:  # noqa: BLE001 - never fmi2Fatal
             self._fail(f"step failed at t = {current_time:.6g}", error)
             return False
@@ -205,6 +210,23 @@ class FmuAdapter(Fmi2Slave):
         return root
 
     # -- logging and status --------------------------------------------------
+    @contextlib.contextmanager
+    def _numerics(self) -> Iterator[None]:
+        """Route numpy's and Python's warnings to the FMU log, once per message.
+
+        Printed by Python they would carry the path of this FMU's unpacked
+        copy of our sources, a temporary folder, and bypass the master.
+        """
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            yield
+        for warning in caught:
+            text = f"{warning.category.__name__}: {one_line(str(warning.message))}"
+            if text not in self._warned:
+                self._warned.add(text)
+                self._log(f"numerical warning at t = {self._next_time:.6g}: {text}",
+                          Fmi2Status.warning)
+
     def _log(self, message: str, status: Fmi2Status = Fmi2Status.ok) -> None:
         self.log(escape_log(f"{self.instance_name}: {message}"), status)
 
@@ -389,7 +411,8 @@ class ControllerSlave(FmuAdapter):
 
     def _output(self, i: int) -> float:
         if self._stale:
-            self._evaluate()
+            with self._numerics():
+                self._evaluate()
         return self._out[i]
 
     def _evaluate(self, at_step: bool = False) -> bool:

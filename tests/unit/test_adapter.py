@@ -356,3 +356,24 @@ def test_setup_experiment_sets_the_first_communication_point():
     assert slave.do_step(0.0, 0.1) is False
     assert slave.do_step(2.0, 0.1) is True
     assert slave.do_step(2.1, 0.1) is True
+
+
+def test_numerical_warnings_go_to_the_fmu_log_once_not_to_python(recwarn):
+    """numpy's warnings would print the path of the FMU's temporary copy of our
+    sources; the adapter logs them (fmi2Warning), once per message."""
+    import warnings
+
+    class Noisy(UnicycleLaw):
+        def evaluate(self, t, y, z=()):
+            warnings.warn("overflow encountered in exp", RuntimeWarning)
+            return super().evaluate(t, y, z)
+
+    slave = make(UnicycleTFL)
+    slave.law = Noisy
+    set_reals(slave, x=1.1, y=0.2, theta=1.0)
+    slave.exit_initialization_mode()
+    for k in range(3):
+        assert slave.do_step(0.1 * k, 0.1) is True
+    logged = [m for m in messages(slave) if "overflow encountered in exp" in m[1]]
+    assert len(logged) == 1 and logged[0][0] == Fmi2Status.warning
+    assert len(recwarn) == 0

@@ -30,3 +30,23 @@ def test_implicit_form_error_is_a_path_error_with_fields():
         "residual", (0.0, 1.0), 3, "chebyshev", 0.5)
     with pytest.raises(PathError, match=r"^piece \[0, 1\]"):
         raise error
+
+
+def test_arithmetic_failures_are_worded_for_users():
+    import math
+
+    from pathfollow.controllers.errors import error_text
+
+    def failure(call):
+        try:
+            call()
+        except (ArithmeticError, ValueError) as error:
+            return error
+        raise AssertionError("no failure")
+
+    overflow = "numerical overflow (a value beyond 1.8e308)"
+    assert error_text(failure(lambda: 10.0 ** 1000)) == overflow   # was "(34, 'Numerical ...')"
+    assert error_text(failure(lambda: math.exp(1000))) == overflow   # was "math range error"
+    assert error_text(failure(lambda: 1 / 0)) == "division by zero"
+    assert error_text(failure(lambda: math.log(-1))).startswith("math domain error")
+    assert error_text(ValueError("x must be\n positive")) == "x must be positive"
