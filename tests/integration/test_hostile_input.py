@@ -172,6 +172,24 @@ def test_an_unreadable_fmu_is_one_line_naming_it(place, fmu_dir, case, command):
     assert list(work.iterdir()) == []
 
 
+def test_an_unreadable_fmu_inside_an_ssp_is_one_line_naming_it(place, fmu_dir):
+    work, scratch = place
+    good = work.parent / "good.ssp"
+    done = pathfollow("pack", LINE, "--output", str(good), cwd=work, fmu_dir=fmu_dir,
+                      tmp=scratch)
+    assert done.returncode == 0, done.stderr
+    bad = work.parent / "bad.ssp"
+    with zipfile.ZipFile(good) as source, zipfile.ZipFile(bad, "w") as target:
+        for info in source.infolist():
+            data = b"not an FMU" if info.filename == "resources/Unicycle.fmu" \
+                else source.read(info)
+            target.writestr(info, data)
+    done = pathfollow("run", str(bad), "--output", "r.csv", cwd=work, fmu_dir=fmu_dir,
+                      tmp=scratch)
+    one_line(done, 2, r"plant.*Unicycle\.fmu")
+    assert list(work.iterdir()) == []
+
+
 def test_validate_reports_an_unreadable_fmu_as_a_problem(place, fmu_dir):
     work, scratch = place
     ssd = _with_fmu(work.parent, BAD_FMUS["text file renamed .fmu"])
