@@ -10,8 +10,13 @@ from __future__ import annotations
 
 from typing import Literal
 
-__all__ = ["ExpressionError", "ImplicitFormError", "ParameterError", "PathError",
-           "one_line"]
+__all__ = ["ExpressionError", "ExpressionLimit", "ImplicitFormError", "ParameterError",
+           "PathError", "one_line"]
+
+
+ExpressionLimit = Literal["length", "depth", "operations", "arguments", "size", "number",
+                          "derivatives"]
+"""The limits of :mod:`controllers.expressions`, as :attr:`ExpressionError.reason`."""
 
 
 def one_line(text: str) -> str:
@@ -53,6 +58,15 @@ class ExpressionError(ValueError):
         1-based column of the offending character or token, if any.
     token : str or None
         The offending token text, if any.
+    reason : str or None
+        Which limit of :mod:`controllers.expressions` refused the
+        expression: ``"length"``, ``"depth"``, ``"operations"``,
+        ``"arguments"``, ``"size"``, ``"number"`` or ``"derivatives"``;
+        None for text that is not in the grammar at all.
+    limit, value : int or None
+        For a refused limit: the limit, and the count that exceeded it
+        (for ``"derivatives"`` the work spent when differentiation
+        stopped, which exceeds the limit by at most one SymPy constructor).
     """
 
     def __init__(
@@ -62,11 +76,17 @@ class ExpressionError(ValueError):
         what: str = "expression",
         column: int | None = None,
         token: str | None = None,
+        reason: ExpressionLimit | None = None,
+        limit: int | None = None,
+        value: int | None = None,
     ) -> None:
         super().__init__(message)
         self.what = what
         self.column = column
         self.token = token
+        self.reason = reason
+        self.limit = limit
+        self.value = value
 
 
 class PathError(ValueError):

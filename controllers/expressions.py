@@ -23,59 +23,116 @@ Variables become ``sympy.Symbol(name, real=True)``. Code that
 differentiates a parsed expression must create its symbols the same
 way (sympy symbols with different assumptions are different symbols).
 
-Limits, chosen so that hostile input is rejected quickly:
+The budget
+----------
+Hostile input must be refused in well under a second, whatever its
+shape, and the limits are checked *before* the work they bound: SymPy
+never builds an expression the parse tree already shows to be too big,
+and differentiation stops as soon as it has spent its allowance. Every
+refusal is an :class:`ExpressionError` that names the parameter and the
+limit (its ``reason``, ``limit`` and ``value``), in one line.
 
-* :data:`MAX_LENGTH` characters per expression;
-* :data:`MAX_DEPTH` nesting levels (parentheses, function calls, chains
-  of unary signs and chains of ``**`` all count), so that the parser
-  raises :class:`ExpressionError`, never :class:`RecursionError`;
-* :data:`MAX_EXPONENT`: an exponent that is a number must not exceed it
-  in absolute value (``2**1000`` and ``9**9**9`` are rejected before
-  sympy computes them); a symbolic exponent such as ``x**l`` is allowed;
-* numbers: nonzero literals must satisfy ``1e-300 <= |v| < 1e300`` and
-  have at most 30 significant digits; they are converted exactly
-  (``Integer`` / ``Rational``).
+1. The text: at most :data:`MAX_LENGTH` characters.
+2. The parse tree, built by our parser before SymPy sees anything:
+
+   * :data:`MAX_DEPTH` nesting levels (parentheses, function calls, chains
+     of unary signs and chains of ``**`` all count), so that the parser
+     raises :class:`ExpressionError`, never :class:`RecursionError`;
+   * :data:`MAX_OPERATIONS` operators and function calls;
+   * :data:`MAX_ARGUMENTS` arguments of ``min`` and ``max`` in all;
+   * numbers: nonzero literals must satisfy ``1e-300 <= |v| < 1e300`` and
+     have at most 30 significant digits; they are converted exactly
+     (``Integer`` / ``Rational``); every constant subexpression must be
+     finite in double precision (``exp(exp(exp(100)))`` would send SymPy's
+     comparisons into arbitrary precision);
+   * :data:`MAX_EXPONENT`: an exponent that is a number must not exceed it
+     in absolute value (``2**1000`` and ``9**9**9`` are rejected before
+     sympy computes them); a symbolic exponent such as ``x**l`` is allowed.
+
+3. The SymPy expression: at most :data:`MAX_SIZE` nodes, counted as a tree
+   (SymPy's automatic simplification can repeat a subexpression:
+   ``sin(atan(z)) = z/sqrt(z**2 + 1)``, so a nest doubles at each level).
+4. Its derivatives, by :func:`differentiate`: a :class:`DerivativeBudget`
+   per parameter allows :data:`MAX_DERIVATIVE_WORK` SymPy operations for
+   all its derivatives together, counted while differentiating (the
+   work stops at the node that exceeds it, not after the step), and each
+   derivative at most :data:`MAX_DERIVATIVE_SIZE` nodes.
 """
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Callable, Sequence
+from fractions import Fraction
 from typing import NamedTuple
 
 import sympy
+from sympy.core.function import ArgumentIndexError, Function
+from sympy.functions.elementary.miscellaneous import MinMaxBase
 
-from .errors import ExpressionError
+from .errors import ExpressionError, ExpressionLimit
 
 __all__ = [
-    "MAX_OPERATIONS",
-    "MAX_DERIVATIVE_OPERATIONS",
-    "MAX_DEPTH",
-    "MAX_EXPONENT",
     "MAX_LENGTH",
+    "MAX_DEPTH",
+    "MAX_OPERATIONS",
+    "MAX_ARGUMENTS",
+    "MAX_EXPONENT",
+    "MAX_SIZE",
+    "MAX_DERIVATIVE_WORK",
+    "MAX_DERIVATIVE_SIZE",
     "FUNCTIONS",
     "CONSTANTS",
+    "DerivativeBudget",
+    "expression_size",
     "parse_expression",
     "differentiate",
 ]
 
-#: Longest accepted expression, in characters.
+# -- the budget (see the module docstring) ------------------------------------
+# Measured with benchmarks/bench_expression_budget.py: the expressions of the
+# scenarios and of chapter 5 have 10-25 operations, the highest derivative any
+# law takes is the 5th of path_x / path_y (TrailerATFL/ADTFL with the signed
+# distance form), and a cold SymPy spends ~10 us per unit of derivative work.
+
+#: Longest accepted expression, in characters: room for a few hundred
+#: operations, far more than anyone writes by hand.
 MAX_LENGTH = 2000
-#: Deepest accepted nesting (parentheses, calls, unary and power chains).
+#: Deepest accepted nesting (parentheses, calls, unary and power chains):
+#: the parser and SymPy recurse once per level.
 MAX_DEPTH = 50
+#: Most operators and function calls in the parse tree. The quartic implicit
+#: form of Example 3.4.1 has 25, the Cassinian oval 13; 300 keeps SymPy's
+#: construction of any accepted tree well under a second.
+MAX_OPERATIONS = 300
+#: Most arguments of ``min`` and ``max`` in one expression, all calls
+#: together: nested calls flatten into one SymPy ``Min``/``Max``, whose
+#: construction compares every pair of arguments and whose derivative holds,
+#: for each argument, a ``Min``/``Max`` of all the others (a 200-argument
+#: ``min`` ran for over 400 s).
+MAX_ARGUMENTS = 16
 #: Largest accepted absolute value of a numeric exponent of ``**``.
 MAX_EXPONENT = 64
+#: Most nodes of the SymPy expression as a tree, after SymPy's automatic
+#: simplification: three times what 300 operations make without it.
+MAX_SIZE = 2000
+#: Most work that all the derivatives of one parameter may cost together, in
+#: units of :meth:`DerivativeBudget.charge` (a node built costs its arguments
+#: times its height). The Cassinian oval's first four derivatives cost 5,600,
+#: its first five 12,000 (the 5th is what the trailer laws with the signed
+#: distance need); 24,000 is twice that, and about a quarter of a second of
+#: SymPy, so that a refused expression is refused in well under a second.
+MAX_DERIVATIVE_WORK = 24_000
+#: Most nodes of one derivative as a tree (what code printers and numeric
+#: back-ends without common-subexpression elimination walk): the Cassinian
+#: oval's fifth derivative has 4,800, its sixth 11,800.
+MAX_DERIVATIVE_SIZE = 50_000
 
 # Bound on the exact size of a numeric power (numerator/denominator
 # bits). 2048 bits (~1e616) is far beyond any sensible literal but keeps
 # ((10**64)**64)**64-style towers from allocating huge integers.
 _MAX_POWER_BITS = 2048
-MAX_OPERATIONS = 300
-"""Largest expression a user may write, in SymPy operations (``count_ops``)."""
-MAX_DERIVATIVE_OPERATIONS = 40_000
-"""Largest derivative :func:`differentiate` returns before it refuses: the
-derivatives of a product of many factors or of deeply nested functions grow
-combinatorially, and would otherwise take minutes."""
 _MAX_SIGNIFICANT = 30
 _MAX_DECIMAL_EXPONENT = 300
 
@@ -112,6 +169,17 @@ FUNCTIONS: dict[str, _FunctionEntry] = {
 CONSTANTS: dict[str, sympy.Expr] = {"pi": sympy.pi, "e": sympy.E}
 """Accepted named constants."""
 
+# The same functions in double precision, for the constant subexpressions of
+# the parse tree (only to bound their magnitude: SymPy computes the values).
+_FLOAT_FUNCTIONS: dict[str, Callable[..., float]] = {
+    "sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin,
+    "acos": math.acos, "atan": math.atan, "atan2": math.atan2, "sinh": math.sinh,
+    "cosh": math.cosh, "tanh": math.tanh, "exp": math.exp, "log": math.log,
+    "sqrt": math.sqrt, "abs": abs, "min": min, "max": max,
+    "step": lambda z: 1.0 if z >= 0 else 0.0,
+}
+_FLOAT_CONSTANTS = {"pi": math.pi, "e": math.e}
+
 _NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 _NUMBER_RE = re.compile(
     r"(?:(?P<int>[0-9]+)(?:\.(?P<frac>[0-9]*))?|\.(?P<frac2>[0-9]+))"
@@ -127,14 +195,45 @@ class _Token(NamedTuple):
     column: int  # 1-based
 
 
+class _Node(NamedTuple):
+    """A node of the parse tree: what SymPy will be asked to build.
+
+    ``kind`` is "num" (``data`` an int or Fraction), "var", "const", "neg",
+    "add" (``data``: the sign tokens, None for the first term), "mul"
+    (``data``: the operator tokens, None for the first factor), "pow" or
+    "call" (``token`` the function name). ``value`` is the node's value in
+    double precision when it is a constant that has one, else None.
+    """
+
+    kind: str
+    token: _Token
+    children: tuple["_Node", ...] = ()
+    data: object = None
+    value: float | None = None
+
+
 def _show(ch: str) -> str:
     return f"'{ch}'" if ch.isprintable() else repr(ch)
 
 
-class _Parser:
-    """Recursive-descent parser with a lazy tokenizer (one per call)."""
+def _error(what: str, message: str, reason: ExpressionLimit | None = None,
+           token: _Token | None = None, limit: int | None = None,
+           value: int | None = None) -> ExpressionError:
+    return ExpressionError(f"{what}: {message}", what=what,
+                           column=None if token is None else token.column,
+                           token=None if token is None else token.text,
+                           reason=reason, limit=limit, value=value)
 
-    def __init__(self, text: str, variables: dict[str, sympy.Symbol], what: str):
+
+class _Parser:
+    """Recursive-descent parser with a lazy tokenizer (one per call).
+
+    It builds a :class:`_Node` tree and counts against the budget as it
+    goes, so that an expression over a limit is refused at the token that
+    crosses it, before SymPy is involved.
+    """
+
+    def __init__(self, text: str, variables: Sequence[str], what: str):
         self.text = text
         self.variables = variables
         self.what = what
@@ -145,15 +244,14 @@ class _Parser:
         self.pos = 0
         self.depth = 0
         self.open_parens = 0
+        self.operations = 0
+        self.arguments = 0  # of min and max, all calls together
 
     # -- errors ---------------------------------------------------------
-    def fail(self, message: str, token: _Token | None = None) -> ExpressionError:
-        return ExpressionError(
-            f"{self.what}: {message}",
-            what=self.what,
-            column=None if token is None else token.column,
-            token=None if token is None else token.text,
-        )
+    def fail(self, message: str, token: _Token | None = None,
+             reason: ExpressionLimit | None = None, limit: int | None = None,
+             value: int | None = None) -> ExpressionError:
+        return _error(self.what, message, reason, token, limit, value)
 
     def unexpected(self, tok: _Token) -> ExpressionError:
         if tok.kind == "end":
@@ -206,7 +304,44 @@ class _Parser:
     def enter(self, tok: _Token) -> None:
         self.depth += 1
         if self.depth > MAX_DEPTH:
-            raise self.fail(f"nesting deeper than {MAX_DEPTH} levels at column {tok.column}", tok)
+            raise self.fail(f"nesting deeper than {MAX_DEPTH} levels at column {tok.column}",
+                            tok, "depth", MAX_DEPTH, self.depth)
+
+    def operation(self, tok: _Token) -> None:
+        """Count one operator or call against :data:`MAX_OPERATIONS`."""
+        self.operations += 1
+        if self.operations > MAX_OPERATIONS:
+            raise self.fail(f"too many operations (more than {MAX_OPERATIONS}) at column "
+                            f"{tok.column}", tok, "operations", MAX_OPERATIONS,
+                            self.operations)
+
+    def argument(self, name: _Token) -> None:
+        """Count one argument of min/max against :data:`MAX_ARGUMENTS`."""
+        self.arguments += 1
+        if self.arguments > MAX_ARGUMENTS:
+            raise self.fail(f"too many arguments of min and max (more than {MAX_ARGUMENTS} "
+                            f"in all) at column {name.column}", name, "arguments",
+                            MAX_ARGUMENTS, self.arguments)
+
+    def constant(self, compute: Callable[[], float], tok: _Token,
+                 problem: str = "constant too large") -> float | None:
+        """The value of a constant node in double precision, or None if undefined.
+
+        Only its magnitude is checked here: an overflow is refused, a domain
+        error (``sqrt(-1)``) is left to SymPy and to the checks of the caller.
+        """
+        try:
+            value = compute()
+        except (ValueError, ZeroDivisionError, TypeError):
+            return None
+        except OverflowError:
+            value = math.inf
+        if isinstance(value, complex):
+            return None
+        if not math.isfinite(value):
+            raise self.fail(f"{problem} at column {tok.column} (beyond double precision)",
+                            tok, "number")
+        return float(value)
 
     def expect_close(self) -> None:
         tok = self.peek()
@@ -218,77 +353,85 @@ class _Parser:
         self.open_parens -= 1
 
     # -- grammar --------------------------------------------------------
-    def parse(self) -> sympy.Expr:
+    def parse(self) -> _Node:
         result = self.expr()
         tok = self.peek()
         if tok.kind != "end":
             raise self.unexpected(tok)
         return result
 
-    def expr(self) -> sympy.Expr:
-        terms = [self.term()]
+    def expr(self) -> _Node:
+        first = self.term()
+        terms, signs, value = [first], [None], first.value
         while self.at_op("+", "-"):
-            negative = self.advance().text == "-"
+            op = self.advance()
+            self.operation(op)
             term = self.term()
-            terms.append(-term if negative else term)
-        # One Add for the whole chain: repeated a + b is quadratic in sympy.
-        return terms[0] if len(terms) == 1 else sympy.Add(*terms)
+            terms.append(term)
+            signs.append(op)
+            if value is not None and term.value is not None:
+                value = self.constant(
+                    lambda: value + (-term.value if op.text == "-" else term.value), op)
+            else:
+                value = None
+        if len(terms) == 1:
+            return first
+        return _Node("add", first.token, tuple(terms), tuple(signs), value)
 
-    def term(self) -> sympy.Expr:
-        factors = [self.unary()]
+    def term(self) -> _Node:
+        first = self.unary()
+        factors, ops, value = [first], [None], first.value
         while self.at_op("*", "/"):
             op = self.advance()
+            self.operation(op)
             factor = self.unary()
-            if op.text == "/":
-                if factor == 0:
-                    raise self.fail(f"division by zero at column {op.column}", op)
-                factor = sympy.Pow(factor, -1)
             factors.append(factor)
-        return factors[0] if len(factors) == 1 else sympy.Mul(*factors)
+            ops.append(op)
+            if value is not None and factor.value is not None:
+                value = self.constant(
+                    lambda: value / factor.value if op.text == "/" else value * factor.value, op)
+            else:
+                value = None
+        if len(factors) == 1:
+            return first
+        return _Node("mul", first.token, tuple(factors), tuple(ops), value)
 
-    def unary(self) -> sympy.Expr:
+    def unary(self) -> _Node:
         if self.at_op("+", "-"):
             op = self.advance()
+            self.operation(op)
             self.enter(op)
             operand = self.unary()
             self.depth -= 1
-            return -operand if op.text == "-" else operand
+            if op.text == "+":
+                return operand
+            value = None if operand.value is None else -operand.value
+            return _Node("neg", op, (operand,), None, value)
         return self.power()
 
-    def power(self) -> sympy.Expr:
+    def power(self) -> _Node:
         base = self.atom()
         if not self.at_op("**"):
             return base
         op = self.advance()
+        self.operation(op)
         self.enter(op)
         exponent = self.unary()  # right-associative: 2**3**2 == 2**9
         self.depth -= 1
-        self.check_power(base, exponent, op)
-        return sympy.Pow(base, exponent)
+        if exponent.value is not None and not abs(exponent.value) <= MAX_EXPONENT:
+            raise self.fail(f"exponent {exponent.value:.6g} too large at column {op.column} "
+                            f"(|exponent| must be <= {MAX_EXPONENT})", op, "number")
+        value = None
+        if base.value is not None and exponent.value is not None:
+            value = self.constant(lambda: math.pow(base.value, exponent.value), op,
+                                  "power too large")
+        return _Node("pow", op, (base, exponent), None, value)
 
-    def check_power(self, base: sympy.Expr, exponent: sympy.Expr, op: _Token) -> None:
-        if not exponent.is_number:
-            return  # symbolic exponent (x**l): nothing to precompute
-        try:
-            value = complex(exponent.evalf(15))
-        except (TypeError, ValueError, ArithmeticError):
-            raise self.fail(f"exponent cannot be evaluated at column {op.column}", op) from None
-        if not abs(value) <= MAX_EXPONENT:  # also catches nan
-            shown = f"{value.real:.6g}" if value.imag == 0 else f"of magnitude {abs(value):.6g}"
-            raise self.fail(
-                f"exponent {shown} too large at column {op.column} "
-                f"(|exponent| must be <= {MAX_EXPONENT})", op)
-        # SymPy raises exact coefficients to the power (it distributes
-        # (1e299*l)**64 onto the number): bound the size of the result.
-        bits = max((max(abs(q.p).bit_length(), q.q.bit_length())
-                    for q in base.atoms(sympy.Rational) if q != 0), default=0)
-        if bits * abs(value) > _MAX_POWER_BITS:
-            raise self.fail(f"power too large at column {op.column}", op)
-
-    def atom(self) -> sympy.Expr:
+    def atom(self) -> _Node:
         tok = self.advance()
         if tok.kind == "num":
-            return self.number(tok)
+            number = self.number(tok)
+            return _Node("num", tok, (), number, float(number))
         if tok.kind == "name":
             known = tok.text in self.variables or tok.text in CONSTANTS or tok.text in FUNCTIONS
             if not known:  # report before looking ahead at the next token
@@ -296,9 +439,9 @@ class _Parser:
             if self.at_op("("):
                 return self.call(tok)
             if tok.text in self.variables:
-                return self.variables[tok.text]
+                return _Node("var", tok)
             if tok.text in CONSTANTS:
-                return CONSTANTS[tok.text]
+                return _Node("const", tok, value=_FLOAT_CONSTANTS[tok.text])
             raise self.fail(  # a function name without a call
                 f"function '{tok.text}' must be called, as in {tok.text}(...) "
                 f"(column {tok.column})", tok)
@@ -316,19 +459,25 @@ class _Parser:
         return self.fail(f"unknown name '{tok.text}' at column {tok.column} "
                          f"(variables: {allowed})", tok)
 
-    def call(self, name: _Token) -> sympy.Expr:
+    def call(self, name: _Token) -> _Node:
         if name.text not in FUNCTIONS:
             raise self.fail(f"'{name.text}' is not a function (column {name.column})", name)
-        low, high, builder = FUNCTIONS[name.text]
+        self.operation(name)
+        low, high, _ = FUNCTIONS[name.text]
+        counted = name.text in ("min", "max")
         paren = self.advance()
         self.enter(paren)
         self.open_parens += 1
-        args: list[sympy.Expr] = []
+        args: list[_Node] = []
         if not self.at_op(")"):
             args.append(self.expr())
             while self.at_op(","):
+                if counted:
+                    self.argument(name)
                 self.advance()
                 args.append(self.expr())
+            if counted:
+                self.argument(name)
         self.expect_close()
         self.depth -= 1
         if len(args) < low or (high is not None and len(args) > high):
@@ -338,25 +487,25 @@ class _Parser:
                 wanted = f"{low} argument" + ("s" if low != 1 else "")
             raise self.fail(f"function '{name.text}' takes {wanted}, got {len(args)} "
                             f"(column {name.column})", name)
-        try:
-            return builder(*args)
-        except (TypeError, ValueError, ArithmeticError) as exc:
-            raise self.fail(f"cannot evaluate '{name.text}' at column {name.column}: {exc}",
-                            name) from None
+        value = None
+        if all(a.value is not None for a in args):
+            function = _FLOAT_FUNCTIONS[name.text]
+            value = self.constant(lambda: function(*(a.value for a in args)), name)
+        return _Node("call", name, tuple(args), None, value)
 
-    def number(self, tok: _Token) -> sympy.Expr:
+    def number(self, tok: _Token) -> int | Fraction:
         m = _NUMBER_RE.fullmatch(tok.text)
         assert m is not None  # the tokenizer matched the same pattern
         whole = m.group("int") or ""
         frac = m.group("frac") or m.group("frac2") or ""
         if m.group("exp") is None and "." not in tok.text and len(whole) <= 15:
-            return sympy.Integer(int(whole))
+            return int(whole)
         digits = (whole + frac).lstrip("0")
         if not digits:
-            return sympy.S.Zero
+            return 0
         if len(digits) > _MAX_SIGNIFICANT:
             raise self.fail(f"number '{tok.text}' has more than {_MAX_SIGNIFICANT} "
-                            f"significant digits (column {tok.column})", tok)
+                            f"significant digits (column {tok.column})", tok, "number")
         exp_text = (m.group("exp") or "0").lstrip("0") or "0"
         # len() check first so that 1e<huge> never becomes a huge int.
         exponent = int(exp_text) if len(exp_text) <= 6 else 10**7
@@ -366,11 +515,93 @@ class _Parser:
         magnitude = len(digits) - 1 + exponent  # floor(log10 |value|)
         if not -_MAX_DECIMAL_EXPONENT <= magnitude < _MAX_DECIMAL_EXPONENT:
             raise self.fail(f"number '{tok.text}' out of range at column {tok.column} "
-                            f"(nonzero numbers need 1e-300 <= |x| < 1e300)", tok)
+                            f"(nonzero numbers need 1e-300 <= |x| < 1e300)", tok, "number")
         mantissa = int(digits)
         if exponent >= 0:
-            return sympy.Integer(mantissa * 10**exponent)
-        return sympy.Rational(mantissa, 10**-exponent)
+            return mantissa * 10**exponent
+        return Fraction(mantissa, 10**-exponent)
+
+
+class _Builder:
+    """Builds the SymPy expression of a parse tree that passed the budget."""
+
+    def __init__(self, variables: dict[str, sympy.Symbol], what: str):
+        self.variables = variables
+        self.what = what
+        self.sizes: dict[sympy.Basic, int] = {}
+
+    def fail(self, message: str, token: _Token | None = None) -> ExpressionError:
+        return _error(self.what, message, None, token)
+
+    def build(self, node: _Node) -> sympy.Expr:
+        """The SymPy expression of ``node``, refused as soon as it exceeds :data:`MAX_SIZE`."""
+        result = self.construct(node)
+        size = expression_size(result, self.sizes)
+        if size > MAX_SIZE:
+            raise _error(self.what, f"too many operations once SymPy has simplified it "
+                         f"({size} nodes, at most {MAX_SIZE})", "size", node.token,
+                         MAX_SIZE, size)
+        return result
+
+    def construct(self, node: _Node) -> sympy.Expr:
+        kind = node.kind
+        if kind == "num":
+            number = node.data
+            if isinstance(number, Fraction):
+                return sympy.Rational(number.numerator, number.denominator)
+            return sympy.Integer(number)
+        if kind == "var":
+            return self.variables[node.token.text]
+        if kind == "const":
+            return CONSTANTS[node.token.text]
+        if kind == "neg":
+            return -self.build(node.children[0])
+        if kind == "add":
+            terms = [self.build(c) for c in node.children]
+            terms = [-t if op is not None and op.text == "-" else t
+                     for t, op in zip(terms, node.data)]
+            # One Add for the whole chain: repeated a + b is quadratic in sympy.
+            return sympy.Add(*terms)
+        if kind == "mul":
+            factors = []
+            for child, op in zip(node.children, node.data):
+                factor = self.build(child)
+                if op is not None and op.text == "/":
+                    if factor == 0:
+                        raise self.fail(f"division by zero at column {op.column}", op)
+                    factor = sympy.Pow(factor, -1)
+                factors.append(factor)
+            return sympy.Mul(*factors)
+        if kind == "pow":
+            base, exponent = (self.build(c) for c in node.children)
+            self.check_power(base, exponent, node.token)
+            return sympy.Pow(base, exponent)
+        assert kind == "call"
+        name = node.token
+        args = [self.build(c) for c in node.children]
+        try:
+            return FUNCTIONS[name.text][2](*args)
+        except (TypeError, ValueError, ArithmeticError) as exc:
+            raise self.fail(f"cannot evaluate '{name.text}' at column {name.column}: {exc}",
+                            name) from None
+
+    def check_power(self, base: sympy.Expr, exponent: sympy.Expr, op: _Token) -> None:
+        if not exponent.is_number:
+            return  # symbolic exponent (x**l): nothing to precompute
+        try:
+            value = complex(exponent.evalf(15))
+        except (TypeError, ValueError, ArithmeticError):
+            raise self.fail(f"exponent cannot be evaluated at column {op.column}", op) from None
+        if not abs(value) <= MAX_EXPONENT:  # also catches nan
+            shown = f"{value.real:.6g}" if value.imag == 0 else f"of magnitude {abs(value):.6g}"
+            raise _error(self.what, f"exponent {shown} too large at column {op.column} "
+                         f"(|exponent| must be <= {MAX_EXPONENT})", "number", op)
+        # SymPy raises exact coefficients to the power (it distributes
+        # (1e299*l)**64 onto the number): bound the size of the result.
+        bits = max((max(abs(q.p).bit_length(), q.q.bit_length())
+                    for q in base.atoms(sympy.Rational) if q != 0), default=0)
+        if bits * abs(value) > _MAX_POWER_BITS:
+            raise _error(self.what, f"power too large at column {op.column}", "number", op)
 
 
 def _symbols(variables: Sequence[str]) -> dict[str, sympy.Symbol]:
@@ -382,6 +613,41 @@ def _symbols(variables: Sequence[str]) -> dict[str, sympy.Symbol]:
             raise ValueError(f"variable name {name!r} is reserved")
         out[name] = sympy.Symbol(name, real=True)
     return out
+
+
+def expression_size(expr: sympy.Basic, sizes: dict[sympy.Basic, int] | None = None) -> int:
+    """Nodes of ``expr`` as a tree, in time proportional to its distinct nodes.
+
+    A subexpression that occurs twice counts twice (as in ``count_ops``,
+    which walks the tree and takes seconds on a tree of 10^5 nodes that
+    SymPy stores as a few hundred).
+
+    Parameters
+    ----------
+    expr : sympy.Basic
+        Any SymPy object.
+    sizes : dict, optional
+        Sizes already known, updated (to size a growing expression
+        without walking its known parts again).
+
+    Returns
+    -------
+    int
+        1 for an atom, 1 + the sizes of the arguments otherwise.
+    """
+    if sizes is None:
+        sizes = {}
+    stack: list[tuple[sympy.Basic, bool]] = [(expr, False)]
+    while stack:
+        node, ready = stack.pop()
+        if node in sizes:
+            continue
+        if ready or not node.args:
+            sizes[node] = 1 + sum(sizes[a] for a in node.args)
+        else:
+            stack.append((node, True))
+            stack.extend((a, False) for a in node.args if a not in sizes)
+    return sizes[expr]
 
 
 def parse_expression(
@@ -410,8 +676,9 @@ def parse_expression(
     Raises
     ------
     ExpressionError
-        If the text is not in the grammar or exceeds a limit; the
-        message names ``what``, the offending token and its column.
+        If the text is not in the grammar or exceeds a limit of the
+        budget (the module docstring); the message names ``what``, the
+        offending token and its column, or the limit.
     ValueError
         If ``variables`` holds an invalid or reserved name (a bug in
         the caller, not in the user input).
@@ -420,12 +687,13 @@ def parse_expression(
     if not isinstance(text, str):
         raise ExpressionError(f"{what}: expected a string, got {type(text).__name__}", what=what)
     if len(text) > MAX_LENGTH:
-        raise ExpressionError(f"{what}: expression longer than {MAX_LENGTH} characters", what=what)
+        raise _error(what, f"expression too long: longer than {MAX_LENGTH} characters "
+                     f"({len(text)})", "length", limit=MAX_LENGTH, value=len(text))
     if not text.strip(_WHITESPACE):
         raise ExpressionError(f"{what}: empty expression", what=what)
-    parser = _Parser(text, symbols, what)
+    tree = _Parser(text, list(symbols), what).parse()
     try:
-        result = parser.parse()
+        result = _Builder(symbols, what).build(tree)
     except ExpressionError:
         raise
     except (TypeError, ValueError, ArithmeticError, RecursionError) as exc:
@@ -434,22 +702,210 @@ def parse_expression(
     if result.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo):
         raise ExpressionError(f"{what}: expression is undefined (division by zero or log(0)?)",
                               what=what)
-    operations = sympy.count_ops(result)
-    if operations > MAX_OPERATIONS:
-        raise ExpressionError(f"{what}: expression too large ({operations} operations, at most "
-                              f"{MAX_OPERATIONS})", what=what)
     return result
+
+
+# -- differentiation under a budget --------------------------------------------
+
+class DerivativeBudget:
+    """The work the derivatives of one parameter may cost, all together.
+
+    One budget per parameter and per object that differentiates it (a
+    :class:`~controllers.paths.Path` holds one for ``path_x``, one for
+    ``path_y``...), passed to every :func:`differentiate` call for it. It
+    also remembers the derivatives of the subexpressions it has seen, so a
+    higher derivative does not redo the work of a lower one.
+
+    Parameters
+    ----------
+    what : str
+        The parameter, for the message (``"path_x"``).
+    work : int, optional
+        Allowed work, in SymPy operations (nodes built, weighted by their
+        number of arguments); default :data:`MAX_DERIVATIVE_WORK`.
+    size : int, optional
+        Largest derivative, in tree nodes; default :data:`MAX_DERIVATIVE_SIZE`.
+
+    Attributes
+    ----------
+    used : int
+        The work spent so far.
+    """
+
+    def __init__(self, what: str = "expression", work: int = MAX_DERIVATIVE_WORK,
+                 size: int = MAX_DERIVATIVE_SIZE) -> None:
+        self.what = what
+        self.work = int(work)
+        self.size = int(size)
+        self.used = 0
+        self._memo: dict[sympy.Symbol, dict[sympy.Basic, sympy.Expr]] = {}
+        self._heights: dict[sympy.Basic, int] = {}
+
+    def spend(self, amount: int) -> None:
+        """Count ``amount`` of work; refuse as soon as the total exceeds :attr:`work`."""
+        self.used += amount
+        if self.used > self.work:
+            raise _error(self.what, f"derivatives grow too large (more than {self.work} "
+                         "operations to differentiate it)", "derivatives",
+                         limit=self.work, value=self.used)
+
+    def charge(self, node: sympy.Expr) -> sympy.Expr:
+        """Count the work of having built ``node``; return it.
+
+        SymPy's constructors sort and compare their arguments, and a
+        comparison walks down as far as two arguments agree: a node costs
+        its number of arguments times its height (1 for an atom).
+        """
+        args = node.args
+        if args:
+            heights = self._heights
+            height = 1 + max(self.height(a) if heights.get(a) is None else heights[a]
+                             for a in args)
+            heights[node] = height
+            self.spend((len(args) + 1) * height)
+        return node
+
+    def height(self, expr: sympy.Basic) -> int:
+        """Levels of ``expr`` (0 for an atom), remembered."""
+        heights = self._heights
+        stack: list[tuple[sympy.Basic, bool]] = [(expr, False)]
+        while stack:
+            node, ready = stack.pop()
+            if node in heights:
+                continue
+            if ready or not node.args:
+                heights[node] = 1 + max((heights[a] for a in node.args), default=-1)
+            else:
+                stack.append((node, True))
+                stack.extend((a, False) for a in node.args if a not in heights)
+        return heights[expr]
+
+    def check_size(self, expr: sympy.Expr) -> None:
+        """Refuse a derivative of more than :attr:`size` tree nodes."""
+        size = expression_size(expr)
+        if size > self.size:
+            raise _error(self.what, f"derivatives grow too large (a derivative has {size} "
+                         f"nodes, at most {self.size})", "derivatives", limit=self.size,
+                         value=size)
+
+    def memo(self, symbol: sympy.Symbol) -> dict[sympy.Basic, sympy.Expr]:
+        return self._memo.setdefault(symbol, {})
+
+
+# Distributions: their derivatives are DiracDelta terms, zero wherever the
+# derivative exists (and lambdify cannot print them).
+_DISTRIBUTIONAL = (sympy.Heaviside, sympy.sign, sympy.DiracDelta)
+_CHAIN_RULE = (Function._eval_derivative, MinMaxBase._eval_derivative)
+
+
+class _Differentiator:
+    """``d/d symbol`` with SymPy's own rules, node by node, under a budget.
+
+    Each rule is the one of the node's ``_eval_derivative`` in SymPy,
+    applied bottom-up over the distinct nodes, with every node built
+    charged to the budget as it is built (:meth:`DerivativeBudget.charge`),
+    and with the derivatives of ``Heaviside``, ``sign`` and ``DiracDelta``
+    taken as 0 at once rather than built and dropped afterwards (the
+    derivative of a ``Min`` of ``n`` arguments would otherwise hold ``n``
+    nested ``Min`` derivatives). Products are built as one ``Mul`` where
+    SymPy multiplies pairwise (re-sorting the product at each factor): the
+    same product, and the results are SymPy's up to the grouping of terms.
+    """
+
+    def __init__(self, symbol: sympy.Symbol, budget: DerivativeBudget) -> None:
+        self.symbol = symbol
+        self.budget = budget
+        self.memo = budget.memo(symbol)
+
+    def __call__(self, expr: sympy.Basic) -> sympy.Expr:
+        found = self.memo.get(expr)
+        if found is None:
+            found = self.memo[expr] = self.rule(expr)
+        return found
+
+    def product(self, factors: Sequence[sympy.Expr]) -> sympy.Expr:
+        # A Rational times an Add distributes, as in SymPy's pairwise product.
+        head, rest = factors[0], list(factors[1:])
+        while rest and (head.is_Rational or rest[0].is_Rational):
+            head = head * rest.pop(0)
+        return self.budget.charge(sympy.Mul(head, *rest) if rest else head)
+
+    def rule(self, e: sympy.Basic) -> sympy.Expr:
+        s, charge = self.symbol, self.budget.charge
+        zero = sympy.S.Zero
+        if e == s:
+            return sympy.S.One
+        if not e.args:
+            return zero
+        if isinstance(e, sympy.Add):
+            return charge(sympy.Add(*[self(a) for a in e.args]))
+        if isinstance(e, sympy.Mul):
+            args = list(e.args)
+            terms = []
+            for i, a in enumerate(args):
+                d = self(a)
+                if d:
+                    terms.append(self.product(args[:i] + [d] + args[i + 1:]))
+            return charge(sympy.Add.fromiter(terms))
+        if isinstance(e, sympy.Pow):
+            base, exponent = e.args
+            dbase, dexp = self(base), self(exponent)
+            if not (dbase or dexp):
+                return zero
+            inner = charge(charge(dexp * sympy.log(base))
+                           + charge(charge(dbase * exponent) / base))
+            return charge(e * inner)
+        if isinstance(e, _DISTRIBUTIONAL):
+            return zero
+        if isinstance(e, sympy.Piecewise):
+            pieces = [(self(x), c) for x, c in e.args]
+            if not any(x for x, _ in pieces):
+                return zero
+            return charge(e.func(*pieces))
+        real = s.is_extended_real
+        if isinstance(e, sympy.Abs) and real:
+            a = e.args[0]
+            da = self(a)
+            if not da:
+                return zero
+            if a.is_extended_real or a.is_imaginary:
+                return charge(da * sympy.sign(sympy.conjugate(a)))
+            rv = (sympy.re(a) * sympy.re(da) + sympy.im(a) * sympy.im(da)) / sympy.Abs(a)
+            self.budget.spend(expression_size(rv))  # rewrite walks the tree
+            return charge(rv.rewrite(sympy.sign))
+        if isinstance(e, (sympy.re, sympy.im, sympy.conjugate)) and real:
+            da = self(e.args[0])
+            return charge(e.func(da)) if da else zero
+        if isinstance(e, Function) and type(e)._eval_derivative in _CHAIN_RULE:
+            terms = []
+            for i, a in enumerate(e.args, 1):
+                da = self(a)
+                if da.is_zero:
+                    continue
+                try:
+                    df = e.fdiff(i)
+                except ArgumentIndexError:
+                    df = Function.fdiff(e, i)
+                terms.append(charge(charge(df) * da))
+            return charge(sympy.Add(*terms))
+        # Anything else (Derivative of an opaque function, ...): SymPy's own
+        # diff, charged the size of its result.
+        result = sympy.diff(e, s)
+        if result.has(sympy.DiracDelta):
+            result = result.replace(sympy.DiracDelta, lambda *args: sympy.S.Zero)
+        self.budget.spend(expression_size(result))
+        return result
 
 
 def differentiate(expr: sympy.Expr, symbol: sympy.Symbol, order: int = 1,
                   what: str = "expression",
-                  budget: int | None = MAX_DERIVATIVE_OPERATIONS) -> sympy.Expr:
-    """Differentiate and drop distributional terms.
+                  budget: DerivativeBudget | int | None = MAX_DERIVATIVE_WORK) -> sympy.Expr:
+    """Differentiate and drop distributional terms, under a budget.
 
     Derivatives of ``abs``, ``min`` and ``max`` produce ``sign`` and
-    ``Heaviside`` (printable by ``lambdify``) and then ``DiracDelta``,
-    which is zero wherever the derivative exists and which lambdify
-    cannot print; it is replaced by 0.
+    ``Heaviside`` (printable by ``lambdify``), whose derivatives are
+    ``DiracDelta`` terms, zero wherever the derivative exists and not
+    printable by lambdify: they are 0 here.
 
     Parameters
     ----------
@@ -460,23 +916,39 @@ def differentiate(expr: sympy.Expr, symbol: sympy.Symbol, order: int = 1,
     order : int, optional
         Derivative order (>= 1).
     what : str, optional
-        Name of the parameter the expression came from, for the message.
-    budget : int or None, optional
-        Largest derivative (in ``count_ops``) accepted; None skips the
-        check (it costs as much as the derivative itself), for expressions
-        built from ones already checked.
+        Name of the parameter the expression came from, for the message
+        (a :class:`DerivativeBudget` names its own).
+    budget : DerivativeBudget, int or None, optional
+        The parameter's budget, shared by all the calls that differentiate
+        it; an int is the work of a fresh one; None: no budget and SymPy's
+        ``diff``, for expressions built by the program (the laws' chains),
+        not by the user.
 
     Returns
     -------
     sympy.Expr
         The ``order``-th derivative without ``DiracDelta`` terms.
+
+    Raises
+    ------
+    ExpressionError
+        With ``reason == "derivatives"``, as soon as the budget is spent
+        or a derivative is larger than its size limit.
     """
+    if budget is None:
+        for _ in range(order):
+            expr = sympy.diff(expr, symbol)
+            if expr.has(sympy.DiracDelta):
+                expr = expr.replace(sympy.DiracDelta, lambda *args: sympy.S.Zero)
+        return expr
+    if not isinstance(budget, DerivativeBudget):
+        budget = DerivativeBudget(what, budget)
+    derivative = _Differentiator(symbol, budget)
     for _ in range(order):
-        expr = sympy.diff(expr, symbol)
-        if expr.has(sympy.DiracDelta):
-            expr = expr.replace(sympy.DiracDelta, lambda *args: sympy.S.Zero)
-        if budget is not None and expr.count_ops() > budget:
-            raise ExpressionError(f"{what}: expression too complex to differentiate: a "
-                                  f"derivative has more than {budget} "
-                                  "operations", what=what)
+        try:
+            expr = derivative(expr)
+        except RecursionError:
+            raise _error(budget.what, "derivatives grow too large (nested too deeply to "
+                         "differentiate)", "derivatives") from None
+        budget.check_size(expr)
     return expr

@@ -97,8 +97,8 @@ def test_symbols_numbers_and_step_derivative() -> None:
 
 
 def test_limits_boundaries() -> None:
-    assert value("1+" * 999 + "1 ") == 1000  # exactly MAX_LENGTH characters
-    assert len("1+" * 999 + "1 ") == MAX_LENGTH
+    at_length = "1 +" + " " * (MAX_LENGTH - 4) + "1"  # exactly MAX_LENGTH characters
+    assert len(at_length) == MAX_LENGTH and value(at_length) == 2
     depth_ok = "(" * (MAX_DEPTH - 1) + "l" + ")" * (MAX_DEPTH - 1)
     assert value(depth_ok, 2) == 2
     assert value("2**64") == 2.0**64
