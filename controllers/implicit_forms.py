@@ -31,7 +31,7 @@ from typing import Callable, Sequence
 import sympy
 
 from .errors import PathError
-from .expressions import differentiate
+from .expressions import DerivativeBudget, differentiate
 from .lie import Index, compile_with_jet, opaque_curve
 from .paths import Path
 
@@ -94,15 +94,23 @@ class ExpressionForm(ImplicitForm):
 
     def jet_function(self, indices: Sequence[Index]) -> JetFunction:
         x, y, l = self.variables
-        parts = []
-        for index in indices:
-            term = self.expr
-            for variable, order in zip((x, y, l), index):
-                if order:
-                    if variable is None:
-                        raise ValueError(f"{self.name} does not depend on the projection")
-                    term = differentiate(term, variable, order, what=self.name, budget=None)
-            parts.append(term)
+        # One budget for all the partials (a user's path_implicit is hostile
+        # input), each partial from the one of order one less.
+        budget = DerivativeBudget(self.name)
+        partials: dict[Index, sympy.Expr] = {(0, 0, 0): self.expr}
+
+        def partial(index: Index) -> sympy.Expr:
+            found = partials.get(index)
+            if found is None:
+                k = max(i for i, order in enumerate(index) if order)
+                variable = (x, y, l)[k]
+                if variable is None:
+                    raise ValueError(f"{self.name} does not depend on the projection")
+                lower = tuple(order - (i == k) for i, order in enumerate(index))
+                found = partials[index] = differentiate(partial(lower), variable,
+                                                        budget=budget)
+            return found
+        parts = [partial(tuple(index)) for index in indices]
         lam = l if l is not None else sympy.Dummy("l")
         compiled = sympy.lambdify([x, y, lam], parts, modules="math", cse=True)
         name = self.name
@@ -153,6 +161,7 @@ class DistanceForm(ImplicitForm):
                     term = sympy.diff(term, variable, order)
             parts.append(term)
         compiled, _, order = compile_with_jet(parts, [x, y, l], sympy.S.Zero, sigma)
+        self.path.jet_function(order)  # derived now, not at the first step
         curve_jet = self.path.curve_jet
 
         def jet(px: float, py: float, pl: float) -> tuple[float, ...]:

@@ -206,8 +206,9 @@ def closest_point_rate(sigma: Sequence[sympy.Expr], lam: sympy.Symbol,
     tube : sympy.Expr
         The denominator; it vanishes at the centres of curvature.
     """
-    d1 = [differentiate(c, lam) for c in sigma]
-    d2 = [differentiate(c, lam) for c in d1]
+    # The curve is opaque (or the program's own): SymPy's diff, no budget.
+    d1 = [differentiate(c, lam, budget=None) for c in sigma]
+    d2 = [differentiate(c, lam, budget=None) for c in d1]
     tube = (d1[0] ** 2 + d1[1] ** 2 + (sigma[0] - point[0]) * d2[0]
             + (sigma[1] - point[1]) * d2[1])
     return (d1[0] * point_rate[0] + d1[1] * point_rate[1]) / tube, tube

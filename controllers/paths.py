@@ -32,7 +32,7 @@ import numpy as np
 import sympy
 
 from .errors import PathError
-from .expressions import differentiate, parse_expression
+from .expressions import DerivativeBudget, differentiate, parse_expression
 
 __all__ = ["PathSpec", "Projection", "Path"]
 
@@ -170,11 +170,16 @@ class Path:
         sx = parse_expression(spec.x, ["l"], what="path_x")
         sy = parse_expression(spec.y, ["l"], what="path_y")
         self.sigma_expr: tuple[sympy.Expr, sympy.Expr] = (sx, sy)
-        # Derivatives in the order (sigma, sigma', sigma'', sigma''').
+        # One budget per expression for all its derivatives (curve_jet's too).
+        self._budgets = {name: DerivativeBudget(name)
+                         for name in ("path_x", "path_y", "path_implicit")}
+        # Derivatives in the order (sigma, sigma', sigma'', sigma'''); higher
+        # ones in _higher, derived when a jet needs them.
         self._dx, self._dy = [sx], [sy]
         for _ in range(3):
-            self._dx.append(differentiate(self._dx[-1], l, what="path_x"))
-            self._dy.append(differentiate(self._dy[-1], l, what="path_y"))
+            self._dx.append(differentiate(self._dx[-1], l, budget=self._budgets["path_x"]))
+            self._dy.append(differentiate(self._dy[-1], l, budget=self._budgets["path_y"]))
+        self._higher: list[tuple[sympy.Expr, sympy.Expr]] = []
         interleaved = [e for pair in zip(self._dx, self._dy) for e in pair]
         # One scalar function for all 8 numbers: called every control step.
         self._f: Callable[[float], tuple] = sympy.lambdify(l, interleaved, modules="math", cse=True)
@@ -189,11 +194,11 @@ class Path:
         if spec.implicit.strip():
             s = parse_expression(spec.implicit, ["x", "y"], what="path_implicit")
             self.implicit_expr = s
-            sxp = differentiate(s, x, what="path_implicit")
-            syp = differentiate(s, y, what="path_implicit")
-            parts = [s, sxp, syp, differentiate(sxp, x, what="path_implicit"),
-                     differentiate(sxp, y, what="path_implicit"),
-                     differentiate(syp, y, what="path_implicit")]
+            budget = self._budgets["path_implicit"]
+            sxp = differentiate(s, x, budget=budget)
+            syp = differentiate(s, y, budget=budget)
+            parts = [s, sxp, syp, differentiate(sxp, x, budget=budget),
+                     differentiate(sxp, y, budget=budget), differentiate(syp, y, budget=budget)]
             self._g = sympy.lambdify((x, y), parts, modules="math", cse=True)
             self._gvec = sympy.lambdify((x, y), parts[:3], modules="numpy")
 
@@ -534,18 +539,9 @@ class Path:
         ``(s1, s2, s1', s2', ..., s1^(order), s2^(order))`` (``2 (order + 1)``
         numbers), wrapped for closed curves: what the laws, derived with sigma
         opaque, take at each step. Derivatives beyond the third are derived
-        and compiled on first use.
+        and compiled on first use (:meth:`jet_function`).
         """
-        jet = self._jets.get(order)
-        if jet is None:
-            derivatives = [(self._dx[k], self._dy[k]) for k in range(min(order, 3) + 1)]
-            while len(derivatives) <= order:
-                dx, dy = derivatives[-1]
-                derivatives.append((differentiate(dx, self.l_symbol, what="path_x"),
-                                    differentiate(dy, self.l_symbol, what="path_y")))
-            exprs = [e for pair in derivatives for e in pair]
-            jet = self._jets[order] = sympy.lambdify(self.l_symbol, exprs, modules="math",
-                                                     cse=True)
+        jet = self.jet_function(order)
         l = float(l)
         if self.period is not None:
             l = self._wrap(l)
@@ -560,6 +556,35 @@ class Path:
             raise self._eval_error(l, None)
         self._jet_last[order] = (l, vals)
         return vals
+
+    def jet_function(self, order: int) -> Callable[[float], tuple]:
+        """The compiled jet of :meth:`curve_jet`, derived on first use.
+
+        A law asks for it when it is set up, so that the derivatives beyond
+        the third, and the refusal of expressions whose derivatives grow too
+        large, come then rather than at the first step.
+
+        Raises
+        ------
+        ExpressionError
+            If a derivative exceeds the budget of ``path_x`` or ``path_y``
+            (:class:`~controllers.expressions.DerivativeBudget`).
+        """
+        jet = self._jets.get(order)
+        if jet is None:
+            derivatives = [(self._dx[k], self._dy[k]) for k in range(min(order, 3) + 1)]
+            while len(derivatives) <= order:
+                k = len(derivatives)
+                if k - 4 == len(self._higher):
+                    dx, dy = derivatives[-1]
+                    self._higher.append((
+                        differentiate(dx, self.l_symbol, budget=self._budgets["path_x"]),
+                        differentiate(dy, self.l_symbol, budget=self._budgets["path_y"])))
+                derivatives.append(self._higher[k - 4])
+            exprs = [e for pair in derivatives for e in pair]
+            jet = self._jets[order] = sympy.lambdify(self.l_symbol, exprs, modules="math",
+                                                     cse=True)
+        return jet
 
     def tube_margin(self, l: float, p: Sequence[float] | np.ndarray) -> float:
         """Return ``1 - kappa d`` at the closest point ``sigma(l)`` of ``p``.
