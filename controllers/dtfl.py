@@ -51,6 +51,7 @@ at speed changes.
 """
 from __future__ import annotations
 
+import cmath
 import math
 from typing import Callable, ClassVar, Sequence
 
@@ -58,10 +59,10 @@ import sympy
 
 from ..plants.car import CAR
 from ..plants.unicycle import UNICYCLE
-from .errors import ParameterError
-from .expressions import differentiate, parse_expression
+from .errors import ParameterError, one_line
+from .expressions import DerivativeBudget, differentiate, parse_expression
 from .gains import chain_gains, design_parameters
-from .law import POSITIVE, LawOutput, LawParameter
+from .law import POSITIVE, LawOutput, LawParameter, symbolic_work
 from .lie import linearize
 from .path_law import (POLICY_PARAMETERS, STEERING_PARAMETERS, Command, PathFollowingLaw,
                        model_parameters)
@@ -115,17 +116,37 @@ class DynamicTransverseLaw(PathFollowingLaw):
         ``eta1' = eta2, ..., eta_{r-1}' = eta_r``; the feedforward needs
         ``eta2_ref`` up to its ``(r-1)``-th derivative (the car's is
         ``d_tt + 2 d_te eta2 + d_ee eta2^2 + d_e eta3``).
+
+        A reference that is not real where the run starts (a constant such
+        as ``sqrt(-1)``, or not real at ``t = 0``, ``eta1 = 0``: every
+        scenario starts at t = 0, at the arc length of the path's start) is
+        refused here, a bad parameter rather than a failed first step.
         """
         n = self.order + 1
         t = sympy.Symbol("t", real=True)
         eta = sympy.symbols([f"eta{i + 1}" for i in range(n)], real=True)
         ref = parse_expression(text, ["t", "eta1"], what="speed_ref")
+        budget = DerivativeBudget("speed_ref")  # all the chain's derivatives together
         derivatives = [ref]
         for _ in range(n - 1):
             e = derivatives[-1]
-            derivatives.append(differentiate(e, t) + sum(
-                (differentiate(e, eta[i]) * eta[i + 1] for i in range(n - 1)), sympy.S.Zero))
-        return sympy.lambdify([t, *eta], derivatives, modules="math", cse=True)
+            derivatives.append(differentiate(e, t, budget=budget) + sum(
+                (differentiate(e, eta[i], budget=budget) * eta[i + 1] for i in range(n - 1)),
+                sympy.S.Zero))
+        if not ref.free_symbols and not (ref.is_real and ref.is_finite):
+            raise ParameterError(f"{self.model_name}: speed_ref = {text!r} is not real")
+        with symbolic_work(self.model_name):
+            # Exactly, as a complex number: lambdify's math functions raise
+            # "math domain error" where the value is merely not real.
+            start = ref.subs({t: 0, eta[0]: 0}).evalf(15)
+            try:
+                value = complex(start)
+            except (TypeError, ValueError):
+                value = None  # not finite (1/t): reported when evaluated
+            if value is not None and cmath.isfinite(value) and value.imag != 0.0:
+                raise ParameterError(f"{self.model_name}: speed_ref = {text!r} is not real at "
+                                     f"t = 0, eta1 = 0 (value {value:.6g})")
+            return sympy.lambdify([t, *eta], derivatives, modules="math", cse=True)
 
     def _derive(self) -> Callable[..., Sequence[float]]:
         """The virtual-output chains (2.14-2.22, 3.8-3.15), compiled once.
@@ -195,10 +216,18 @@ class DynamicTransverseLaw(PathFollowingLaw):
         tangential poles, so a time-varying reference is tracked exactly.
         """
         try:
-            ref = self._reference(t, eta1, *eta_rest)
+            raw = self._reference(t, eta1, *eta_rest)
+            ref = [float(v) for v in raw]  # complex -> TypeError
         except (ArithmeticError, ValueError) as error:
             raise ParameterError(f"speed_ref: cannot evaluate at t = {t:.6g}, eta1 = "
-                                 f"{eta1:.6g}: {error}") from None
+                                 f"{eta1:.6g}: {one_line(str(error))}") from None
+        except TypeError:
+            raise ParameterError(f"speed_ref is not real at t = {t:.6g}, eta1 = {eta1:.6g} "
+                                 "(it or a derivative the feedforward needs has an imaginary "
+                                 "part)") from None
+        if not all(map(math.isfinite, ref)):
+            raise ParameterError(f"speed_ref is not finite at t = {t:.6g}, eta1 = {eta1:.6g} "
+                                 "(it or a derivative the feedforward needs)")
         if not self.feedforward:  # the thesis's plain law: the reference as a set point
             ref = [ref[0], *([0.0] * len(eta_rest))]
         law = ref[len(eta_rest)]

@@ -26,7 +26,7 @@ import sympy
 
 from ..plants.unicycle import UNICYCLE
 from .errors import ParameterError, PathError
-from .expressions import differentiate, parse_expression
+from .expressions import DerivativeBudget, differentiate, parse_expression
 from .law import POSITIVE, ControlLaw, Evaluation, LawOutput, LawParameter, symbolic_work
 from .policy import CommandLimits
 
@@ -78,8 +78,9 @@ class UnicycleTracking(ControlLaw):
             exprs = []
             for name in ("ref_x", "ref_y"):
                 e = parse_expression(str(p[name]), ["t"], what=name)
-                d1 = differentiate(e, t, what=name)
-                exprs += [e, d1, differentiate(d1, t, what=name)]
+                budget = DerivativeBudget(name)
+                d1 = differentiate(e, t, budget=budget)
+                exprs += [e, d1, differentiate(d1, t, budget=budget)]
             self._reference = sympy.lambdify([t], exprs, modules="math", cse=True)
         self.k_x, self.k_y, self.k_theta = (float(p[k]) for k in ("k_x", "k_y", "k_theta"))
         self.omega_max = float(p["omega_max"])
@@ -92,9 +93,12 @@ class UnicycleTracking(ControlLaw):
     def _targets(self, t: float) -> tuple[float, float, float, float, float]:
         """``(x_r, y_r, v_r, theta_r, omega_r)`` at ``t`` (2.27)."""
         try:
-            x, dx, ddx, y, dy, ddy = self._reference(t)
+            x, dx, ddx, y, dy, ddy = map(float, self._reference(t))  # complex: TypeError
         except (ArithmeticError, ValueError) as error:
             raise PathError(f"ref_x, ref_y: cannot evaluate at t = {t:.6g}: {error}") from None
+        except TypeError:
+            raise PathError(f"ref_x, ref_y: not real at t = {t:.6g} (the reference or a "
+                            "derivative has an imaginary part)") from None
         speed2 = dx * dx + dy * dy
         v_r = math.sqrt(speed2)
         if v_r < _MIN_SPEED:
