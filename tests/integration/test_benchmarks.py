@@ -23,6 +23,7 @@ TIMEOUT = 300  # s, for all of them together
 
 RUNS = {
     "bench_dtfl": ["--quick", "--build-dir", "{fmus}"],
+    "bench_expression_budget": ["--quick"],
     "bench_master": ["--quick", "--build-dir", "{fmus}"],
     "bench_implicit_forms": ["--quick"],
     "scenario_table": ["--stop-time", "1", "--build-dir", "{fmus}", "unicycle_tfl_circle"],
@@ -80,6 +81,20 @@ def test_bench_dtfl(runs):
     gap = re.search(r"outputs against the recorded loop's, max \|difference\|: quartic (\S+)",
                     out)
     assert gap and float(gap.group(1)) < 1e-9, gap
+
+
+def test_bench_expression_budget(runs):
+    """Every hostile expression of the catalogue refused, naming its parameter."""
+    out = finished(runs, "bench_expression_budget")
+    assert "== 1. Refusals of hostile expressions ==" in out
+    rows = [line.split(" | ") for line in out.splitlines()
+            if line.startswith("| ") and not line.startswith(("| case", "| ---"))]
+    assert len(rows) >= 20
+    for row in rows:
+        parameter, exception, message = row[1], row[5], row[7]
+        assert exception == "ExpressionError", row
+        assert message.startswith(f"{parameter}: "), row
+    assert re.search(r"^slowest refusal: [\d.]+ s$", out, re.M)
 
 
 def test_bench_master(runs):

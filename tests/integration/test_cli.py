@@ -83,6 +83,15 @@ BAD_INPUTS = {
     "hostile expression": (lambda d: ["run", "unicycle_tfl_circle", "--set",
                                       "controller.path_x=__import__('os').system('touch pwned')"],
                            r"path_x: .*column 1"),
+    # issue 11: refused in the preflight, in one line naming the parameter
+    "speed_ref not real": (lambda d: ["run", "car_dtfl_sine", "--set",
+                                      "controller.speed_ref=sqrt(-1)"], r"speed_ref"),
+    "over-complex speed_ref": (lambda d: ["run", "car_dtfl_sine", "--set", "controller.speed_ref="
+                                          + "*".join(f"cos(t+{k}*eta1)" for k in range(1, 61))],
+                               r"speed_ref"),
+    "over-complex path_x": (lambda d: ["run", "unicycle_tfl_circle", "--set", "controller.path_x="
+                                       + "*".join(f"sin(l+{k})" for k in range(1, 101))],
+                            r"path_x"),
     "archive escaping its folder": (lambda d: ["run", str(_evil_archive(d))], r"\.\./escaped\.txt"),
     "unknown scenario": (lambda d: ["run", "no_such_scenario"], r"no_such_scenario"),
     "bad --set": (lambda d: ["run", "unicycle_tfl_circle", "--set", "x0=1"],
