@@ -22,8 +22,8 @@ Usage::
    before the budget.
 2. **Legit set-ups** (not with ``--quick``): the controller of every
    scenario (``pathfollow.scenario_specs``), TrailerADTFL with its defaults
-   and TrailerATFL with the signed distance (the 5th derivatives of the
-   path), their set-up times and the work their path expressions' derivative
+   and TrailerATFL on the Cassinian oval with the signed distance (the 5th
+   derivatives of the oval), their set-up times and the work their path expressions' derivative
    budgets spent, against :data:`~controllers.expressions.MAX_DERIVATIVE_WORK`.
 
 It is a script, not a test: nothing asserts a time
@@ -202,12 +202,16 @@ def _isolated(case: Case, timeout: float) -> dict[str, Any]:
     return json.loads(done.stdout.splitlines()[-1])
 
 
+_OVAL = "sqrt(cos(2*l) + sqrt(1.25**4 - 1 + cos(2*l)**2))"
 EXTRA_LEGIT = (
     ("TrailerADTFL, defaults", "TrailerADTFL", {}),
-    ("TrailerATFL, signed distance", "TrailerATFL",
-     {"path_implicit": "", "path_implicit_method": "distance"}),
+    ("TrailerATFL, Cassinian oval, signed distance", "TrailerATFL",
+     {"path_x": f"{_OVAL}*cos(l)", "path_y": f"{_OVAL}*sin(l)", "path_implicit": "",
+      "path_implicit_method": "distance", "path_l0": 0.0, "path_l1": 6.283185307179586,
+      "path_closed": True}),
 )
-"""Set-ups beyond the scenarios': the laws with their defaults, the trailer's 5th derivatives."""
+"""Set-ups beyond the scenarios': TrailerADTFL with its defaults, and the 5th derivatives
+of the oval (the highest order any law takes, of the largest legit curve)."""
 
 
 def _legit_rows() -> list[str]:
