@@ -45,27 +45,20 @@ from __future__ import annotations
 import shutil
 from dataclasses import dataclass
 from pathlib import Path as FilePath
-from typing import Any
 
 import numpy as np
 import pytest
 
 from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
-from pathfollow.controllers.paths import Path
-from pathfollow.fmus.registry import laws, plants
+from pathfollow.fmus.registry import laws
 from pathfollow.closed_loop import sampled_loop
-from pathfollow.ssp.packing import pack
-from pathfollow.ssp.master import RunOptions, SimulationResult, simulate
 from pathfollow.results import path_distance
-from support import UNIT_CIRCLE, Table, ecos_class, run_ecos
-from interop import fmpy_parameter_set, run_libcosim, run_simulate_ssp
-from pathfollow.scenarios import component_parameters, controller_path, open_target
-
-PLANTS = plants()
+from support import UNIT_CIRCLE, ecos_class
+from interop import fmpy_parameter_set
+from packed import H, PLANTS, PackedScenario, packed_scenarios
 
 pytestmark = pytest.mark.integration
 
-H = 0.01
 SCENARIOS = ("unicycle_dtfl_circle", "car_dtfl_sine", "car_dtfl_sine_decay",
              "car_dtfl_sine_pathspeed", "car_dtfl_poly", "car_dtfl_cassini",
              "trailer_adtfl_circle", "trailer_adtfl_sine")
@@ -81,28 +74,8 @@ TAIL_LIMITS = {"unicycle_dtfl_circle": 1e-6, "car_dtfl_sine": 2e-3,
                "car_dtfl_poly": 1e-6, "car_dtfl_cassini": 1e-3,
                "trailer_adtfl_circle": 1e-6, "trailer_adtfl_sine": 1e-3}
 LAWS = laws()
-@dataclass
-class Scenario:
-    """One packed scenario and its runs (each computed once, on demand)."""
-
-    name: str
-    ssp: FilePath
-    folder: FilePath
-    fmu_dir: FilePath
-    stop_time: float
-    plant_params: dict[str, Any]
-    law_params: dict[str, Any]
-    plant_model: str
-    law_model: str
-    path: Path
-    _ours: SimulationResult | None = None
-    _ecos: Table | None = None
-    _fmpy: np.ndarray | None = None
-    _libcosim: Table | None = None
-
-    @property
-    def steps(self) -> int:
-        return round(self.stop_time / H)
+class Scenario(PackedScenario):
+    """A packed dynamic-law scenario: the rows before a reference step, the extension."""
 
     @property
     def compared_rows(self) -> slice:
@@ -112,47 +85,6 @@ class Scenario:
         return slice(0, self.steps + 1)
 
     @property
-    def ours(self) -> SimulationResult:
-        if self._ours is None:
-            with open_target(str(self.ssp), self.fmu_dir) as target:
-                self._ours = simulate(target.system, target.fmus,
-                                      RunOptions(step_size=H, mode="jacobi"))
-            assert self._ours.error is None, self._ours.error
-            assert len(self._ours.rows) == self.steps + 1
-        return self._ours
-
-    @property
-    def ecos(self) -> Table:
-        if self._ecos is None:
-            self._ecos = run_ecos(self.ssp, self.ours.columns, self.steps, H, self.folder)
-        return self._ecos
-
-    @property
-    def fmpy(self) -> np.ndarray:
-        if self._fmpy is None:
-            self._fmpy = run_simulate_ssp(self.ssp, self.steps, H)
-        return self._fmpy
-
-    @property
-    def libcosim(self) -> Table:
-        if self._libcosim is None:
-            self._libcosim = Table(*run_libcosim(self.ssp, self.ours.columns, self.steps, H,
-                                                 self.folder))
-        return self._libcosim
-
-    @property
-    def plant_states(self) -> tuple[str, ...]:
-        return PLANTS[self.plant_model].states
-
-    @property
-    def plant_columns(self) -> list[str]:
-        return [f"plant.{s}" for s in (*self.plant_states, "px", "py")]
-
-    @property
-    def controller_columns(self) -> list[str]:
-        return [c for c in self.ours.columns if c.startswith("controller.")]
-
-    @property
     def zeta_columns(self) -> list[str]:
         return [c for c in self.controller_columns if c.startswith("controller.zeta")]
 
@@ -160,24 +92,7 @@ class Scenario:
 @pytest.fixture(scope="module")
 def scenarios(fmu_dir, tmp_path_factory):
     """Scenario name -> :class:`Scenario`, packed into a pytest folder once."""
-    cache: dict[str, Scenario] = {}
-
-    def get(name: str) -> Scenario:
-        if name not in cache:
-            folder = tmp_path_factory.mktemp(name)
-            with open_target(name, fmu_dir) as target:
-                ssp = pack(target.system.file, target.resources, folder / f"{name}.ssp")
-                models = {c.name: FilePath(c.source).stem for c in target.system.components}
-                cache[name] = Scenario(
-                    name=name, ssp=ssp, folder=folder, fmu_dir=fmu_dir,
-                    stop_time=target.system.default_experiment.stop_time,
-                    plant_params=component_parameters(target, "plant"),
-                    law_params=component_parameters(target, "controller"),
-                    plant_model=models["plant"], law_model=models["controller"],
-                    path=controller_path(target))
-        return cache[name]
-
-    return get
+    return packed_scenarios(fmu_dir, tmp_path_factory, Scenario)
 
 
 # -- the engines' loops, in-process ---------------------------------------------------
