@@ -59,6 +59,7 @@ import sympy
 
 from ..plants.car import CAR
 from ..plants.unicycle import UNICYCLE
+from .compiled import lambdify_math
 from .errors import ParameterError, error_text
 from .expressions import DerivativeBudget, differentiate, parse_expression
 from .gains import chain_gains, design_parameters
@@ -146,7 +147,7 @@ class DynamicTransverseLaw(PathFollowingLaw):
             if value is not None and cmath.isfinite(value) and value.imag != 0.0:
                 raise ParameterError(f"{self.model_name}: speed_ref = {text!r} is not real at "
                                      f"t = 0, eta1 = 0 (value {value:.6g})")
-            return sympy.lambdify([t, *eta], derivatives, modules="math", cse=True)
+            return lambdify_math([t, *eta], derivatives)
 
     def _derive(self) -> Callable[..., Sequence[float]]:
         """The virtual-output chains (2.14-2.22, 3.8-3.15), compiled once.

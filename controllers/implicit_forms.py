@@ -30,6 +30,7 @@ from typing import Callable, Sequence
 
 import sympy
 
+from .compiled import lambdify_math
 from .errors import PathError, error_text
 from .expressions import DerivativeBudget, differentiate
 from .lie import Index, compile_with_jet, opaque_curve
@@ -112,7 +113,7 @@ class ExpressionForm(ImplicitForm):
             return found
         parts = [partial(tuple(index)) for index in indices]
         lam = l if l is not None else sympy.Dummy("l")
-        compiled = sympy.lambdify([x, y, lam], parts, modules="math", cse=True)
+        compiled = lambdify_math([x, y, lam], parts)
         name = self.name
 
         def jet(px: float, py: float, pl: float) -> tuple[float, ...]:
@@ -121,6 +122,7 @@ class ExpressionForm(ImplicitForm):
             except _EVAL_ERRORS as error:
                 raise PathError(f"{name}: cannot evaluate s and its derivatives at "
                                 f"(x, y) = ({px:.6g}, {py:.6g}): {error_text(error)}") from None
+        jet.compiled, jet.curve_order = compiled, -1  # for the native export
         return jet
 
 
@@ -166,6 +168,7 @@ class DistanceForm(ImplicitForm):
 
         def jet(px: float, py: float, pl: float) -> tuple[float, ...]:
             return compiled(px, py, pl, *curve_jet(pl, order))
+        jet.compiled, jet.curve_order = compiled, order  # for the native export
         return jet
 
 

@@ -16,6 +16,7 @@ from typing import Callable, Sequence
 import sympy
 from sympy.core.function import AppliedUndef
 
+from .compiled import lambdify_math
 from .expressions import differentiate
 
 __all__ = ["lie_derivative", "lie_chain", "Linearization", "linearize", "TransversalChain",
@@ -269,8 +270,7 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
             mapping[term] = curve_symbols[2 * k + component]
     replaced = [sympy.sympify(e).xreplace(mapping) for e in exprs]
     # cse shares the many common subterms of the nested derivatives.
-    function = sympy.lambdify([*args, *jet, *curve_symbols], replaced, modules="math",
-                              cse=True)
+    function = lambdify_math([*args, *jet, *curve_symbols], replaced)
     return function, indices, order
 
 

@@ -271,6 +271,7 @@ class PathFollowingLaw(ControlLaw):
         """
         function, jet, self._curve_order = compile_with_jet(exprs, model.args, model.alpha,
                                                             model.sigma)
+        self._jet_indices = jet  # the partials of s the chain takes (the native export's too)
         self._jet = law_jet(self.form, jet, self.path)
         if self._curve_order >= 0:  # the curve's derivatives now, not at the first step
             self.path.jet_function(self._curve_order)

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy
 
+from .compiled import lambdify_math
 from .errors import PathError, error_text
 from .expressions import DerivativeBudget, differentiate, parse_expression
 
@@ -182,12 +183,12 @@ class Path:
         self._higher: list[tuple[sympy.Expr, sympy.Expr]] = []
         interleaved = [e for pair in zip(self._dx, self._dy) for e in pair]
         # One scalar function for all 8 numbers: called every control step.
-        self._f: Callable[[float], tuple] = sympy.lambdify(l, interleaved, modules="math", cse=True)
+        self._f: Callable[[float], tuple] = lambdify_math(l, interleaved)
         self._fvec = sympy.lambdify(l, interleaved[:4], modules="numpy")
         self._jets: dict[int, Callable[[float], tuple]] = {}
         self._jet_last: dict[int, tuple[float, tuple[float, ...]]] = {}
-        self._speed_f = sympy.lambdify(
-            l, sympy.sqrt(self._dx[1] ** 2 + self._dy[1] ** 2), modules="math")
+        self._speed_f = lambdify_math(l, sympy.sqrt(self._dx[1] ** 2 + self._dy[1] ** 2),
+                                      cse=False)
 
         self.implicit_expr: sympy.Expr | None = None
         self._g: Callable[[float, float], tuple] | None = None
@@ -583,8 +584,7 @@ class Path:
                         differentiate(dy, self.l_symbol, budget=self._budgets["path_y"])))
                 derivatives.append(self._higher[k - 4])
             exprs = [e for pair in derivatives for e in pair]
-            jet = self._jets[order] = sympy.lambdify(self.l_symbol, exprs, modules="math",
-                                                     cse=True)
+            jet = self._jets[order] = lambdify_math(self.l_symbol, exprs)
         return jet
 
     def tube_margin(self, l: float, p: Sequence[float] | np.ndarray) -> float:

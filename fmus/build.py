@@ -60,8 +60,9 @@ class BuildError(RuntimeError):
 def _source_files() -> list[Path]:
     files = []
     for package in _SOURCES:
+        # Not the build folder, nor the native export (the Python FMUs do not run it).
         files += sorted(p for p in (_ROOT / package).rglob("*.py")
-                        if "build" not in p.relative_to(_ROOT / package).parts[:1])
+                        if not {"build", "native"} & set(p.relative_to(_ROOT / package).parts[:1]))
     return files
 
 

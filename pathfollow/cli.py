@@ -176,6 +176,24 @@ def _cmd_pack(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from .export import ExportError, export_system
+    if str(args.output) == "-":
+        raise UsageError("export --output -: an archive is not written to standard output; "
+                         "give a file name")
+    check_output(args.output)
+    try:
+        report = export_system(args.target, args.output, _parse_set(args.set or []),
+                               args.build_dir)
+    except ExportError as error:
+        raise UsageError(str(error)) from None
+    for component, seconds in report.seconds.items():
+        fixed = ", ".join(report.fixed[component]) or "none"
+        print(f"{component}: native FMU in {seconds:.2f} s (fixed at export: {fixed})")
+    print(f"wrote {report.output}")
+    return 0
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     from .checks import validate_paths
     problems = validate_paths(args.paths, args.build_dir)
@@ -308,6 +326,19 @@ def _parser() -> argparse.ArgumentParser:
     pack.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
                       help=argparse.SUPPRESS)
     pack.set_defaults(func=_cmd_pack)
+
+    export = sub.add_parser(
+        "export", help="native (C) FMUs of a system, packed as an SSP",
+        description="Export every component as a native FMI 2.0 co-simulation FMU (C "
+                    "generated from the symbolic law, built with the system compiler; no "
+                    "Python needed to run it) and pack the system with them.")
+    export.add_argument("target", help="scenario name, .ssd or .ssp file")
+    export.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
+                        help="parameter value to export with (repeatable)")
+    export.add_argument("--output", type=Path, required=True, help="the .ssp to write")
+    export.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
+                        help=argparse.SUPPRESS)
+    export.set_defaults(func=_cmd_export)
 
     validate = sub.add_parser("validate", help="check FMUs and SSD/SSP files")
     validate.add_argument("paths", nargs="*", type=Path,

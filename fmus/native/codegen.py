@@ -1,0 +1,108 @@
+"""SymPy expressions printed as C functions for the native FMUs.
+
+The laws are derived symbolically (:mod:`controllers.lie`, the path's
+derivatives, the implicit forms); the Python FMUs compile those expressions
+with :func:`sympy.lambdify`. The native FMUs print the *same* expressions
+with SymPy's C99 printer, common subexpressions eliminated by
+:func:`sympy.cse`, into functions of the form
+
+    static void name(const double *in, double *out)
+
+so that a C law calls one function where the Python law calls one
+lambdified function, with the arguments in the same order.
+"""
+from __future__ import annotations
+
+from typing import Iterable, Sequence
+
+import sympy
+from sympy.printing.c import C99CodePrinter
+
+__all__ = ["ExportError", "c_function", "c_array", "c_string"]
+
+
+class ExportError(ValueError):
+    """A component cannot be exported natively (one line: what and why)."""
+
+
+class _Printer(C99CodePrinter):
+    """C99 with every number a double literal (no integer division in C)."""
+
+    def _print_Integer(self, expr: sympy.Integer) -> str:
+        return f"{int(expr)}.0"
+
+    def _print_Rational(self, expr: sympy.Rational) -> str:
+        return f"{int(expr.p)}.0/{int(expr.q)}.0"
+
+
+def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Expr],
+               what: str) -> str:
+    """Return C source of ``static void name(const double *in, double *out)``.
+
+    Parameters
+    ----------
+    name : str
+        The C function's name.
+    args : sequence of sympy.Symbol
+        ``in[k]`` is ``args[k]``.
+    exprs : sequence of sympy.Expr
+        ``out[k]`` is ``exprs[k]``; every free symbol must be in ``args``.
+    what : str
+        What the expressions are, for the error message.
+
+    Raises
+    ------
+    ExportError
+        If an expression has a symbol that is not an argument, or a
+        function the C printer cannot print.
+    """
+    args = list(args)
+    renamed = {a: sympy.Symbol(f"a{k}", real=True) for k, a in enumerate(args)}
+    exprs = [sympy.sympify(e).xreplace(renamed) for e in exprs]
+    allowed = set(renamed.values())
+    for e in exprs:
+        extra = e.free_symbols - allowed
+        if extra:
+            names = ", ".join(sorted(str(s) for s in extra))
+            raise ExportError(f"{what}: the expressions use {names}, which the native law "
+                              "does not supply")
+    temporaries, reduced = sympy.cse(exprs, symbols=sympy.numbered_symbols("t"),
+                                     optimizations="basic")
+    printer = _Printer()
+    lines = [f"static void {name}(const double *in, double *out)", "{"]
+    for k in range(len(args)):
+        lines.append(f"    const double a{k} = in[{k}];")
+    for symbol, value in temporaries:
+        lines.append(f"    const double {symbol} = {_print(printer, value, what)};")
+    for k, value in enumerate(reduced):
+        lines.append(f"    out[{k}] = {_print(printer, value, what)};")
+    if not args:
+        lines.append("    (void)in;")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def _print(printer: _Printer, expr: sympy.Expr, what: str) -> str:
+    text = printer.doprint(expr)
+    if "Not supported" in text or "\n" in text.strip() and "//" in text:
+        raise ExportError(f"{what}: {expr} has a function the C printer cannot print")
+    return " ".join(text.split())
+
+
+def c_array(values: Iterable[float]) -> str:
+    """``{v0, v1, ...}`` with every double written exactly (17 significant digits)."""
+    return "{" + ", ".join(f"{float(v):.17g}" for v in values) + "}"
+
+
+def c_string(text: str) -> str:
+    """A C string literal of ``text`` (escaped; non-ASCII as octal escapes)."""
+    out = []
+    for byte in text.encode("utf-8"):
+        char = chr(byte)
+        if char in "\\\"":
+            out.append("\\" + char)
+        elif 32 <= byte < 127 and char != "?":
+            out.append(char)
+        else:
+            out.append(f"\\{byte:03o}")
+    return '"' + "".join(out) + '"'

@@ -1,0 +1,309 @@
+"""What each kind of FMU prints into its native ``model.c``.
+
+A native FMU's ``model.c`` is the variable table (:mod:`fmus.native.export`)
+plus what this module writes for its model: the symbolic pieces, printed
+from the same SymPy expressions the Python FMU lambdifies, the tables its
+run-time code reads, the constants that configure that code, and the list
+of runtime files (``fmus/native/runtime``) it includes, in order.
+
+* plants (:func:`plant_source`): the input vector fields and the output
+  point with the lengths as arguments (tunable), DOP853's tableau;
+* control laws (:func:`law_source`): each law family's module in
+  :mod:`fmus.native.laws`; the path-following ones share
+  :func:`path_law_source`: the transversal chain and the form's jet,
+  re-derived with ``v_nominal`` and the controller's model lengths as
+  symbols (tunable), and the path's tables.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import sympy
+
+from ...controllers.compiled import symbolic_source
+from ...controllers.errors import ExpressionError, ParameterError, PathError
+from ...plants.model import PlantModel
+from .codegen import ExportError, c_array, c_function
+
+__all__ = ["Source", "plant_source", "law_source", "path_law_source", "build_law", "LAW_MODULES",
+           "define", "int_array", "double_array"]
+
+
+@dataclass
+class Source:
+    """The model-specific part of a native FMU's ``model.c``.
+
+    Attributes
+    ----------
+    code : str
+        C definitions (constants, tables, functions), before the runtime.
+    runtime : list of str
+        Runtime files to include after ``code``, in order (``slave.c`` last,
+        added by the export).
+    start_values : dict
+        Parameter start values the export sets (designed gains).
+    fixed_note : str
+        What was fixed at export beyond the parameters (for the description).
+    """
+
+    code: str
+    runtime: list[str]
+    start_values: dict[str, Any] = field(default_factory=dict)
+
+
+def _define(name: str, value: Any) -> str:
+    if isinstance(value, bool):
+        value = int(value)
+    if isinstance(value, float):
+        return f"#define {name} ({value:.17g})\n"
+    return f"#define {name} {value}\n"
+
+
+def _int_array(name: str, values: list[int]) -> str:
+    body = ", ".join(str(int(v)) for v in values) if values else "0"
+    return f"static const int {name}[] = {{{body}}};\n"
+
+
+def _double_array(name: str, values) -> str:
+    values = list(values)
+    return f"static const double {name}[] = {c_array(values if values else [0.0])};\n"
+
+
+def _wrapper(name: str, raw: str, n_args: int, params: list[int], n_out: int,
+             outputs: list[str]) -> str:
+    """A C function ``name(const Values *v, const double *x, ...)`` over ``raw(in, out)``."""
+    lines = [f"static void {name}(const Values *v, const double *x, {', '.join(f'double *{o}' for o in outputs)})",
+             "{", f"    double in[{n_args + len(params) or 1}], out[{n_out}];", "    int k;",
+             f"    for (k = 0; k < {n_args}; k++)", "        in[k] = x[k];"]
+    for j, vr in enumerate(params):
+        lines.append(f"    in[{n_args + j}] = v->r[{vr}];")
+    if not params:
+        lines.append("    (void)v;")
+    lines.append(f"    {raw}(in, out);")
+    width = n_out // len(outputs)
+    for j, o in enumerate(outputs):
+        lines.append(f"    for (k = 0; k < {width}; k++)")
+        lines.append(f"        {o}[k] = out[{j * width} + k];")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def plant_source(plant: PlantModel, vr: Mapping[str, int]) -> Source:
+    """``model.c``'s part for a plant: vector fields, output point, integrator tables.
+
+    Parameters
+    ----------
+    plant : PlantModel
+        The plant.
+    vr : mapping
+        Value reference of every variable by name.
+    """
+    from scipy.integrate._ivp import dop853_coefficients as dop853
+
+    x = sympy.symbols(plant.states, real=True)
+    lengths = {p.name: sympy.Symbol(p.name, real=True) for p in plant.parameters}
+    g_v, g_omega = plant.columns(x, lengths, sympy)
+    point = plant.output(x, lengths, sympy)
+    args = [*x, *lengths.values()]
+    n = len(x)
+    length_vrs = [vr[p.name] for p in plant.parameters]
+    code = [
+        _define("N_STATES", n), _define("N_INPUTS", len(plant.inputs)),
+        _define("N_LENGTHS", len(plant.parameters)),
+        _define("N_ANGLES", len(plant.angle_states)),
+        _int_array("STATE_VRS", [vr[s] for s in plant.states]),
+        _int_array("START_VRS", [vr[f"{s}0"] for s in plant.states]),
+        _int_array("INPUT_VRS", [vr[u] for u in plant.inputs]),
+        _int_array("LENGTH_VRS", length_vrs),
+        _int_array("ANGLE_STATES", list(plant.angle_states)),
+        _define("PX_VR", vr["px"]), _define("PY_VR", vr["py"]),
+        c_function("plant_columns_raw", args, [*g_v, *g_omega], f"{plant.name} vector fields"),
+        _wrapper("plant_columns", "plant_columns_raw", n, length_vrs, 2 * n, ["g_v", "g_omega"]),
+        c_function("plant_point_raw", args, list(point), f"{plant.name} output point"),
+        _wrapper("plant_point", "plant_point_raw", n, length_vrs, 2, ["p"]),
+        "static const double DOP853_A[12][12] = {"
+        + ", ".join(c_array(row[:12]) for row in dop853.A[:12]) + "};\n",
+        _double_array("DOP853_B", dop853.B[:12]),
+        _double_array("DOP853_C", dop853.C[:12]),
+    ]
+    runtime = []
+    if plant.flow is not None:
+        if plant.name != "Unicycle":
+            raise ExportError(f"{plant.name}: its exact flow has no C version")
+        runtime.append("unicycle_flow.c")
+    else:
+        code.append(_define("PLANT_FLOW", 0))
+    runtime.append("plant.c")
+    return Source("".join(code), runtime)
+
+
+# -- control laws -----------------------------------------------------------------------
+
+LAW_MODULES = {
+    # the most specific first: a class name, else a base class name (its MRO decides)
+    "TrailerATFL": "atfl",
+    "TrailerADTFL": "adtfl",
+    "TransverseFeedbackLaw": "tfl",
+    "DynamicTransverseLaw": "dtfl",
+    "UnicycleTracking": "tracking",
+    "GeometricPathLaw": "geometric",
+}
+"""Law class (or base class) name -> module of :mod:`fmus.native.laws` that exports it.
+
+Each module has ``source(law_class, params, vr) -> Source``; the path-following
+families build on :func:`path_law_source`."""
+
+
+def law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str, int]) -> Source:
+    """``model.c``'s part for a control law, from its module in :data:`LAW_MODULES`.
+
+    Raises
+    ------
+    ExportError
+        If the law has no native version.
+    """
+    import importlib
+
+    for klass in law_class.__mro__:
+        module = LAW_MODULES.get(klass.__name__)
+        if module is None:
+            continue
+        try:
+            found = importlib.import_module(f"{__package__}.laws.{module}")
+        except ModuleNotFoundError:
+            break
+        return found.source(law_class, params, vr)
+    raise ExportError(f"{law_class.model_name}: no native version of this law yet")
+
+
+def build_law(law_class: type, params: Mapping[str, Any]) -> Any:
+    """The law built from ``params`` as the Python FMU builds it; ExportError if refused."""
+    try:
+        return law_class(params)
+    except (ParameterError, ExpressionError, PathError) as error:
+        raise ExportError(str(error)) from None
+
+
+def define(name: str, value: Any) -> str:
+    """``#define name value`` (a float written exactly)."""
+    return _define(name, value)
+
+
+def int_array(name: str, values: list[int]) -> str:
+    """``static const int name[] = {...};``."""
+    return _int_array(name, values)
+
+
+def double_array(name: str, values) -> str:
+    """``static const double name[] = {...};`` (17 significant digits)."""
+    return _double_array(name, values)
+
+
+def _path_tables(path: Any) -> str:
+    """The run-time tables of controllers.paths.Path (see runtime/path.c)."""
+    rules = path._rules["g8"]
+    code = [
+        _define("PATH_L0", float(path.l0)), _define("PATH_L1", float(path.l1)),
+        _define("PATH_CLOSED", int(path.closed)), _define("PATH_CELLS", int(path._n)),
+        _define("PATH_H", float(path._h)), _define("PATH_LENGTH", float(path._length)),
+        _double_array("PATH_NODES", path._nodes), _double_array("PATH_GRID_X", path._grid_xy[:, 0]),
+        _double_array("PATH_GRID_Y", path._grid_xy[:, 1]),
+        _define("PATH_TAB_N", len(path._tab_list)), _double_array("PATH_TAB_L", path._tab_list),
+        _double_array("PATH_TAB_S", path._tab_s), _double_array("GL8_T", rules[0]),
+        _double_array("GL8_W", rules[1]),
+    ]
+    args, exprs = symbolic_source(path._f)
+    code.append(c_function("path_curve", args, exprs, "path_x, path_y"))
+    args, exprs = symbolic_source(path._speed_f)
+    code.append(c_function("path_speed", args, exprs, "|sigma'|"))
+    return "".join(code)
+
+
+def _curve_jet(name: str, path: Any, order: int) -> str:
+    args, exprs = symbolic_source(path.jet_function(order))
+    return c_function(name, args, exprs, f"the path's derivatives up to order {order}")
+
+
+def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str, int],
+                    runtime: str, constants: Callable[[Any, Mapping[str, int]], str],
+                    tunable: tuple[str, ...] = ("v_nominal",)) -> Source:
+    """``model.c``'s part for a path-following law (TFL, DTFL and their kin).
+
+    The law is built from ``params`` (checked as the Python FMU checks them),
+    then derived once more with the numbers that stay parameters as symbols.
+
+    Parameters
+    ----------
+    law_class : type
+        A :class:`~controllers.path_law.PathFollowingLaw`.
+    params, vr
+        Parameter values; value references by name.
+    runtime : str
+        The family's runtime file (``law_tfl.c``: it includes ``path_law.c``).
+    constants : callable
+        ``constants(law, vr) -> str``: the family's own C definitions.
+    tunable : tuple of str
+        Attributes of the law its derivation reads that stay parameters (as
+        symbols in the chain); the controller's model lengths always do.
+
+    Raises
+    ------
+    ExportError
+        If the parameters are refused, or the form has no native version
+        (the piecewise resultant forms of chapter 5).
+    """
+    from ...controllers.implicitization import PiecewiseImplicit
+
+    law = build_law(law_class, params)
+    if isinstance(law.form, PiecewiseImplicit):
+        raise ExportError(f"{law.model_name}: the {law.form.name} has no native version; give "
+                          "path_implicit, or path_implicit_method = distance")
+    plant = law.plant
+    symbols = {name: sympy.Symbol(name, real=True) for name in tunable}
+    lengths = {q.name: sympy.Symbol(q.name, real=True) for q in plant.parameters}
+    for name, symbol in symbols.items():
+        setattr(law, name, symbol)
+    law.model_params = dict(lengths)
+    compiled = law._derive()
+    args, exprs = symbolic_source(compiled)
+    free = set().union(*(sympy.sympify(e).free_symbols for e in exprs))
+    tail = [s for s in (*symbols.values(), *lengths.values()) if s in free]
+    indices = law._jet_indices
+    jet = law.form.jet_function(indices)
+    jet_args, jet_exprs = symbolic_source(jet.compiled)
+    form_order = jet.curve_order
+    path = law.path
+    hold_at_ends = (not path.closed) and any(k for _, _, k in indices)
+    x = sympy.symbols(plant.states, real=True)
+    point = plant.output(x, lengths, sympy)
+    length_vrs = [vr[q.name] for q in plant.parameters]
+    code = [
+        _define("N_Y", len(law.inputs)), _define("N_Z", len(law.state_names)),
+        _define("N_VALUES", len(exprs)), _define("DIAGNOSTIC_COUNT", law.diagnostic_count),
+        _define("PROJECTS", int(law.projects)), _define("N_JET", len(indices)),
+        _define("LAW_CURVE_ORDER", law._curve_order), _define("FORM_CURVE_ORDER", form_order),
+        _define("N_CHAIN_PARAMS", len(tail)),
+        _int_array("CHAIN_PARAM_VRS", [vr[str(s)] for s in tail]),
+        _define("HOLD_JET_AT_ENDS", int(hold_at_ends)),
+        _int_array("JET_KEEP", [int(k == 0) for _, _, k in indices]),
+        _define("PLANT_HEADING", plant.heading),
+        _define("PLANT_STEERING", -1 if plant.steering is None else plant.steering),
+        _define("PHI_MAX(v)", f"((v)->r[{vr['phi_max']}])" if plant.steering is not None
+                else "(0.0)"),
+        _int_array("INPUT_VRS", [vr[name] for name in law.inputs]),
+        _define("N_OUTPUTS", len(law.outputs)),
+        _int_array("OUTPUT_VRS", [vr[o.name] for o in law.outputs]),
+        *(_define(f"VR_{p.name}", vr[p.name]) for p in law.parameters),
+        constants(law, vr),
+        _path_tables(path),
+        c_function("law_chain", [*args, *tail], exprs, f"{law.model_name} transversal chain"),
+        c_function("form_jet", jet_args, jet_exprs, law.form.name),
+        c_function("law_point_raw", [*x, *lengths.values()], list(point), "the output point"),
+        _wrapper("law_point", "law_point_raw", len(x), length_vrs, 2, ["p"]),
+    ]
+    if law._curve_order >= 0:
+        code.append(_curve_jet("law_curve_jet", path, law._curve_order))
+    if form_order >= 0:
+        code.append(_curve_jet("form_curve_jet", path, form_order))
+    return Source("".join(code), ["policy.c", "path.c", runtime, "controller.c"])

@@ -1,0 +1,291 @@
+"""Native FMUs: one plant or control law as self-contained C, built with the system compiler.
+
+:func:`export_fmu` writes, for one model of :data:`fmus.registry.FMUS` and
+the parameter values of one component,
+
+* ``sources/model.c`` (generated: the variable table, the parameter checks
+  of the law's declarations, the symbolic pieces printed from SymPy and the
+  tables, :mod:`fmus.native.components`) and the runtime it includes
+  (``fmus/native/runtime``: hand-written C for what is not symbolic);
+* ``binaries/linux64/<Model>.so``, compiled from those sources alone with
+  the FMI 2.0 headers fmpy ships (no Python, numpy or libpython);
+* ``modelDescription.xml``: the Python FMU's, variable for variable (same
+  names, value references, units, descriptions, causalities), with
+  ``SourceFiles``. The parameters whose values the derivation or the path
+  tables depend on (strings, the path's interval and closure) are fixed at
+  export: they become constants, listed in the FMU's description. Every
+  other parameter stays a parameter, with the component's value as start.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+import uuid
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+from typing import Any, Mapping
+
+import fmpy
+
+from ...controllers.law import ControlLaw
+from ...plants.model import PlantModel
+from .. import registry
+from .codegen import ExportError, c_string
+from .components import Source, law_source, plant_source
+
+__all__ = ["ExportError", "export_fmu", "fixed_at_export", "compiler", "RUNTIME_DIR",
+           "GENERATION_TOOL"]
+
+RUNTIME_DIR = Path(__file__).resolve().parent / "runtime"
+HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
+GENERATION_TOOL = "pathfollow-fmu native export (SymPy C99 printer)"
+_FIXED_NUMBERS = ("path_l0", "path_l1", "path_closed", "path_implicit_pieces")
+_CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Wextra")
+
+
+def compiler() -> str | None:
+    """The C compiler: ``$CC``, else ``cc`` or ``gcc`` on the PATH (None if there is none)."""
+    if os.environ.get("CC"):
+        return shutil.which(os.environ["CC"]) or os.environ["CC"]
+    return shutil.which("cc") or shutil.which("gcc")
+
+
+def fixed_at_export(name: str, type_name: str) -> bool:
+    """Whether a parameter is fixed at export (the model is derived or tabulated for it)."""
+    return type_name == "String" or name in _FIXED_NUMBERS
+
+
+def _python_description(model: str) -> ET.Element:
+    from ..build import ensure_built
+
+    fmu = ensure_built([model])[model]
+    with zipfile.ZipFile(fmu) as archive:
+        return ET.fromstring(archive.read("modelDescription.xml"))
+
+
+def _typed(type_name: str, value: Any) -> Any:
+    if type_name == "Real":
+        return float(value)
+    if type_name == "Integer":
+        return int(value)
+    if type_name == "Boolean":
+        if isinstance(value, str):
+            return value.strip().lower() in ("true", "1")
+        return bool(value)
+    return str(value)
+
+
+def _variables(root: ET.Element) -> list[dict[str, Any]]:
+    out = []
+    for sv in root.find("ModelVariables"):
+        kind = next(child for child in sv if child.tag in ("Real", "Integer", "Boolean", "String"))
+        out.append({"name": sv.get("name"), "vr": int(sv.get("valueReference")),
+                    "causality": sv.get("causality"), "type": kind.tag,
+                    "start": kind.get("start"), "element": sv, "value": kind})
+    if [v["vr"] for v in out] != list(range(len(out))):
+        raise ExportError("the Python FMU's value references are not 0..n-1 in order")
+    return out
+
+
+def _declared_checks(law: type[ControlLaw], vr: Mapping[str, int]) -> str:
+    """``check_declared(v, error)``: every Real parameter's declaration, as ControlLaw checks it."""
+    lines = ["static int check_declared(const Values *v, Message *error)", "{"]
+    for p in law.parameters:
+        if p.type != "Real" or fixed_at_export(p.name, p.type):
+            continue
+        value = f"v->r[{vr[p.name]}]"
+        name = c_string(p.name)
+        lines += [f"    if (!isfinite({value}))",
+                  f"        return failure(error, \"%s: parameter %s = %g is not finite\", "
+                  f"MODEL_NAME, {name}, {value});"]
+        if p.nonzero is not None:
+            lines += [f"    if ({value} == 0.0)",
+                      f"        return failure(error, \"%s: %s must be nonzero (%s)\", MODEL_NAME, "
+                      f"{name}, {c_string(p.nonzero)});"]
+        b = p.bounds
+        if b is not None:
+            low = "1" if b.low == -math.inf else (
+                f"{value} {'>=' if b.low_closed else '>'} {b.low:.17g}")
+            high = "1" if b.high == math.inf else f"{value} < {b.high:.17g}"
+            problem = b.problem(b.high + 1.0 if b.high < math.inf else b.low - 1.0) or ""
+            text = problem.rsplit(", got", 1)[0]
+            lines += [f"    if (!(({low}) && ({high})))",
+                      f"        return failure(error, \"%s: %s %s, got %g\", MODEL_NAME, {name}, "
+                      f"{c_string(text)}, {value});"]
+    lines += ["    (void)v;", "    (void)error;", "    return 0;", "}"]
+    return "\n".join(lines) + "\n"
+
+
+def _variable_table(variables: list[dict[str, Any]], values: Mapping[str, Any]) -> str:
+    causality = {"input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT",
+                 "parameter": "CAUSALITY_PARAMETER"}
+    rows = []
+    for v in variables:
+        kind = causality[v["causality"]]
+        if v["causality"] == "parameter" and fixed_at_export(v["name"], v["type"]):
+            kind = "CAUSALITY_CONSTANT"
+        value = values.get(v["name"], v["start"])
+        text = "NULL"
+        number = 0.0
+        if v["type"] == "String":
+            text = c_string(str(value if value is not None else ""))
+        elif value is not None:
+            number = float(_typed(v["type"], value))
+        rows.append(f"    {{{c_string(v['name'])}, TYPE_{v['type'].upper()}, {kind}, "
+                    f"{number:.17g}, {text}}}")
+    return "static const VariableInfo VARIABLES[N_VARIABLES] = {\n" + ",\n".join(rows) + "\n};\n"
+
+
+def _native_description(root: ET.Element, variables: list[dict[str, Any]],
+                        values: Mapping[str, Any], guid: str) -> bytes:
+    fixed = []
+    for v in variables:
+        if v["causality"] != "parameter":
+            continue
+        value = values.get(v["name"])
+        if value is not None:
+            shown = _typed(v["type"], value)
+            v["value"].set("start", ("true" if shown else "false") if v["type"] == "Boolean"
+                           else repr(shown) if v["type"] == "Real" else str(shown))
+        if fixed_at_export(v["name"], v["type"]):
+            v["element"].set("causality", "local")
+            v["element"].set("variability", "constant")
+            fixed.append(f"{v['name']} = {v['value'].get('start')!r}")
+    description = root.get("description", "")
+    if fixed:
+        description += (" [native FMU; fixed at export, the law is derived for them: "
+                        + "; ".join(fixed) + "]")
+    root.set("description", description)
+    root.set("guid", guid)
+    root.set("generationTool", GENERATION_TOOL)
+    cosim = root.find("CoSimulation")
+    for key in list(cosim.attrib):
+        if key not in ("modelIdentifier",):
+            del cosim.attrib[key]
+    cosim.set("needsExecutionTool", "false")
+    cosim.set("canHandleVariableCommunicationStepSize", "true")
+    cosim.set("canBeInstantiatedOnlyOncePerProcess", "false")
+    cosim.set("canNotUseMemoryManagementFunctions", "false")
+    cosim.set("canGetAndSetFMUstate", "false")
+    cosim.set("canSerializeFMUstate", "false")
+    for child in list(cosim):
+        cosim.remove(child)
+    files = ET.SubElement(cosim, "SourceFiles")
+    ET.SubElement(files, "File", name="model.c")
+    constants = {str(v["vr"] + 1) for v in variables
+                 if v["element"].get("variability") == "constant"}
+    for unknown in root.iter("Unknown"):
+        deps = [d for d in (unknown.get("dependencies") or "").split() if d not in constants]
+        unknown.set("dependencies", " ".join(deps))
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _source(entry: registry.FmuEntry, params: Mapping[str, Any],
+            vr: Mapping[str, int]) -> tuple[Source, type | PlantModel]:
+    target = entry.load()
+    if entry.kind == "plant":
+        return plant_source(target, vr), target
+    return law_source(target, params, vr), target
+
+
+def export_fmu(model: str, values: Mapping[str, Any], output: Path | str,
+               cc: str | None = None) -> Path:
+    """Write the native FMU of ``model`` for parameter ``values`` to ``output``.
+
+    Parameters
+    ----------
+    model : str
+        A model of the registry (``Unicycle``, ``CarDTFL``, ...).
+    values : mapping
+        Parameter values by name (strings as in an SSP parameter set); the
+        others keep the Python FMU's start values.
+    output : path
+        The ``.fmu`` to write.
+    cc : str, optional
+        The C compiler (default: :func:`compiler`).
+
+    Returns
+    -------
+    Path
+        ``output``.
+
+    Raises
+    ------
+    ExportError
+        One line: an unknown model or parameter, a parameter the law
+        refuses, a form with no native version, no compiler, a failed build.
+    """
+    try:
+        entry = registry.entry(model)
+    except (KeyError, ValueError):
+        raise ExportError(f"unknown model {model!r}") from None
+    cc = cc or compiler()
+    if cc is None:
+        raise ExportError("no C compiler (cc, gcc or $CC) to build the native FMU")
+    root = _python_description(model)
+    variables = _variables(root)
+    vr = {v["name"]: v["vr"] for v in variables}
+    types = {v["name"]: v["type"] for v in variables if v["causality"] == "parameter"}
+    unknown = sorted(set(values) - set(types))
+    if unknown:
+        raise ExportError(f"{model}: unknown parameter {unknown[0]!r}")
+    typed = {name: _typed(types[name], value) for name, value in values.items()}
+    source, target = _source(entry, typed, vr)
+    typed.update(source.start_values)
+    checks = _declared_checks(target, vr) if entry.kind == "controller" else ""
+    head = "".join([
+        "/* Generated by pathfollow-fmu's native export: do not edit; export again. */\n",
+        f"#define N_VARIABLES {len(variables)}\n", '#include "base.h"\n',
+        f"#define MODEL_NAME {c_string(model)}\n",
+    ])
+    body = _variable_table(variables, typed) + source.code + checks
+    includes = "".join(f'#include "{name}"\n' for name in (*source.runtime, "slave.c"))
+    digest = hashlib.sha256((head + body + includes).encode()).hexdigest()
+    guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"pathfollow-native:{model}:{digest}"))
+    code = head + f"#define MODEL_GUID {c_string('{' + guid + '}')}\n" + body + includes
+    description = _native_description(root, variables, typed, "{" + guid + "}")
+    output = Path(output)
+    with tempfile.TemporaryDirectory(prefix=f"native-{model}-") as tmp:
+        stage = Path(tmp)
+        sources = stage / "sources"
+        sources.mkdir()
+        (sources / "model.c").write_text(code)
+        for name in ("base.h", *source.runtime, "slave.c", *_shared_runtime(source.runtime)):
+            shutil.copy(RUNTIME_DIR / name, sources / name)
+        binary = stage / "binaries" / fmpy.platform / f"{model}{fmpy.sharedLibraryExtension}"
+        binary.parent.mkdir(parents=True)
+        command = [cc, *_CFLAGS, "-I", str(HEADERS), "-I", str(sources),
+                   str(sources / "model.c"), "-o", str(binary), "-lm"]
+        done = subprocess.run(command, capture_output=True, text=True)
+        if done.returncode != 0:
+            first = next((line for line in done.stderr.splitlines() if "error" in line),
+                         done.stderr.strip().splitlines()[0] if done.stderr.strip() else "")
+            raise ExportError(f"{model}: the C build failed: {first.strip()}")
+        (stage / "modelDescription.xml").write_bytes(description)
+        output.parent.mkdir(parents=True, exist_ok=True)
+        partial = output.with_name(output.name + ".part")
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+            for path in sorted(stage.rglob("*")):
+                if path.is_file():
+                    archive.write(path, path.relative_to(stage).as_posix())
+        partial.replace(output)
+    return output
+
+
+def _shared_runtime(runtime: list[str]) -> list[str]:
+    """Runtime files included by other runtime files (law_tfl.c includes path_law.c)."""
+    extra = []
+    for name in runtime:
+        text = (RUNTIME_DIR / name).read_text()
+        for line in text.splitlines():
+            if line.startswith('#include "') and line.endswith('"'):
+                included = line[len('#include "'):-1]
+                if included not in runtime and included not in extra and included != "base.h":
+                    extra.append(included)
+    return extra

@@ -1,0 +1,153 @@
+/* Shared declarations of every native pathfollow FMU.
+ *
+ * A native FMU is one translation unit: its generated model.c defines
+ * N_VARIABLES, includes this header, defines the variable table and the
+ * model's symbolic functions (printed from SymPy), then includes the
+ * runtime pieces it needs (policy.c, path.c, a law, controller.c or
+ * plant.c) and last slave.c, the FMI 2.0 entry points. Everything is
+ * static except the fmi2 functions, so two native FMUs load side by side.
+ *
+ * Values live in one Values block indexed by value reference (the value
+ * references of the Python FMU of the same model). Integer and Boolean
+ * values share the int slot; String values are constants fixed at export
+ * (they are read, never set).
+ */
+#ifndef PATHFOLLOW_NATIVE_BASE_H
+#define PATHFOLLOW_NATIVE_BASE_H
+
+#include <float.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+typedef enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN, TYPE_STRING } VariableType;
+typedef enum {
+    CAUSALITY_PARAMETER, /* tunable before initialization ends */
+    CAUSALITY_INPUT,
+    CAUSALITY_OUTPUT,
+    CAUSALITY_CONSTANT   /* fixed at export: the model was derived for this value */
+} Causality;
+
+typedef struct {
+    const char *name;
+    VariableType type;
+    Causality causality;
+    double start;        /* Real, Integer and Boolean start values */
+    const char *text;    /* String start value (constants) */
+} VariableInfo;
+
+typedef struct {
+    fmi2Real r[N_VARIABLES];
+    fmi2Integer i[N_VARIABLES];
+} Values;
+
+/* Log lines gathered during one evaluation ("; "-joined, as the Python laws do). */
+#define NOTES_SIZE 1024
+typedef struct {
+    char text[NOTES_SIZE];
+} Notes;
+
+static void note(Notes *notes, const char *format, ...)
+{
+    size_t used = strlen(notes->text);
+    va_list args;
+    if (used + 3 >= NOTES_SIZE)
+        return;
+    if (used > 0) {
+        strcpy(notes->text + used, "; ");
+        used += 2;
+    }
+    va_start(args, format);
+    vsnprintf(notes->text + used, NOTES_SIZE - used, format, args);
+    va_end(args);
+}
+
+/* An error message buffer with its size: what a failed call says. */
+#define MESSAGE_SIZE 512
+typedef struct {
+    char text[MESSAGE_SIZE];
+} Message;
+
+static int failure(Message *message, const char *format, ...)
+{
+    va_list args;
+    va_start(args, format);
+    vsnprintf(message->text, MESSAGE_SIZE, format, args);
+    va_end(args);
+    return -1;
+}
+
+static int all_finite(const double *values, int n)
+{
+    int k;
+    for (k = 0; k < n; k++)
+        if (!isfinite(values[k]))
+            return 0;
+    return 1;
+}
+
+#endif
+
+#ifndef PATHFOLLOW_NATIVE_LOGGER
+#define PATHFOLLOW_NATIVE_LOGGER
+/* Where a model's log lines go: the host's logger, under the instance name. */
+typedef struct {
+    fmi2CallbackFunctions callbacks;
+    char name[128];
+    fmi2Boolean logging;
+} Logger;
+
+static const char *const STATUS_CATEGORY[] = {"logStatusOK", "logStatusWarning",
+                                              "logStatusDiscard", "logStatusError",
+                                              "logStatusFatal", "logStatusPending"};
+
+/* Log "<instance>: <message>"; fmi2OK lines only with debug logging on. */
+static void say(const Logger *log, fmi2Status status, const char *format, ...)
+{
+    char text[1536];
+    va_list args;
+    if (log == NULL || log->callbacks.logger == NULL)
+        return;
+    if (status == fmi2OK && !log->logging)
+        return;
+    va_start(args, format);
+    vsnprintf(text, sizeof text, format, args);
+    va_end(args);
+    /* The text goes as an argument, never as the format: a '%' in it is data. */
+    log->callbacks.logger(log->callbacks.componentEnvironment, log->name, status,
+                          STATUS_CATEGORY[status], "%s: %s", log->name, text);
+}
+#endif
+
+/* SymPy's C printer writes these; strict C99 (and MSVC) does not define them. */
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
+#ifndef M_PI_2
+#define M_PI_2 1.57079632679489661923
+#endif
+#ifndef M_PI_4
+#define M_PI_4 0.78539816339744830962
+#endif
+#ifndef M_1_PI
+#define M_1_PI 0.31830988618379067154
+#endif
+#ifndef M_2_PI
+#define M_2_PI 0.63661977236758134308
+#endif
+#ifndef M_E
+#define M_E 2.7182818284590452354
+#endif
+#ifndef M_SQRT2
+#define M_SQRT2 1.41421356237309504880
+#endif
+#ifndef M_LN2
+#define M_LN2 0.69314718055994530942
+#endif
+#ifndef M_LN10
+#define M_LN10 2.30258509299404568402
+#endif

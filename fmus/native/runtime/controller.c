@@ -1,0 +1,172 @@
+/* A control law as an FMU: the Model hooks of slave.c (as fmus/adapter.py's ControllerSlave).
+ *
+ * The outputs are a map of the inputs sampled at the current communication
+ * point (and of the law's internal states), recomputed when an input
+ * changed and an output is read, so they are right after initialization
+ * and at the end of each doStep. A dynamic law's states are integrated in
+ * doStep with the rates held from the last communication point, while the
+ * plant holds v and omega. The law is built (parameter checks) on first use
+ * and again when a parameter changed.
+ *
+ * model.c defines N_Y, INPUT_VRS[], N_OUTPUTS, OUTPUT_VRS[], N_Z, MAX_HOLD,
+ * check_declared(v, error) (the parameter declarations' bounds) and the law
+ * module defines LawState, law_reset, family_check, family_initial_state,
+ * law_evaluate and family_advance.
+ */
+
+typedef struct {
+    LawState law;
+    int built;
+    int build_failed;
+    Message build_error;
+    double y[N_Y];
+    double z[N_Z > 0 ? N_Z : 1];
+    double hold[MAX_HOLD > 0 ? MAX_HOLD : 1];
+    int held; /* hold comes from a successful communication point */
+    int stale;
+    double time;
+    double out[N_OUTPUTS];
+} Model;
+
+static void read_inputs(Model *m, const Values *v)
+{
+    int k;
+    for (k = 0; k < N_Y; k++)
+        m->y[k] = v->r[INPUT_VRS[k]];
+}
+
+static void write_outputs(const Model *m, Values *v)
+{
+    int k;
+    for (k = 0; k < N_OUTPUTS; k++)
+        v->r[OUTPUT_VRS[k]] = m->out[k];
+}
+
+static const char *non_finite_input(const Model *m, double *value)
+{
+    int k;
+    for (k = 0; k < N_Y; k++)
+        if (!isfinite(m->y[k])) {
+            *value = m->y[k];
+            return VARIABLES[INPUT_VRS[k]].name;
+        }
+    return NULL;
+}
+
+/* _evaluate: recompute the outputs; on failure keep the last finite ones. */
+static int controller_evaluate(Model *m, Values *v, const Logger *log, int at_step)
+{
+    double out[N_OUTPUTS], hold[MAX_HOLD > 0 ? MAX_HOLD : 1], bad;
+    const char *name;
+    Notes notes;
+    Message error;
+    int k;
+    m->stale = 0;
+    if (m->build_failed)
+        return -1;
+    read_inputs(m, v);
+    if (!m->built) {
+        Message why;
+        if (check_declared(v, &why) != 0 || family_check(v, &why) != 0) {
+            m->build_failed = 1;
+            snprintf(m->build_error.text, MESSAGE_SIZE, "invalid parameters: %s", why.text);
+            say(log, fmi2Error, "%s", m->build_error.text);
+            return -1;
+        }
+        law_reset(&m->law);
+        family_initial_state(v, m->z);
+        m->held = 0;
+        m->built = 1;
+    }
+    name = non_finite_input(m, &bad);
+    if (name != NULL) {
+        say(log, fmi2Error, "non-finite input %s = %g at t = %.6g", name, bad, m->time);
+        return -1;
+    }
+    notes.text[0] = '\0';
+    error.text[0] = '\0';
+    for (k = 0; k < (MAX_HOLD > 0 ? MAX_HOLD : 1); k++)
+        hold[k] = 0.0;
+    if (law_evaluate(&m->law, v, m->time, m->y, m->z, out, hold, &notes, &error) != 0) {
+        say(log, fmi2Error, "control law failed at t = %.6g: %s", m->time, error.text);
+        return -1;
+    }
+    if (notes.text[0] != '\0')
+        say(log, fmi2Warning, "t = %.6g: %s", m->time, notes.text);
+    if (!all_finite(out, N_OUTPUTS)) {
+        say(log, fmi2Error, "non-finite output at t = %.6g", m->time);
+        return -1;
+    }
+    memcpy(m->out, out, sizeof out);
+    write_outputs(m, v);
+    if (at_step) {
+        memcpy(m->hold, hold, sizeof m->hold);
+        m->held = 1;
+    }
+    return 0;
+}
+
+static void model_start(Model *m, Values *v)
+{
+    memset(m, 0, sizeof *m);
+    m->stale = 1;
+    read_inputs(m, v);
+}
+
+static void model_changed(Model *m, Values *v, Causality causality)
+{
+    (void)v;
+    if (causality == CAUSALITY_PARAMETER) { /* rebuilt with the new value when needed */
+        m->built = 0;
+        m->build_failed = 0;
+    }
+    m->stale = 1;
+}
+
+static void model_outputs(Model *m, Values *v, const Logger *log)
+{
+    if (m->stale)
+        controller_evaluate(m, v, log, 0);
+    write_outputs(m, v);
+}
+
+static void model_initialized(Model *m, Values *v, const Logger *log, double t0)
+{
+    m->time = t0;
+    m->stale = 1;
+    controller_evaluate(m, v, log, 1);
+}
+
+static int model_step(Model *m, Values *v, const Logger *log, double t, double h)
+{
+    double saved_z[N_Z > 0 ? N_Z : 1], saved_out[N_OUTPUTS], saved_time, bad;
+    const char *name;
+    read_inputs(m, v);
+    name = non_finite_input(m, &bad);
+    if (name != NULL) {
+        say(log, fmi2Error, "non-finite input %s = %g at t = %.6g", name, bad, t);
+        return -1;
+    }
+    if (!m->built || !m->held) {
+        /* not built yet, or no communication point evaluated: try again now */
+        m->stale = 1;
+        if (controller_evaluate(m, v, log, 1) != 0) {
+            if (m->build_failed)
+                say(log, fmi2Error, "%s", m->build_error.text);
+            return -1;
+        }
+    }
+    memcpy(saved_z, m->z, sizeof saved_z);
+    memcpy(saved_out, m->out, sizeof saved_out);
+    saved_time = m->time;
+    family_advance(v, m->z, m->hold, h);
+    m->time = t + h;
+    m->stale = 1;
+    if (controller_evaluate(m, v, log, 1) == 0)
+        return 0;
+    memcpy(m->z, saved_z, sizeof saved_z); /* refused: still at t */
+    memcpy(m->out, saved_out, sizeof saved_out);
+    m->time = saved_time;
+    write_outputs(m, v);
+    return -1;
+}
