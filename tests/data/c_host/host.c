@@ -1,0 +1,1226 @@
+/* host.c -- a minimal FMI 2.0 co-simulation host in C (a test fixture of pathfollow-fmu).
+ *
+ * It loads the shared libraries of unzipped FMUs with dlopen and drives them
+ * through the fmi2 functions only: no Python, no fmpy, nothing but libc and
+ * libdl in the process. tests/integration/c_host.py compiles it and builds
+ * its command lines (value references looked up by name); it is driven
+ * entirely from the command line, so a new FMU needs no change here.
+ *
+ * Usage
+ * -----
+ *   host loop      FMU... [SET...] [--connect FROM.VR:TO.VR]... [--output NAME.VR]...
+ *                  --step H --stop T [--start T0] [--maps]
+ *   host lifecycle FMU [SET...] --parameter NAME.VR=P1,P2 [--input NAME.VR=U]
+ *                  --output NAME.VR... --bad-vr VR [--step H] [--steps N] [--maps]
+ *   host --help
+ *
+ *   FMU  is  --fmu NAME DIR MODEL_IDENTIFIER GUID   (four arguments)
+ *        NAME: the instance name, [A-Za-z0-9_]{1,31}, unique; DIR: the folder
+ *        of the unzipped FMU; the library is DIR/binaries/<platform>/
+ *        MODEL_IDENTIFIER.so (HOST_PLATFORM, HOST_LIBRARY_SUFFIX below).
+ *   SET  is  --set NAME.VR=REAL | --set-integer NAME.VR=INT
+ *          | --set-boolean NAME.VR=0|1|true|false | --set-string NAME.VR=TEXT
+ *        applied after fmi2SetupExperiment, before fmi2EnterInitializationMode.
+ *   NAME.VR  a variable: the instance name and the (decimal) value reference.
+ *   REAL values are read by strtod ("nan" and "inf" included).
+ *
+ * loop: a fixed-step Gauss-Seidel master, the algorithm of ssp/master.py:
+ *   every FMU is instantiated (instance name NAME), set up at T0 and given
+ *   its SET values; in initialization mode the connections are exchanged in
+ *   the order of the --fmu options (an FMU whose sources all come before it
+ *   reads them, then its outputs are read), then every FMU's inputs are
+ *   written once more, initialization mode is left and all outputs are read:
+ *   that is the row at T0. Communication points are t_k = T0 + k H (from the
+ *   integer k, never accumulated) with the last one exactly T (the last step
+ *   is shortened; a remainder below 1e-9 H counts as none). Each step, FMU
+ *   by FMU in --fmu order: write its inputs from the newest outputs of their
+ *   sources, fmi2DoStep(t_k, t_k+1 - t_k), read its outputs. Connections and
+ *   outputs are Real. Standard output is CSV: the header "time,NAME.VR,..."
+ *   (the --output options in order), then one row "t,v,..." per
+ *   communication point, every number printed with %.17g.
+ *
+ * lifecycle: checks of one FMU's life cycle, each reported on standard output
+ *   as "CHECK <name> status=<fmi2Status> ok=<0|1>" (status: the value the
+ *   FMU returned, the worst one for a check over several calls; 0 for a pure
+ *   comparison; 0 or 3 for an instantiation that gave an instance or NULL),
+ *   in this order:
+ *     instantiate_a                 fmi2Instantiate gives an instance A
+ *     step_before_initialization    fmi2DoStep right after it is refused
+ *     initialize_a                  setup, SET values, parameter = P1, enter,
+ *                                   input = U, exit: all fmi2OK (or Warning)
+ *     step_in_initialization_mode   fmi2DoStep in initialization mode refused
+ *     instantiate_b, initialize_b   a second instance B alongside, P2
+ *     interleaved_steps             N steps of A and B, alternating, input U
+ *     instances_independent         A's outputs differ from B's (P1 vs P2)
+ *     get_real_bad_vr               fmi2GetReal(VR) on A: fmi2Error exactly
+ *     set_real_bad_vr               fmi2SetReal(VR) on A: fmi2Error exactly
+ *     step_after_bad_vr             A steps on: fmi2OK
+ *     terminate_a                   fmi2Terminate(A)
+ *     step_after_terminate          fmi2DoStep refused
+ *     reset_a                       fmi2Reset(A)
+ *     step_after_reset              fmi2DoStep refused (A is instantiated again)
+ *     initialize_after_reset        A initialized again, now with P2
+ *     steps_after_reset             N steps of A
+ *     reset_matches_fresh_instance  A's outputs equal B's bit for bit: reset
+ *                                   gives a fresh instance, and B was not
+ *                                   disturbed by A stepping beside it
+ *     nan_set_real                  fmi2SetReal(input, NaN) on A: not Fatal
+ *     nan_input_step                the next fmi2DoStep is refused
+ *                                   (fmi2Discard or fmi2Error, reported)
+ *     nan_recovers                  input = U again, the same step: fmi2OK, and
+ *                                   A's outputs equal B's after the same step
+ *     terminate                     fmi2Terminate of A and B
+ *     free_instances                fmi2FreeInstance of both: every block
+ *                                   allocated through the callbacks freed
+ *   "Refused" is fmi2Discard or fmi2Error (our Python FMUs return fmi2Discard
+ *   from a refused step, the C test FMUs fmi2Error); fmi2Fatal never passes
+ *   and ends the checks (no FMI call may follow it). Without --input the
+ *   three nan_ checks are reported as "SKIP <name> no-input", nan_recovers
+ *   as "SKIP nan_recovers nan-step-not-refused" after a NaN step taken (which
+ *   failed nan_input_step already). N defaults to
+ *   3, H to 0.1; NAME.VR of --parameter, --input and --output name the one
+ *   --fmu; --output lists the Real outputs compared.
+ *
+ * --maps: at the end (FMU libraries still loaded) print "MAP <line>" for each
+ *   line of /proc/self/maps containing "python" (any case) and then
+ *   "MAPS lines=<n> python=<lines with python> fmu=<lines of FMU libraries>".
+ *
+ * Standard error gets the FMUs' log, one line per message:
+ *   "LOG <instance> <fmi2Status> <category> <message>" (newlines in the
+ *   message replaced by spaces, long messages cut), and the host's own
+ *   errors ("host: ...").
+ *
+ * Exit status: 0 when every FMI call (loop) or check (lifecycle) behaved,
+ * 1 when one did not, 2 for a usage error, 3 when an FMU cannot be loaded
+ * (library missing, a function missing, wrong FMI version or platform types).
+ *
+ * Compile: cc -std=c99 -Wall -Wextra -Werror -I <fmpy>/c-code host.c -o host -ldl
+ */
+#define _XOPEN_SOURCE 700  /* realpath, dlopen */
+
+#include <ctype.h>
+#include <dlfcn.h>
+#include <errno.h>
+#include <limits.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2FunctionTypes.h"
+
+#ifndef HOST_PLATFORM
+#define HOST_PLATFORM "linux64"
+#endif
+#ifndef HOST_LIBRARY_SUFFIX
+#define HOST_LIBRARY_SUFFIX ".so"
+#endif
+
+#define FMI2_VERSION "2.0"  /* fmi2Version of fmi2Functions.h */
+
+#ifndef PATH_MAX
+#define PATH_MAX 4096
+#endif
+
+enum { EXIT_FAILED = 1, EXIT_USAGE = 2, EXIT_LOAD = 3 };
+
+#define MAX_FMUS 8
+#define MAX_NAME 32
+#define MAX_VARS 256          /* settings, connections, outputs, reads per FMU */
+#define MAX_STEPS 10000000L   /* as ssp/master.py */
+#define MAX_LIFECYCLE_STEPS 100
+#define MAX_LOG 2048
+
+/* A function pointer and a data pointer must have one size for dlsym. */
+typedef char function_pointer_size_check[sizeof(void *) == sizeof(fmi2DoStepTYPE *) ? 1 : -1];
+
+typedef struct {
+    fmi2GetTypesPlatformTYPE *getTypesPlatform;
+    fmi2GetVersionTYPE *getVersion;
+    fmi2InstantiateTYPE *instantiate;
+    fmi2FreeInstanceTYPE *freeInstance;
+    fmi2SetupExperimentTYPE *setupExperiment;
+    fmi2EnterInitializationModeTYPE *enterInitializationMode;
+    fmi2ExitInitializationModeTYPE *exitInitializationMode;
+    fmi2TerminateTYPE *terminate;
+    fmi2ResetTYPE *reset;
+    fmi2GetRealTYPE *getReal;
+    fmi2SetRealTYPE *setReal;
+    fmi2SetIntegerTYPE *setInteger;
+    fmi2SetBooleanTYPE *setBoolean;
+    fmi2SetStringTYPE *setString;
+    fmi2DoStepTYPE *doStep;
+} Api;
+
+typedef struct {
+    const char *name;              /* the strings point into argv */
+    const char *dir;
+    const char *model_identifier;
+    const char *guid;
+    char library[PATH_MAX];        /* canonical path of the shared library */
+    char resources[3 * PATH_MAX + 16];  /* file:// URI of DIR/resources */
+    void *handle;
+    Api api;
+} Fmu;
+
+typedef struct {
+    int fmu;                       /* index into options.fmus */
+    fmi2ValueReference vr;
+} Ref;
+
+typedef enum { KIND_REAL, KIND_INTEGER, KIND_BOOLEAN, KIND_STRING } Kind;
+
+typedef struct {
+    Ref ref;
+    Kind kind;
+    fmi2Real real;
+    fmi2Integer integer;
+    fmi2Boolean boolean;
+    const char *string;
+} Setting;
+
+typedef struct {
+    Ref from, to;
+} Connection;
+
+typedef struct {
+    const char *mode;
+    Fmu fmus[MAX_FMUS];
+    int n_fmus;
+    Setting sets[MAX_VARS];
+    int n_sets;
+    Connection links[MAX_VARS];
+    int n_links;
+    Ref outputs[MAX_VARS];
+    int n_outputs;
+    double start, step, stop;
+    int have_step, have_stop, have_start;
+    Ref parameter;
+    double parameter_values[2];
+    int have_parameter;
+    Ref input;
+    double input_value;
+    int have_input;
+    fmi2ValueReference bad_vr;
+    int have_bad_vr;
+    long steps;
+    int have_steps;
+    int maps;
+} Options;
+
+static Options options;
+
+/* -- messages, logging, memory ---------------------------------------------------- */
+
+static const char *const STATUS_NAMES[] = {"fmi2OK", "fmi2Warning", "fmi2Discard",
+                                           "fmi2Error", "fmi2Fatal", "fmi2Pending"};
+
+static const char *status_name(int status)
+{
+    if (status >= 0 && status < (int)(sizeof STATUS_NAMES / sizeof STATUS_NAMES[0]))
+        return STATUS_NAMES[status];
+    return "(not an fmi2Status)";
+}
+
+static void usage(FILE *out)
+{
+    fputs("usage: host loop FMU... [SET...] [--connect FROM.VR:TO.VR]... [--output NAME.VR]...\n"
+          "                 --step H --stop T [--start T0] [--maps]\n"
+          "       host lifecycle FMU [SET...] --parameter NAME.VR=P1,P2 [--input NAME.VR=U]\n"
+          "                 --output NAME.VR... --bad-vr VR [--step H] [--steps N] [--maps]\n"
+          "  FMU: --fmu NAME DIR MODEL_IDENTIFIER GUID\n"
+          "  SET: --set NAME.VR=REAL | --set-integer NAME.VR=INT\n"
+          "       | --set-boolean NAME.VR=0|1|true|false | --set-string NAME.VR=TEXT\n"
+          "  (see the comment at the top of host.c)\n", out);
+}
+
+static int usage_error(const char *format, ...)
+{
+    va_list args;
+    fputs("host: ", stderr);
+    va_start(args, format);
+    vfprintf(stderr, format, args);
+    va_end(args);
+    fputc('\n', stderr);
+    usage(stderr);
+    return EXIT_USAGE;
+}
+
+static void error(const char *format, ...)
+{
+    va_list args;
+    fputs("host: ", stderr);
+    va_start(args, format);
+    vfprintf(stderr, format, args);
+    va_end(args);
+    fputc('\n', stderr);
+}
+
+static void logger(fmi2ComponentEnvironment environment, fmi2String instance, fmi2Status status,
+                   fmi2String category, fmi2String message, ...)
+{
+    char text[MAX_LOG];
+    char *c;
+    (void)environment;
+    text[0] = '\0';
+    if (message != NULL) {
+        va_list args;
+        int n;
+        va_start(args, message);
+        n = vsnprintf(text, sizeof text, message, args);
+        va_end(args);
+        if (n < 0)
+            snprintf(text, sizeof text, "(message not formatted: %s)", message);
+    }
+    for (c = text; *c != '\0'; c++)
+        if (*c == '\n' || *c == '\r')
+            *c = ' ';
+    fprintf(stderr, "LOG %s %d %s %s\n", instance != NULL && *instance ? instance : "-",
+            (int)status, category != NULL && *category ? category : "-", text);
+}
+
+static long live_blocks;  /* blocks allocated through the callbacks, not yet freed */
+
+static void *allocate(size_t n, size_t size)
+{
+    void *block = calloc(n, size);
+    if (block != NULL)
+        live_blocks++;
+    return block;
+}
+
+static void release(void *block)
+{
+    if (block != NULL) {
+        live_blocks--;
+        free(block);
+    }
+}
+
+static const fmi2CallbackFunctions CALLBACKS = {logger, allocate, release, NULL, NULL};
+
+/* -- parsing ---------------------------------------------------------------------- */
+
+static int valid_name(const char *name)
+{
+    size_t n = 0;
+    for (; name[n] != '\0'; n++)
+        if (!(isalnum((unsigned char)name[n]) || name[n] == '_'))
+            return 0;
+    return n > 0 && n < MAX_NAME;
+}
+
+static int valid_identifier(const char *name)
+{
+    size_t n;
+    if (!(isalpha((unsigned char)name[0]) || name[0] == '_'))
+        return 0;
+    for (n = 1; name[n] != '\0'; n++)
+        if (!(isalnum((unsigned char)name[n]) || name[n] == '_'))
+            return 0;
+    return n < 256;
+}
+
+static int parse_double(const char *text, double *value)
+{
+    char *end;
+    double v;
+    if (*text == '\0' || isspace((unsigned char)*text))
+        return 0;
+    errno = 0;
+    v = strtod(text, &end);
+    if (*end != '\0' || (errno == ERANGE && isinf(v)))
+        return 0;
+    *value = v;
+    return 1;
+}
+
+static int parse_long(const char *text, long low, long high, long *value)
+{
+    char *end;
+    long v;
+    if (*text == '\0' || isspace((unsigned char)*text))
+        return 0;
+    errno = 0;
+    v = strtol(text, &end, 10);
+    if (*end != '\0' || errno == ERANGE || v < low || v > high)
+        return 0;
+    *value = v;
+    return 1;
+}
+
+static int parse_vr(const char *text, fmi2ValueReference *vr)
+{
+    char *end;
+    unsigned long v;
+    if (!isdigit((unsigned char)*text))
+        return 0;
+    errno = 0;
+    v = strtoul(text, &end, 10);
+    if (*end != '\0' || errno == ERANGE || v > UINT_MAX)
+        return 0;
+    *vr = (fmi2ValueReference)v;
+    return 1;
+}
+
+/* "NAME.VR" in text[0, length) -> ref; 0 if it is not one. */
+static int parse_ref(const char *text, size_t length, Ref *ref)
+{
+    char copy[MAX_NAME + 16];
+    char *dot;
+    int i;
+    if (length >= sizeof copy)
+        return 0;
+    memcpy(copy, text, length);
+    copy[length] = '\0';
+    dot = strrchr(copy, '.');
+    if (dot == NULL)
+        return 0;
+    *dot = '\0';
+    if (!parse_vr(dot + 1, &ref->vr))
+        return 0;
+    for (i = 0; i < options.n_fmus; i++)
+        if (strcmp(options.fmus[i].name, copy) == 0) {
+            ref->fmu = i;
+            return 1;
+        }
+    return 0;
+}
+
+/* "NAME.VR=VALUE": ref and a pointer to VALUE; 0 if malformed. */
+static int parse_assignment(const char *text, Ref *ref, const char **value)
+{
+    const char *equals = strchr(text, '=');
+    if (equals == NULL || !parse_ref(text, (size_t)(equals - text), ref))
+        return 0;
+    *value = equals + 1;
+    return 1;
+}
+
+static int parse_setting(const char *option, const char *text)
+{
+    Setting *s;
+    const char *value;
+    long integer;
+    if (options.n_sets == MAX_VARS)
+        return usage_error("more than %d settings", MAX_VARS);
+    s = &options.sets[options.n_sets];
+    if (!parse_assignment(text, &s->ref, &value))
+        return usage_error("%s %s: expected NAME.VR=VALUE with NAME a --fmu", option, text);
+    if (strcmp(option, "--set") == 0) {
+        s->kind = KIND_REAL;
+        if (!parse_double(value, &s->real))
+            return usage_error("%s %s: '%s' is not a number", option, text, value);
+    } else if (strcmp(option, "--set-integer") == 0) {
+        s->kind = KIND_INTEGER;
+        if (!parse_long(value, INT_MIN, INT_MAX, &integer))
+            return usage_error("%s %s: '%s' is not an int", option, text, value);
+        s->integer = (fmi2Integer)integer;
+    } else if (strcmp(option, "--set-boolean") == 0) {
+        s->kind = KIND_BOOLEAN;
+        if (strcmp(value, "1") == 0 || strcmp(value, "true") == 0)
+            s->boolean = fmi2True;
+        else if (strcmp(value, "0") == 0 || strcmp(value, "false") == 0)
+            s->boolean = fmi2False;
+        else
+            return usage_error("%s %s: '%s' is not 0, 1, true or false", option, text, value);
+    } else {
+        s->kind = KIND_STRING;
+        s->string = value;
+    }
+    options.n_sets++;
+    return 0;
+}
+
+static int parse_connection(const char *text)
+{
+    const char *colon = strchr(text, ':');
+    Connection *c;
+    int i;
+    if (options.n_links == MAX_VARS)
+        return usage_error("more than %d connections", MAX_VARS);
+    c = &options.links[options.n_links];
+    if (colon == NULL || !parse_ref(text, (size_t)(colon - text), &c->from)
+        || !parse_ref(colon + 1, strlen(colon + 1), &c->to))
+        return usage_error("--connect %s: expected FROM.VR:TO.VR with FROM, TO --fmu names",
+                           text);
+    for (i = 0; i < options.n_links; i++)
+        if (options.links[i].to.fmu == c->to.fmu && options.links[i].to.vr == c->to.vr)
+            return usage_error("--connect %s: that input is connected twice", text);
+    options.n_links++;
+    return 0;
+}
+
+static const char *const VALUE_OPTIONS[] = {
+    "--set", "--set-integer", "--set-boolean", "--set-string", "--connect", "--output", "--step",
+    "--stop", "--start", "--steps", "--parameter", "--input", "--bad-vr"};
+
+static int takes_value(const char *option)
+{
+    size_t i;
+    for (i = 0; i < sizeof VALUE_OPTIONS / sizeof VALUE_OPTIONS[0]; i++)
+        if (strcmp(option, VALUE_OPTIONS[i]) == 0)
+            return 1;
+    return 0;
+}
+
+/* The options of the two passes: --fmu first (names are needed), then the rest. */
+static int parse(int argc, char **argv, int pass)
+{
+    int i = 2;
+    while (i < argc) {
+        const char *option = argv[i];
+        const char *arg = i + 1 < argc ? argv[i + 1] : NULL;
+        int status = 0;
+        if (strcmp(option, "--maps") == 0) {
+            options.maps = 1;
+            i += 1;
+            continue;
+        }
+        if (strcmp(option, "--fmu") == 0) {
+            Fmu *f;
+            int k;
+            if (i + 4 >= argc)
+                return usage_error("--fmu needs NAME DIR MODEL_IDENTIFIER GUID");
+            if (pass == 1) {
+                if (options.n_fmus == MAX_FMUS)
+                    return usage_error("more than %d FMUs", MAX_FMUS);
+                f = &options.fmus[options.n_fmus];
+                f->name = argv[i + 1];
+                f->dir = argv[i + 2];
+                f->model_identifier = argv[i + 3];
+                f->guid = argv[i + 4];
+                if (!valid_name(f->name))
+                    return usage_error("--fmu %s: the name must be 1 to %d letters, digits or "
+                                       "underscores", f->name, MAX_NAME - 1);
+                for (k = 0; k < options.n_fmus; k++)
+                    if (strcmp(options.fmus[k].name, f->name) == 0)
+                        return usage_error("--fmu %s: the name is used twice", f->name);
+                if (!valid_identifier(f->model_identifier))
+                    return usage_error("--fmu %s: '%s' is not a model identifier", f->name,
+                                       f->model_identifier);
+                if (*f->dir == '\0')
+                    return usage_error("--fmu %s: empty folder", f->name);
+                options.n_fmus++;
+            }
+            i += 5;
+            continue;
+        }
+        if (!takes_value(option))
+            return usage_error("unknown option '%s'", option);
+        if (arg == NULL)
+            return usage_error("%s needs a value", option);
+        i += 2;
+        if (pass == 1)
+            continue;
+        if (strcmp(option, "--set") == 0 || strcmp(option, "--set-integer") == 0
+            || strcmp(option, "--set-boolean") == 0 || strcmp(option, "--set-string") == 0) {
+            status = parse_setting(option, arg);
+        } else if (strcmp(option, "--connect") == 0) {
+            status = parse_connection(arg);
+        } else if (strcmp(option, "--output") == 0) {
+            if (options.n_outputs == MAX_VARS)
+                return usage_error("more than %d outputs", MAX_VARS);
+            if (!parse_ref(arg, strlen(arg), &options.outputs[options.n_outputs]))
+                return usage_error("--output %s: expected NAME.VR with NAME a --fmu", arg);
+            options.n_outputs++;
+        } else if (strcmp(option, "--step") == 0) {
+            if (!parse_double(arg, &options.step) || !isfinite(options.step)
+                || !(options.step > 0.0))
+                return usage_error("--step %s: expected a positive number", arg);
+            options.have_step = 1;
+        } else if (strcmp(option, "--stop") == 0) {
+            if (!parse_double(arg, &options.stop) || !isfinite(options.stop))
+                return usage_error("--stop %s: expected a number", arg);
+            options.have_stop = 1;
+        } else if (strcmp(option, "--start") == 0) {
+            if (!parse_double(arg, &options.start) || !isfinite(options.start))
+                return usage_error("--start %s: expected a number", arg);
+            options.have_start = 1;
+        } else if (strcmp(option, "--steps") == 0) {
+            if (!parse_long(arg, 1, MAX_LIFECYCLE_STEPS, &options.steps))
+                return usage_error("--steps %s: expected 1 to %d", arg, MAX_LIFECYCLE_STEPS);
+            options.have_steps = 1;
+        } else if (strcmp(option, "--parameter") == 0) {
+            const char *value;
+            char first[64];
+            const char *comma;
+            size_t n;
+            if (!parse_assignment(arg, &options.parameter, &value)
+                || (comma = strchr(value, ',')) == NULL
+                || (n = (size_t)(comma - value)) >= sizeof first)
+                return usage_error("--parameter %s: expected NAME.VR=P1,P2", arg);
+            memcpy(first, value, n);
+            first[n] = '\0';
+            if (!parse_double(first, &options.parameter_values[0])
+                || !parse_double(comma + 1, &options.parameter_values[1]))
+                return usage_error("--parameter %s: P1 and P2 must be numbers", arg);
+            options.have_parameter = 1;
+        } else if (strcmp(option, "--input") == 0) {
+            const char *value;
+            if (!parse_assignment(arg, &options.input, &value)
+                || !parse_double(value, &options.input_value))
+                return usage_error("--input %s: expected NAME.VR=U", arg);
+            options.have_input = 1;
+        } else if (strcmp(option, "--bad-vr") == 0) {
+            if (!parse_vr(arg, &options.bad_vr))
+                return usage_error("--bad-vr %s: expected a value reference", arg);
+            options.have_bad_vr = 1;
+        }
+        if (status != 0)
+            return status;
+    }
+    return 0;
+}
+
+static int check_options(void)
+{
+    int loop = strcmp(options.mode, "loop") == 0;
+    if (options.n_fmus == 0)
+        return usage_error("no --fmu");
+    if (loop) {
+        if (!options.have_step || !options.have_stop)
+            return usage_error("loop needs --step and --stop");
+        if (!(options.stop > options.start))
+            return usage_error("--stop %.17g must be after --start %.17g", options.stop,
+                               options.start);
+        if (options.have_parameter || options.have_input || options.have_bad_vr
+            || options.have_steps)
+            return usage_error("--parameter, --input, --bad-vr and --steps are lifecycle "
+                               "options");
+        return 0;
+    }
+    if (options.n_fmus != 1)
+        return usage_error("lifecycle takes one --fmu");
+    if (!options.have_parameter || !options.have_bad_vr || options.n_outputs == 0)
+        return usage_error("lifecycle needs --parameter, --bad-vr and --output");
+    if (options.n_links > 0 || options.have_stop || options.have_start)
+        return usage_error("--connect, --start and --stop are loop options");
+    if (!options.have_step)
+        options.step = 0.1;
+    if (!options.have_steps)
+        options.steps = 3;
+    return 0;
+}
+
+/* -- loading ---------------------------------------------------------------------- */
+
+static int resolve(Fmu *f, const char *symbol, void *target, size_t size)
+{
+    void *address;
+    const char *reason;
+    dlerror();
+    address = dlsym(f->handle, symbol);
+    reason = dlerror();
+    if (address == NULL || reason != NULL) {
+        error("%s: %s: no function %s (%s)", f->name, f->library, symbol,
+              reason != NULL ? reason : "NULL");
+        return 0;
+    }
+    if (size != sizeof address)
+        return 0;
+    memcpy(target, &address, size);  /* POSIX: a data pointer holds a function's address */
+    return 1;
+}
+
+#define RESOLVE(member, symbol) resolve(f, symbol, &f->api.member, sizeof f->api.member)
+
+/* file:// URI of path + "/resources", percent-encoded. */
+static int resources_uri(const char *path, char *uri, size_t size)
+{
+    static const char HEX[] = "0123456789ABCDEF";
+    const char *prefix = "file://", *suffix = "/resources";
+    size_t used = 0;
+    const char *c;
+    if (strlen(prefix) + 3 * strlen(path) + strlen(suffix) + 1 > size)
+        return 0;
+    strcpy(uri, prefix);
+    used = strlen(prefix);
+    for (c = path; *c != '\0'; c++) {
+        unsigned char b = (unsigned char)*c;
+        if (isalnum(b) || b == '/' || b == '-' || b == '.' || b == '_' || b == '~') {
+            uri[used++] = (char)b;
+        } else {
+            uri[used++] = '%';
+            uri[used++] = HEX[b >> 4];
+            uri[used++] = HEX[b & 15];
+        }
+    }
+    strcpy(uri + used, suffix);
+    return 1;
+}
+
+static int load(Fmu *f)
+{
+    char path[PATH_MAX], dir[PATH_MAX];
+    const char *text;
+    int n = snprintf(path, sizeof path, "%s/binaries/%s/%s%s", f->dir, HOST_PLATFORM,
+                     f->model_identifier, HOST_LIBRARY_SUFFIX);
+    if (n < 0 || (size_t)n >= sizeof path) {
+        error("%s: the path of the library is too long", f->name);
+        return 0;
+    }
+    if (realpath(path, f->library) == NULL) {
+        error("%s: %s: %s", f->name, path, strerror(errno));
+        return 0;
+    }
+    if (realpath(f->dir, dir) == NULL || !resources_uri(dir, f->resources, sizeof f->resources)) {
+        error("%s: %s: no resource URI", f->name, f->dir);
+        return 0;
+    }
+    f->handle = dlopen(f->library, RTLD_NOW | RTLD_LOCAL);
+    if (f->handle == NULL) {
+        text = dlerror();
+        error("%s: cannot load %s: %s", f->name, f->library, text != NULL ? text : "?");
+        return 0;
+    }
+    if (!(RESOLVE(getTypesPlatform, "fmi2GetTypesPlatform")
+          && RESOLVE(getVersion, "fmi2GetVersion")
+          && RESOLVE(instantiate, "fmi2Instantiate")
+          && RESOLVE(freeInstance, "fmi2FreeInstance")
+          && RESOLVE(setupExperiment, "fmi2SetupExperiment")
+          && RESOLVE(enterInitializationMode, "fmi2EnterInitializationMode")
+          && RESOLVE(exitInitializationMode, "fmi2ExitInitializationMode")
+          && RESOLVE(terminate, "fmi2Terminate")
+          && RESOLVE(reset, "fmi2Reset")
+          && RESOLVE(getReal, "fmi2GetReal")
+          && RESOLVE(setReal, "fmi2SetReal")
+          && RESOLVE(setInteger, "fmi2SetInteger")
+          && RESOLVE(setBoolean, "fmi2SetBoolean")
+          && RESOLVE(setString, "fmi2SetString")
+          && RESOLVE(doStep, "fmi2DoStep")))
+        return 0;
+    text = f->api.getVersion();
+    if (text == NULL || strcmp(text, FMI2_VERSION) != 0) {
+        error("%s: fmi2GetVersion gives '%s', not '%s'", f->name, text ? text : "(null)",
+              FMI2_VERSION);
+        return 0;
+    }
+    text = f->api.getTypesPlatform();
+    if (text == NULL || strcmp(text, fmi2TypesPlatform) != 0) {
+        error("%s: fmi2GetTypesPlatform gives '%s', not '%s'", f->name, text ? text : "(null)",
+              fmi2TypesPlatform);
+        return 0;
+    }
+    return 1;
+}
+
+static void unload_all(void)
+{
+    int i;
+    for (i = 0; i < options.n_fmus; i++) {
+        Fmu *f = &options.fmus[i];
+        if (f->handle != NULL && dlclose(f->handle) != 0) {
+            const char *reason = dlerror();
+            error("%s: dlclose: %s", f->name, reason != NULL ? reason : "?");
+        }
+        f->handle = NULL;
+    }
+}
+
+static fmi2Component instantiate(Fmu *f, const char *instance_name)
+{
+    return f->api.instantiate(instance_name, fmi2CoSimulation, f->guid, f->resources,
+                              &CALLBACKS, fmi2False, fmi2True);
+}
+
+/* The settings of FMU index fmu, one call each; the worst status (stops at a failure). */
+static int apply_settings(int fmu, fmi2Component c)
+{
+    const Api *api = &options.fmus[fmu].api;
+    int i;
+    for (i = 0; i < options.n_sets; i++) {
+        const Setting *s = &options.sets[i];
+        int status;
+        if (s->ref.fmu != fmu)
+            continue;
+        switch (s->kind) {
+        case KIND_REAL:
+            status = api->setReal(c, &s->ref.vr, 1, &s->real);
+            break;
+        case KIND_INTEGER:
+            status = api->setInteger(c, &s->ref.vr, 1, &s->integer);
+            break;
+        case KIND_BOOLEAN:
+            status = api->setBoolean(c, &s->ref.vr, 1, &s->boolean);
+            break;
+        default:
+            status = api->setString(c, &s->ref.vr, 1, &s->string);
+            break;
+        }
+        if (status != fmi2OK && status != fmi2Warning) {
+            error("%s: setting value reference %u returned %s", options.fmus[fmu].name,
+                  s->ref.vr, status_name(status));
+            return status;
+        }
+    }
+    return fmi2OK;
+}
+
+/* -- /proc/self/maps -------------------------------------------------------------- */
+
+static int contains_python(const char *line)
+{
+    const char *word = "python";
+    size_t n = strlen(word), i, k;
+    for (i = 0; line[i] != '\0'; i++) {
+        for (k = 0; k < n && line[i + k] != '\0'; k++)
+            if (tolower((unsigned char)line[i + k]) != word[k])
+                break;
+        if (k == n)
+            return 1;
+    }
+    return 0;
+}
+
+static int report_maps(void)
+{
+    char line[PATH_MAX + 256];
+    long lines = 0, python = 0, fmu = 0;
+    int at_start = 1, python_here = 0, fmu_here = 0, i;
+    FILE *maps = fopen("/proc/self/maps", "r");
+    if (maps == NULL) {
+        error("/proc/self/maps: %s", strerror(errno));
+        return 0;
+    }
+    while (fgets(line, sizeof line, maps) != NULL) {
+        size_t length = strlen(line);
+        int complete = length > 0 && line[length - 1] == '\n';
+        if (at_start) {
+            lines++;
+            python_here = fmu_here = 0;
+        }
+        if (!python_here && contains_python(line)) {
+            python_here = 1;
+            python++;
+            printf("MAP %s%s", line, complete ? "" : "\n");
+        }
+        for (i = 0; i < options.n_fmus && !fmu_here; i++)
+            if (options.fmus[i].handle != NULL && strstr(line, options.fmus[i].library) != NULL) {
+                fmu_here = 1;
+                fmu++;
+            }
+        at_start = complete;
+    }
+    if (ferror(maps)) {
+        fclose(maps);
+        error("/proc/self/maps: read error");
+        return 0;
+    }
+    fclose(maps);
+    printf("MAPS lines=%ld python=%ld fmu=%ld\n", lines, python, fmu);
+    return 1;
+}
+
+/* -- loop ------------------------------------------------------------------------- */
+
+typedef struct {
+    Fmu *fmu;
+    fmi2Component c;
+    int initialized;
+    fmi2ValueReference read_vr[2 * MAX_VARS];  /* sources and outputs, read after a step */
+    fmi2Real read_value[2 * MAX_VARS];
+    size_t n_read;
+    fmi2ValueReference write_vr[MAX_VARS];  /* connected inputs */
+    fmi2Real write_value[MAX_VARS];
+    int source_node[MAX_VARS];
+    size_t source_slot[MAX_VARS];
+    size_t n_write;
+} Node;
+
+static Node nodes[MAX_FMUS];
+static int fatal;  /* after fmi2Fatal no FMI function may be called */
+
+static size_t read_slot(Node *node, fmi2ValueReference vr)
+{
+    size_t i;
+    for (i = 0; i < node->n_read; i++)
+        if (node->read_vr[i] == vr)
+            return i;
+    node->read_vr[node->n_read] = vr;  /* at most MAX_VARS links + MAX_VARS outputs */
+    return node->n_read++;
+}
+
+/* status > fmi2Warning: report it and return 1. */
+static int failed(const Node *node, const char *function, int status, double t)
+{
+    if (status == fmi2OK || status == fmi2Warning)
+        return 0;
+    error("%s: %s returned %s (%d) at t = %.17g", node->fmu->name, function,
+          status_name(status), status, t);
+    if (status == fmi2Fatal || status < 0 || status > fmi2Fatal)
+        fatal = 1;
+    return 1;
+}
+
+static int node_write(Node *node, double t)
+{
+    size_t i;
+    if (node->n_write == 0)
+        return 1;
+    for (i = 0; i < node->n_write; i++)
+        node->write_value[i] = nodes[node->source_node[i]].read_value[node->source_slot[i]];
+    return !failed(node, "fmi2SetReal",
+                   node->fmu->api.setReal(node->c, node->write_vr, node->n_write,
+                                          node->write_value), t);
+}
+
+static int node_read(Node *node, double t)
+{
+    if (node->n_read == 0)
+        return 1;
+    return !failed(node, "fmi2GetReal",
+                   node->fmu->api.getReal(node->c, node->read_vr, node->n_read,
+                                          node->read_value), t);
+}
+
+static int print_row(double t)
+{
+    int i;
+    printf("%.17g", t);
+    for (i = 0; i < options.n_outputs; i++) {
+        const Ref *r = &options.outputs[i];
+        printf(",%.17g", nodes[r->fmu].read_value[read_slot(&nodes[r->fmu], r->vr)]);
+    }
+    return printf("\n") > 0;
+}
+
+static long count_steps(double start, double stop, double h)
+{
+    double span = (stop - start) / h - 1e-9;  /* steps = ceil(span), as time_grid() */
+    long n;
+    if (!(span <= (double)MAX_STEPS))
+        return -1;
+    n = (long)span;
+    if ((double)n < span)
+        n++;
+    return n < 1 ? 1 : n;
+}
+
+static int run_loop(void)
+{
+    int n = options.n_fmus, i, j, ok = 1;
+    long steps, k;
+    double start = options.start, t = start;
+    int done[MAX_FMUS] = {0};
+
+    steps = count_steps(options.start, options.stop, options.step);
+    if (steps < 0)
+        return usage_error("more than %ld steps from %.17g to %.17g at step %.17g", MAX_STEPS,
+                           options.start, options.stop, options.step);
+    for (i = 0; i < n; i++)
+        nodes[i].fmu = &options.fmus[i];
+    for (i = 0; i < options.n_links; i++) {
+        const Connection *c = &options.links[i];
+        Node *target = &nodes[c->to.fmu];
+        target->write_vr[target->n_write] = c->to.vr;
+        target->source_node[target->n_write] = c->from.fmu;
+        target->source_slot[target->n_write] = read_slot(&nodes[c->from.fmu], c->from.vr);
+        target->n_write++;
+    }
+    for (i = 0; i < options.n_outputs; i++)
+        read_slot(&nodes[options.outputs[i].fmu], options.outputs[i].vr);
+
+    /* instantiate, set up, settings */
+    for (i = 0; i < n && ok; i++) {
+        Node *node = &nodes[i];
+        node->c = instantiate(node->fmu, node->fmu->name);
+        if (node->c == NULL) {
+            error("%s: fmi2Instantiate returned NULL", node->fmu->name);
+            ok = 0;
+            break;
+        }
+        ok = !failed(node, "fmi2SetupExperiment",
+                     node->fmu->api.setupExperiment(node->c, fmi2False, 0.0, start, fmi2False,
+                                                    0.0), start)
+             && apply_settings(i, node->c) <= fmi2Warning;
+    }
+    for (i = 0; i < n && ok; i++) {
+        ok = !failed(&nodes[i], "fmi2EnterInitializationMode",
+                     nodes[i].fmu->api.enterInitializationMode(nodes[i].c), start);
+        nodes[i].initialized = ok;
+    }
+    /* exchange in order; an FMU whose sources are not all read yet waits for pass two */
+    for (i = 0; i < n && ok; i++) {
+        int ready = 1;
+        for (j = 0; j < (int)nodes[i].n_write; j++)
+            if (!done[nodes[i].source_node[j]])
+                ready = 0;
+        if (ready)
+            ok = node_write(&nodes[i], start);
+        ok = ok && node_read(&nodes[i], start);
+        done[i] = 1;
+    }
+    for (i = 0; i < n && ok; i++)
+        ok = node_write(&nodes[i], start);
+    for (i = 0; i < n && ok; i++)
+        ok = !failed(&nodes[i], "fmi2ExitInitializationMode",
+                     nodes[i].fmu->api.exitInitializationMode(nodes[i].c), start);
+    for (i = 0; i < n && ok; i++)
+        ok = node_read(&nodes[i], start);
+
+    if (ok) {
+        printf("time");
+        for (i = 0; i < options.n_outputs; i++)
+            printf(",%s.%u", options.fmus[options.outputs[i].fmu].name, options.outputs[i].vr);
+        printf("\n");
+        ok = print_row(start);
+    }
+    for (k = 0; k < steps && ok; k++) {
+        double t_next = k + 1 == steps ? options.stop : start + (double)(k + 1) * options.step;
+        t = start + (double)k * options.step;
+        if (!(t_next > t)) {
+            error("the step from t = %.17g to %.17g is below the time resolution", t, t_next);
+            ok = 0;
+            break;
+        }
+        for (i = 0; i < n && ok; i++)
+            ok = node_write(&nodes[i], t)
+                 && !failed(&nodes[i], "fmi2DoStep",
+                            nodes[i].fmu->api.doStep(nodes[i].c, t, t_next - t, fmi2True), t)
+                 && node_read(&nodes[i], t_next);
+        ok = ok && print_row(t_next);
+    }
+    if (fflush(stdout) != 0 || ferror(stdout)) {
+        error("writing the output failed");
+        ok = 0;
+    }
+    if (ok && options.maps)
+        ok = report_maps() && fflush(stdout) == 0;
+    for (i = 0; i < n && !fatal; i++) {
+        Node *node = &nodes[i];
+        if (node->c == NULL)
+            continue;
+        if (node->initialized
+            && failed(node, "fmi2Terminate", node->fmu->api.terminate(node->c), t))
+            ok = 0;
+        if (!fatal)
+            node->fmu->api.freeInstance(node->c);
+        node->c = NULL;
+    }
+    return ok ? 0 : EXIT_FAILED;
+}
+
+/* -- lifecycle -------------------------------------------------------------------- */
+
+static int failures;
+
+/* Print one check; 0 when the FMU returned fmi2Fatal (or garbage): stop then. */
+static int check(const char *name, int status, int ok)
+{
+    printf("CHECK %s status=%d ok=%d\n", name, status, ok ? 1 : 0);
+    fflush(stdout);
+    if (!ok)
+        failures++;
+    if (status < fmi2OK || status >= fmi2Fatal) {
+        fatal = 1;
+        return 0;
+    }
+    return 1;
+}
+
+#define CHECK(name, status, ok) do { if (!check(name, status, ok)) goto done; } while (0)
+
+static int passed(int status) { return status == fmi2OK || status == fmi2Warning; }
+static int refused(int status) { return status == fmi2Discard || status == fmi2Error; }
+static int worst(int a, int b) { return a < 0 || b < 0 ? -1 : (a > b ? a : b); }
+
+/* Set up, settings, parameter = p, enter, input = U, exit. With probe, the
+ * status of an fmi2DoStep in initialization mode goes to *probe. */
+static int lc_initialize(const Fmu *f, fmi2Component c, double p, int *probe)
+{
+    int status = f->api.setupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0);
+    if (passed(status))
+        status = worst(status, apply_settings(0, c));
+    if (passed(status))
+        status = worst(status, f->api.setReal(c, &options.parameter.vr, 1, &p));
+    if (passed(status))
+        status = worst(status, f->api.enterInitializationMode(c));
+    if (passed(status) && probe != NULL) {
+        *probe = f->api.doStep(c, 0.0, options.step, fmi2True);
+        if (*probe < fmi2OK || *probe >= fmi2Fatal)
+            return status;  /* no further call: the probe's check ends the run */
+    }
+    if (passed(status) && options.have_input)
+        status = worst(status, f->api.setReal(c, &options.input.vr, 1, &options.input_value));
+    if (passed(status))
+        status = worst(status, f->api.exitInitializationMode(c));
+    return status;
+}
+
+/* Input = U, fmi2DoStep(k h, h), read the outputs into row. */
+static int lc_step(const Fmu *f, fmi2Component c, long k, fmi2Real row[])
+{
+    static fmi2ValueReference vr[MAX_VARS];
+    double t = (double)k * options.step;
+    int status = fmi2OK, i;
+    for (i = 0; i < options.n_outputs; i++)
+        vr[i] = options.outputs[i].vr;
+    if (options.have_input)
+        status = f->api.setReal(c, &options.input.vr, 1, &options.input_value);
+    if (passed(status))
+        status = worst(status, f->api.doStep(c, t, options.step, fmi2True));
+    if (passed(status))
+        status = worst(status, f->api.getReal(c, vr, (size_t)options.n_outputs, row));
+    return status;
+}
+
+static fmi2Real rows_a[MAX_LIFECYCLE_STEPS + 1][MAX_VARS];  /* outputs of A, of B */
+static fmi2Real rows_b[MAX_LIFECYCLE_STEPS + 1][MAX_VARS];
+
+/* Rows [first, first + count) of rows_a and rows_b equal bit for bit. */
+static int same_rows(long first, long count)
+{
+    long k;
+    for (k = first; k < first + count; k++)
+        if (memcmp(rows_a[k], rows_b[k], (size_t)options.n_outputs * sizeof rows_a[k][0]) != 0)
+            return 0;
+    return 1;
+}
+
+static int run_lifecycle(void)
+{
+    const Fmu *f = &options.fmus[0];
+    char name_a[MAX_NAME + 2], name_b[MAX_NAME + 2];
+    fmi2Component a = NULL, b = NULL;
+    long n = options.steps, k;
+    int status = fmi2OK, probe = fmi2OK;
+    fmi2Real value = 1.0, nan_value = NAN;
+    const char *const nan_checks[] = {"nan_set_real", "nan_input_step", "nan_recovers"};
+
+    snprintf(name_a, sizeof name_a, "%s_a", f->name);
+    snprintf(name_b, sizeof name_b, "%s_b", f->name);
+
+    a = instantiate(&options.fmus[0], name_a);
+    CHECK("instantiate_a", a != NULL ? fmi2OK : fmi2Error, a != NULL);
+    if (a == NULL)
+        goto done;
+    status = f->api.doStep(a, 0.0, options.step, fmi2True);
+    CHECK("step_before_initialization", status, refused(status));
+    status = lc_initialize(f, a, options.parameter_values[0], &probe);
+    CHECK("initialize_a", status, passed(status));
+    CHECK("step_in_initialization_mode", probe, refused(probe));
+    if (!passed(status))
+        goto done;
+
+    b = instantiate(&options.fmus[0], name_b);
+    CHECK("instantiate_b", b != NULL ? fmi2OK : fmi2Error, b != NULL);
+    if (b == NULL)
+        goto done;
+    status = lc_initialize(f, b, options.parameter_values[1], NULL);
+    CHECK("initialize_b", status, passed(status));
+    if (!passed(status))
+        goto done;
+
+    status = fmi2OK;
+    for (k = 0; k < n && passed(status); k++) {
+        status = worst(status, lc_step(f, a, k, rows_a[k]));
+        if (passed(status))
+            status = worst(status, lc_step(f, b, k, rows_b[k]));
+    }
+    CHECK("interleaved_steps", status, passed(status));
+    if (!passed(status))
+        goto done;
+    CHECK("instances_independent", fmi2OK, !same_rows(0, n));
+
+    status = f->api.getReal(a, &options.bad_vr, 1, &value);
+    CHECK("get_real_bad_vr", status, status == fmi2Error);
+    value = 1.0;
+    status = f->api.setReal(a, &options.bad_vr, 1, &value);
+    CHECK("set_real_bad_vr", status, status == fmi2Error);
+    status = lc_step(f, a, n, rows_a[n]);
+    CHECK("step_after_bad_vr", status, passed(status));
+
+    status = f->api.terminate(a);
+    CHECK("terminate_a", status, passed(status));
+    status = f->api.doStep(a, (double)(n + 1) * options.step, options.step, fmi2True);
+    CHECK("step_after_terminate", status, refused(status));
+    status = f->api.reset(a);
+    CHECK("reset_a", status, passed(status));
+    if (!passed(status))
+        goto done;
+    status = f->api.doStep(a, 0.0, options.step, fmi2True);
+    CHECK("step_after_reset", status, refused(status));
+    status = lc_initialize(f, a, options.parameter_values[1], NULL);
+    CHECK("initialize_after_reset", status, passed(status));
+    if (!passed(status))
+        goto done;
+    for (k = 0; k < n && passed(status); k++)
+        status = worst(status, lc_step(f, a, k, rows_a[k]));
+    CHECK("steps_after_reset", status, passed(status));
+    if (!passed(status))
+        goto done;
+    CHECK("reset_matches_fresh_instance", fmi2OK, same_rows(0, n));
+
+    if (options.have_input) {  /* A and B are at t = n h, in the same state */
+        int second;
+        status = f->api.setReal(a, &options.input.vr, 1, &nan_value);
+        CHECK("nan_set_real", status, status >= fmi2OK && status <= fmi2Error);
+        status = f->api.doStep(a, (double)n * options.step, options.step, fmi2True);
+        CHECK("nan_input_step", status, refused(status));
+        if (refused(status)) {
+            status = lc_step(f, a, n, rows_a[n]);
+            second = lc_step(f, b, n, rows_b[n]);
+            CHECK("nan_recovers", worst(status, second),
+                  passed(status) && passed(second) && same_rows(n, 1));
+        } else {  /* A took the step: there is nothing to recover from */
+            printf("SKIP nan_recovers nan-step-not-refused\n");
+        }
+    } else {
+        for (k = 0; k < 3; k++)
+            printf("SKIP %s no-input\n", nan_checks[k]);
+    }
+
+    status = worst(f->api.terminate(a), f->api.terminate(b));
+    CHECK("terminate", status, passed(status));
+    f->api.freeInstance(a);
+    f->api.freeInstance(b);
+    a = b = NULL;
+    CHECK("free_instances", fmi2OK, live_blocks == 0);
+
+done:
+    if (!fatal) {
+        if (a != NULL)
+            f->api.freeInstance(a);
+        if (b != NULL)
+            f->api.freeInstance(b);
+    }
+    if (options.maps && !report_maps())
+        failures++;
+    if (fflush(stdout) != 0 || ferror(stdout)) {
+        error("writing the output failed");
+        failures++;
+    }
+    return failures == 0 && !fatal ? 0 : EXIT_FAILED;
+}
+
+/* -- main ------------------------------------------------------------------------- */
+
+int main(int argc, char **argv)
+{
+    int status, i;
+    if (argc >= 2 && (strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0)) {
+        usage(stdout);
+        return 0;
+    }
+    if (argc < 2 || (strcmp(argv[1], "loop") != 0 && strcmp(argv[1], "lifecycle") != 0))
+        return usage_error("the first argument must be loop or lifecycle");
+    options.mode = argv[1];
+    status = parse(argc, argv, 1);
+    if (status == 0)
+        status = parse(argc, argv, 2);
+    if (status == 0)
+        status = check_options();
+    if (status != 0)
+        return status;
+    for (i = 0; i < options.n_fmus; i++)
+        if (!load(&options.fmus[i])) {
+            unload_all();
+            return EXIT_LOAD;
+        }
+    status = strcmp(options.mode, "loop") == 0 ? run_loop() : run_lifecycle();
+    if (!fatal)
+        unload_all();  /* after fmi2Fatal the library is left as it is */
+    return status;
+}
