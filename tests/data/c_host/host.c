@@ -1172,7 +1172,9 @@ static int run_lifecycle(void)
             printf("SKIP %s no-input\n", nan_checks[k]);
     }
 
-    status = worst(f->api.terminate(a), f->api.terminate(b));
+    status = f->api.terminate(a);
+    if (status >= fmi2OK && status < fmi2Fatal)  /* no call after a Fatal */
+        status = worst(status, f->api.terminate(b));
     CHECK("terminate", status, passed(status));
     f->api.freeInstance(a);
     f->api.freeInstance(b);
