@@ -25,6 +25,7 @@ RUNS = {
     "bench_dtfl": ["--quick", "--build-dir", "{fmus}"],
     "bench_expression_budget": ["--quick"],
     "bench_master": ["--quick", "--build-dir", "{fmus}"],
+    "bench_native": ["--quick", "--build-dir", "{fmus}"],
     "bench_implicit_forms": ["--quick"],
     "scenario_table": ["--stop-time", "1", "--build-dir", "{fmus}", "unicycle_tfl_circle"],
     "chapter5_tables": ["--samples", "401"],
@@ -65,6 +66,15 @@ def finished(runs, name: str) -> str:
 
 def test_every_benchmark_script_has_a_smoke_run():
     assert sorted(p.stem for p in BENCHMARKS.glob("*.py")) == sorted(RUNS)
+
+
+def test_bench_native(runs):
+    out = finished(runs, "bench_native")
+    for scenario in ("car_dtfl_sine", "unicycle_tfl_circle"):
+        row = re.search(rf"^\| {scenario} \| ([\d.]+) \| ([\d.]+) \| ([\d.]+) \| ([\d.]+) \|",
+                        out, re.M)
+        assert row, scenario
+        assert all(float(v) > 0 for v in row.groups())
 
 
 def test_bench_dtfl(runs):

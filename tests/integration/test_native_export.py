@@ -176,3 +176,24 @@ def test_resultant_forms_are_refused_in_one_line(tmp_path, capsys, fmu_dir):
     assert status == 2
     assert len(err.strip().splitlines()) == 1 and "native" in err
     assert not (tmp_path / "x.ssp").exists()
+
+
+@pytest.mark.parametrize("engine", ["ecos", "libcosim"])
+def test_native_ssp_runs_in_other_engines(engine, exported, fmu_dir, tmp_path):
+    """The exported .ssp runs unchanged in ecos and libcosim: plant outputs as our jacobi run."""
+    from interop import run_libcosim
+    from support import run_ecos
+
+    ssp = exported[LOOP]
+    ours = _run(str(ssp), fmu_dir, "jacobi")
+    steps = len(ours.rows) - 1
+    plant = [c for c in ours.columns if c.startswith("plant.")]
+    if engine == "ecos":
+        table = run_ecos(ssp, ours.columns[1:], steps, 0.01, tmp_path)
+        columns, rows = table.columns, table.rows
+    else:
+        columns, rows = run_libcosim(ssp, ours.columns[1:], steps, 0.01, tmp_path)
+    assert rows.shape[0] == steps + 1
+    for name in plant:
+        gap = np.abs(rows[:, columns.index(name)] - ours.rows[:, ours.columns.index(name)])
+        assert gap.max() <= TOLERANCE, (name, gap.max())

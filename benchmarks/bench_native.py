@@ -1,0 +1,153 @@
+"""Per-step cost of the native FMUs against the Python FMUs, in our master.
+
+Usage::
+
+    python benchmarks/bench_native.py [--scenarios car_dtfl_sine unicycle_tfl_circle]
+                                      [--stop-time 20] [--repeat 3] [--quick]
+
+For each scenario (default: the two of issue 12's targets):
+
+* ``pathfollow export`` time (:func:`pathfollow.export.export_system`);
+* our master (``gauss-seidel``, every output recorded) on the scenario with
+  the Python FMUs and on the exported ``.ssp`` with the native FMUs, with the
+  set-up (instantiation, the Python law's symbolic set-up) separated from
+  the stepping: per-step cost = (run - same run with one step) / (steps - 1);
+* the *floor* of the master with native FMUs: the cost of the FMI calls a
+  master makes per step through fmpy's ctypes layer (fmi2SetReal,
+  fmi2DoStep, fmi2GetReal per component on arrays built once, in a tight
+  loop; the FMUs' own work included), i.e. what a step would cost if the
+  master's Python were free.
+
+The fastest of ``--repeat`` timed runs is kept (the machines are noisy);
+ratios are of figures measured in this one run. This is a script, not a test.
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pathfollow.export import export_system
+from pathfollow.fmus.build import ensure_built
+from pathfollow.scenarios import open_target
+from pathfollow.ssp.master import RunOptions, simulate
+
+
+BUILD_DIR: Path | None = None
+"""Where the Python FMUs are (``--build-dir``); None: the package's build folder."""
+
+
+def _open(target: str):
+    return open_target(target) if BUILD_DIR is None else open_target(target, BUILD_DIR)
+
+
+def _run(target: str, stop_time: float, h: float) -> float:
+    with _open(target) as opened:
+        started = time.perf_counter()
+        result = simulate(opened.system, opened.fmus, RunOptions(step_size=h,
+                                                                 stop_time=stop_time))
+        elapsed = time.perf_counter() - started
+    if result.error is not None:
+        raise SystemExit(f"{target}: {result.error}")
+    return elapsed
+
+
+def per_step(target: str, stop_time: float, h: float, repeat: int) -> tuple[float, float]:
+    """``(per-step seconds, set-up seconds)`` of our master on ``target``."""
+    steps = round(stop_time / h)
+    full = min(_run(target, stop_time, h) for _ in range(repeat))
+    one = min(_run(target, h, h) for _ in range(repeat))
+    return (full - one) / (steps - 1), one
+
+
+def fmi_call_floor(ssp: Path, calls: int = 20000) -> float:
+    """Seconds per master step spent in fmpy's ctypes calls alone, for the native FMUs."""
+    import zipfile
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    total = 0.0
+    with tempfile.TemporaryDirectory() as tmp, zipfile.ZipFile(ssp) as archive:
+        members = [n for n in archive.namelist() if n.endswith(".fmu")]
+        for name in members:
+            path = Path(tmp) / Path(name).name
+            path.write_bytes(archive.read(name))
+            md = read_model_description(str(path))
+            unzipped = extract(str(path), str(Path(tmp) / path.stem))
+            fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                            modelIdentifier=md.coSimulation.modelIdentifier,
+                            instanceName=path.stem)
+            fmu.instantiate()
+            fmu.setupExperiment(startTime=0.0)
+            fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+            inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+            outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+            # The lowest fmpy allows: its ctypes functions on arrays built once.
+            vr_in = (ctypes.c_uint * len(inputs))(*inputs)
+            vr_out = (ctypes.c_uint * len(outputs))(*outputs)
+            u = (ctypes.c_double * len(inputs))(*fmu.getReal(inputs))
+            y = (ctypes.c_double * len(outputs))()
+            set_real, get_real, do_step = fmu.fmi2SetReal, fmu.fmi2GetReal, fmu.fmi2DoStep
+            component = fmu.component
+            started = time.perf_counter()
+            t = 0.0
+            for _ in range(calls):
+                set_real(component, vr_in, len(inputs), u)
+                do_step(component, t, 1e-6, 1)
+                t += 1e-6
+                get_real(component, vr_out, len(outputs), y)
+            total += (time.perf_counter() - started) / calls
+            fmu.terminate()
+            fmu.freeInstance()
+    return total
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenarios", nargs="+",
+                        default=["car_dtfl_sine", "unicycle_tfl_circle"])
+    parser.add_argument("--stop-time", type=float, default=20.0)
+    parser.add_argument("--step-size", type=float, default=0.01)
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--quick", action="store_true", help="smoke run: 2 s, one repeat")
+    parser.add_argument("--build-dir", type=Path, default=None,
+                        help="where the Python FMUs are built (default: fmus/build)")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.stop_time, args.repeat = 2.0, 1
+    global BUILD_DIR
+    BUILD_DIR = args.build_dir
+    if BUILD_DIR is None:
+        ensure_built()
+    print(f"stop time {args.stop_time:g} s, h = {args.step_size:g} s, fastest of "
+          f"{args.repeat}; per-step costs in microseconds")
+    print("| scenario | export [s] | Python FMUs | native FMUs | ratio | FMI-call floor "
+          "| native set-up [s] | Python set-up [s] |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    with tempfile.TemporaryDirectory() as tmp:
+        for scenario in args.scenarios:
+            ssp = Path(tmp) / f"{scenario}.ssp"
+            started = time.perf_counter()
+            export_system(scenario, ssp, build_dir=BUILD_DIR)
+            export_seconds = time.perf_counter() - started
+            python, python_setup = per_step(scenario, args.stop_time, args.step_size,
+                                            args.repeat)
+            native, native_setup = per_step(str(ssp), args.stop_time, args.step_size,
+                                            args.repeat)
+            floor = fmi_call_floor(ssp, 2000 if args.quick else 20000)
+            print(f"| {scenario} | {export_seconds:.2f} | {python * 1e6:.1f} | "
+                  f"{native * 1e6:.1f} | {python / native:.1f} | {floor * 1e6:.1f} | "
+                  f"{native_setup:.3f} | {python_setup:.3f} |")
+    sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
