@@ -1,0 +1,478 @@
+"""The closed loop as one FMU: an SSP system inside fmpy's container FMU.
+
+For importers that read FMUs but not SSP, :func:`build_container` turns a
+system (a scenario name, an ``.ssd`` or a packed ``.ssp``) into one FMI 2.0
+co-simulation FMU. The container is fmpy's (``fmpy.container_fmu``, a Rust
+library since fmpy 0.3.28): its shared library runs the nested FMUs as
+``resources/container.json`` says. We write that configuration and the
+model description ourselves, because fmpy 0.3.32's own writer
+(``fmpy.container_fmu.write_configuration``) labels the connections of FMI
+2.0 components ``"Real"``, a type its library refuses to read.
+
+What the container does, read from its source (``native/container-fmu``
+in the FMPy repository) and checked by ``tests/integration/test_container.py``:
+
+Stepping
+    A fixed internal step ``h`` (``fixedStepSize``; ``DefaultExperiment/
+    stepSize`` of the FMU). A ``doStep`` of the importer must last a whole
+    multiple of ``h`` (another length is fmi2Error) and start where the last
+    one ended (``t0 + n h``; a time accumulated as ``t += h`` is accepted).
+    Each internal step first steps *every* component from ``t`` to ``t + h``
+    with the inputs it holds (a Jacobi step), then copies the connections
+    one after the other in the order of the configuration. The coupling
+    step is thus ``h`` whatever the importer's communication step.
+Connection order
+    We list the connections by source, in our master's dependency order
+    (:func:`~pathfollow.ssp.ordering.dependency_order`: plants first, then
+    the feedthrough controllers). A controller's inputs are thus set to the
+    new plant state before its outputs are read, and our controllers
+    recompute their outputs when an input changes: the plant holds
+    ``u = law(x(t_k))`` over ``[t_k, t_k+1)``, the loop of
+    ``pathfollow run --master gauss-seidel``. For the laws without internal
+    states (TFL, ATFL, sliding mode, tracking) the container's run equals
+    that one to rounding (1e-14). A law with internal states (the dynamic
+    TFLs' extension, the speed loop of pure pursuit and Stanley) advances
+    them in ``doStep`` with a rate fixed at the end of its previous
+    ``doStep``; in the container that step comes before the new plant
+    state arrives, so the rate is computed from the plant sample before:
+    neither of our modes (``car_dtfl_sine`` over 20 s: the plant up to
+    0.45 m from the Gauss-Seidel run, 0.05 m from the Jacobi one, its path
+    and speed errors after the transient those of Gauss-Seidel).
+Initialization
+    ``fmi2ExitInitializationMode`` copies every connection once, in that
+    same order, before the components leave initialization: the state at
+    ``t0`` is consistent, as in our master.
+Variables
+    Every output of every component is an output ``<component>.<variable>``;
+    every parameter is a parameter of that name, its start value the one our
+    master would apply (FMU start, SSD binding, ``overrides``): the container
+    sets it when it is instantiated, and an importer may set another before
+    initialization. Inputs that no connection drives are container inputs.
+    Enumerations are exchanged as Integers (what FMI 2.0 calls them with).
+Limits of fmpy 0.3.32's library
+    Instantiated with ``loggingOn = true`` it crashes the importer
+    (SIGSEGV) at the first message a component logs; with logging off the
+    components' messages are dropped, and the container's own errors go to
+    standard output. A component's fmi2Discard is the container's
+    fmi2Error. No ``fmi2GetFMUstate``, no ``fmi2Get*Status``. The Linux
+    library needs glibc 2.34 or newer.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import json
+import math
+import os
+import re
+import shutil
+import stat
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from fmpy import read_model_description
+from lxml import etree
+
+from . import __version__
+from .fmus.build import DEFAULT_BUILD_DIR
+from .scenarios import Target, component_parameters, open_target, preflight
+from .ssp.archive import CHUNK, safe_extract
+from .ssp.errors import SystemDescriptionError
+from .ssp.ordering import dependency_order, has_feedthrough
+from .ssp.output_files import check_output, open_output
+from .ssp.start_values import convert_value
+
+__all__ = ["ContainerError", "build_container", "container_binaries", "MODEL_IDENTIFIER"]
+
+MODEL_IDENTIFIER = "container_fmu"
+"""The container's ``modelIdentifier``: the name of fmpy's shared library."""
+
+_JSON_TYPES = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Int32",
+               "Boolean": "Boolean", "String": "String"}
+"""FMI 2.0 type -> the container's variable type (``conf.rs``)."""
+
+_FMI2_PLATFORMS = {"linux64": ("x86_64-linux", ".so"), "win64": ("x86_64-windows", ".dll"),
+                   "darwin64": ("x86_64-darwin", ".dylib")}
+"""FMI 2.0 platform folder -> fmpy's binary folder and library suffix."""
+
+_LOG_CATEGORIES = (("logStatusError", "Errors of the container"),
+                   ("logFMICalls", "FMI calls of the container to its components"),
+                   ("logNested", "Messages of the components"))
+_NAME_PART = r"[A-Za-z_][A-Za-z0-9_]*(\[[0-9]+(,[0-9]+)*\])?"
+_STRUCTURED = re.compile(rf"{_NAME_PART}(\.{_NAME_PART})*")
+"""A name valid under ``variableNamingConvention="structured"`` (no ``der()``, no quotes)."""
+
+
+class ContainerError(SystemDescriptionError):
+    """A system that cannot become a container FMU (exit status 2 in the CLI)."""
+
+
+@dataclass(frozen=True)
+class _Variable:
+    """One variable of the container and the component variables it stands for."""
+
+    name: str
+    type: str                       # FMI 2.0 type in the container's model description
+    causality: str
+    variability: str
+    start: str | None
+    description: str | None
+    component: int
+    value_reference: int
+    depends_on: tuple[str, ...] | None = None  # outputs: container inputs (None: unknown)
+
+
+@dataclass(frozen=True)
+class _Component:
+    name: str
+    fmu: Path
+    folder: str
+    model_description: Any
+
+
+def container_binaries() -> dict[str, Path]:
+    """fmpy's container libraries: FMI 2.0 platform folder -> file.
+
+    Raises
+    ------
+    ContainerError
+        When the installed fmpy has no container FMU (before 0.3.28).
+    """
+    try:
+        import fmpy.container_fmu as container
+    except ImportError:
+        import fmpy
+        raise ContainerError(f"fmpy {fmpy.__version__} has no container FMU "
+                             "(fmpy.container_fmu, fmpy 0.3.28 or newer)") from None
+    root = Path(container.__file__).resolve().parent / "binaries"
+    found = {}
+    for platform, (folder, suffix) in _FMI2_PLATFORMS.items():
+        library = root / folder / f"{MODEL_IDENTIFIER}{suffix}"
+        if library.is_file():
+            found[platform] = library
+    return found
+
+
+def _container_version() -> str:
+    import fmpy.container_fmu as container
+    return container.__version__
+
+
+def _literal(value: Any, type_name: str) -> str:
+    """A typed value as the XML and the container's JSON write it."""
+    if type_name == "Boolean":
+        return "true" if value else "false"
+    if type_name == "Real":
+        return repr(float(value))
+    if type_name in ("Integer", "Enumeration"):
+        return str(int(value))
+    return str(value)
+
+
+def _binary_platforms(fmu: Path, identifier: str) -> set[str]:
+    with zipfile.ZipFile(fmu) as archive:
+        names = set(archive.namelist())
+    return {p for p, (_, suffix) in _FMI2_PLATFORMS.items()
+            if f"binaries/{p}/{identifier}{suffix}" in names}
+
+
+def _folder_names(names: list[str]) -> list[str]:
+    """A distinct plain folder name under ``resources/`` per component."""
+    folders: list[str] = []
+    for name in names:
+        base = "".join(c if c.isascii() and (c.isalnum() or c in "_-") else "_" for c in name)
+        folder, n = base or "component", 1
+        while folder.lower() in (f.lower() for f in folders):
+            n += 1
+            folder = f"{base}_{n}"
+        folders.append(folder)
+    return folders
+
+
+def _plan(target: Target, overrides: Mapping[tuple[str, str], Any],
+          parameter_set: str | None) -> tuple[list[_Component], list[_Variable], list[dict]]:
+    """The container's components, variables and connections (JSON form)."""
+    system = target.system
+    where = system.file
+
+    def refuse(reason: str) -> ContainerError:
+        return ContainerError(reason, file=where)
+
+    names = [c.name for c in system.components]
+    if not names:
+        raise refuse("the system has no components: nothing to put in a container")
+    components = []
+    for component, folder in zip(system.components, _folder_names(names)):
+        fmu = target.fmus[component.name]
+        md = read_model_description(str(fmu), validate=False)
+        if md.fmiVersion != "2.0":
+            raise refuse(f"component '{component.name}': FMI {md.fmiVersion} FMU; the "
+                         "container is built from FMI 2.0 components only")
+        if md.coSimulation is None:
+            raise refuse(f"component '{component.name}' is not a co-simulation FMU")
+        for v in md.modelVariables:
+            if v.type not in _JSON_TYPES and v.causality in ("input", "output", "parameter"):
+                raise refuse(f"component '{component.name}': variable '{v.name}' has type "
+                             f"{v.type}, which the container does not exchange")
+        components.append(_Component(component.name, Path(fmu), folder, md))
+    index = {c.name: i for i, c in enumerate(components)}
+    variables = [{v.name: v for v in c.model_description.modelVariables} for c in components]
+
+    links = []  # (source, source variable, target, target variable), SSD order
+    for connection in system.connections:
+        if connection.start_element is None or connection.end_element is None:
+            raise refuse(f"connection {connection}: connections to the system's own "
+                         "connectors cannot be containerized")
+        s, t = index[connection.start_element], index[connection.end_element]
+        links.append((s, variables[s][connection.start_connector],
+                      t, variables[t][connection.end_connector]))
+    order = dependency_order(names, [has_feedthrough(c.model_description) for c in components],
+                             [(s, t) for s, _, t, _ in links], where)
+    position = {component: k for k, component in enumerate(order)}
+    # By source in dependency order (stable: SSD order within one source), then
+    # the runs of one source, target and type merged into one copy.
+    connections: list[dict] = []
+    for s, sv, t, tv in sorted(links, key=lambda link: position[link[0]]):
+        kind = _JSON_TYPES[sv.type]
+        last = connections[-1] if connections else None
+        if last and (last["srcComponent"], last["dstComponent"], last["variableType"]) \
+                == (s, t, kind):
+            last["srcValueReferences"].append(sv.valueReference)
+            last["dstValueReferences"].append(tv.valueReference)
+            last["size"] += 1
+        else:
+            connections.append({"variableType": kind, "srcComponent": s, "dstComponent": t,
+                                "srcValueReferences": [sv.valueReference],
+                                "dstValueReferences": [tv.valueReference], "size": 1})
+
+    driven = {(t, tv.name) for _, _, t, tv in links}
+    outputs: list[_Variable] = []
+    inputs: list[_Variable] = []
+    parameters: list[_Variable] = []
+    for i, c in enumerate(components):
+        values = component_parameters(target, c.name, overrides, parameter_set)
+        md = c.model_description
+        direct = {u.variable.name: u.dependencies for u in md.outputs}
+        for v in md.modelVariables:
+            name = f"{c.name}.{v.name}"
+            type_name = "Integer" if v.type == "Enumeration" else v.type
+            if v.causality == "output":
+                deps = direct.get(v.name)
+                exposed = None if deps is None else tuple(
+                    f"{c.name}.{d.name}" for d in deps
+                    if d.causality == "input" and (i, d.name) not in driven)
+                outputs.append(_Variable(name, type_name, "output", v.variability, None,
+                                         v.description, i, v.valueReference, exposed))
+            elif v.causality == "input" and (i, v.name) not in driven:
+                value = values.get(v.name)
+                if value is None and v.start is not None:
+                    value = convert_value(v.start, v.type, name)
+                start = None if value is None else _literal(value, v.type)
+                inputs.append(_Variable(name, type_name, "input", v.variability, start,
+                                        v.description, i, v.valueReference))
+            elif v.causality == "parameter" and v.name in values:
+                parameters.append(_Variable(name, type_name, "parameter", v.variability,
+                                            _literal(values[v.name], v.type), v.description,
+                                            i, v.valueReference))
+    if not outputs:
+        raise refuse("nothing to expose: no component has an output")
+    return components, [*outputs, *inputs, *parameters], connections
+
+
+def _model_description(system_name: str, description: str, guid: str, step_size: float,
+                       start_time: float, stop_time: float | None,
+                       components: list[_Component], variables: list[_Variable]) -> bytes:
+    structured = all(_STRUCTURED.fullmatch(v.name) for v in variables)
+    root = etree.Element("fmiModelDescription", fmiVersion="2.0", modelName=system_name,
+                         guid=guid, description=description,
+                         generationTool=f"pathfollow-fmu {__version__} (fmpy container_fmu "
+                                        f"{_container_version()})",
+                         variableNamingConvention="structured" if structured else "flat",
+                         numberOfEventIndicators="0")
+    once = any(c.model_description.coSimulation.canBeInstantiatedOnlyOncePerProcess
+               for c in components)
+    etree.SubElement(root, "CoSimulation", modelIdentifier=MODEL_IDENTIFIER,
+                     needsExecutionTool="false",
+                     canHandleVariableCommunicationStepSize="false",
+                     canInterpolateInputs="false",
+                     canBeInstantiatedOnlyOncePerProcess="true" if once else "false",
+                     canNotUseMemoryManagementFunctions="true",
+                     canGetAndSetFMUstate="false", canSerializeFMUstate="false")
+    categories = etree.SubElement(root, "LogCategories")
+    for name, text in _LOG_CATEGORIES:
+        etree.SubElement(categories, "Category", name=name, description=text)
+    experiment = etree.SubElement(root, "DefaultExperiment", startTime=repr(start_time),
+                                  stepSize=repr(step_size))
+    if stop_time is not None:
+        experiment.set("stopTime", repr(stop_time))
+    model_variables = etree.SubElement(root, "ModelVariables")
+    for vr, v in enumerate(variables, start=1):  # value reference 0 is the container's time
+        element = etree.SubElement(model_variables, "ScalarVariable", name=v.name,
+                                   valueReference=str(vr))
+        if v.description:
+            element.set("description", v.description)
+        element.set("causality", v.causality)
+        element.set("variability", v.variability)
+        if v.causality == "output":
+            element.set("initial", "calculated")
+        elif v.causality == "parameter":
+            element.set("initial", "exact")
+        typed = etree.SubElement(element, v.type)
+        if v.start is not None:
+            typed.set("start", v.start)
+    structure = etree.SubElement(root, "ModelStructure")
+    index = {v.name: str(k) for k, v in enumerate(variables, start=1)}
+    output_list = etree.SubElement(structure, "Outputs")
+    initial = etree.SubElement(structure, "InitialUnknowns")
+    for v in variables:
+        if v.causality != "output":
+            continue
+        unknown = etree.SubElement(output_list, "Unknown", index=index[v.name])
+        if v.depends_on is not None:
+            unknown.set("dependencies", " ".join(index[d] for d in v.depends_on))
+        etree.SubElement(initial, "Unknown", index=index[v.name])
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _add_file(zf: zipfile.ZipFile, entry: str, path: Path) -> None:
+    """Add a file with a fixed date, so equal inputs give equal archives."""
+    info = zipfile.ZipInfo(entry, date_time=(1980, 1, 1, 0, 0, 0))
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.external_attr = (stat.S_IFREG | 0o644) << 16
+    info.file_size = path.stat().st_size
+    with open(path, "rb") as src, zf.open(info, "w") as dst:
+        shutil.copyfileobj(src, dst, CHUNK)
+
+
+def _add_bytes(zf: zipfile.ZipFile, entry: str, data: bytes) -> None:
+    info = zipfile.ZipInfo(entry, date_time=(1980, 1, 1, 0, 0, 0))
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.external_attr = (stat.S_IFREG | 0o644) << 16
+    zf.writestr(info, data)
+
+
+def build_container(target: str | os.PathLike[str], output: str | os.PathLike[str], *,
+                    step_size: float = 0.01, parameter_set: str | None = None,
+                    overrides: Mapping[tuple[str, str], Any] | None = None,
+                    build_dir: str | os.PathLike[str] = DEFAULT_BUILD_DIR) -> Path:
+    """Write the system ``target`` as one FMI 2.0 co-simulation container FMU.
+
+    Parameters
+    ----------
+    target : str or path-like
+        A scenario name, an ``.ssd`` file or a packed ``.ssp`` archive (as
+        ``pathfollow run`` takes; an ``.ssp`` brings its own FMUs).
+    output : str or path-like
+        The ``.fmu`` to write (replaced if it exists; written to a temporary
+        file and renamed, see :func:`~pathfollow.ssp.output_files.open_output`).
+    step_size : float
+        The container's fixed internal step ``h`` [s], the step at which its
+        components exchange values (``pathfollow run``'s ``--step-size``,
+        default 0.01). The importer's communication step must be a whole
+        multiple of it; it is the FMU's ``DefaultExperiment/stepSize``.
+    parameter_set : str, optional
+        Apply only the SSD's bindings of this parameter set (all when None).
+    overrides : mapping, optional
+        ``(component, variable) -> value`` as ``--set`` gives them: they become
+        the start values of the container's parameters (and free inputs).
+    build_dir : path-like
+        Where our FMUs are built on demand for a scenario name or ``.ssd``.
+
+    Returns
+    -------
+    pathlib.Path
+        ``output``.
+
+    Raises
+    ------
+    ContainerError
+        (a :class:`~pathfollow.ssp.errors.SystemDescriptionError`) for a
+        system the container cannot hold: a component that is not an FMI 2.0
+        co-simulation FMU, a connection to the system's own connectors, no
+        output to expose, no platform on which every component and fmpy's
+        container have a binary, a step size that is not positive and finite.
+    SystemDescriptionError, ArchiveError, ParameterError, PathError, ...
+        What ``pathfollow run`` refuses the same target with (bad SSD or
+        archive, bad parameter values, an algebraic loop).
+    OSError
+        When ``output`` cannot be written.
+    """
+    output = Path(output)
+    if not (isinstance(step_size, (int, float)) and math.isfinite(step_size)
+            and step_size > 0):
+        raise ContainerError(f"step size must be positive and finite, not {step_size!r}")
+    check_output(output)  # before any work: a bad destination costs nothing
+    binaries = container_binaries()
+    overrides = dict(overrides or {})
+    with open_target(str(target), build_dir) as opened:
+        preflight(opened, overrides, parameter_set)  # validation and our laws' parameters
+        components, variables, connections = _plan(opened, overrides, parameter_set)
+        platforms = set(binaries)
+        for c in components:
+            platforms &= _binary_platforms(c.fmu, c.model_description.coSimulation
+                                           .modelIdentifier)
+        if not platforms:
+            raise ContainerError(
+                "no platform on which every component and fmpy's container have a binary "
+                f"(container: {', '.join(sorted(binaries)) or 'none'})",
+                file=opened.system.file)
+        system = opened.system
+        config = {
+            "containerVersion": _container_version(),
+            "instantiationToken": "",
+            "fixedStepSize": float(step_size),
+            "parallelDoStep": False,  # pythonfmu components share one interpreter
+            "components": [{"fmiMajorVersion": "2", "name": c.name,
+                            "instantiationToken": c.model_description.guid,
+                            "modelIdentifier": c.model_description.coSimulation.modelIdentifier,
+                            "path": c.folder} for c in components],
+            "variables": [{"variableType": _JSON_TYPES[v.type],
+                           "mappings": [{"component": v.component,
+                                         "valueReference": v.value_reference}],
+                           **({"start": [v.start]} if v.start is not None else {})}
+                          for v in variables],
+            "connections": connections,
+        }
+        digest = hashlib.sha256(json.dumps(
+            [config, [dataclasses.astuple(v) for v in variables], sorted(platforms),
+             system.name], sort_keys=True, default=str).encode()).hexdigest()
+        guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"pathfollow-container:{digest}")) + "}"
+        config["instantiationToken"] = guid
+        experiment = system.default_experiment
+        names = ", ".join(f"{c.name} ({c.model_description.modelName})" for c in components)
+        description = (f"{system.name}: {names} in fmpy's container FMU; internal step "
+                       f"{step_size!r} s (the communication step must be a multiple of it), "
+                       "connections copied after each step in dependency order")
+        md = _model_description(system.name, description, guid, float(step_size),
+                                float(experiment.start_time), experiment.stop_time,
+                                components, variables)
+
+        stage = Path(tempfile.mkdtemp(prefix="pathfollow-container-"))
+        try:
+            for c in components:
+                safe_extract(c.fmu, stage / c.folder)
+            with open_output(output, binary=True) as f:
+                buffer = f if f.seekable() else io.BytesIO()
+                with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as zf:
+                    _add_bytes(zf, "modelDescription.xml", md)
+                    for platform in sorted(platforms):
+                        library = binaries[platform]
+                        _add_file(zf, f"binaries/{platform}/{library.name}", library)
+                    _add_bytes(zf, "resources/container.json",
+                               json.dumps(config, indent=2).encode())
+                    for c in components:
+                        root = stage / c.folder
+                        for path in sorted(root.rglob("*")):
+                            if path.is_file():
+                                rel = path.relative_to(root).as_posix()
+                                _add_file(zf, f"resources/{c.folder}/{rel}", path)
+                if buffer is not f:
+                    f.write(buffer.getvalue())
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+    return output
