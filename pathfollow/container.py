@@ -50,12 +50,15 @@ Variables
     initialization. Inputs that no connection drives are container inputs.
     Enumerations are exchanged as Integers (what FMI 2.0 calls them with).
 Limits of fmpy 0.3.32's library
-    Instantiated with ``loggingOn = true`` it crashes the importer
-    (SIGSEGV) at the first message a component logs; with logging off the
-    components' messages are dropped, and the container's own errors go to
-    standard output. A component's fmi2Discard is the container's
-    fmi2Error. No ``fmi2GetFMUstate``, no ``fmi2Get*Status``. The Linux
-    library needs glibc 2.34 or newer.
+    With pythonfmu components, a container instantiated with ``loggingOn =
+    true`` crashes the importer (SIGSEGV) at the first message a component
+    logs; native components (``pathfollow export``) do not (tested in fmpy
+    and in the C host of ``tests/data/c_host``). The components' messages
+    do not always reach the importer (never with logging off, not in the C
+    host), and the container's own errors go to standard output. A
+    component's fmi2Discard is the container's fmi2Error. No
+    ``fmi2GetFMUstate``, no ``fmi2Get*Status``. The Linux library needs
+    glibc 2.34 or newer.
 """
 from __future__ import annotations
 

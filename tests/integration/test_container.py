@@ -12,7 +12,9 @@ our master at the same step ``H``:
 * a dynamic law (``car_dtfl_sine``) equals that scheme, run by our master
   (:class:`ContainerScheme`), to rounding, but neither of our modes: its
   extension states advance with a rate fixed at the end of its ``doStep``,
-  which in the container comes before the new plant state.
+  which in the container comes before the new plant state;
+* around the native FMUs of ``pathfollow export`` the container runs in the
+  C host of ``tests/data/c_host``, with no Python in the process.
 """
 from __future__ import annotations
 
@@ -204,8 +206,8 @@ def test_a_plain_importer_loop_that_accumulates_time(container):
 
 
 @pytest.mark.xfail(strict=True, reason="fmpy 0.3.32's container crashes (SIGSEGV) when a "
-                   "component logs while the container was instantiated with loggingOn")
-def test_logging_on(container):
+                   "pythonfmu component logs while the container was instantiated with loggingOn")
+def test_logging_on_with_python_components(container):
     script = textwrap.dedent(f"""
         from fmpy import simulate_fmu
         simulate_fmu({str(container[DYNAMIC])!r}, stop_time=0.05, output_interval={H},
@@ -215,6 +217,35 @@ def test_logging_on(container):
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.returncode
+
+
+def test_native_components_run_without_python_and_may_log(fmu_dir, tmp_path):
+    """``pathfollow export``'s native FMUs in the container, in the C host (no Python).
+
+    The host instantiates with ``loggingOn = true``, and the controller logs
+    a warning at t = 0 (its turn rate is limited): native components may
+    log without the crash of the pythonfmu ones (the container does not
+    pass the message on to this host, though).
+    """
+    import c_host
+    from pathfollow.export import export_system
+
+    host = c_host.build_host(tmp_path / "host")  # skips without a C compiler
+    native = tmp_path / "native.ssp"
+    export_system("car_tfl_sine", native, {("controller", "omega_max"): "0.1"},
+                  build_dir=fmu_dir)
+    fmu = build_container(native, tmp_path / "native.fmu", step_size=H)
+    assert validate_fmu(str(fmu)) == []
+    reference = ours(native)
+    assert any("command limited" in r.message for r in reference.log)
+    names = ["plant.px", "plant.py", "controller.margin"]
+    loop = c_host.run_loop(host, [c_host.unpack(fmu, tmp_path, "loop")], {}, {},
+                           step_size=H, stop_time=STOP, outputs=[f"loop.{n}" for n in names],
+                           maps=True)
+    assert loop.maps.python == 0 and loop.maps.fmu > 0
+    assert len(loop.time) == len(reference.rows)
+    for name in names:
+        assert np.max(np.abs(loop.columns[f"loop.{name}"] - reference.column(name))) < 1e-9
 
 
 # -- what cannot be a container --------------------------------------------------
