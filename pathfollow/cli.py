@@ -182,9 +182,19 @@ def _cmd_export(args: argparse.Namespace) -> int:
         raise UsageError("export --output -: an archive is not written to standard output; "
                          "give a file name")
     check_output(args.output)
+    overrides = _parse_set(args.set or [])
     try:
-        report = export_system(args.target, args.output, _parse_set(args.set or []),
-                               args.build_dir)
+        if not args.container:
+            report = export_system(args.target, args.output, overrides, args.build_dir)
+        else:  # the native SSP first, then its loop as one container FMU
+            import tempfile
+
+            from .container import build_container
+            with tempfile.TemporaryDirectory(prefix="pathfollow-container-") as tmp:
+                ssp = Path(tmp) / "native.ssp"
+                report = export_system(args.target, ssp, overrides, args.build_dir)
+                report.output = build_container(ssp, args.output, step_size=args.step_size,
+                                                build_dir=args.build_dir)
     except ExportError as error:
         raise UsageError(str(error)) from None
     for component, seconds in report.seconds.items():
@@ -335,7 +345,13 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("target", help="scenario name, .ssd or .ssp file")
     export.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
                         help="parameter value to export with (repeatable)")
-    export.add_argument("--output", type=Path, required=True, help="the .ssp to write")
+    export.add_argument("--container", action="store_true",
+                        help="write the closed loop as one container FMU (.fmu) instead of "
+                             "an .ssp, for tools that cannot read SSP")
+    export.add_argument("--step-size", type=float, default=0.01, metavar="H",
+                        help="the container's internal step (default 0.01 s)")
+    export.add_argument("--output", type=Path, required=True,
+                        help="the .ssp (or, with --container, the .fmu) to write")
     export.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
                         help=argparse.SUPPRESS)
     export.set_defaults(func=_cmd_export)

@@ -197,3 +197,26 @@ def test_native_ssp_runs_in_other_engines(engine, exported, fmu_dir, tmp_path):
     for name in plant:
         gap = np.abs(rows[:, columns.index(name)] - ours.rows[:, ours.columns.index(name)])
         assert gap.max() <= TOLERANCE, (name, gap.max())
+
+
+def test_export_container_is_one_native_fmu(tmp_path, capsys, fmu_dir):
+    """``export --container``: the loop of native FMUs as one FMU that validates and runs."""
+    from fmpy import simulate_fmu
+
+    loop = tmp_path / "loop.fmu"
+    status = main(["export", "unicycle_tfl_circle", "--container", "--output", str(loop),
+                   "--build-dir", str(fmu_dir)])
+    capsys.readouterr()
+    assert status == 0
+    assert validate_fmu(str(loop)) == []
+    result = simulate_fmu(str(loop), stop_time=1.0, output_interval=0.01)
+    assert {"plant.px", "plant.py", "controller.margin"} <= set(result.dtype.names)
+    ours = _run(str(exported_path(tmp_path, fmu_dir)), fmu_dir, "gauss-seidel")
+    column = ours.columns.index("plant.px")
+    assert abs(result["plant.px"][-1] - ours.rows[100, column]) <= TOLERANCE
+
+
+def exported_path(folder: Path, fmu_dir: Path) -> Path:
+    path = folder / "circle.ssp"
+    export_system("unicycle_tfl_circle", path, build_dir=fmu_dir)
+    return path
