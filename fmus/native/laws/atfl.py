@@ -1,0 +1,49 @@
+"""Native export of the trailer's approximate TFL (controllers/atfl.py TrailerATFL; runtime/law_atfl.c).
+
+``mode`` and ``exact_poles`` are strings, fixed at export: the mode becomes
+``ATFL_MODE`` and the exact law's gains (designed from ``exact_poles``) the
+constant ``K_EXACT``. The chain is the TFL family's with ``r = 4`` and the
+neglected ``L_g L_f^2 alpha`` as a diagnostic; the switching law's scale
+``v_nominal^2 / (wheelbase hitch_length)`` is computed in C from the
+(tunable) parameters, as ``_configure`` computes it.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from ....controllers.atfl import MODES
+from ..components import Source, define, double_array, path_law_source
+from . import tfl
+
+__all__ = ["source", "constants"]
+
+
+def constants(law: Any, vr: Mapping[str, int]) -> str:
+    """What law_atfl.c reads beyond law_tfl.c's: the mode and the exact law's gains."""
+    return "".join([tfl.constants(law, vr),
+                    *(define(f"MODE_{m.upper()}", i) for i, m in enumerate(MODES)),
+                    define("ATFL_MODE", f"MODE_{law.mode.upper()}"),
+                    define("N_EXACT", len(law.k_exact)),
+                    double_array("K_EXACT", law.k_exact)])
+
+
+def designed_gains(law: Any) -> dict[str, float]:
+    """Start values of k1..kr when ``transversal_poles`` or ``_lqr`` designed them."""
+    p = law.params
+    if not (str(p.get("transversal_poles", "")).strip()
+            or str(p.get("transversal_lqr", "")).strip()):
+        return {}
+    return {f"k{i + 1}": float(k) / law.gain_sign for i, k in enumerate(law.k_transversal)}
+
+
+def source(law_class: type, params: Mapping[str, Any], vr: Mapping[str, int]) -> Source:
+    """``model.c``'s part for TrailerATFL."""
+    gains: dict[str, float] = {}
+
+    def constants_and_gains(law: Any, vr: Mapping[str, int]) -> str:
+        gains.update(designed_gains(law))
+        return constants(law, vr)
+
+    found = path_law_source(law_class, params, vr, "law_atfl.c", constants_and_gains)
+    found.start_values.update(gains)
+    return found

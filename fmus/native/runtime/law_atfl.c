@@ -1,0 +1,146 @@
+/* The trailer's approximate TFL: controllers/atfl.py TrailerATFL in C.
+ *
+ * A TransverseFeedbackLaw with r = 4 (law_tfl.c's law) and the mode fixed at
+ * export: approximate (4.12), exact (relative degree 3, gains K_EXACT from
+ * exact_poles) or switching between them with hysteresis on the neglected
+ * L_g L_f^2 alpha. model.c defines, beyond what law_tfl.c reads
+ * (RELATIVE_DEGREE, GAIN_SIGN, OUTPUT_HEADING, GAIN_VRS[]), MODE_APPROXIMATE,
+ * MODE_EXACT, MODE_SWITCHING, ATFL_MODE, N_EXACT, K_EXACT[] and VR_switch_on,
+ * VR_switch_off, VR_wheelbase, VR_hitch_length; the chain's values are
+ * xi_1..xi_4, L_g L_f^2 alpha, L_f^4 alpha, L_g L_f^3 alpha, ds/dX, ds/dY.
+ */
+
+typedef struct {
+    int exact; /* switching: the exact law is in use (Python's _exact) */
+} LawExtra;
+
+#define RATE_LIMITS(v) ((const double *)NULL)
+#define MAX_HOLD 0
+#define law_evaluate path_law_evaluate
+
+#include "path_law.c"
+
+static void atfl_gains(const Values *v, double *k)
+{
+    int i;
+    for (i = 0; i < RELATIVE_DEGREE; i++)
+        k[i] = GAIN_SIGN * v->r[GAIN_VRS[i]];
+}
+
+/* |L_g L_f^2 alpha| is measured against v^2 |grad s| / (l d1) (TrailerATFL._scale). */
+static double atfl_scale(const Values *v)
+{
+    double speed = v->r[VR_v_nominal];
+    return speed * speed / (v->r[VR_wheelbase] * v->r[VR_hitch_length]);
+}
+
+static int atfl_exact(const LawState *s)
+{
+#if ATFL_MODE == MODE_EXACT
+    (void)s;
+    return 1;
+#elif ATFL_MODE == MODE_SWITCHING
+    return s->extra.exact;
+#else
+    (void)s;
+    return 0;
+#endif
+}
+
+/* Checks of _configure the declarations cannot say, in its order. */
+static int family_check(const Values *v, Message *error)
+{
+    double k[RELATIVE_DEGREE], on = v->r[VR_switch_on], off = v->r[VR_switch_off], scale;
+    atfl_gains(v, k);
+    if (!(all_finite(k, RELATIVE_DEGREE) && chain_stable(k, RELATIVE_DEGREE)))
+        return failure(error, "%s: gains do not stabilize the transversal chain; the thesis "
+                       "convention needs k_i %s 0", MODEL_NAME, GAIN_SIGN > 0 ? "<" : ">");
+    if (!(off < on))
+        return failure(error, "%s: switch_off (%g) must be below switch_on (%g)", MODEL_NAME,
+                       off, on);
+    scale = atfl_scale(v);
+    if (!(0.0 < scale && scale < HUGE_VAL))
+        return failure(error, "%s: v_nominal^2 / (wheelbase hitch_length) = %g is out of range "
+                       "(v_nominal = %g, wheelbase = %g, hitch_length = %g)", MODEL_NAME, scale,
+                       v->r[VR_v_nominal], v->r[VR_wheelbase], v->r[VR_hitch_length]);
+    return 0;
+}
+
+static void family_initial_state(const Values *v, double *z) { (void)v; (void)z; }
+
+static void family_advance(const Values *v, double *z, const double *hold, double h)
+{
+    (void)v; (void)z; (void)hold; (void)h;
+}
+
+/* TransverseFeedbackLaw._transversal_command: u = (k . xi - lf_r) / lg_lf, r = len(xi). */
+static void atfl_command(const Values *v, const double *y, const double *xi, const double *k,
+                         int r, double lf_r, double lg_lf, double sx, double sy, Command *cmd)
+{
+    double grad_norm, theta, limit, xi1, v_t, sum, numerator, omega_max = v->r[VR_omega_max];
+    int i;
+    grad_norm = hypot(sx, sy);
+    theta = y[OUTPUT_HEADING];
+    cmd->margin = grad_norm > 0.0 ? fabs(sy * cos(theta) - sx * sin(theta)) / grad_norm : 0.0;
+    limit = v->r[VR_max_approach] * fabs(v->r[VR_v_nominal]) * grad_norm * (k[1] / k[0]);
+    xi1 = clamp(xi[0], -limit, limit);
+    sum = 0.0;
+    for (i = 1; i < r; i++)
+        sum += k[i] * xi[i];
+    v_t = k[0] * xi1 + sum;
+    numerator = v_t - lf_r;
+    cmd->omega = lg_lf != 0.0 ? numerator / lg_lf : copysign(omega_max, numerator);
+    cmd->n_rates = 0;
+    snprintf(cmd->margin_note, sizeof cmd->margin_note,
+             "heading nearly normal to the path (margin %.3g < margin_warn %g, L_g L_f^%d alpha "
+             "= %.3g); omega limited to +-%g", cmd->margin, v->r[VR_margin_warn], r - 1, lg_lf,
+             omega_max);
+}
+
+static int family_control(LawState *s, const Values *v, double t, const double *y,
+                          const double *z, const double *values, double eta1, Command *cmd,
+                          Message *error)
+{
+    double k[RELATIVE_DEGREE], neglected = values[RELATIVE_DEGREE],
+           lf_r = values[DIAGNOSTIC_COUNT], lg_lf = values[DIAGNOSTIC_COUNT + 1],
+           sx = values[DIAGNOSTIC_COUNT + 2], sy = values[DIAGNOSTIC_COUNT + 3];
+    (void)t; (void)z; (void)eta1; (void)error;
+#if ATFL_MODE == MODE_SWITCHING
+    {
+        double level = fabs(neglected) / (atfl_scale(v) * fmax(hypot(sx, sy), 1e-300));
+        if (s->extra.exact && level < v->r[VR_switch_off])
+            s->extra.exact = 0;
+        else if (!s->extra.exact && level > v->r[VR_switch_on])
+            s->extra.exact = 1;
+    }
+#endif
+    if (atfl_exact(s)) { /* relative degree 3: xi3' = L_f^3 alpha + L_g L_f^2 alpha u */
+        atfl_command(v, y, values, K_EXACT, N_EXACT, values[N_EXACT], neglected, sx, sy, cmd);
+        return 0;
+    }
+    atfl_gains(v, k);
+    atfl_command(v, y, values, k, RELATIVE_DEGREE, lf_r, lg_lf, sx, sy, cmd);
+    return 0;
+}
+
+static void family_escape_rates(const Values *v, const double *z, Command *cmd)
+{
+    (void)v; (void)z;
+    cmd->n_rates = 0;
+}
+
+static void family_outputs(LawState *s, const Values *v, const double *y, const double *z,
+                           const double *diagnostics, double eta1, const Command *cmd,
+                           double tube, double *out)
+{
+    int i, n = 0;
+    (void)y; (void)z; (void)eta1; (void)tube;
+    out[n++] = v->r[VR_v_nominal];
+    out[n++] = cmd->omega;
+    for (i = 0; i < RELATIVE_DEGREE; i++)
+        out[n++] = diagnostics[i];
+    out[n++] = cmd->margin;
+    for (i = RELATIVE_DEGREE; i < DIAGNOSTIC_COUNT; i++)
+        out[n++] = diagnostics[i];
+    out[n++] = atfl_exact(s) ? 1.0 : 0.0;
+}
