@@ -61,27 +61,21 @@ def _parameter_values(ssd: etree._Element, component: str) -> list[etree._Elemen
 
 
 def _rewrite(ssd: etree._Element, component: str, model: str, types: Mapping[str, str],
-             values: Mapping[str, Any], overrides: Mapping[str, Any]) -> list[str]:
-    """Drop the fixed parameters of ``component`` from the SSD, write the overrides in."""
+             starts: Mapping[str, str]) -> list[str]:
+    """Drop the fixed parameters of ``component`` from the SSD; the others get the
+    native FMU's start values (the ``--set`` values, and gains designed at export)."""
     fixed = []
     for parameter in _parameter_values(ssd, component):
         name = parameter.get("name")
         if name in types and fixed_at_export(name, types[name]):
             parameter.getparent().remove(parameter)
             fixed.append(name)
-        elif name in overrides:
-            value = parameter[0]
-            value.set("value", _ssv_text(values[name]))
+        elif starts.get(name) is not None:
+            parameter[0].set("value", starts[name])
     component_node = ssd.xpath("//ssd:Component[@name=$name]", name=component,
                                namespaces={"ssd": _SSD})[0]
     component_node.set("source", f"resources/{model}.fmu")
     return fixed
-
-
-def _ssv_text(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return repr(value) if isinstance(value, float) else str(value)
 
 
 def export_system(target: str, output: Path | str,
@@ -134,9 +128,13 @@ def export_system(target: str, output: Path | str,
             started = time.perf_counter()
             path = export_fmu(md.modelName, values, stage / f"{md.modelName}.fmu")
             report.seconds[component.name] = time.perf_counter() - started
-            mine = {v: value for (c, v), value in overrides.items() if c == component.name}
-            report.fixed[component.name] = _rewrite(ssd, component.name, md.modelName, types,
-                                                    values, mine)
+            native = read_model_description(str(path), validate=False)
+            starts = {v.name: v.start for v in native.modelVariables
+                      if v.causality == "parameter"}
+            fixed = _rewrite(ssd, component.name, md.modelName, types, starts)
+            fixed += [v for (c, v), _ in overrides.items() if c == component.name
+                      and v in types and fixed_at_export(v, types[v]) and v not in fixed]
+            report.fixed[component.name] = fixed
             fmus[f"{md.modelName}.fmu"] = path
         ssd_path = stage / "SystemStructure.ssd"
         ssd.write(str(ssd_path), xml_declaration=True, encoding="UTF-8")

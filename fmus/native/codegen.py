@@ -70,13 +70,16 @@ def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Ex
                                      optimizations="basic")
     printer = _Printer()
     lines = [f"static void {name}(const double *in, double *out)", "{"]
-    for k in range(len(args)):
-        lines.append(f"    const double a{k} = in[{k}];")
+    used = set().union(*(sympy.sympify(v).free_symbols for _, v in temporaries),
+                       *(sympy.sympify(v).free_symbols for v in reduced))
+    for k, symbol in enumerate(renamed.values()):
+        if symbol in used:  # an argument the expressions do not use is not read
+            lines.append(f"    const double a{k} = in[{k}];")
     for symbol, value in temporaries:
         lines.append(f"    const double {symbol} = {_print(printer, value, what)};")
     for k, value in enumerate(reduced):
         lines.append(f"    out[{k}] = {_print(printer, value, what)};")
-    if not args:
+    if not used & set(renamed.values()):
         lines.append("    (void)in;")
     lines.append("}")
     return "\n".join(lines) + "\n"

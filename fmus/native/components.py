@@ -62,12 +62,12 @@ def _define(name: str, value: Any) -> str:
 
 def _int_array(name: str, values: list[int]) -> str:
     body = ", ".join(str(int(v)) for v in values) if values else "0"
-    return f"static const int {name}[] = {{{body}}};\n"
+    return f"static const int {name}[] MAYBE_UNUSED = {{{body}}};\n"
 
 
 def _double_array(name: str, values) -> str:
     values = list(values)
-    return f"static const double {name}[] = {c_array(values if values else [0.0])};\n"
+    return f"static const double {name}[] MAYBE_UNUSED = {c_array(values if values else [0.0])};\n"
 
 
 def _wrapper(name: str, raw: str, n_args: int, params: list[int], n_out: int,

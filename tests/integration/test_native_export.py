@@ -21,6 +21,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 import c_host
+import native_fmus
 from pathfollow.cli import main
 from pathfollow.export import ExportError, export_system
 from pathfollow.scenarios import open_target, scenario_names
@@ -112,6 +113,16 @@ def test_native_fmus_validate_and_keep_the_interface(scenario, exported, fmu_dir
             names = archive.namelist()
             xml = archive.read("modelDescription.xml").decode()
         assert "sources/model.c" in names
+        # A source FMU: sources/ alone builds, warning-free, with the FMI headers.
+        sources = tmp_path / f"{md.modelName}-sources"
+        with zipfile.ZipFile(native) as archive:
+            archive.extractall(sources, [n for n in names if n.startswith("sources/")])
+        built = subprocess.run(
+            [native_fmus.require_compiler(), "-c", "-std=c99", "-O1", "-Wall", "-Wextra",
+             "-pedantic", "-Werror", "-I", str(native_fmus.HEADERS),
+             str(sources / "sources" / "model.c"), "-o", str(sources / "model.o")],
+            capture_output=True, text=True)
+        assert built.returncode == 0, built.stderr[-2000:]
         assert '<File name="model.c"' in xml  # a source FMU
 
 
@@ -166,6 +177,18 @@ def test_native_lifecycle(host, car_loop, component, input_name, parameter):
     assert not result.failed(), result.failed()
     assert result.checks["get_real_bad_vr"].status == c_host.ERROR
     assert result.checks["nan_input_step"].status in (c_host.DISCARD, c_host.ERROR)
+
+
+def test_designed_gains_are_exported_as_the_gains_start_values(tmp_path, fmu_dir):
+    """Poles are fixed at export; the gains they give are the native law's (tunable) gains."""
+    design = {("controller", "transversal_poles"): "-1, -4"}
+    ssp = tmp_path / "poles.ssp"
+    report = export_system("unicycle_tfl_circle", ssp, design, build_dir=fmu_dir)
+    assert "transversal_poles" in report.fixed["controller"]
+    native = _numeric(_run(str(ssp), fmu_dir, "gauss-seidel"))
+    with open_target("unicycle_tfl_circle", fmu_dir) as opened:
+        python = simulate(opened.system, opened.fmus, RunOptions(overrides=design))
+    assert np.abs(native[1] - _numeric(python)[1]).max() <= TOLERANCE
 
 
 def test_resultant_forms_are_refused_in_one_line(tmp_path, capsys, fmu_dir):

@@ -27,21 +27,12 @@ def constants(law: Any, vr: Mapping[str, int]) -> str:
                     double_array("K_EXACT", law.k_exact)])
 
 
-def designed_gains(law: Any) -> dict[str, float]:
-    """Start values of k1..kr when ``transversal_poles`` or ``_lqr`` designed them."""
-    p = law.params
-    if not (str(p.get("transversal_poles", "")).strip()
-            or str(p.get("transversal_lqr", "")).strip()):
-        return {}
-    return {f"k{i + 1}": float(k) / law.gain_sign for i, k in enumerate(law.k_transversal)}
-
-
 def source(law_class: type, params: Mapping[str, Any], vr: Mapping[str, int]) -> Source:
     """``model.c``'s part for TrailerATFL."""
     gains: dict[str, float] = {}
 
     def constants_and_gains(law: Any, vr: Mapping[str, int]) -> str:
-        gains.update(designed_gains(law))
+        gains.update(tfl.designed_gains(law))
         return constants(law, vr)
 
     found = path_law_source(law_class, params, vr, "law_atfl.c", constants_and_gains)

@@ -1,11 +1,11 @@
 """Native export of the fixed-speed TFL laws (controllers/tfl.py; runtime/law_tfl.c)."""
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 from ..components import Source, define, int_array, path_law_source
 
-__all__ = ["source", "constants"]
+__all__ = ["source", "constants", "designed_gains"]
 
 
 def constants(law: Any, vr: Mapping[str, int]) -> str:
@@ -18,6 +18,31 @@ def constants(law: Any, vr: Mapping[str, int]) -> str:
                     int_array("GAIN_VRS", [vr[f"k{i + 1}"] for i in range(r)])])
 
 
+def designed_gains(law: Any, kind: str = "transversal",
+                   names: Sequence[str] | None = None) -> dict[str, float]:
+    """Start values of the named gains when ``<kind>_poles`` or ``<kind>_lqr`` designed them.
+
+    The design strings are fixed at export; the native law reads its gains
+    from the (tunable) named parameters, so the designed gains become their
+    start values, in the thesis's sign convention of the named gains.
+    """
+    p = law.params
+    if not (str(p.get(f"{kind}_poles", "")).strip() or str(p.get(f"{kind}_lqr", "")).strip()):
+        return {}
+    gains = law.k_transversal if kind == "transversal" else law.k_tangential
+    names = names or [f"k{i + 1}" for i in range(len(gains))]
+    sign = getattr(law, "gain_sign", 1)
+    return {name: float(k) / sign for name, k in zip(names, gains)}
+
+
 def source(law_class: type, params: Mapping[str, Any], vr: Mapping[str, int]) -> Source:
     """``model.c``'s part for a TransverseFeedbackLaw."""
-    return path_law_source(law_class, params, vr, "law_tfl.c", constants)
+    gains: dict[str, float] = {}
+
+    def constants_and_gains(law: Any, vr: Mapping[str, int]) -> str:
+        gains.update(designed_gains(law))
+        return constants(law, vr)
+
+    found = path_law_source(law_class, params, vr, "law_tfl.c", constants_and_gains)
+    found.start_values.update(gains)
+    return found

@@ -24,6 +24,13 @@
 
 #include "fmi2Functions.h"
 
+/* The runtime is a library of static helpers; a model uses only some of them. */
+#if defined(__GNUC__)
+#define MAYBE_UNUSED __attribute__((unused))
+#else
+#define MAYBE_UNUSED
+#endif
+
 typedef enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN, TYPE_STRING } VariableType;
 typedef enum {
     CAUSALITY_PARAMETER, /* tunable before initialization ends */
@@ -51,7 +58,7 @@ typedef struct {
     char text[NOTES_SIZE];
 } Notes;
 
-static void note(Notes *notes, const char *format, ...)
+static MAYBE_UNUSED void note(Notes *notes, const char *format, ...)
 {
     size_t used = strlen(notes->text);
     va_list args;
@@ -72,7 +79,7 @@ typedef struct {
     char text[MESSAGE_SIZE];
 } Message;
 
-static int failure(Message *message, const char *format, ...)
+static MAYBE_UNUSED int failure(Message *message, const char *format, ...)
 {
     va_list args;
     va_start(args, format);
@@ -81,7 +88,7 @@ static int failure(Message *message, const char *format, ...)
     return -1;
 }
 
-static int all_finite(const double *values, int n)
+static MAYBE_UNUSED int all_finite(const double *values, int n)
 {
     int k;
     for (k = 0; k < n; k++)

@@ -69,7 +69,7 @@ static int controller_evaluate(Model *m, Values *v, const Logger *log, int at_st
         Message why;
         if (check_declared(v, &why) != 0 || family_check(v, &why) != 0) {
             m->build_failed = 1;
-            snprintf(m->build_error.text, MESSAGE_SIZE, "invalid parameters: %s", why.text);
+            snprintf(m->build_error.text, MESSAGE_SIZE, "invalid parameters: %.480s", why.text);
             say(log, fmi2Error, "%s", m->build_error.text);
             return -1;
         }

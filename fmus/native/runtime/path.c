@@ -23,7 +23,7 @@ typedef struct {
 } Projection;
 
 /* Python's float modulo: the result has the sign of b. */
-static double py_mod(double a, double b)
+static MAYBE_UNUSED double py_mod(double a, double b)
 {
     double r = fmod(a, b);
     if (r != 0.0 && ((r < 0.0) != (b < 0.0)))
@@ -31,7 +31,7 @@ static double py_mod(double a, double b)
     return r;
 }
 
-static double path_wrap(double l)
+static MAYBE_UNUSED double path_wrap(double l)
 {
 #if PATH_CLOSED
     return PATH_L0 + py_mod(l - PATH_L0, PATH_L1 - PATH_L0);
@@ -41,7 +41,7 @@ static double path_wrap(double l)
 }
 
 /* The 8 numbers of Path._eval at l (wrapped); 0, or -1 if not finite. */
-static int path_eval(double l, double *out, Message *error)
+static MAYBE_UNUSED int path_eval(double l, double *out, Message *error)
 {
     double in[1];
     in[0] = path_wrap(l);
@@ -52,7 +52,7 @@ static int path_eval(double l, double *out, Message *error)
     return 0;
 }
 
-static int path_checked_speed(double l, double *speed, Message *error)
+static MAYBE_UNUSED int path_checked_speed(double l, double *speed, Message *error)
 {
     double in[1];
     in[0] = l;
@@ -62,7 +62,7 @@ static int path_checked_speed(double l, double *speed, Message *error)
     return 0;
 }
 
-static int path_gl8(double a, double b, double *value, Message *error)
+static MAYBE_UNUSED int path_gl8(double a, double b, double *value, Message *error)
 {
     double d = b - a, total = 0.0, speed;
     int k;
@@ -77,7 +77,7 @@ static int path_gl8(double a, double b, double *value, Message *error)
 
 /* Integral of |sigma'| over [a, b] outside the table (open paths beyond their ends):
  * adaptive Gauss-Legendre, halving until two levels agree to 1e-13. */
-static int path_quad(double a, double b, double *value, Message *error)
+static MAYBE_UNUSED int path_quad(double a, double b, double *value, Message *error)
 {
     int pieces, k;
     double previous = 0.0;
@@ -100,7 +100,7 @@ static int path_quad(double a, double b, double *value, Message *error)
     return 0;
 }
 
-static int path_table_integral(double l, double *value, Message *error)
+static MAYBE_UNUSED int path_table_integral(double l, double *value, Message *error)
 {
     /* bisect_right(tab, l) - 1, clamped to a piece */
     int lo = 0, hi = PATH_TAB_N, j;
@@ -136,7 +136,7 @@ static int path_table_integral(double l, double *value, Message *error)
 }
 
 /* Path.arc_length: eta1 = g(l) of eq. (3.20), unwrapped for closed paths. */
-static int path_arc_length(double l, double *value, Message *error)
+static MAYBE_UNUSED int path_arc_length(double l, double *value, Message *error)
 {
 #if PATH_CLOSED
     double period = PATH_L1 - PATH_L0;
@@ -168,7 +168,7 @@ static int path_arc_length(double l, double *value, Message *error)
 }
 
 /* Path.tube_margin: 1 - kappa d at the closest point sigma(l) of (px, py). */
-static int path_tube_margin(double l, double px, double py, double *value, Message *error)
+static MAYBE_UNUSED int path_tube_margin(double l, double px, double py, double *value, Message *error)
 {
     double v[8], speed2;
     if (path_eval(l, v, error) != 0)
@@ -178,7 +178,7 @@ static int path_tube_margin(double l, double px, double py, double *value, Messa
     return 0;
 }
 
-static int path_phi(double l, double px, double py, double *phi, double *dphi, Message *error)
+static MAYBE_UNUSED int path_phi(double l, double px, double py, double *phi, double *dphi, Message *error)
 {
     double v[8], ex, ey;
     if (path_eval(l, v, error) != 0)
@@ -190,7 +190,7 @@ static int path_phi(double l, double px, double py, double *phi, double *dphi, M
     return 0;
 }
 
-static int path_result(double l, double px, double py, int converged, Projection *out,
+static MAYBE_UNUSED int path_result(double l, double px, double py, int converged, Projection *out,
                        Message *error)
 {
     double v[8];
@@ -204,7 +204,7 @@ static int path_result(double l, double px, double py, int converged, Projection
     return 0;
 }
 
-static int path_dist2(double l, double px, double py, double *value, Message *error)
+static MAYBE_UNUSED int path_dist2(double l, double px, double py, double *value, Message *error)
 {
     double v[8];
     if (path_eval(l, v, error) != 0)
@@ -214,7 +214,7 @@ static int path_dist2(double l, double px, double py, double *value, Message *er
 }
 
 /* _end_point: 1 found, 0 not, -1 error. */
-static int path_end_point(double px, double py, double guess, double beyond, Projection *out,
+static MAYBE_UNUSED int path_end_point(double px, double py, double guess, double beyond, Projection *out,
                           Message *error)
 {
     double end = beyond < PATH_L0 ? PATH_L0 : PATH_L1, v[8], phi;
@@ -236,7 +236,7 @@ static int path_end_point(double px, double py, double guess, double beyond, Pro
 }
 
 /* _newton, warm-started: 1 found, 0 not trusted (use the global search), -1 error. */
-static int path_newton(double px, double py, double guess, Projection *out, Message *error)
+static MAYBE_UNUSED int path_newton(double px, double py, double guess, Projection *out, Message *error)
 {
     double h = PATH_H, l = guess;
     int k;
@@ -275,7 +275,7 @@ static int path_newton(double px, double py, double guess, Projection *out, Mess
 }
 
 /* _bracketed_newton: root of phi in [lo, hi] with phi(lo) < 0 < phi(hi). */
-static int path_bracketed(double px, double py, double lo, double hi, double tol, double *root,
+static MAYBE_UNUSED int path_bracketed(double px, double py, double lo, double hi, double tol, double *root,
                           int *converged, Message *error)
 {
     double l = 0.5 * (lo + hi);
@@ -311,7 +311,7 @@ static int path_bracketed(double px, double py, double lo, double hi, double tol
 /* Minimum of the squared distance on [a, b] by golden-section search (where
  * phi has no sign change in the cell; SciPy's bounded Brent in Python), then
  * polished by Newton on phi as Path._polish does. */
-static int path_minimize(double px, double py, double a, double b, double tol, Projection *out,
+static MAYBE_UNUSED int path_minimize(double px, double py, double a, double b, double tol, Projection *out,
                          Message *error)
 {
     const double ratio = 0.6180339887498949;
@@ -362,7 +362,7 @@ static int path_minimize(double px, double py, double a, double b, double tol, P
 }
 
 /* _refine: local minimum of the distance on [a, b] (one or two cells). */
-static int path_refine(double px, double py, double a, double b, Projection *best,
+static MAYBE_UNUSED int path_refine(double px, double py, double a, double b, Projection *best,
                        Message *error)
 {
     double tol = 1e-14 * fmax(1.0, fmax(fabs(a), fabs(b))), pa, pb, dummy;
@@ -406,7 +406,7 @@ static int path_refine(double px, double py, double a, double b, Projection *bes
 }
 
 /* _global: refine the best sample minima of the grid. */
-static int path_global(double px, double py, int has_guess, double guess, Projection *out,
+static MAYBE_UNUSED int path_global(double px, double py, int has_guess, double guess, Projection *out,
                        Message *error)
 {
     int n = PATH_CLOSED ? PATH_CELLS : PATH_CELLS + 1, best_i[GLOBAL_CANDIDATES], found = 0, i, k;
@@ -470,7 +470,7 @@ static int path_global(double px, double py, int has_guess, double guess, Projec
 }
 
 /* Path.project: warm-started Newton, else the global search. */
-static int path_project(double px, double py, int has_guess, double guess, Projection *out,
+static MAYBE_UNUSED int path_project(double px, double py, int has_guess, double guess, Projection *out,
                         Message *error)
 {
     if (!(isfinite(px) && isfinite(py)))

@@ -7,7 +7,7 @@ typedef struct {
 } Alarm;
 
 /* Alarm.update: log when the condition starts; re-arm once it has cleared. */
-static int alarm_update(Alarm *a, int active, int cleared)
+static MAYBE_UNUSED int alarm_update(Alarm *a, int active, int cleared)
 {
     if (active && !a->raised) {
         a->raised = 1;
@@ -25,7 +25,7 @@ typedef struct {
 } Episodes;
 
 /* Episodes.update: log the 1st, 10th, 100th, ... episode. */
-static int episodes_update(Episodes *e, int active)
+static MAYBE_UNUSED int episodes_update(Episodes *e, int active)
 {
     int report = 0;
     if (active) {
@@ -43,14 +43,14 @@ static int episodes_update(Episodes *e, int active)
 }
 
 /* saturate: clip to [-limit, limit]; NaN (no command) becomes 0. */
-static double saturate(double value, double limit)
+static MAYBE_UNUSED double saturate(double value, double limit)
 {
     if (isnan(value))
         return 0.0;
     return fmin(fmax(value, -limit), limit);
 }
 
-static double clamp(double value, double low, double high)
+static MAYBE_UNUSED double clamp(double value, double low, double high)
 {
     /* Python's min(max(value, low), high), NaN included */
     double m = value > low ? value : (low > value ? low : value);
@@ -58,7 +58,7 @@ static double clamp(double value, double low, double high)
 }
 
 /* limit_steering: cut the rate towards phi_max near it; returns whether it acted. */
-static int limit_steering(double phi, double *omega, double phi_max)
+static MAYBE_UNUSED int limit_steering(double phi, double *omega, double phi_max)
 {
     double upper = (phi_max - phi) / STEERING_TIME, lower = (-phi_max - phi) / STEERING_TIME;
     double limited = clamp(*omega, lower, upper);
@@ -68,7 +68,7 @@ static int limit_steering(double phi, double *omega, double phi_max)
 }
 
 /* damped_solve: D u = w for a 2x2 D, damped least squares where nearly singular. */
-static void damped_solve(const double d[4], const double w[2], double margin_warn, double *u1,
+static MAYBE_UNUSED void damped_solve(const double d[4], const double w[2], double margin_warn, double *u1,
                          double *u2, double *margin)
 {
     double a = d[0], b = d[1], c = d[2], e = d[3];
@@ -99,7 +99,7 @@ typedef struct {
 } CommandLimits;
 
 /* CommandLimits.apply: omega and the rates clipped, then the steering limit. */
-static void limits_apply(CommandLimits *lim, const double *y, double omega_max,
+static MAYBE_UNUSED void limits_apply(CommandLimits *lim, const double *y, double omega_max,
                          const double *rate_limits, int n_rates, double phi_max, int steering,
                          double *omega, double *rates, Notes *notes)
 {
@@ -145,7 +145,7 @@ static void limits_apply(CommandLimits *lim, const double *y, double omega_max,
 }
 
 /* Whether the chain z^(r) = k . z is stable (Routh-Hurwitz of s^r - k_r s^(r-1) - ... - k_1). */
-static int chain_stable(const double *k, int r)
+static MAYBE_UNUSED int chain_stable(const double *k, int r)
 {
     double a0 = -k[0], a1 = r > 1 ? -k[1] : 0.0, a2 = r > 2 ? -k[2] : 0.0,
            a3 = r > 3 ? -k[3] : 0.0;
