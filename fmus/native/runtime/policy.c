@@ -116,7 +116,7 @@ static MAYBE_UNUSED void limits_apply(CommandLimits *lim, const double *y, doubl
         size_t used = 0;
         listing[0] = '\0';
         for (k = 0; k <= n_rates; k++) {
-            char name[8];
+            char name[16];
             double raw = k < n_rates ? rates[k] : *omega;
             double bound = k < n_rates ? rate_limits[k] : omega_max;
             if (k < n_rates)
