@@ -19,13 +19,7 @@ typedef struct {
 #define law_evaluate path_law_evaluate
 
 #include "path_law.c"
-
-static void atfl_gains(const Values *v, double *k)
-{
-    int i;
-    for (i = 0; i < RELATIVE_DEGREE; i++)
-        k[i] = GAIN_SIGN * v->r[GAIN_VRS[i]];
-}
+#include "transversal.c"
 
 /* |L_g L_f^2 alpha| is measured against v^2 |grad s| / (l d1) (TrailerATFL._scale). */
 static double atfl_scale(const Values *v)
@@ -50,11 +44,9 @@ static int atfl_exact(const LawState *s)
 /* Checks of _configure the declarations cannot say, in its order. */
 static int family_check(const Values *v, Message *error)
 {
-    double k[RELATIVE_DEGREE], on = v->r[VR_switch_on], off = v->r[VR_switch_off], scale;
-    atfl_gains(v, k);
-    if (!(all_finite(k, RELATIVE_DEGREE) && chain_stable(k, RELATIVE_DEGREE)))
-        return failure(error, "%s: gains do not stabilize the transversal chain; the thesis "
-                       "convention needs k_i %s 0", MODEL_NAME, GAIN_SIGN > 0 ? "<" : ">");
+    double on = v->r[VR_switch_on], off = v->r[VR_switch_off], scale;
+    if (tfl_check_gains(v, error) != 0)
+        return -1;
     if (!(off < on))
         return failure(error, "%s: switch_off (%g) must be below switch_on (%g)", MODEL_NAME,
                        off, on);
@@ -71,30 +63,6 @@ static void family_initial_state(const Values *v, double *z) { (void)v; (void)z;
 static void family_advance(const Values *v, double *z, const double *hold, double h)
 {
     (void)v; (void)z; (void)hold; (void)h;
-}
-
-/* TransverseFeedbackLaw._transversal_command: u = (k . xi - lf_r) / lg_lf, r = len(xi). */
-static void atfl_command(const Values *v, const double *y, const double *xi, const double *k,
-                         int r, double lf_r, double lg_lf, double sx, double sy, Command *cmd)
-{
-    double grad_norm, theta, limit, xi1, v_t, sum, numerator, omega_max = v->r[VR_omega_max];
-    int i;
-    grad_norm = hypot(sx, sy);
-    theta = y[OUTPUT_HEADING];
-    cmd->margin = grad_norm > 0.0 ? fabs(sy * cos(theta) - sx * sin(theta)) / grad_norm : 0.0;
-    limit = v->r[VR_max_approach] * fabs(v->r[VR_v_nominal]) * grad_norm * (k[1] / k[0]);
-    xi1 = clamp(xi[0], -limit, limit);
-    sum = 0.0;
-    for (i = 1; i < r; i++)
-        sum += k[i] * xi[i];
-    v_t = k[0] * xi1 + sum;
-    numerator = v_t - lf_r;
-    cmd->omega = lg_lf != 0.0 ? numerator / lg_lf : copysign(omega_max, numerator);
-    cmd->n_rates = 0;
-    snprintf(cmd->margin_note, sizeof cmd->margin_note,
-             "heading nearly normal to the path (margin %.3g < margin_warn %g, L_g L_f^%d alpha "
-             "= %.3g); omega limited to +-%g", cmd->margin, v->r[VR_margin_warn], r - 1, lg_lf,
-             omega_max);
 }
 
 static int family_control(LawState *s, const Values *v, double t, const double *y,
@@ -115,11 +83,12 @@ static int family_control(LawState *s, const Values *v, double t, const double *
     }
 #endif
     if (atfl_exact(s)) { /* relative degree 3: xi3' = L_f^3 alpha + L_g L_f^2 alpha u */
-        atfl_command(v, y, values, K_EXACT, N_EXACT, values[N_EXACT], neglected, sx, sy, cmd);
+        transversal_command(v, y, values, K_EXACT, N_EXACT, values[N_EXACT], neglected, sx,
+                            sy, cmd);
         return 0;
     }
-    atfl_gains(v, k);
-    atfl_command(v, y, values, k, RELATIVE_DEGREE, lf_r, lg_lf, sx, sy, cmd);
+    tfl_gains(v, k);
+    transversal_command(v, y, values, k, RELATIVE_DEGREE, lf_r, lg_lf, sx, sy, cmd);
     return 0;
 }
 
