@@ -66,8 +66,9 @@ def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Ex
             names = ", ".join(sorted(str(s) for s in extra))
             raise ExportError(f"{what}: the expressions use {names}, which the native law "
                               "does not supply")
-    temporaries, reduced = sympy.cse(exprs, symbols=sympy.numbered_symbols("t"),
-                                     optimizations="basic")
+    # No "basic" optimizations (factor_terms): on the trailer's chain they cost
+    # seconds of every export for a fifth fewer operations; lambdify's cse has none.
+    temporaries, reduced = sympy.cse(exprs, symbols=sympy.numbered_symbols("t"))
     printer = _Printer()
     lines = [f"static void {name}(const double *in, double *out)", "{"]
     for k in range(len(args)):
