@@ -119,7 +119,7 @@ static int family_control(LawState *s, const Values *v, double t, const double *
 {
     const double *xi = values, *eta_rest = values + RELATIVE_DEGREE,
                  *b = values + DIAGNOSTIC_COUNT;
-    double k[N_TRANSVERSAL_GAINS], d[4], w[2], tangential, sum, u1, omega, margin;
+    double k[N_TRANSVERSAL_GAINS], d[4], w[2], tangential = 0.0, sum, u1, omega, margin;
     int i;
     (void)s; (void)y;
     if (dtfl_tangential(v, t, eta1, eta_rest, &tangential, error) != 0)
