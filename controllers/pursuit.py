@@ -38,6 +38,7 @@ from typing import Any, Callable, Mapping, Sequence
 import sympy
 
 from ..plants.car import CAR
+from .compiled import lambdify_math
 from .errors import ParameterError, error_text
 from .expressions import parse_expression
 from .geometric import GeometricPathLaw, PathFrame, wrap_angle
@@ -110,7 +111,7 @@ class SteeringAngleLaw(GeometricPathLaw):
                 # A constant is checked now: bad input, not a failed first step.
                 raise ParameterError(f"{self.model_name}: speed_ref = {text!r} is not a "
                                      "finite real number")
-            return sympy.lambdify(sympy.symbols("t eta1", real=True), expr, modules="math")
+            return lambdify_math(sympy.symbols("t eta1", real=True), expr, cse=False)
 
     def _speed_ref(self, t: float, eta1: float) -> float:
         try:

@@ -25,6 +25,7 @@ from typing import Any, Mapping, Sequence
 import sympy
 
 from ..plants.unicycle import UNICYCLE
+from .compiled import lambdify_math
 from .errors import ParameterError, PathError, error_text
 from .expressions import DerivativeBudget, differentiate, parse_expression
 from .law import POSITIVE, ControlLaw, Evaluation, LawOutput, LawParameter, symbolic_work
@@ -81,7 +82,7 @@ class UnicycleTracking(ControlLaw):
                 budget = DerivativeBudget(name)
                 d1 = differentiate(e, t, budget=budget)
                 exprs += [e, d1, differentiate(d1, t, budget=budget)]
-            self._reference = sympy.lambdify([t], exprs, modules="math", cse=True)
+            self._reference = lambdify_math([t], exprs)
         self.k_x, self.k_y, self.k_theta = (float(p[k]) for k in ("k_x", "k_y", "k_theta"))
         self.omega_max = float(p["omega_max"])
         self._limits = CommandLimits(self.omega_max)
