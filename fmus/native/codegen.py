@@ -36,7 +36,7 @@ class _Printer(C99CodePrinter):
 
 
 def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Expr],
-               what: str) -> str:
+               what: str, cse: bool = True) -> str:
     """Return C source of ``static void name(const double *in, double *out)``.
 
     Parameters
@@ -49,6 +49,10 @@ def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Ex
         ``out[k]`` is ``exprs[k]``; every free symbol must be in ``args``.
     what : str
         What the expressions are, for the error message.
+    cse : bool
+        Share common subexpressions, as ``lambdify(..., cse=True)`` does;
+        False prints each expression whole, as ``lambdify``'s default (the
+        same operations in the same order as a Python function compiled so).
 
     Raises
     ------
@@ -68,7 +72,8 @@ def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Ex
                               "does not supply")
     # No "basic" optimizations (factor_terms): on the trailer's chain they cost
     # seconds of every export for a fifth fewer operations; lambdify's cse has none.
-    temporaries, reduced = sympy.cse(exprs, symbols=sympy.numbered_symbols("t"))
+    temporaries, reduced = (sympy.cse(exprs, symbols=sympy.numbered_symbols("t")) if cse
+                            else ([], exprs))
     printer = _Printer()
     lines = [f"static void {name}(const double *in, double *out)", "{"]
     used = set().union(*(sympy.sympify(v).free_symbols for _, v in temporaries),

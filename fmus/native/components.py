@@ -216,7 +216,8 @@ def _path_tables(path: Any) -> str:
     args, exprs = symbolic_source(path._f)
     code.append(c_function("path_curve", args, exprs, "path_x, path_y"))
     args, exprs = symbolic_source(path._speed_f)
-    code.append(c_function("path_speed", args, exprs, "|sigma'|"))
+    # without cse, as Path compiles it: the same operations as the Python arc length
+    code.append(c_function("path_speed", args, exprs, "|sigma'|", cse=False))
     return "".join(code)
 
 
