@@ -5,6 +5,11 @@ CarStanley (runtime/law_steering.c), on the path frame of runtime/geometric.c
 and the path of runtime/path.c. Fixed at export: the curve (its tables and
 printed derivatives), ``switching``, ``speed_ref`` (printed from the
 expression the Python law lambdifies). Every number stays a parameter.
+
+The symbolic pieces are printed with the common subexpressions the Python
+functions were compiled with (the path's jet: ``cse=True``; ``speed_ref``:
+none), and runtime/geometric.c computes ``math.hypot`` as CPython does: the
+native and Python runs of a scenario agree bit for bit.
 """
 from __future__ import annotations
 
@@ -25,7 +30,7 @@ def _path(law: Any) -> str:
     """The path's run-time tables and Path.curve_jet(l, 2), as GeometricPathLaw.frame reads it."""
     args, exprs = symbolic_source(law.path.jet_function(2))
     return _path_tables(law.path) + c_function("geo_curve_jet", args, exprs,
-                                               "the path's derivatives up to order 2")
+                                               "the path's derivatives up to order 2", cse=True)
 
 
 def source(law_class: type, params: Mapping[str, Any], vr: Mapping[str, int]) -> Source:
@@ -41,7 +46,7 @@ def source(law_class: type, params: Mapping[str, Any], vr: Mapping[str, int]) ->
         code = [interface(law, vr, n_z=len(law.state_names)),
                 define("STEERING_LAW", _STEERING[name]),
                 define("PLANT_STEERING", law.plant.steering), _path(law),
-                c_function("speed_reference", args, exprs, "speed_ref")]
+                c_function("speed_reference", args, exprs, "speed_ref", cse=False)]
         runtime.append("law_steering.c")
     else:
         raise ExportError(f"{law_class.model_name}: no native version of this law yet")

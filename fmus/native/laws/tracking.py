@@ -1,8 +1,9 @@
-"""Native export of Kanayama's trajectory tracking (controllers/tracking.py; runtime/law_tracking.c).
+"""Native export of Kanayama's tracking law (controllers/tracking.py, runtime/law_tracking.c).
 
 ``ref_x`` and ``ref_y`` are fixed at export: the reference and its first two
-derivatives are printed from the expressions the Python law lambdifies. The
-gains and ``omega_max`` stay parameters (read at each evaluation).
+derivatives are printed from the expressions the Python law lambdifies, with
+its common subexpressions (``cse=True``): the same operations in the same
+order. The gains and ``omega_max`` stay parameters (read at each evaluation).
 """
 from __future__ import annotations
 
@@ -32,5 +33,5 @@ def source(law_class: type, params: Mapping[str, Any], vr: Mapping[str, int]) ->
     args, exprs = symbolic_source(law._reference)
     code = [interface(law, vr),
             c_function("tracking_reference", args, exprs,
-                       "ref_x, ref_y and their first two derivatives")]
+                       "ref_x, ref_y and their first two derivatives", cse=True)]
     return Source("".join(code), ["policy.c", "law_tracking.c", "controller.c"])

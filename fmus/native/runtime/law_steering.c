@@ -63,7 +63,7 @@ static int steering_angle(LawState *s, const Values *v, const double *y, const P
     (void)s;
     if (geo_point_ahead(rear, lookahead, direction, &gx, &gy, error) != 0)
         return -1;
-    distance = hypot(gx - x, gy - yy);
+    distance = py_hypot(gx - x, gy - yy);
     *point = *rear;
     extras[0] = gx;
     extras[1] = gy;

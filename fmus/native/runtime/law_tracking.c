@@ -61,8 +61,8 @@ static int law_evaluate(LawState *s, const Values *v, double t, const double *y,
                         const double *z, double *out, double *hold, Notes *notes,
                         Message *error)
 {
-    double target[5] = {0.0, 0.0, 0.0, 0.0, 0.0}, x_r, y_r, v_r, theta_r, omega_r, x = y[0], yy = y[1], theta = y[2], dx,
-           dy, c, sn, x_e, y_e, theta_e, speed, omega, rates[1];
+    double target[5] = {0.0, 0.0, 0.0, 0.0, 0.0}, x_r, y_r, v_r, theta_r, omega_r, x = y[0],
+           yy = y[1], theta = y[2], dx, dy, c, sn, x_e, y_e, theta_e, speed, omega, rates[1];
     (void)z; (void)hold;
     if (tracking_targets(t, target, error) != 0)
         return -1;
