@@ -35,7 +35,7 @@ typedef struct {
     double hi, lo;
 } DoubleLength;
 
-static DoubleLength dl_fast_sum(double a, double b)
+static MAYBE_UNUSED DoubleLength dl_fast_sum(double a, double b)
 {
     DoubleLength r;
     r.hi = a + b;
@@ -43,7 +43,7 @@ static DoubleLength dl_fast_sum(double a, double b)
     return r;
 }
 
-static DoubleLength dl_mul(double x, double y)
+static MAYBE_UNUSED DoubleLength dl_mul(double x, double y)
 {
     double tx = x * 134217729.0, ty = y * 134217729.0; /* 2**27 + 1 */
     double xh = tx - (tx - x), xl = x - xh, yh = ty - (ty - y), yl = y - yh;
@@ -54,7 +54,7 @@ static DoubleLength dl_mul(double x, double y)
     return r;
 }
 
-static double py_hypot(double a, double b)
+static MAYBE_UNUSED double py_hypot(double a, double b)
 {
     double vec[2], max, scale, csum = 1.0, frac1 = 0.0, frac2 = 0.0, h, x;
     DoubleLength pr, sm;
@@ -100,10 +100,10 @@ static double py_hypot(double a, double b)
 }
 
 /* wrap_angle: the angle wrapped to (-pi, pi]. */
-static double wrap_angle(double angle) { return atan2(sin(angle), cos(angle)); }
+static MAYBE_UNUSED double wrap_angle(double angle) { return atan2(sin(angle), cos(angle)); }
 
 /* Path.curve_jet(l, 2): 6 numbers; -1 if not finite. */
-static int geo_jet(double l, double *jet, Message *error)
+static MAYBE_UNUSED int geo_jet(double l, double *jet, Message *error)
 {
     double at[1];
     at[0] = path_wrap(l);
@@ -115,7 +115,7 @@ static int geo_jet(double l, double *jet, Message *error)
 }
 
 /* Path.arc_speed: |sigma'(l)|. */
-static int geo_arc_speed(double l, double *speed, Message *error)
+static MAYBE_UNUSED int geo_arc_speed(double l, double *speed, Message *error)
 {
     double v[8];
     if (path_eval(l, v, error) != 0)
@@ -125,8 +125,8 @@ static int geo_arc_speed(double l, double *speed, Message *error)
 }
 
 /* GeometricPathLaw.frame: the path frame at the closest point of (px, py). */
-static int geo_frame(WarmStart *warm, double px, double py, int direction, PathFrame *f,
-                     Message *error)
+static MAYBE_UNUSED int geo_frame(WarmStart *warm, double px, double py, int direction,
+                                  PathFrame *f, Message *error)
 {
     Projection projection;
     double jet[6], sx, sy, dx, dy, ddx, ddy, speed, n0, n1, offset, curvature;
@@ -158,15 +158,16 @@ static int geo_frame(WarmStart *warm, double px, double py, int direction, PathF
 }
 
 /* PathFrame.closest_point_speed: the closest point's arc-length rate, along sigma'. */
-static double geo_closest_point_speed(const PathFrame *f, double vx, double vy, int direction)
+static MAYBE_UNUSED double geo_closest_point_speed(const PathFrame *f, double vx, double vy,
+                                                   int direction)
 {
     double along = vx * cos(f->heading) + vy * sin(f->heading);
     return direction * along / f->tube;
 }
 
 /* GeometricPathLaw.point_ahead: the path point distance metres of arc length ahead. */
-static int geo_point_ahead(const PathFrame *f, double distance, int direction, double *gx,
-                           double *gy, Message *error)
+static MAYBE_UNUSED int geo_point_ahead(const PathFrame *f, double distance, int direction,
+                                        double *gx, double *gy, Message *error)
 {
     double target = f->eta1 + direction * distance, l, speed, arc, miss, v[8];
     int k;
