@@ -23,7 +23,7 @@ from fmpy.validation import validate_fmu
 import c_host
 import native_fmus
 from pathfollow.cli import main
-from pathfollow.export import ExportError, export_system
+from pathfollow.export import export_system
 from pathfollow.scenarios import open_target, scenario_names
 from pathfollow.ssp.master import RunOptions, simulate
 
@@ -47,12 +47,7 @@ def exported(tmp_path_factory, fmu_dir) -> dict[str, Path]:
     class Exported(dict):
         def __missing__(self, name: str) -> Path:
             path = folder / f"{name}.ssp"
-            try:
-                export_system(name, path, build_dir=fmu_dir)
-            except ExportError as error:
-                if "no native version of this law yet" in str(error):  # being written
-                    pytest.skip(str(error))
-                raise
+            export_system(name, path, build_dir=fmu_dir)
             cache[name] = path
             self[name] = path
             return path

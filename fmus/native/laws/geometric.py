@@ -8,7 +8,7 @@ expression the Python law lambdifies). Every number stays a parameter.
 
 The symbolic pieces are printed with the common subexpressions the Python
 functions were compiled with (the path's jet: ``cse=True``; ``speed_ref``:
-none), and runtime/geometric.c computes ``math.hypot`` as CPython does: the
+none), and the runtime computes ``math.hypot`` as CPython does (``py_hypot``, base.h): the
 native and Python runs of a scenario agree bit for bit.
 """
 from __future__ import annotations

@@ -97,6 +97,78 @@ static MAYBE_UNUSED int all_finite(const double *values, int n)
     return 1;
 }
 
+/* Python's math.hypot(x, y) (CPython's vector_norm for two coordinates), bit for bit: scaled
+ * by a power of two, squared exactly (Veltkamp-Dekker), summed with compensation, the square
+ * root corrected once; subnormal inputs as CPython 3.11 does them. The C library's hypot
+ * differs from it by an ulp now and then, which a closed loop turns into ~1e-14. */
+typedef struct {
+    double hi, lo;
+} DoubleLength;
+
+static MAYBE_UNUSED DoubleLength dl_fast_sum(double a, double b)
+{
+    DoubleLength r;
+    r.hi = a + b;
+    r.lo = (a - r.hi) + b;
+    return r;
+}
+
+static MAYBE_UNUSED DoubleLength dl_mul(double x, double y)
+{
+    double tx = x * 134217729.0, ty = y * 134217729.0; /* 2**27 + 1 */
+    double xh = tx - (tx - x), xl = x - xh, yh = ty - (ty - y), yl = y - yh;
+    double p = xh * yh, q = xh * yl + xl * yh;
+    DoubleLength r;
+    r.hi = p + q;
+    r.lo = p - r.hi + q + xl * yl;
+    return r;
+}
+
+static MAYBE_UNUSED double py_hypot(double a, double b)
+{
+    double vec[2], max, scale, csum = 1.0, frac1 = 0.0, frac2 = 0.0, h, x;
+    DoubleLength pr, sm;
+    int max_e, i;
+    vec[0] = fabs(a);
+    vec[1] = fabs(b);
+    max = vec[1] > vec[0] ? vec[1] : vec[0];
+    if (isinf(vec[0]) || isinf(vec[1]))
+        return INFINITY;
+    if (isnan(a) || isnan(b))
+        return NAN;
+    if (max == 0.0)
+        return max;
+    frexp(max, &max_e);
+    if (max_e < -1023) {
+        for (i = 0; i < 2; i++) {
+            double old = csum;
+            x = vec[i] / max;
+            x = x * x;
+            csum += x;
+            frac1 += (old - csum) + x;
+        }
+        return max * sqrt(csum - 1.0 + frac1);
+    }
+    scale = ldexp(1.0, -max_e);
+    for (i = 0; i < 2; i++) {
+        x = vec[i] * scale;
+        pr = dl_mul(x, x);
+        sm = dl_fast_sum(csum, pr.hi);
+        csum = sm.hi;
+        frac1 += pr.lo;
+        frac2 += sm.lo;
+    }
+    h = sqrt(csum - 1.0 + (frac1 + frac2));
+    pr = dl_mul(-h, h);
+    sm = dl_fast_sum(csum, pr.hi);
+    csum = sm.hi;
+    frac1 += pr.lo;
+    frac2 += sm.lo;
+    x = csum - 1.0 + (frac1 + frac2);
+    h += x / (2.0 * h);
+    return h / scale;
+}
+
 #endif
 
 #ifndef PATHFOLLOW_NATIVE_LOGGER

@@ -75,7 +75,7 @@ static int family_control(LawState *s, const Values *v, double t, const double *
     (void)t; (void)z; (void)eta1; (void)error;
 #if ATFL_MODE == MODE_SWITCHING
     {
-        double level = fabs(neglected) / (atfl_scale(v) * fmax(hypot(sx, sy), 1e-300));
+        double level = fabs(neglected) / (atfl_scale(v) * fmax(py_hypot(sx, sy), 1e-300));
         if (s->extra.exact && level < v->r[VR_switch_off])
             s->extra.exact = 0;
         else if (!s->extra.exact && level > v->r[VR_switch_on])

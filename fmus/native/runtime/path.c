@@ -199,7 +199,7 @@ static MAYBE_UNUSED int path_result(double l, double px, double py, int converge
     out->l = l;
     out->x = v[0];
     out->y = v[1];
-    out->distance = hypot(v[0] - px, v[1] - py);
+    out->distance = py_hypot(v[0] - px, v[1] - py);
     out->converged = converged;
     return 0;
 }
@@ -230,7 +230,7 @@ static MAYBE_UNUSED int path_end_point(double px, double py, double guess, doubl
     out->l = end;
     out->x = v[0];
     out->y = v[1];
-    out->distance = hypot(v[0] - px, v[1] - py);
+    out->distance = py_hypot(v[0] - px, v[1] - py);
     out->converged = 1;
     return 1;
 }
@@ -265,7 +265,7 @@ static MAYBE_UNUSED int path_newton(double px, double py, double guess, Projecti
             out->l = next;
             out->x = x;
             out->y = y;
-            out->distance = hypot(x - px, y - py);
+            out->distance = py_hypot(x - px, y - py);
             out->converged = 1;
             return 1;
         }

@@ -72,7 +72,7 @@ static MAYBE_UNUSED void damped_solve(const double d[4], const double w[2], doub
                          double *u2, double *margin)
 {
     double a = d[0], b = d[1], c = d[2], e = d[3];
-    double det = a * e - b * c, norms = hypot(a, b) * hypot(c, e), mu2, m11, m12, m22, det_m,
+    double det = a * e - b * c, norms = py_hypot(a, b) * py_hypot(c, e), mu2, m11, m12, m22, det_m,
            y1, y2;
     *margin = norms > 0.0 ? fabs(det) / norms : 0.0;
     if (*margin >= margin_warn) {

@@ -31,7 +31,7 @@ static void transversal_command(const Values *v, const double *y, const double *
 {
     double grad_norm, theta, limit, xi1, v_t, sum, numerator, omega_max = v->r[VR_omega_max];
     int i;
-    grad_norm = hypot(sx, sy);
+    grad_norm = py_hypot(sx, sy);
     theta = y[OUTPUT_HEADING];
     cmd->margin = grad_norm > 0.0 ? fabs(sy * cos(theta) - sx * sin(theta)) / grad_norm : 0.0;
     limit = v->r[VR_max_approach] * fabs(v->r[VR_v_nominal]) * grad_norm * (k[1] / k[0]);
