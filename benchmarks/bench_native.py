@@ -9,9 +9,10 @@ For each scenario (default: the two of issue 12's targets):
 
 * ``pathfollow export`` time (:func:`pathfollow.export.export_system`);
 * our master (``gauss-seidel``, every output recorded) on the scenario with
-  the Python FMUs and on the exported ``.ssp`` with the native FMUs, with the
-  set-up (instantiation, the Python law's symbolic set-up) separated from
-  the stepping: per-step cost = (run - same run with one step) / (steps - 1);
+  the Python FMUs and on the exported ``.ssp`` with the native FMUs: the
+  per-step cost is the time inside the master's communication steps over
+  their number, the set-up (unpacking, instantiation, the Python law's
+  symbolic set-up) the rest;
 * the *floor* of the master with native FMUs: the cost of the FMI calls a
   master makes per step through fmpy's ctypes layer (fmi2SetReal,
   fmi2DoStep, fmi2GetReal per component on arrays built once, in a tight
@@ -35,7 +36,8 @@ import numpy as np
 from pathfollow.export import export_system
 from pathfollow.fmus.build import ensure_built
 from pathfollow.scenarios import open_target
-from pathfollow.ssp.master import RunOptions, simulate
+from pathfollow.cli import end_process
+from pathfollow.ssp.master import RunOptions, Simulation, simulate
 
 
 BUILD_DIR: Path | None = None
@@ -46,23 +48,41 @@ def _open(target: str):
     return open_target(target) if BUILD_DIR is None else open_target(target, BUILD_DIR)
 
 
-def _run(target: str, stop_time: float, h: float) -> float:
-    with _open(target) as opened:
+def _run(target: str, stop_time: float, h: float) -> tuple[float, float, int]:
+    """``(stepping seconds, set-up seconds, steps)`` of one run of our master.
+
+    The stepping is the time inside the master's communication steps
+    (``Simulation._advance``: set inputs, doStep, get outputs for every
+    component); the set-up is the rest (unpacking, instantiation, the
+    Python law's symbolic set-up, initialization).
+    """
+    stepping = [0.0, 0]
+    original = Simulation._advance
+
+    def timed(self, t, t_next):
         started = time.perf_counter()
-        result = simulate(opened.system, opened.fmus, RunOptions(step_size=h,
-                                                                 stop_time=stop_time))
-        elapsed = time.perf_counter() - started
+        original(self, t, t_next)
+        stepping[0] += time.perf_counter() - started
+        stepping[1] += 1
+
+    Simulation._advance = timed
+    try:
+        with _open(target) as opened:
+            started = time.perf_counter()
+            result = simulate(opened.system, opened.fmus, RunOptions(step_size=h,
+                                                                     stop_time=stop_time))
+            elapsed = time.perf_counter() - started
+    finally:
+        Simulation._advance = original
     if result.error is not None:
         raise SystemExit(f"{target}: {result.error}")
-    return elapsed
+    return stepping[0], elapsed - stepping[0], stepping[1]
 
 
 def per_step(target: str, stop_time: float, h: float, repeat: int) -> tuple[float, float]:
-    """``(per-step seconds, set-up seconds)`` of our master on ``target``."""
-    steps = round(stop_time / h)
-    full = min(_run(target, stop_time, h) for _ in range(repeat))
-    one = min(_run(target, h, h) for _ in range(repeat))
-    return (full - one) / (steps - 1), one
+    """``(per-step seconds, set-up seconds)`` of our master on ``target`` (fastest of ``repeat``)."""
+    runs = [_run(target, stop_time, h) for _ in range(repeat)]
+    return min(r[0] / r[2] for r in runs), min(r[1] for r in runs)
 
 
 def fmi_call_floor(ssp: Path, calls: int = 20000) -> float:
@@ -150,4 +170,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    end_process(main() or 0)  # past pythonfmu's rare abort at interpreter teardown
