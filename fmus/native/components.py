@@ -26,8 +26,8 @@ from ...controllers.errors import ExpressionError, ParameterError, PathError
 from ...plants.model import PlantModel
 from .codegen import ExportError, c_array, c_function
 
-__all__ = ["Source", "plant_source", "law_source", "path_law_source", "build_law", "LAW_MODULES",
-           "define", "int_array", "double_array"]
+__all__ = ["Source", "plant_source", "law_source", "path_law_source", "path_tables", "build_law",
+           "LAW_MODULES", "define", "int_array", "double_array"]
 
 
 @dataclass
@@ -52,7 +52,8 @@ class Source:
     start_values: dict[str, Any] = field(default_factory=dict)
 
 
-def _define(name: str, value: Any) -> str:
+def define(name: str, value: Any) -> str:
+    """``#define name value`` (a float written exactly)."""
     if isinstance(value, bool):
         value = int(value)
     if isinstance(value, float):
@@ -60,12 +61,14 @@ def _define(name: str, value: Any) -> str:
     return f"#define {name} {value}\n"
 
 
-def _int_array(name: str, values: list[int]) -> str:
+def int_array(name: str, values: list[int]) -> str:
+    """``static const int name[] = {...};``."""
     body = ", ".join(str(int(v)) for v in values) if values else "0"
     return f"static const int {name}[] MAYBE_UNUSED = {{{body}}};\n"
 
 
-def _double_array(name: str, values) -> str:
+def double_array(name: str, values) -> str:
+    """``static const double name[] = {...};`` (17 significant digits)."""
     values = list(values)
     return f"static const double {name}[] MAYBE_UNUSED = {c_array(values if values else [0.0])};\n"
 
@@ -109,23 +112,23 @@ def plant_source(plant: PlantModel, vr: Mapping[str, int]) -> Source:
     n = len(x)
     length_vrs = [vr[p.name] for p in plant.parameters]
     code = [
-        _define("N_STATES", n), _define("N_INPUTS", len(plant.inputs)),
-        _define("N_LENGTHS", len(plant.parameters)),
-        _define("N_ANGLES", len(plant.angle_states)),
-        _int_array("STATE_VRS", [vr[s] for s in plant.states]),
-        _int_array("START_VRS", [vr[f"{s}0"] for s in plant.states]),
-        _int_array("INPUT_VRS", [vr[u] for u in plant.inputs]),
-        _int_array("LENGTH_VRS", length_vrs),
-        _int_array("ANGLE_STATES", list(plant.angle_states)),
-        _define("PX_VR", vr["px"]), _define("PY_VR", vr["py"]),
+        define("N_STATES", n), define("N_INPUTS", len(plant.inputs)),
+        define("N_LENGTHS", len(plant.parameters)),
+        define("N_ANGLES", len(plant.angle_states)),
+        int_array("STATE_VRS", [vr[s] for s in plant.states]),
+        int_array("START_VRS", [vr[f"{s}0"] for s in plant.states]),
+        int_array("INPUT_VRS", [vr[u] for u in plant.inputs]),
+        int_array("LENGTH_VRS", length_vrs),
+        int_array("ANGLE_STATES", list(plant.angle_states)),
+        define("PX_VR", vr["px"]), define("PY_VR", vr["py"]),
         c_function("plant_columns_raw", args, [*g_v, *g_omega], f"{plant.name} vector fields"),
         _wrapper("plant_columns", "plant_columns_raw", n, length_vrs, 2 * n, ["g_v", "g_omega"]),
         c_function("plant_point_raw", args, list(point), f"{plant.name} output point"),
         _wrapper("plant_point", "plant_point_raw", n, length_vrs, 2, ["p"]),
         "static const double DOP853_A[12][12] = {"
         + ", ".join(c_array(row[:12]) for row in dop853.A[:12]) + "};\n",
-        _double_array("DOP853_B", dop853.B[:12]),
-        _double_array("DOP853_C", dop853.C[:12]),
+        double_array("DOP853_B", dop853.B[:12]),
+        double_array("DOP853_C", dop853.C[:12]),
     ]
     runtime = []
     if plant.flow is not None:
@@ -133,7 +136,7 @@ def plant_source(plant: PlantModel, vr: Mapping[str, int]) -> Source:
             raise ExportError(f"{plant.name}: its exact flow has no C version")
         runtime.append("unicycle_flow.c")
     else:
-        code.append(_define("PLANT_FLOW", 0))
+        code.append(define("PLANT_FLOW", 0))
     runtime.append("plant.c")
     return Source("".join(code), runtime)
 
@@ -185,33 +188,18 @@ def build_law(law_class: type, params: Mapping[str, Any]) -> Any:
         raise ExportError(str(error)) from None
 
 
-def define(name: str, value: Any) -> str:
-    """``#define name value`` (a float written exactly)."""
-    return _define(name, value)
-
-
-def int_array(name: str, values: list[int]) -> str:
-    """``static const int name[] = {...};``."""
-    return _int_array(name, values)
-
-
-def double_array(name: str, values) -> str:
-    """``static const double name[] = {...};`` (17 significant digits)."""
-    return _double_array(name, values)
-
-
-def _path_tables(path: Any) -> str:
+def path_tables(path: Any) -> str:
     """The run-time tables of controllers.paths.Path (see runtime/path.c)."""
     rules = path._rules["g8"]
     code = [
-        _define("PATH_L0", float(path.l0)), _define("PATH_L1", float(path.l1)),
-        _define("PATH_CLOSED", int(path.closed)), _define("PATH_CELLS", int(path._n)),
-        _define("PATH_H", float(path._h)), _define("PATH_LENGTH", float(path._length)),
-        _double_array("PATH_NODES", path._nodes), _double_array("PATH_GRID_X", path._grid_xy[:, 0]),
-        _double_array("PATH_GRID_Y", path._grid_xy[:, 1]),
-        _define("PATH_TAB_N", len(path._tab_list)), _double_array("PATH_TAB_L", path._tab_list),
-        _double_array("PATH_TAB_S", path._tab_s), _double_array("GL8_T", rules[0]),
-        _double_array("GL8_W", rules[1]),
+        define("PATH_L0", float(path.l0)), define("PATH_L1", float(path.l1)),
+        define("PATH_CLOSED", int(path.closed)), define("PATH_CELLS", int(path._n)),
+        define("PATH_H", float(path._h)), define("PATH_LENGTH", float(path._length)),
+        double_array("PATH_NODES", path._nodes), double_array("PATH_GRID_X", path._grid_xy[:, 0]),
+        double_array("PATH_GRID_Y", path._grid_xy[:, 1]),
+        define("PATH_TAB_N", len(path._tab_list)), double_array("PATH_TAB_L", path._tab_list),
+        double_array("PATH_TAB_S", path._tab_s), double_array("GL8_T", rules[0]),
+        double_array("GL8_W", rules[1]),
     ]
     args, exprs = symbolic_source(path._f)
     code.append(c_function("path_curve", args, exprs, "path_x, path_y"))
@@ -280,24 +268,24 @@ def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str,
     point = plant.output(x, lengths, sympy)
     length_vrs = [vr[q.name] for q in plant.parameters]
     code = [
-        _define("N_Y", len(law.inputs)), _define("N_Z", len(law.state_names)),
-        _define("N_VALUES", len(exprs)), _define("DIAGNOSTIC_COUNT", law.diagnostic_count),
-        _define("PROJECTS", int(law.projects)), _define("N_JET", len(indices)),
-        _define("LAW_CURVE_ORDER", law._curve_order), _define("FORM_CURVE_ORDER", form_order),
-        _define("N_CHAIN_PARAMS", len(tail)),
-        _int_array("CHAIN_PARAM_VRS", [vr[str(s)] for s in tail]),
-        _define("HOLD_JET_AT_ENDS", int(hold_at_ends)),
-        _int_array("JET_KEEP", [int(k == 0) for _, _, k in indices]),
-        _define("PLANT_HEADING", plant.heading),
-        _define("PLANT_STEERING", -1 if plant.steering is None else plant.steering),
-        _define("PHI_MAX(v)", f"((v)->r[{vr['phi_max']}])" if plant.steering is not None
+        define("N_Y", len(law.inputs)), define("N_Z", len(law.state_names)),
+        define("N_VALUES", len(exprs)), define("DIAGNOSTIC_COUNT", law.diagnostic_count),
+        define("PROJECTS", int(law.projects)), define("N_JET", len(indices)),
+        define("LAW_CURVE_ORDER", law._curve_order), define("FORM_CURVE_ORDER", form_order),
+        define("N_CHAIN_PARAMS", len(tail)),
+        int_array("CHAIN_PARAM_VRS", [vr[str(s)] for s in tail]),
+        define("HOLD_JET_AT_ENDS", int(hold_at_ends)),
+        int_array("JET_KEEP", [int(k == 0) for _, _, k in indices]),
+        define("PLANT_HEADING", plant.heading),
+        define("PLANT_STEERING", -1 if plant.steering is None else plant.steering),
+        define("PHI_MAX(v)", f"((v)->r[{vr['phi_max']}])" if plant.steering is not None
                 else "(0.0)"),
-        _int_array("INPUT_VRS", [vr[name] for name in law.inputs]),
-        _define("N_OUTPUTS", len(law.outputs)),
-        _int_array("OUTPUT_VRS", [vr[o.name] for o in law.outputs]),
-        *(_define(f"VR_{p.name}", vr[p.name]) for p in law.parameters),
+        int_array("INPUT_VRS", [vr[name] for name in law.inputs]),
+        define("N_OUTPUTS", len(law.outputs)),
+        int_array("OUTPUT_VRS", [vr[o.name] for o in law.outputs]),
+        *(define(f"VR_{p.name}", vr[p.name]) for p in law.parameters),
         constants(law, vr),
-        _path_tables(path),
+        path_tables(path),
         c_function("law_chain", [*args, *tail], exprs, f"{law.model_name} transversal chain"),
         c_function("form_jet", jet_args, jet_exprs, law.form.name),
         c_function("law_point_raw", [*x, *lengths.values()], list(point), "the output point"),

@@ -17,7 +17,7 @@ from typing import Any, Mapping
 
 from ....controllers.compiled import symbolic_source
 from ..codegen import ExportError, c_function
-from ..components import Source, _path_tables, build_law, define
+from ..components import Source, path_tables, build_law, define
 from .tracking import interface
 
 __all__ = ["source"]
@@ -29,7 +29,7 @@ _STEERING = {"CarPurePursuit": "STEERING_PURE_PURSUIT", "CarStanley": "STEERING_
 def _path(law: Any) -> str:
     """The path's run-time tables and Path.curve_jet(l, 2), as GeometricPathLaw.frame reads it."""
     args, exprs = symbolic_source(law.path.jet_function(2))
-    return _path_tables(law.path) + c_function("geo_curve_jet", args, exprs,
+    return path_tables(law.path) + c_function("geo_curve_jet", args, exprs,
                                                "the path's derivatives up to order 2", cse=True)
 
 
