@@ -212,6 +212,28 @@ SCENARIOS: tuple[Scenario, ...] = (
         stop_time=20,
     ),
     Scenario(
+        name="car_tfl_circle",
+        description=(
+            "Section 3.6: car-like robot, fixed-speed TFL (3.32) on the unit circle, v = 1, "
+            "from the nominal path-following manifold; robustness via --set plant.wheelbase=1.1"),
+        comment=(
+            "Thesis section 3.6 on the unit circle (the thesis shows only y = cos x, Fig. 3.9): "
+            "s = x^2 + y^2 - 1, nominal model l = 1, v = 1, the default gains k = 8, 12, 6 "
+            "(poles -2). Start on the nominal path-following manifold, xi = 0: on the circle at "
+            "(1, 0), heading pi/2 (counterclockwise), steering at the nominal atan(l kappa) = "
+            "pi/4. With plant.wheelbase = l the robot stays on the circle; with l + delta every "
+            "departure is the mismatch's, and it settles on the circle of radius R = sqrt(1 + "
+            "2 k3 v^2 delta / (k1 l)) (docs/robustness.md)."),
+        plant="Car",
+        plant_parameters=dict(x0=1.0, y0=0.0, theta0=math.pi / 2, phi0=math.pi / 4,
+                              wheelbase=1.0),
+        controller="CarTFL",
+        controller_parameters=dict(path_x="cos(l)", path_y="sin(l)",
+            path_implicit="x**2 + y**2 - 1", path_l0=0.0, path_l1=2 * math.pi, path_closed=True,
+            v_nominal=1.0, wheelbase=1.0),
+        stop_time=30,
+    ),
+    Scenario(
         name="car_tfl_sine",
         description=(
             "Fig. 3.9: car-like robot, fixed-speed TFL (3.32) on y = cos(x), v = 1; robustness "
