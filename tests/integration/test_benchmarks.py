@@ -29,6 +29,7 @@ RUNS = {
     "bench_implicit_forms": ["--quick"],
     "scenario_table": ["--stop-time", "1", "--build-dir", "{fmus}", "unicycle_tfl_circle"],
     "chapter5_tables": ["--samples", "401"],
+    "robustness_study": ["--quick", "--build-dir", "{fmus}", "--out", "{work}/robustness"],
     "trailer_neglected_term": ["--quick", "--out", "{work}"],
     "trailer_runs": ["--quick", "--build-dir", "{fmus}"],
 }
@@ -154,3 +155,27 @@ def test_trailer_runs(runs):
             or line.startswith("| ADTFL x01 |")]
     assert len(rows) == 2, out
     assert all(float(r.split("|")[2]) < 1e-3 for r in rows), rows  # on the circle
+
+
+def test_robustness_study(runs):
+    """Measured beside predicted on the circle and the sinusoids, the closed-form offsets, the
+    thesis's qualitative result, Fig. 3.9 and the Markdown table written."""
+    out = finished(runs, "robustness_study")
+    for scenario in ("car_tfl_circle", "car_tfl_sine", "car_dtfl_sine"):
+        assert f": `{scenario}`" in out, scenario
+    assert out.count("Thesis's qualitative result (3.6):") == 3
+    assert out.count("| delta | status | max \\|xi\\| (t >= Ts) |") == 3
+    assert "residual |PA + A^T P + I| = " in out
+    circle = out.split(": `car_tfl_sine`")[0]
+    rows = {line.split(" | ")[0][2:]: line.split(" | ") for line in circle.splitlines()
+            if re.match(r"^\| [\d.]+ \| ", line)}
+    assert sorted(rows, key=float) == ["0", "0.002", "0.1", "0.5", "1", "50"]
+    assert rows["0.002"][9] == "yes"  # the lemma applies to the tiny error, not the thesis's
+    assert all(rows[d][9].startswith("no: (3.37) fails") for d in ("0.1", "0.5", "1", "50"))
+    for delta in ("0.1", "0.5"):  # closed-form d, measured d, |diff|
+        assert float(rows[delta][12]) < 1e-8, rows[delta]
+    assert rows["50"][1] == "growing"
+    work = Path(runs["robustness_study"].args[-1])
+    for scenario in ("car_tfl_circle", "car_tfl_sine", "car_dtfl_sine"):
+        assert (work / f"figure_3_9_{scenario}.png").stat().st_size > 10_000
+    assert "Thesis's qualitative result" in (work / "robustness.md").read_text()
