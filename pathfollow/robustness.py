@@ -982,7 +982,8 @@ class DeltaRun:
     model_wheelbase : float
         The controller's ``wheelbase``.
     settle_time : float
-        Start of the window the figures after settling are taken over [s].
+        Start of the window the figures after settling are taken over [s] (the middle of
+        the rows a run that ended before it has).
     result : SimulationResult or None
         The recorded run (None if it could not start, or was not kept).
     metrics : Metrics or None
@@ -1048,9 +1049,12 @@ class DeltaRun:
                 "xi_max": self.xi_max, "path_error_max": self.path_error_max,
                 "path_error_rms": m.path_error_rms if m else math.nan,
                 "offset_mean": self.offset_mean, "offset_spread": self.offset_spread,
+                "xi_start": self.xi_start,
                 "speed_error_max": m.speed_error_max if m else None,
+                "speed_error_rms": m.speed_error_rms if m else None,
+                "mean_speed": self.mean_speed, "mean_reference": self.mean_reference,
                 "max_abs_omega": m.max_abs_omega if m else math.nan,
-                "steering_limited": self.steering_limited}
+                "steering_limited": self.steering_limited, "notes": "; ".join(self.notes)}
 
 
 def delta_overrides(delta: float, model_wheelbase: float) -> dict[tuple[str, str], float]:
@@ -1081,7 +1085,9 @@ def summarize_run(run: DeltaRun, path: Path,
     run.stopped = one_line(result.error) if result.error else None
     px, py = result.column("plant.px"), result.column("plant.py")
     closest = closest_points(path, px, py)
-    settle = run.settle_time if run.settle_time < t[-1] else float(t[0] + 0.5 * (t[-1] - t[0]))
+    if not run.settle_time < t[-1]:  # ended before settling: the second half of what it has
+        run.settle_time = float(t[0] + 0.5 * (t[-1] - t[0]))
+    settle = run.settle_time
     run.metrics = compute_metrics(t, px, py, result.column("controller.v"),
                                   result.column("controller.omega"), path, speed_ref=speed_ref,
                                   settle_time=settle, closest=closest)
