@@ -67,6 +67,7 @@ from .start_values import (bound_values, check_override_components, check_overri
 from .validation import read_interfaces, validate_system
 
 __all__ = ["Mode", "RunOptions", "LogRecord", "SimulationResult", "Instance", "Simulation",
+           "ReusableSimulation",
            "AlgebraicLoopError", "simulate", "convert_value", "time_grid", "dependency_order"]
 
 Mode = Literal["gauss-seidel", "jacobi"]
@@ -645,8 +646,9 @@ class Simulation:
         rows = 0
         error = None
         try:
-            self._check()
-            self._open()
+            if not self.instances:  # a ReusableSimulation's second run has them
+                self._check()
+                self._open()
             for inst in self.instances:
                 for v in inst.description.modelVariables:
                     if v.causality == "output" and v.type in _KIND:
@@ -703,10 +705,14 @@ class Simulation:
                 raise
             error = str(failure)
         finally:
-            self.close()
+            self._end_run()
         decoded = {name: [b.decode("utf-8", "replace") for b in values[:rows]]
                    for name, values in text.items()}
         return SimulationResult(columns, table[:rows].copy(), error, self.log, types, decoded)
+
+    def _end_run(self) -> None:
+        """What follows a run, however it ended: :meth:`close` for a one-off run."""
+        self.close()
 
     def close(self) -> None:
         """Free every FMU and remove the unpack folder.
@@ -724,6 +730,84 @@ class Simulation:
         if self._root is not None:
             shutil.rmtree(self._root, ignore_errors=True)
             self._root = None
+
+
+class ReusableSimulation(Simulation):
+    """One system run many times, its FMUs unpacked and loaded once.
+
+    The first :meth:`run` checks the system, unpacks every FMU, reads its
+    model description and loads its shared library, as a
+    :class:`Simulation` does; at the end of each run the instances are
+    freed (``fmi2Terminate``, ``fmi2FreeInstance``) but the unpacked folders
+    and the loaded libraries are kept, and the next run instantiates every
+    FMU afresh (``fmi2Instantiate``). A run therefore starts from the FMUs'
+    start values, the bindings and its own overrides, exactly as a new
+    :class:`Simulation` would, without the unpacking and loading. After an
+    ``fmi2Fatal`` (no further FMI call allowed) or a failure while setting
+    the system up, the next run starts from the files again.
+
+    Use it as a context manager, or call :meth:`close` when done.
+
+    Parameters
+    ----------
+    system : SystemDescription
+        The parsed SSD.
+    fmus : mapping
+        Component name -> FMU file.
+    echo : callable, optional
+        Called with every FMU log record as it arrives.
+    """
+
+    def __init__(self, system: SystemDescription, fmus: Mapping[str, Path],
+                 echo: Callable[[LogRecord], None] | None = None) -> None:
+        super().__init__(system, fmus, RunOptions(), echo)
+        self._opened = False  # checked, unpacked and loaded, ready to instantiate
+
+    def run(self, options: RunOptions | None = None) -> SimulationResult:  # type: ignore[override]
+        """Run the system once with ``options`` (the last run's when None).
+
+        Returns and raises as :meth:`Simulation.run`; the result's ``log``
+        holds this run's messages only.
+        """
+        if options is not None:
+            self.options = options
+        if self._fatal:  # the instances may not be called again: start from the files
+            self.close()
+            self._fatal = False
+        self.log = []
+        for inst in self.instances:
+            inst._log = self.log
+            inst.last_error = None
+        try:
+            return super().run()
+        except BaseException:
+            if not self._opened:  # failed while checking or unpacking
+                self.close()
+            raise
+
+    def _open(self) -> None:
+        super()._open()
+        self._opened = True
+
+    def _end_run(self) -> None:
+        if self._fatal or not self._opened:
+            self.close()
+            return
+        for inst in self.instances:
+            try:
+                inst.free()
+            except Exception:  # noqa: BLE001 - freeing must not mask the real error
+                pass
+
+    def close(self) -> None:
+        super().close()
+        self._opened = False
+
+    def __enter__(self) -> "ReusableSimulation":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def simulate(system: SystemDescription, fmus: Mapping[str, Path],

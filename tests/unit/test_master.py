@@ -507,3 +507,79 @@ def test_an_override_of_a_connected_input_is_refused():
     check_override_inputs({("plant", "x0"): "1", ("controller", "v"): "2"}, System())
     with pytest.raises(SystemDescriptionError, match=r"plant\.v.*controller\.v"):
         check_override_inputs({("plant", "v"): "2"}, System())
+
+
+# -- ReusableSimulation: checked, unpacked and loaded once, instantiated per run ----
+
+class _Reused(master.ReusableSimulation):
+    """Counts the set-up calls; one fake instance, no FMI."""
+
+    def __init__(self):
+        super().__init__(SimpleNamespace(file=Path("fake.ssd"), components=["plant"],
+                                         default_experiment=DefaultExperiment(0.0, 1.0)), {})
+        self.calls: list[str] = []
+        self.fail_step: str | None = None  # "fatal" or "error" at the first step
+
+    def _check(self):
+        self.calls.append("check")
+
+    def _open(self):
+        self.calls.append("open")
+        instance = SimpleNamespace(name="plant", description=SimpleNamespace(modelVariables=[]),
+                                   _log=self.log, last_error=None, readers=[])
+        instance.free = lambda: self.calls.append("free")
+        self.instances = [instance]
+        self._opened = True
+
+    def _bind(self):
+        pass
+
+    def _initialize(self, start):
+        self.calls.append("instantiate")
+        self.instances[0]._log.append(f"run {len(self.calls)}")
+
+    def _advance(self, t, t_next):
+        if self.fail_step is not None:
+            if self.fail_step == "fatal":
+                self._fatal = True
+            raise SimulationError("component 'plant': fmi2DoStep returned fatal",
+                                  component="plant", time=t)
+
+    def close(self):
+        super().close()
+        self.calls.append("close")
+
+
+def test_a_reusable_simulation_sets_up_once_and_instantiates_every_run():
+    sim = _Reused()
+    for _ in range(3):
+        result = sim.run(RunOptions(step_size=0.5))
+        assert result.error is None and len(result.rows) == 3
+        assert len(result.log) == 1  # this run's messages only
+    assert sim.calls == ["check", "open", "instantiate", "free",
+                         "instantiate", "free", "instantiate", "free"]
+    sim.close()
+    assert sim.calls[-2:] == ["free", "close"] and sim.instances == []
+    sim.run(RunOptions(step_size=0.5))  # after close(): from the files again
+    assert sim.calls[-4:] == ["check", "open", "instantiate", "free"]
+
+
+def test_after_a_fatal_the_next_run_starts_from_the_files():
+    sim = _Reused()
+    sim.run(RunOptions(step_size=0.5))
+    sim.fail_step = "fatal"
+    result = sim.run()
+    assert result.error and "fatal" in result.error
+    assert sim.calls[-2:] == ["instantiate", "close"]  # a fatal instance is never freed
+    sim.fail_step = None
+    assert sim.run().error is None
+    assert sim.calls[-4:] == ["check", "open", "instantiate", "free"]
+
+
+def test_a_failed_run_keeps_the_loaded_fmus():
+    sim = _Reused()
+    sim.fail_step = "error"
+    assert sim.run(RunOptions(step_size=0.5)).error
+    sim.fail_step = None
+    assert sim.run().error is None
+    assert sim.calls == ["check", "open", "instantiate", "free", "instantiate", "free"]
