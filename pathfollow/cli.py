@@ -162,6 +162,37 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 1 if comparison.failed else 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import SpecError, SweepSettings, parse_vary, run_sweep
+
+    try:
+        settings = SweepSettings(
+            parse_vary(args.vary or []), samples=args.samples, sampling=args.sampling,
+            seed=args.seed, overrides=_parse_set(args.set or []), stop_time=args.stop_time,
+            step_size=args.step_size, mode=args.master, settle_time=args.settle_time,
+            keep_series=args.keep_series, timeout=args.timeout, metric=args.metric,
+            build_dir=args.build_dir)
+        report = run_sweep(args.target, settings, args.output, workers=args.workers,
+                           scheduler=args.scheduler, progress=not args.no_progress,
+                           on_start=lambda todo, done: print(
+                               f"sweep: {todo + done} runs, {done} finished before, {todo} "
+                               "to run", file=sys.stderr))
+    except SpecError as error:
+        raise UsageError(str(error)) from None
+    counts = ", ".join(f"{n} {status}" for status, n in sorted(report.counts().items()))
+    ran = report.outcome
+    rate = f"; {ran.finished} in {ran.elapsed:.1f} s on {report.workers} workers " \
+           f"({ran.finished / ran.elapsed:.2f} runs/s)" if ran and ran.elapsed > 0 else ""
+    print(f"{len(report.rows)} of {len(report.plan)} runs finished ({counts or 'none'}){rate}")
+    for path in report.files:
+        print(f"wrote {path}")
+    if report.signum is not None:
+        print(f"pathfollow: {interrupts.describe(report.signum)}: {len(report.rows)} of "
+              f"{len(report.plan)} runs kept; the same command resumes", file=sys.stderr)
+        return 128 + report.signum
+    return 0
+
+
 def _cmd_pack(args: argparse.Namespace) -> int:
     from .ssp.packing import pack
     if str(args.output) == "-":
@@ -329,6 +360,46 @@ def _parser() -> argparse.ArgumentParser:
                          metavar="DIR", help="folder for the figure and tables "
                                              "(default results/compare/)")
     compare.set_defaults(func=_cmd_compare)
+
+    sweep = sub.add_parser(
+        "sweep", help="run a system over a grid or sample of parameter values: one table",
+        description="Run TARGET once per combination of the --vary values (or per sampled "
+                    "point with --samples), each a full co-simulation through the FMUs, in "
+                    "parallel; write one row per run (status and metrics) to DIR as it "
+                    "finishes, then DIR/sweep.parquet, DIR/sweep.csv and DIR/plots/. The same "
+                    "command again resumes: finished runs are kept. SPEC: a,b,c | "
+                    "lin:START:STOP:NUM | log:START:STOP:NUM | uniform:LOW:HIGH | "
+                    "loguniform:LOW:HIGH (the last two with --samples).")
+    sweep.add_argument("target", help="scenario name, .ssd file or .ssp archive")
+    sweep.add_argument("--vary", action="append", metavar="NAME=SPEC",
+                       help="a varied start value (COMPONENT.VARIABLE, or master.step_size) "
+                            "and its values (repeatable)")
+    sweep.add_argument("--samples", type=int, default=None, metavar="N",
+                       help="draw N points instead of the full grid")
+    sweep.add_argument("--sampling", choices=("lhs", "random"), default="lhs",
+                       help="how --samples draws: Latin hypercube (default) or random")
+    sweep.add_argument("--seed", type=int, default=0, metavar="S",
+                       help="seed of the draw (default 0)")
+    run_options(sweep)
+    sweep.add_argument("--settle-time", type=float, default=None, metavar="T",
+                       help="start of the metrics' settled window [s] (default: the middle "
+                            "of the run)")
+    sweep.add_argument("--keep-series", action="store_true",
+                       help="also keep each run's result CSV in DIR/runs/")
+    sweep.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="local worker processes (default: one per core)")
+    sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on this dask.distributed scheduler instead "
+                            "(e.g. tcp://10.0.0.5:8786)")
+    sweep.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
+                       help="longest one run may take (wall time); it is recorded as timeout")
+    sweep.add_argument("--metric", default="settling_time",
+                       help="the metric the map over two parameters shows "
+                            "(default settling_time)")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sweep.add_argument("--output", type=Path, required=True, metavar="DIR",
+                       help="the sweep's folder (new, empty, or this sweep's to resume)")
+    sweep.set_defaults(func=_cmd_sweep)
 
     pack = sub.add_parser("pack", help="write an SSP 1.0 archive")
     pack.add_argument("target", help="scenario name or .ssd file")

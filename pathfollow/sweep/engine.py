@@ -1,0 +1,402 @@
+"""Executing a sweep's runs: local processes or a Dask cluster, one loop.
+
+Two backends behind one small interface (``submit``, ``wait``, ``close``):
+
+:class:`LocalBackend`
+    A :class:`concurrent.futures.ProcessPoolExecutor` of ``workers``
+    processes (``forkserver``: clean processes, and a worker that ends skips
+    the interpreter's teardown). Each process receives the job once, in its
+    initializer. A worker process that dies breaks the executor (that is
+    how ``concurrent.futures`` reports it); the backend then starts a new
+    one and :func:`execute` sends the runs that were in flight again: a
+    run whose watchdog said it timed out is recorded as ``timeout``; the
+    others are re-run one at a time first, so a run that kills its worker
+    is found and recorded as ``crashed`` without blaming the runs beside it.
+:class:`DaskBackend`
+    An existing ``dask.distributed`` scheduler (``Client(address)``). The job
+    is scattered once to every worker (``broadcast``); each worker process
+    opens it once. Dask itself replaces a worker that dies and re-runs its
+    tasks; a task that keeps killing workers ends as ``KilledWorker``,
+    recorded as ``crashed``.
+
+:func:`execute` keeps a few runs per worker in flight, hands every finished
+row to a callback as it arrives (the sweep writes it to disk at once), and
+draws a progress bar on standard error (tqdm: runs done, failures, rate,
+ETA). A pending SIGINT or SIGTERM (:mod:`pathfollow.interrupts`) stops it:
+no new run starts, local runs in flight stop at their next step (not
+recorded: the next sweep reruns them), and it returns.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import math
+import multiprocessing
+import os
+import queue
+import shutil
+import sys
+import tempfile
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Sequence
+
+from .. import interrupts
+from .specs import SpecError
+from .worker import FINISHED, INTERRUPTED, Job, Task, dask_call, init_local, local_call
+
+__all__ = ["LocalBackend", "DaskBackend", "SchedulerError", "Outcome", "execute",
+           "default_workers", "connect", "CONNECT_TIMEOUT"]
+
+CONNECT_TIMEOUT = 5.0
+"""Seconds to wait for a scheduler's answer before giving up."""
+IN_FLIGHT_PER_WORKER = 2
+"""Runs queued per worker: the next is there when one ends."""
+_DIED = "its worker process died during the run (a crash in an FMU's native code?)"
+_POLL = 0.2  # s: how often the loop looks at signals and notes
+_STOP_GRACE = 15.0  # s to let runs in flight stop after an interrupt
+
+
+class SchedulerError(SpecError):
+    """A scheduler that cannot be used (bad address, no answer): bad input."""
+
+
+def default_workers() -> int:
+    """The number of cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def crashed_row(task: Task, message: str, status: str = "crashed") -> dict[str, Any]:
+    """The row of a run whose worker died (no metrics)."""
+    return {"run": task.index, "status": status, "message": message, "ended_early": True}
+
+
+class LocalBackend:
+    """Runs on ``workers`` local processes (see the module docstring)."""
+
+    def __init__(self, job: Job, workers: int) -> None:
+        self.workers = workers
+        self._job = job
+        self._context = multiprocessing.get_context("forkserver")
+        # Loaded once in the fork server, inherited by every worker it forks.
+        self._context.set_forkserver_preload(["pathfollow.sweep.worker"])
+        self._root = tempfile.mkdtemp(prefix="pathfollow-sweep-")
+        self.stop = self._context.Event()
+        self._executor: cf.ProcessPoolExecutor | None = None
+        self._notes: Any = None
+        self._start()
+
+    def _start(self) -> None:
+        self._notes = self._context.Queue()
+        self._executor = cf.ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=self._context, initializer=init_local,
+            initargs=(self._job, self.stop, self._notes, self._root))
+
+    @property
+    def capacity(self) -> int:
+        return self.workers * IN_FLIGHT_PER_WORKER
+
+    def submit(self, task: Task) -> cf.Future:
+        assert self._executor is not None
+        return self._executor.submit(local_call, task)
+
+    def wait(self, futures: Iterable[cf.Future], timeout: float) -> set:
+        done, _ = cf.wait(list(futures), timeout=timeout, return_when=cf.FIRST_COMPLETED)
+        return done
+
+    @staticmethod
+    def is_broken(error: BaseException) -> bool:
+        return isinstance(error, cf.process.BrokenProcessPool)
+
+    def notes(self) -> list[tuple[int, str, str]]:
+        """What dying workers said: ``(run index, status, message)``."""
+        found = []
+        while True:
+            try:
+                found.append(self._notes.get(timeout=0.05))
+            except (queue.Empty, OSError, ValueError, EOFError):
+                return found
+
+    def restart(self) -> None:
+        """A new executor after a worker died (the old one is unusable)."""
+        self._shutdown(kill=True)
+        self._start()
+
+    def _shutdown(self, kill: bool) -> None:
+        executor, self._executor = self._executor, None
+        if executor is None:
+            return
+        if kill:
+            processes = list(getattr(executor, "_processes", {}).values())
+            executor.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                if process.is_alive():
+                    process.terminate()
+            for process in processes:
+                process.join(5)
+        else:
+            executor.shutdown(wait=True, cancel_futures=True)
+        if self._notes is not None:
+            self._notes.close()
+            self._notes.join_thread()
+            self._notes = None
+
+    def interrupt(self) -> None:
+        """Tell the runs in flight to stop at their next step."""
+        self.stop.set()
+
+    def close(self, kill: bool = False) -> None:
+        try:
+            self._shutdown(kill)
+        finally:
+            shutil.rmtree(self._root, ignore_errors=True)
+            # Release the event's semaphores now: the command ends with os._exit,
+            # which would leave them to the resource tracker's warning.
+            self.stop = None  # type: ignore[assignment]
+            import gc
+            gc.collect()
+
+
+def connect(address: str, timeout: float = CONNECT_TIMEOUT):
+    """A ``distributed.Client`` of the scheduler at ``address``, or :class:`SchedulerError`."""
+    import logging
+
+    from distributed import Client
+    for name in ("distributed", "distributed.client", "distributed.comm"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)  # one line of ours, not theirs
+    try:
+        return Client(address, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError, ValueError, TypeError) as error:
+        detail = " ".join(str(error).split()) or type(error).__name__
+        raise SchedulerError(f"--scheduler {address}: no scheduler answered within "
+                             f"{timeout:g} s ({detail})") from None
+
+
+class DaskBackend:
+    """Runs on an existing dask.distributed cluster (see the module docstring)."""
+
+    def __init__(self, job: Job, address: str, timeout: float = CONNECT_TIMEOUT) -> None:
+        self.address = address
+        self.client = connect(address, timeout)
+        try:
+            workers = self.client.scheduler_info(n_workers=-1).get("workers", {})
+        except TypeError:  # older distributed: no n_workers argument
+            workers = self.client.scheduler_info().get("workers", {})
+        self.workers = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
+        self._job = self.client.scatter(job, broadcast=True, hash=False)
+        self._prefix = f"pathfollow-sweep-{job.digest[:12]}-{os.getpid()}-{time.time_ns()}"
+
+    @property
+    def capacity(self) -> int:
+        return self.workers * IN_FLIGHT_PER_WORKER
+
+    def submit(self, task: Task):
+        return self.client.submit(dask_call, self._job, task, pure=False,
+                                  key=f"{self._prefix}-{task.index}")
+
+    def wait(self, futures: Iterable[Any], timeout: float) -> set:
+        from distributed import wait
+        futures = list(futures)
+        try:
+            done, _ = wait(futures, timeout=timeout, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            return set()
+        return set(done)
+
+    @staticmethod
+    def is_broken(error: BaseException) -> bool:
+        return False
+
+    def notes(self) -> list[tuple[int, str, str]]:
+        return []
+
+    def restart(self) -> None:  # dask replaces its workers itself
+        pass
+
+    def interrupt(self) -> None:
+        pass  # remote runs cannot be told; their futures are cancelled
+
+    def close(self, kill: bool = False) -> None:
+        try:
+            self.client.cancel(list(self.client.futures.values()), force=True)
+        except Exception:  # noqa: BLE001 - closing must not mask what ended the sweep
+            pass
+        self.client.close()
+
+
+@dataclass
+class Outcome:
+    """How :func:`execute` ended.
+
+    Attributes
+    ----------
+    finished : int
+        Rows handed to the callback.
+    failed : int
+        Of those, the rows whose status is not ``ok``.
+    signum : int or None
+        The signal that stopped it, if one did.
+    elapsed : float
+        Wall time [s].
+    first_row : float or None
+        Seconds from the start to the first finished row (worker start-up
+        and the first run).
+    """
+
+    finished: int = 0
+    failed: int = 0
+    signum: int | None = None
+    elapsed: float = 0.0
+    first_row: float | None = None
+    statuses: dict[str, int] = field(default_factory=dict)
+
+
+def _progress(total: int, initial: int, enabled: bool):
+    from tqdm import tqdm
+    return tqdm(total=total, initial=initial, unit="run", desc="sweep", file=sys.stderr,
+                dynamic_ncols=True, mininterval=0.5, smoothing=0.1, disable=not enabled)
+
+
+def execute(backend, tasks: Sequence[Task], on_row: Callable[[dict[str, Any]], None], *,
+            total: int | None = None, done_before: int = 0, failed_before: int = 0,
+            progress: bool = True) -> Outcome:
+    """Run every task on the backend; hand each finished row to ``on_row``.
+
+    Parameters
+    ----------
+    backend : LocalBackend or DaskBackend
+    tasks : sequence of Task
+        The runs still to do.
+    on_row : callable
+        Called in this process with each finished row (status in
+        :data:`~pathfollow.sweep.worker.FINISHED`), as it arrives.
+    total, done_before, failed_before : int
+        For the progress bar: the sweep's size and what earlier sweeps finished.
+    progress : bool
+        Draw the bar.
+
+    Returns
+    -------
+    Outcome
+    """
+    outcome = Outcome()
+    started = time.monotonic()
+    todo = deque(tasks)
+    suspects: deque[Task] = deque()  # in flight when a worker died: re-run one at a time
+    alone: Task | None = None        # the suspect running alone now
+    inflight: dict[Any, Task] = {}
+    bar = _progress(total if total is not None else len(tasks) + done_before, done_before,
+                    progress)
+    failures = failed_before
+    bar.set_postfix(failed=failures, refresh=False)
+    stopping, stop_by = False, math.inf
+
+    def finish(row: dict[str, Any]) -> None:
+        nonlocal failures
+        on_row(row)
+        outcome.finished += 1
+        outcome.statuses[row["status"]] = outcome.statuses.get(row["status"], 0) + 1
+        if outcome.first_row is None:
+            outcome.first_row = time.monotonic() - started
+        if row["status"] != "ok":
+            outcome.failed += 1
+            failures += 1
+        bar.update(1)
+        bar.set_postfix(failed=failures, refresh=False)
+
+    def collect(future, task: Task, lost: list[Task]) -> None:
+        try:
+            row = future.result()
+        except cf.CancelledError:
+            return
+        except BaseException as error:  # noqa: BLE001 - a run's end, recorded
+            if backend.is_broken(error):
+                lost.append(task)
+            else:
+                finish(crashed_row(task, _describe(error)))
+            return
+        if row.get("status") in FINISHED:
+            finish(row)
+        # else interrupted: not finished, the next sweep runs it
+
+    try:
+        with interrupts.deferred():
+            while todo or suspects or inflight:
+                signum = interrupts.pending()
+                if signum is not None and not stopping:
+                    stopping, outcome.signum = True, signum
+                    stop_by = time.monotonic() + _STOP_GRACE
+                    backend.interrupt()
+                    for future in list(inflight):
+                        if future.cancel():
+                            del inflight[future]
+                if stopping:
+                    if not inflight or time.monotonic() > stop_by:
+                        break
+                elif suspects or alone is not None:
+                    if alone is None and not inflight:
+                        alone = suspects.popleft()
+                        inflight[backend.submit(alone)] = alone
+                else:
+                    while todo and len(inflight) < backend.capacity:
+                        task = todo.popleft()
+                        inflight[backend.submit(task)] = task
+                if not inflight:
+                    continue
+                lost: list[Task] = []
+                for future in backend.wait(inflight, _POLL):
+                    task = inflight.pop(future)
+                    if task is alone:
+                        alone = None
+                        if backend.is_broken(_exception(future)) and not stopping:
+                            # It ran alone and its worker died: it is the one.
+                            said = {i: (st, m) for i, st, m in backend.notes()}
+                            status, message = said.get(task.index, ("crashed", _DIED))
+                            backend.restart()
+                            finish(crashed_row(task, message, status))
+                            continue
+                    collect(future, task, lost)
+                if not lost:
+                    continue
+                # A worker died: the executor is broken, every run in flight is lost with it.
+                for future, task in list(inflight.items()):
+                    del inflight[future]
+                    if future.done() and not backend.is_broken(_exception(future)):
+                        collect(future, task, lost)
+                    else:
+                        lost.append(task)
+                said = {index: (status, message) for index, status, message in backend.notes()}
+                if stopping:
+                    break
+                backend.restart()
+                for task in lost:
+                    if task.index in said:
+                        status, message = said[task.index]
+                        finish(crashed_row(task, message, status))
+                    else:
+                        suspects.append(task)
+    finally:
+        bar.close()
+    outcome.elapsed = time.monotonic() - started
+    return outcome
+
+
+def _exception(future) -> BaseException | None:
+    try:
+        return future.exception(timeout=0)
+    except (cf.CancelledError, cf.TimeoutError):
+        return None
+    except Exception as error:  # noqa: BLE001 - dask futures raise other kinds
+        return error
+
+
+def _describe(error: BaseException) -> str:
+    name = type(error).__name__
+    text = " ".join(str(error).split())
+    if name == "KilledWorker":
+        return (f"its worker process died during the run, on every worker dask tried "
+                f"(KilledWorker: {text})")
+    return f"{name}: {text}" if text else name

@@ -1,0 +1,425 @@
+"""A sweep's folder: manifest, one file per finished run, the table, the plots.
+
+Layout of ``DIR``::
+
+    manifest.json      what the sweep is (target, specs, seed, options)
+    rows/run-000000.json  one finished run each, written as it finishes
+    runs/run-000000.csv   its recorded outputs (--keep-series), written before its row
+    sweep.parquet      the table: one row per finished run, in run order
+    sweep.csv          the same table
+    plots/*.png        a metric against each varied number; a map over two
+
+A row file is written to a temporary name and renamed, so a run is either
+finished (its file is there, whole) or not; a rerun of the same sweep reads
+them and runs the others. The manifest says what a row means: a folder
+whose manifest differs in anything that changes a result is refused before
+anything is written.
+"""
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import math
+import os
+import tempfile
+from pathlib import Path as FilePath
+from typing import Any, Iterable, Mapping, Sequence
+
+from .specs import SpecError
+from .worker import METRIC_COLUMNS
+
+__all__ = ["MANIFEST", "TABLE_PARQUET", "TABLE_CSV", "ROWS", "RUNS", "PLOTS",
+           "FORMAT", "IDENTITY", "SweepFolderError", "prepare_folder", "read_rows",
+           "write_row", "row_path", "series_path", "table_columns", "write_table",
+           "read_table", "plot_metric", "plot_map", "write_plots", "PLOT_METRICS", "MAX_LINES"]
+
+MANIFEST, TABLE_PARQUET, TABLE_CSV = "manifest.json", "sweep.parquet", "sweep.csv"
+ROWS, RUNS, PLOTS = "rows", "runs", "plots"
+FORMAT = 1
+"""Version of the folder's layout and row format."""
+IDENTITY = ("format", "target", "system_sha256", "fmus_sha256", "vary", "samples",
+            "sampling", "seed", "set", "stop_time", "step_size", "master", "settle_time",
+            "timeout", "keep_series", "runs")
+"""The manifest's fields that must match for a folder to be resumed."""
+PLOT_METRICS = ("settling_time", "path_error_max", "max_abs_xi", "max_abs_omega")
+"""What the metric-against-parameter figure shows, one panel each (those the runs have)."""
+DIAGNOSTICS = ("warnings", "elapsed_s", "sim_s", "metrics_s", "worker", "worker_maxrss_mb")
+
+
+class SweepFolderError(SpecError):
+    """An output folder that cannot hold this sweep (bad input, exit status 2)."""
+
+
+def _write_atomic(path: FilePath, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, name = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(handle, "w") as stream:
+            stream.write(text)
+        os.replace(name, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(name)
+        raise
+
+
+def prepare_folder(folder: FilePath, manifest: Mapping[str, Any]) -> bool:
+    """Make ``folder`` hold this sweep; return whether it held it already.
+
+    A new or empty folder gets the manifest. A folder with the same
+    manifest (the :data:`IDENTITY` fields) is resumed. Anything else is
+    refused, with nothing written: a file, a folder with other files, a
+    manifest of another sweep (naming the first field that differs).
+
+    Raises
+    ------
+    SweepFolderError
+    """
+    where = f"--output {folder}"
+    if folder.exists() and not folder.is_dir():
+        raise SweepFolderError(f"{where}: not a folder")
+    path = folder / MANIFEST
+    if path.is_file():
+        try:
+            old = json.loads(path.read_text())
+        except (OSError, ValueError) as error:
+            raise SweepFolderError(f"{where}: its {MANIFEST} cannot be read "
+                                   f"({' '.join(str(error).split())})") from None
+        for key in IDENTITY:
+            if old.get(key) != manifest.get(key):
+                raise SweepFolderError(
+                    f"{where}: holds another sweep ({key} {_short(old.get(key))} there, "
+                    f"{_short(manifest.get(key))} here); give a new folder")
+        return True
+    if folder.is_dir() and any(folder.iterdir()):
+        raise SweepFolderError(f"{where}: the folder has files but no {MANIFEST} (not a "
+                               "sweep's folder); give a new or empty folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        _write_atomic(path, json.dumps(dict(manifest), indent=2) + "\n")
+    except OSError as error:
+        raise SweepFolderError(f"{where}: {error.strerror or error}") from None
+    return False
+
+
+def _short(value: Any) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def row_path(folder: FilePath, index: int) -> FilePath:
+    return folder / ROWS / f"run-{index:06d}.json"
+
+
+def series_path(folder: FilePath, index: int) -> FilePath:
+    return folder / RUNS / f"run-{index:06d}.csv"
+
+
+def write_row(folder: FilePath, row: Mapping[str, Any]) -> FilePath:
+    """Write one finished run's row (atomically)."""
+    path = row_path(folder, int(row["run"]))
+    _write_atomic(path, json.dumps(dict(row), allow_nan=True) + "\n")
+    return path
+
+
+def read_rows(folder: FilePath, points: Sequence[Sequence[Any]],
+              names: Sequence[str]) -> dict[int, dict[str, Any]]:
+    """The finished rows of the plan's runs (index -> row).
+
+    A row file that cannot be read, or whose values are not the plan's for
+    its index, is left out (its run is done again).
+    """
+    found: dict[int, dict[str, Any]] = {}
+    rows = folder / ROWS
+    if not rows.is_dir():
+        return found
+    for path in rows.glob("run-*.json"):
+        try:
+            index = int(path.stem.partition("-")[2])
+            row = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if not 0 <= index < len(points) or row.get("run") != index:
+            continue
+        if [row.get(name) for name in names] != [_plain(v) for v in points[index]]:
+            continue
+        found[index] = row
+    return found
+
+
+def _plain(value: Any) -> Any:
+    return float(value) if isinstance(value, float) else value
+
+
+def table_columns(names: Sequence[str]) -> list[str]:
+    """The table's columns: run, the varied names, seed, status, metrics, diagnostics."""
+    return ["run", *names, "seed", "status", "ended_early", "message", *METRIC_COLUMNS,
+            *DIAGNOSTICS]
+
+
+def write_table(folder: FilePath, rows: Iterable[Mapping[str, Any]], names: Sequence[str],
+                numeric: Mapping[str, bool]) -> list[FilePath]:
+    """Write ``sweep.parquet`` and ``sweep.csv`` (rows in run order).
+
+    Parameters
+    ----------
+    rows : iterable of mapping
+        The finished rows.
+    names : sequence of str
+        The varied names, in ``--vary`` order.
+    numeric : mapping
+        Varied name -> whether its values are numbers (a float column) or text.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = sorted(rows, key=lambda r: int(r["run"]))
+    columns = table_columns(names)
+    types: dict[str, Any] = {"run": pa.int64(), "seed": pa.int64(), "status": pa.string(),
+                             "ended_early": pa.bool_(), "message": pa.string(),
+                             "warnings": pa.int64(), "worker": pa.string()}
+    for name in names:
+        types[name] = pa.float64() if numeric.get(name, True) else pa.string()
+    arrays = []
+    for column in columns:
+        kind = types.get(column, pa.float64())
+        values = [row.get(column) for row in rows]
+        arrays.append(pa.array(values, type=kind, from_pandas=False))
+    table = pa.Table.from_arrays(arrays, names=columns)
+    parquet = folder / TABLE_PARQUET
+    handle, name = tempfile.mkstemp(prefix=f".{parquet.name}.", dir=folder)
+    os.close(handle)
+    try:
+        pq.write_table(table, name)
+        os.replace(name, parquet)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(name)
+        raise
+    text = _csv_text(columns, rows)
+    csv_path = folder / TABLE_CSV
+    _write_atomic(csv_path, text)
+    return [parquet, csv_path]
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _csv_text(columns: Sequence[str], rows: Sequence[Mapping[str, Any]]) -> str:
+    import io
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_cell(row.get(c)) for c in columns])
+    return out.getvalue()
+
+
+def read_table(folder: FilePath):
+    """The sweep's table as a :class:`pyarrow.Table` (``sweep.parquet``)."""
+    import pyarrow.parquet as pq
+    return pq.read_table(FilePath(folder) / TABLE_PARQUET)
+
+
+# ---------------------------------------------------------------------- plots
+
+def _finite(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) \
+        and math.isfinite(value)
+
+
+def _label(metric: str) -> str:
+    units = {"settling_time": "settling time (stays < 1e-3 m after) [s]",
+             "time_below_0.01": "stays < 1e-2 m after [s]",
+             "time_below_0.001": "stays < 1e-3 m after [s]",
+             "path_error_max": "path error max after settling [m]",
+             "path_error_rms": "path error RMS after settling [m]",
+             "max_abs_xi": "max |xi| [-]", "max_abs_xi_settled": "max |xi| after settling",
+             "max_abs_omega": "max |omega|", "max_abs_v": "max |v|",
+             "speed_error_rms": "speed error RMS [m/s]", "omega_variation": "TV(omega) per s"}
+    return units.get(metric, metric)
+
+
+def _log_scale(values: Sequence[float]) -> bool:
+    positive = [v for v in values if _finite(v) and v > 0]
+    return bool(positive) and len(positive) == len([v for v in values if _finite(v)]) \
+        and max(positive) / min(positive) > 100
+
+
+MAX_LINES = 8
+"""Most lines in one panel of :func:`plot_metric` (one per value of the other parameters)."""
+
+
+def plot_metric(rows: Sequence[Mapping[str, Any]], parameter: str, metrics: Sequence[str],
+                output: FilePath, others: Sequence[str] = (), title: str = "") -> FilePath:
+    """Each metric against one varied parameter, one panel per metric.
+
+    With other varied parameters (``others``), the runs that share their
+    values are one line each, labelled with them, when there are at most
+    :data:`MAX_LINES` such groups; otherwise every run is a dot. Runs that
+    did not end ``ok`` are red crosses at the bottom of their panel; an
+    ``ok`` run whose metric is NaN (never settled) a grey triangle at the top.
+    """
+    import matplotlib
+    matplotlib.use("Agg")  # files only: the machines have no screen
+    import matplotlib.pyplot as plt
+
+    metrics = list(metrics)
+    fig, axes = plt.subplots(len(metrics), 1, figsize=(8, 2.8 * len(metrics)), squeeze=False,
+                             sharex=True)
+    placed = [r for r in rows if _finite(r.get(parameter))]
+    groups: dict[tuple, list[Mapping[str, Any]]] = {}
+    for r in placed:
+        groups.setdefault(tuple(r.get(o) for o in others), []).append(r)
+    lines = len(groups) <= MAX_LINES
+    if not lines:
+        groups = {(): placed}
+    for ax, metric in zip(axes[:, 0], metrics):
+        values = []
+        for k, (key, members) in enumerate(sorted(groups.items(), key=_group_order)):
+            good = sorted((r[parameter], r[metric]) for r in members
+                          if r.get("status") == "ok" and _finite(r.get(metric)))
+            values += [g[1] for g in good]
+            label = ", ".join(f"{o}={v:g}" if _finite(v) else f"{o}={v}"
+                              for o, v in zip(others, key)) if lines and others else None
+            if good:
+                ax.plot([g[0] for g in good], [g[1] for g in good], "o-" if lines else "o",
+                        ms=3, lw=1, color=f"C{k % 10}", label=label)
+        never = [r[parameter] for r in placed if r.get("status") == "ok"
+                 and not _finite(r.get(metric))]
+        bad = [r[parameter] for r in placed if r.get("status") != "ok"]
+        if _log_scale(values):
+            ax.set_yscale("log")
+        if never:
+            ax.plot(never, [0.98] * len(never), "v", color="0.5", ms=6,
+                    transform=ax.get_xaxis_transform(), label="never / n.a.")
+        if bad:
+            ax.plot(bad, [0.02] * len(bad), "x", color="tab:red", ms=7,
+                    transform=ax.get_xaxis_transform(), label="stopped early")
+        ax.set_ylabel(_label(metric), fontsize="small")
+        ax.grid(True, alpha=0.3)
+        if never or bad or (lines and others):
+            ax.legend(loc="best", fontsize="x-small")
+    if _log_scale([r[parameter] for r in placed]):
+        axes[-1, 0].set_xscale("log")
+    axes[-1, 0].set_xlabel(parameter)
+    fig.suptitle(title or f"metrics against {parameter}")
+    fig.tight_layout()
+    output = FilePath(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(output, dpi=100)
+    plt.close(fig)
+    return output
+
+
+def _group_order(group: tuple) -> tuple:
+    return tuple((0, v, "") if _finite(v) else (1, 0.0, str(v)) for v in group[0])
+
+
+def plot_map(rows: Sequence[Mapping[str, Any]], x: str, y: str, metric: str,
+             output: FilePath, title: str = "") -> FilePath:
+    """A map over two varied parameters, each run a point coloured by ``metric``.
+
+    On a full grid of the two (every combination once) the map is a
+    ``pcolormesh`` of cells; otherwise a scatter. Runs that did not end
+    ``ok`` are red crosses; ``ok`` runs whose metric is NaN (never settled)
+    grey.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(8, 6.5))
+    points = [r for r in rows if _finite(r.get(x)) and _finite(r.get(y))]
+    ok = [r for r in points if r.get("status") == "ok" and _finite(r.get(metric))]
+    never = [r for r in points if r.get("status") == "ok" and not _finite(r.get(metric))]
+    bad = [r for r in points if r.get("status") != "ok"]
+    values = [r[metric] for r in ok]
+    norm = None
+    if _log_scale(values):
+        from matplotlib.colors import LogNorm
+        norm = LogNorm(min(values), max(values))
+    xs = sorted({r[x] for r in points})
+    ys = sorted({r[y] for r in points})
+    cells = {(r[x], r[y]): r for r in points}
+    grid = len(cells) == len(points) == len(xs) * len(ys) and len(xs) > 1 and len(ys) > 1
+    mappable = None
+    if grid:
+        z = np.full((len(ys), len(xs)), np.nan)
+        for r in ok:
+            z[ys.index(r[y]), xs.index(r[x])] = r[metric]
+        mappable = ax.pcolormesh(_edges(xs), _edges(ys), np.ma.masked_invalid(z),
+                                 shading="flat", cmap="viridis", norm=norm)
+        for r in never:
+            ax.plot(r[x], r[y], "s", color="0.6", ms=5)
+    else:
+        if ok:
+            mappable = ax.scatter([r[x] for r in ok], [r[y] for r in ok], c=values, s=36,
+                                  cmap="viridis", norm=norm, edgecolors="none")
+        if never:
+            ax.scatter([r[x] for r in never], [r[y] for r in never], color="0.6", s=20,
+                       label="never / n.a.")
+    if bad:
+        ax.scatter([r[x] for r in bad], [r[y] for r in bad], marker="x", color="tab:red",
+                   s=36, label="stopped early")
+    if mappable is not None:
+        fig.colorbar(mappable, ax=ax, label=_label(metric))
+    if never and grid:
+        ax.plot([], [], "s", color="0.6", label="never / n.a.")
+    if never or bad:
+        ax.legend(loc="upper right", fontsize="small")
+    ax.set_xlabel(x)
+    ax.set_ylabel(y)
+    ax.set_title(title or f"{metric} over {x} x {y}")
+    fig.tight_layout()
+    output = FilePath(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(output, dpi=100)
+    plt.close(fig)
+    return output
+
+
+def _edges(centres: Sequence[float]):
+    """Cell edges around sorted centres (midpoints; the ends mirrored)."""
+    import numpy as np
+    c = np.asarray(centres, dtype=float)
+    mid = 0.5 * (c[1:] + c[:-1])
+    return np.concatenate(([c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]))
+
+
+def _file_part(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
+
+
+def write_plots(folder: FilePath, rows: Sequence[Mapping[str, Any]], names: Sequence[str],
+                numeric: Mapping[str, bool], metric: str = "settling_time") -> list[FilePath]:
+    """The sweep's figures in ``plots/``: the metrics against each varied number,
+    and a map of ``metric`` over the first two varied numbers.
+
+    Returns the files written (none without a numeric varied parameter).
+    """
+    numbers = [n for n in names if numeric.get(n)]
+    if not rows or not numbers:
+        return []
+    present = [m for m in dict.fromkeys([metric, *PLOT_METRICS])
+               if any(_finite(r.get(m)) for r in rows)] or [metric]
+    files = []
+    for name in numbers:
+        others = [n for n in names if n != name]
+        files.append(plot_metric(rows, name, present,
+                                 folder / PLOTS / f"metrics_vs_{_file_part(name)}.png",
+                                 others=others))
+    if len(numbers) >= 2:
+        x, y = numbers[0], numbers[1]
+        files.append(plot_map(rows, x, y, metric, folder / PLOTS /
+                              f"map_{_file_part(x)}_{_file_part(y)}_{_file_part(metric)}.png"))
+    return files

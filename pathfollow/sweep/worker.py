@@ -1,0 +1,427 @@
+"""One run of a sweep, as a worker process executes it.
+
+A worker receives the :class:`Job` once (the system packed as an ``.ssp``,
+its bytes, and the settings every run shares), unpacks it and opens it once,
+and keeps one :class:`~pathfollow.ssp.master.ReusableSimulation` for all the
+runs it is given: the FMUs are unpacked and their libraries loaded by its
+first run, and instantiated afresh for each run. A :class:`Task` is one run:
+its index and its own overrides. :meth:`Job.__call__` never raises for what
+happens to a run: a failure, an FMU's Discard, a timeout or anything raised
+while setting the run up is the run's ``status`` and ``message`` in the row
+it returns.
+
+The row's metrics are :func:`pathfollow.metrics.compute_metrics` of the
+recorded ``plant.px``, ``plant.py``, ``controller.v``, ``controller.omega``
+against the controller's path (as ``pathfollow compare`` measures), plus the
+largest ``|xi_i|`` of the controller's transversal outputs ``xi1..`` when it
+has them (over the whole run, and after the settle time).
+
+Timeouts: the master asks before each step whether to stop, and a run past
+its ``timeout`` stops there (status ``timeout``). A run stuck inside one FMU
+call cannot be stopped so; a watchdog thread ends the worker process when a
+run exceeds :func:`hard_deadline`, after telling the parent which run it was
+(local workers), and the executor replaces the process.
+"""
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import math
+import os
+import resource
+import socket
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path as FilePath
+from typing import Any, Callable
+
+import numpy as np
+
+__all__ = ["RunSettings", "Task", "Job", "STATUSES", "FINISHED", "METRIC_COLUMNS",
+           "hard_deadline", "measure", "classify"]
+
+STATUSES = ("ok", "failed", "discarded", "timeout", "crashed")
+"""A finished run's status: it ran to the stop time; it stopped early on a
+failure (an FMU error, a non-finite output, a bad value for this run); an FMU
+refused a step (fmi2Discard: the laws refuse parameters they cannot use that
+way, see the README); it took longer than ``--timeout``; its worker process
+died (a crash in an FMU's native code)."""
+FINISHED = frozenset(STATUSES)
+INTERRUPTED = "interrupted"
+"""The status of a run stopped by the sweep's own interrupt: not finished, not recorded."""
+
+METRIC_COLUMNS = ("settle_time", "end_time", "path_error_rms", "path_error_max",
+                  "time_below_0.01", "time_below_0.001", "settling_time",
+                  "speed_error_rms", "speed_error_max", "omega_variation", "max_abs_v",
+                  "max_abs_omega", "max_abs_xi", "max_abs_xi_settled")
+"""Every metric of a row (None where it does not apply: no path, no speed
+reference, no xi outputs, no rows)."""
+
+_TIMEOUT = "timeout"
+_STOP_POLL = 0.1  # s between two looks at the stop event (a lock each)
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """What every run of a sweep shares.
+
+    Attributes
+    ----------
+    step_size, stop_time : float
+        Communication step and stop time [s].
+    mode : str
+        ``gauss-seidel`` or ``jacobi``.
+    settle_time : float
+        Start of the settled window of the metrics [s], the same for every
+        run (also one that stops early).
+    overrides : tuple
+        ``((component, variable), text)`` of ``--set``, applied to every run
+        before the run's own values.
+    timeout : float or None
+        Longest a run may take [s] (wall time); None: no limit.
+    keep_series : bool
+        Return each run's recorded outputs with its row.
+    """
+
+    step_size: float
+    stop_time: float
+    mode: str
+    settle_time: float
+    overrides: tuple[tuple[tuple[str, str], str], ...] = ()
+    timeout: float | None = None
+    keep_series: bool = False
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run: its index in the plan, its overrides, its step size if varied."""
+
+    index: int
+    overrides: tuple[tuple[tuple[str, str], str], ...]
+    step_size: float | None = None
+
+
+def hard_deadline(timeout: float) -> float:
+    """Seconds after its start at which a run stuck in one FMU call ends its worker."""
+    return timeout + max(2.0, 0.5 * timeout)
+
+
+@dataclass(eq=False)
+class _Loaded:
+    """A worker's opened system: kept for the life of the process."""
+
+    stack: contextlib.ExitStack
+    target: Any
+    simulation: Any
+    folder: FilePath
+    paths: dict[tuple, Any] = field(default_factory=dict)
+    speed_refs: dict[tuple, Any] = field(default_factory=dict)
+
+    def close(self) -> None:
+        import shutil
+        try:
+            self.simulation.close()
+        finally:
+            self.stack.close()
+            shutil.rmtree(self.folder, ignore_errors=True)
+
+
+_LOADED: dict[str, _Loaded] = {}
+_LOCK = threading.Lock()  # one run at a time per process (dask runs tasks in threads)
+_CONTEXT: dict[str, Any] = {"stop": None, "notes": None}
+"""Set by the local executor's initializer: the stop event, the queue of notes."""
+_WATCH: dict[str, Any] = {"deadline": None, "index": None, "thread": None}
+
+
+@dataclass(frozen=True, eq=False)
+class Job:
+    """What a worker needs for every run: the system and the shared settings.
+
+    Attributes
+    ----------
+    payload : bytes
+        The system as an ``.ssp`` archive (SSD and FMUs).
+    settings : RunSettings
+    digest : str
+        SHA-256 of the payload: a worker opens each payload once.
+    """
+
+    payload: bytes
+    settings: RunSettings
+    digest: str = ""
+
+    @classmethod
+    def of(cls, payload: bytes, settings: RunSettings) -> "Job":
+        return cls(payload, settings, hashlib.sha256(payload).hexdigest())
+
+    def __call__(self, task: Task) -> dict[str, Any]:
+        """Run one task in this process; return its row (never raises for the run)."""
+        with _LOCK:
+            return _run(self, task)
+
+
+def _open(job: Job) -> _Loaded:
+    from ..scenarios import open_target
+    from ..ssp.master import ReusableSimulation
+
+    loaded = _LOADED.get(job.digest)
+    if loaded is not None:
+        return loaded
+    folder = FilePath(tempfile.mkdtemp(prefix="pathfollow-sweep-job-"))
+    archive = folder / "system.ssp"
+    archive.write_bytes(job.payload)
+    stack = contextlib.ExitStack()
+    try:
+        target = stack.enter_context(open_target(str(archive)))
+        simulation = ReusableSimulation(target.system, target.fmus)
+    except BaseException:
+        stack.close()
+        raise
+    loaded = _Loaded(stack, target, simulation, folder)
+    _LOADED[job.digest] = loaded
+    return loaded
+
+
+def close_all() -> None:
+    """Free every opened system of this process (its FMUs, its folders)."""
+    while _LOADED:
+        _, loaded = _LOADED.popitem()
+        with contextlib.suppress(Exception):
+            loaded.close()
+
+
+def _stopper(timeout: float | None, started: float) -> Callable[[], str | None]:
+    stop = _CONTEXT["stop"]
+    deadline = None if timeout is None else started + timeout
+    state = {"next": 0.0}
+
+    def ask() -> str | None:
+        now = time.monotonic()
+        if deadline is not None and now > deadline:
+            return f"{_TIMEOUT}: the run took longer than {timeout:g} s"
+        if stop is not None and now >= state["next"]:
+            state["next"] = now + _STOP_POLL
+            if stop.is_set():
+                return INTERRUPTED
+        return None
+
+    return ask
+
+
+def _watchdog() -> None:
+    while True:
+        time.sleep(0.05)
+        deadline = _WATCH["deadline"]
+        if deadline is not None and time.monotonic() > deadline:
+            notes = _CONTEXT["notes"]
+            if notes is not None:
+                with contextlib.suppress(Exception):
+                    notes.put((_WATCH["index"], "timeout",
+                               f"{_TIMEOUT}: the run took longer than its timeout and did not "
+                               "return from an FMU call; its worker process was ended"))
+                    notes.close()
+                    notes.join_thread()
+            os._exit(75)
+
+
+def _arm(index: int, timeout: float | None, started: float) -> None:
+    if timeout is None:
+        return
+    if _WATCH["thread"] is None:
+        thread = threading.Thread(target=_watchdog, name="pathfollow-sweep-watchdog",
+                                  daemon=True)
+        thread.start()
+        _WATCH["thread"] = thread
+    _WATCH["index"] = index
+    _WATCH["deadline"] = started + hard_deadline(timeout)
+
+
+def _disarm() -> None:
+    _WATCH["deadline"] = None
+
+
+def classify(error: str | None) -> str:
+    """The status of a run from its :attr:`SimulationResult.error`."""
+    if error is None:
+        return "ok"
+    if error.startswith(_TIMEOUT):
+        return "timeout"
+    if error.startswith(INTERRUPTED):
+        return INTERRUPTED
+    if " returned discard " in error:
+        return "discarded"
+    return "failed"
+
+
+def _cached(cache: dict, key: tuple, build: Callable[[], Any]) -> Any:
+    if key not in cache:
+        try:
+            cache[key] = build()
+        except Exception:  # noqa: BLE001 - a path the run cannot use: no path metrics
+            cache[key] = None
+    return cache[key]
+
+
+def _run(job: Job, task: Task) -> dict[str, Any]:
+    from ..controllers.errors import one_line
+    from ..scenarios import controller_path, controller_speed_ref
+    from ..ssp.master import RunOptions
+
+    settings = job.settings
+    started = time.monotonic()
+    row: dict[str, Any] = {"run": task.index}
+    overrides = dict(settings.overrides)
+    overrides.update(dict(task.overrides))
+    result = None
+    _arm(task.index, settings.timeout, started)
+    try:
+        loaded = _open(job)
+        options = RunOptions(step_size=task.step_size or settings.step_size,
+                             stop_time=settings.stop_time, mode=settings.mode,  # type: ignore
+                             overrides=overrides,
+                             stop_requested=_stopper(settings.timeout, started))
+        result = loaded.simulation.run(options)
+        status, message = classify(result.error), result.error or ""
+    except Exception as error:  # noqa: BLE001 - recorded in the row, never fatal
+        status, message = "failed", one_line(str(error)) or type(error).__name__
+    finally:
+        _disarm()
+    simulated = time.monotonic()
+    row["status"], row["message"] = status, one_line(message)
+    metrics = dict.fromkeys(METRIC_COLUMNS)
+    if result is not None and len(result.rows):
+        controller = {var: text for (comp, var), text in overrides.items()
+                      if comp == "controller"}
+        path_key = tuple(sorted((k, str(v)) for k, v in controller.items()
+                                if k.startswith("path_")))
+        path = _cached(loaded.paths, path_key,
+                       lambda: controller_path(loaded.target, overrides))
+        speed_key = (str(controller.get("speed_ref")),)
+        speed_ref = _cached(loaded.speed_refs, speed_key,
+                            lambda: controller_speed_ref(loaded.target, overrides))
+        try:
+            metrics.update(measure(result, path, speed_ref, settings.settle_time))
+        except Exception as error:  # noqa: BLE001 - a row without metrics, and why
+            row["message"] = "; ".join(m for m in (row["message"],
+                                                   f"metrics: {one_line(str(error))}") if m)
+    row.update(metrics)
+    row["ended_early"] = status != "ok"
+    row["warnings"] = 0 if result is None else sum(1 for r in result.log
+                                                   if r.status == "warning")
+    done = time.monotonic()
+    row["elapsed_s"] = done - started
+    row["sim_s"] = simulated - started
+    row["metrics_s"] = done - simulated
+    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    row["worker_maxrss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    if settings.keep_series and result is not None:
+        row["series"] = {"columns": list(result.columns), "rows": result.rows,
+                         "types": dict(result.types), "strings": dict(result.strings),
+                         "error": result.error}
+    return row
+
+
+def _peak_or_none(values: np.ndarray) -> float | None:
+    return float(np.max(np.abs(values))) if values.size else None
+
+
+def measure(result, path, speed_ref, settle_time: float) -> dict[str, Any]:
+    """The metrics of one recorded run (:data:`METRIC_COLUMNS`).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run (all rows reached).
+    path : controllers.paths.Path or None
+        The controller's path; None: no path-error metrics.
+    speed_ref : callable or None
+        ``speed_ref(t, eta1)``; None: no speed error.
+    settle_time : float
+        Start of the settled window [s].
+
+    Returns
+    -------
+    dict
+        Column -> value; None where a figure does not apply.
+    """
+    from ..metrics import compute_metrics, peak, settled, total_variation_rate
+
+    out: dict[str, Any] = dict.fromkeys(METRIC_COLUMNS)
+    columns = set(result.columns)
+    time_ = result.column("time")
+    window = settled(time_, settle_time)
+    out["settle_time"] = float(settle_time)
+    out["end_time"] = float(time_[-1])
+    xi = [c for c in result.columns if c.startswith("controller.xi")
+          and c[len("controller.xi"):].isdigit()]
+    if xi:
+        values = np.abs(np.column_stack([result.column(c) for c in xi]))
+        out["max_abs_xi"] = float(np.max(values))
+        out["max_abs_xi_settled"] = _peak_or_none(values[window])
+    commands = {"controller.v", "controller.omega"} <= columns
+    if path is not None and {"plant.px", "plant.py"} <= columns and commands:
+        m = compute_metrics(time_, result.column("plant.px"), result.column("plant.py"),
+                            result.column("controller.v"), result.column("controller.omega"),
+                            path, speed_ref=speed_ref, settle_time=settle_time)
+        out.update(path_error_rms=m.path_error_rms, path_error_max=m.path_error_max,
+                   speed_error_rms=m.speed_error_rms, speed_error_max=m.speed_error_max,
+                   omega_variation=m.omega_variation, max_abs_v=m.max_abs_v,
+                   max_abs_omega=m.max_abs_omega)
+        out["time_below_0.01"] = m.time_below(1e-2)
+        out["time_below_0.001"] = m.time_below(1e-3)
+        out["settling_time"] = m.time_below(1e-3)
+    elif commands:
+        omega = result.column("controller.omega")
+        out["omega_variation"] = total_variation_rate(time_[window], omega[window])
+        out["max_abs_v"] = peak(result.column("controller.v"))
+        out["max_abs_omega"] = peak(omega)
+    return {k: (None if v is None else float(v)) for k, v in out.items()}
+
+
+# -- the executors' entry points ---------------------------------------------------
+
+_JOB: dict[str, Job] = {}
+
+
+def init_local(job: Job, stop, notes, root: str) -> None:
+    """Initializer of a local worker process: the job, the stop event, the notes queue.
+
+    SIGINT is ignored (the parent decides: it sets the stop event); every
+    temporary file goes under a folder of ``root`` that the worker removes
+    when it ends (and the parent removes ``root``, whatever happened).
+    """
+    import signal
+    from multiprocessing import util
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    tempfile.tempdir = tempfile.mkdtemp(prefix="worker-", dir=root)
+    _JOB["job"] = job
+    _CONTEXT["stop"], _CONTEXT["notes"] = stop, notes
+    util.Finalize(None, _end_local, exitpriority=10)
+
+
+def _end_local() -> None:
+    import shutil
+    close_all()
+    if tempfile.tempdir:
+        shutil.rmtree(tempfile.tempdir, ignore_errors=True)
+
+
+def local_call(task: Task) -> dict[str, Any]:
+    """The function a local worker runs: the initializer's job on one task."""
+    return _JOB["job"](task)
+
+
+def dask_call(job: Job, task: Task) -> dict[str, Any]:
+    """The function a dask worker runs: ``job(task)`` (the job opened once per process)."""
+    if not _JOB.get("atexit"):
+        import atexit
+        atexit.register(close_all)
+        _JOB["atexit"] = True  # type: ignore[assignment]
+    return job(task)
+
+
+def is_finite_number(value: Any) -> bool:
+    return isinstance(value, float) and math.isfinite(value)
