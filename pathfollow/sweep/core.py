@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 from typing import Any, Callable, Mapping
 
+from .. import interrupts
 from ..controllers.errors import ExpressionError, ParameterError, PathError, one_line
 from ..plants import PlantParameterError
 from ..ssp.errors import ArchiveError, SystemDescriptionError
@@ -93,6 +94,9 @@ class SweepReport:
         The table and the plots written.
     workers : int
         Worker processes (local) or threads (cluster) used.
+    signum : int or None
+        The SIGINT or SIGTERM that stopped the sweep (the rows finished
+        before it are kept and in the table), else None.
     """
 
     folder: FilePath
@@ -102,14 +106,12 @@ class SweepReport:
     outcome: Outcome | None = None
     files: list[FilePath] = field(default_factory=list)
     workers: int = 0
+    signum: int | None = None
 
     @property
     def complete(self) -> bool:
         return len(self.rows) == len(self.plan)
 
-    @property
-    def signum(self) -> int | None:
-        return None if self.outcome is None else self.outcome.signum
 
     def counts(self) -> dict[str, int]:
         """Status -> number of rows."""
@@ -355,43 +357,45 @@ def run_sweep(target: str, settings: SweepSettings, output_dir: FilePath | str, 
     if scheduler is not None:
         backend = DaskBackend(prepared.job, scheduler, connect_timeout)
     report: SweepReport | None = None
-    try:
-        prepare_folder(folder, prepared.manifest)
-        rows = read_rows(folder, plan.points, plan.names)
-        report = SweepReport(folder, plan, rows, len(rows))
-        todo = [_task(plan, prepared.types, i) for i in range(len(plan)) if i not in rows]
-        if on_start is not None:
-            on_start(len(todo), len(rows))
-        if todo:
-            if backend is None:
-                backend = LocalBackend(prepared.job, min(workers or default_workers(),
-                                                         len(todo)))
-            report.workers = backend.workers
+    # From here on a signal is recorded, not raised: the engine stops at it, and the
+    # table of the runs finished so far is written whole before the command ends.
+    with interrupts.deferred():
+        try:
+            prepare_folder(folder, prepared.manifest)
+            rows = read_rows(folder, plan.points, plan.names)
+            report = SweepReport(folder, plan, rows, len(rows))
+            todo = [_task(plan, prepared.types, i) for i in range(len(plan)) if i not in rows]
+            if on_start is not None:
+                on_start(len(todo), len(rows))
+            if todo and interrupts.pending() is None:
+                if backend is None:
+                    backend = LocalBackend(prepared.job, min(workers or default_workers(),
+                                                             len(todo)))
+                report.workers = backend.workers
 
-            def on_row(row: dict[str, Any]) -> None:
-                index = int(row["run"])
-                series = row.pop("series", None)
-                row.update({name: _json_value(value)
-                            for name, value in plan.assignment(index).items()})
-                row["seed"] = plan.seed
-                if series is not None:
-                    _write_series(folder, index, series)
-                write_row(folder, row)
-                rows[index] = row
+                def on_row(row: dict[str, Any]) -> None:
+                    index = int(row["run"])
+                    series = row.pop("series", None)
+                    row.update({name: _json_value(value)
+                                for name, value in plan.assignment(index).items()})
+                    row["seed"] = plan.seed
+                    if series is not None:
+                        _write_series(folder, index, series)
+                    write_row(folder, row)
+                    rows[index] = row
 
-            failed_before = sum(1 for r in rows.values() if r.get("status") != "ok")
-            report.outcome = execute(backend, todo, on_row, total=len(plan),
-                                     done_before=len(rows), failed_before=failed_before,
-                                     progress=progress)
-    finally:
-        if backend is not None:
-            calm = report is not None and report.outcome is not None \
-                and report.outcome.signum is None
-            backend.close(kill=not calm)
-    ordered = [rows[i] for i in sorted(rows)]
-    if ordered:
-        report.files = write_table(folder, ordered, plan.names, numeric)
-        report.files += write_plots(folder, ordered, plan.names, numeric, settings.metric)
+                failed_before = sum(1 for r in rows.values() if r.get("status") != "ok")
+                report.outcome = execute(backend, todo, on_row, total=len(plan),
+                                         done_before=len(rows), failed_before=failed_before,
+                                         progress=progress)
+        finally:
+            if backend is not None:
+                backend.close(kill=interrupts.pending() is not None)
+        ordered = [rows[i] for i in sorted(rows)]
+        if ordered:
+            report.files = write_table(folder, ordered, plan.names, numeric)
+            report.files += write_plots(folder, ordered, plan.names, numeric, settings.metric)
+        report.signum = interrupts.pending()
     return report
 
 

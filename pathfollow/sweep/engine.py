@@ -169,7 +169,11 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT):
         logging.getLogger(name).setLevel(logging.CRITICAL)  # one line of ours, not theirs
     try:
         return Client(address, timeout=timeout, set_as_default=False)
-    except (OSError, TimeoutError, ValueError, TypeError) as error:
+    except (ValueError, TypeError) as error:
+        detail = " ".join(str(error).split()) or type(error).__name__
+        raise SchedulerError(f"--scheduler {address}: not a scheduler address ({detail})") \
+            from None
+    except (OSError, TimeoutError) as error:
         detail = " ".join(str(error).split()) or type(error).__name__
         raise SchedulerError(f"--scheduler {address}: no scheduler answered within "
                              f"{timeout:g} s ({detail})") from None
@@ -198,13 +202,14 @@ class DaskBackend:
                                   key=f"{self._prefix}-{task.index}")
 
     def wait(self, futures: Iterable[Any], timeout: float) -> set:
-        from distributed import wait
+        # distributed.wait() needs a default client; ours is not one (set_as_default=False).
         futures = list(futures)
-        try:
-            done, _ = wait(futures, timeout=timeout, return_when="FIRST_COMPLETED")
-        except TimeoutError:
-            return set()
-        return set(done)
+        until = time.monotonic() + timeout
+        while True:
+            done = {f for f in futures if f.done()}
+            if done or time.monotonic() >= until:
+                return done
+            time.sleep(0.01)
 
     @staticmethod
     def is_broken(error: BaseException) -> bool:

@@ -104,6 +104,9 @@ def prepare_folder(folder: FilePath, manifest: Mapping[str, Any]) -> bool:
 
 
 def _short(value: Any) -> str:
+    if isinstance(value, list) and all(isinstance(v, dict) and "name" in v for v in value):
+        text = " ".join(f"{v['name']}={v.get('spec')}" for v in value) or "nothing"
+        return text if len(text) <= 120 else text[:117] + "..."
     text = json.dumps(value)
     return text if len(text) <= 80 else text[:77] + "..."
 
