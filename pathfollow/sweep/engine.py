@@ -87,6 +87,8 @@ class LocalBackend:
         self.stop = self._context.Event()
         self._executor: cf.ProcessPoolExecutor | None = None
         self._notes: Any = None
+        self.restarts = 0
+        """Executors started after a worker died."""
         self._start()
 
     def _start(self) -> None:
@@ -123,6 +125,7 @@ class LocalBackend:
     def restart(self) -> None:
         """A new executor after a worker died (the old one is unusable)."""
         self._shutdown(kill=True)
+        self.restarts += 1
         self._start()
 
     def _shutdown(self, kill: bool) -> None:

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import math
 import os
 import resource
 import socket
@@ -116,8 +115,7 @@ class _Loaded:
     target: Any
     simulation: Any
     folder: FilePath
-    paths: dict[tuple, Any] = field(default_factory=dict)
-    speed_refs: dict[tuple, Any] = field(default_factory=dict)
+    paths: dict[tuple, Any] = field(default_factory=dict)  # (path, speed_ref) by overrides
 
     def close(self) -> None:
         import shutil
@@ -260,13 +258,45 @@ def _cached(cache: dict, key: tuple, build: Callable[[], Any]) -> Any:
         try:
             cache[key] = build()
         except Exception:  # noqa: BLE001 - a path the run cannot use: no path metrics
-            cache[key] = None
+            cache[key] = (None, None)
     return cache[key]
+
+
+def _path_and_speed(target, overrides) -> tuple[Any, Any]:
+    """The controller's path and ``speed_ref(t, eta1)``, as the metrics need them.
+
+    :func:`~pathfollow.scenarios.controller_path` and
+    :func:`~pathfollow.scenarios.controller_speed_ref` read the controller's
+    parameters; a native FMU (``pathfollow export``) has its path and speed
+    reference as constants (fixed at export), read here from their start values.
+    """
+    from fmpy import read_model_description
+
+    from ..controllers.path_setup import path_only
+    from ..fmus import registry
+    from ..scenarios import (component_parameters, controller_path, controller_speed_ref,
+                             speed_reference)
+    from ..ssp.start_values import convert_value
+
+    path = controller_path(target, overrides)
+    speed_ref = controller_speed_ref(target, overrides)
+    if path is not None or "controller" not in target.fmus:
+        return path, speed_ref
+    md = read_model_description(str(target.fmus["controller"]), validate=False)
+    if md.modelName not in registry.model_names():
+        return None, speed_ref
+    params = {v.name: convert_value(v.start, v.type, f"controller.{v.name}")
+              for v in md.modelVariables if v.variability == "constant" and v.start is not None}
+    params.update(component_parameters(target, "controller", overrides))
+    if "path_x" in params:
+        path = path_only(params, md.modelName)
+    if speed_ref is None and "speed_ref" in params:
+        speed_ref = speed_reference(params["speed_ref"])
+    return path, speed_ref
 
 
 def _run(job: Job, task: Task) -> dict[str, Any]:
     from ..controllers.errors import one_line
-    from ..scenarios import controller_path, controller_speed_ref
     from ..ssp.master import RunOptions
 
     settings = job.settings
@@ -296,11 +326,8 @@ def _run(job: Job, task: Task) -> dict[str, Any]:
                       if comp == "controller"}
         path_key = tuple(sorted((k, str(v)) for k, v in controller.items()
                                 if k.startswith("path_")))
-        path = _cached(loaded.paths, path_key,
-                       lambda: controller_path(loaded.target, overrides))
-        speed_key = (str(controller.get("speed_ref")),)
-        speed_ref = _cached(loaded.speed_refs, speed_key,
-                            lambda: controller_speed_ref(loaded.target, overrides))
+        path, speed_ref = _cached(loaded.paths, path_key + (str(controller.get("speed_ref")),),
+                                  lambda: _path_and_speed(loaded.target, overrides))
         try:
             metrics.update(measure(result, path, speed_ref, settings.settle_time))
         except Exception as error:  # noqa: BLE001 - a row without metrics, and why
@@ -422,6 +449,3 @@ def dask_call(job: Job, task: Task) -> dict[str, Any]:
         _JOB["atexit"] = True  # type: ignore[assignment]
     return job(task)
 
-
-def is_finite_number(value: Any) -> bool:
-    return isinstance(value, float) and math.isfinite(value)
