@@ -52,6 +52,9 @@ CONNECT_TIMEOUT = 5.0
 """Seconds to wait for a scheduler's answer before giving up."""
 IN_FLIGHT_PER_WORKER = 2
 """Runs queued per worker: the next is there when one ends."""
+PRELOAD = ["pathfollow.sweep.worker", "pathfollow.scenarios", "pathfollow.metrics",
+           "pathfollow.ssp.master"]
+"""Imported once in the fork server, so that every worker starts with them loaded."""
 _DIED = "its worker process died during the run (a crash in an FMU's native code?)"
 _POLL = 0.2  # s: how often the loop looks at signals and notes
 _STOP_GRACE = 15.0  # s to let runs in flight stop after an interrupt
@@ -82,7 +85,7 @@ class LocalBackend:
         self._job = job
         self._context = multiprocessing.get_context("forkserver")
         # Loaded once in the fork server, inherited by every worker it forks.
-        self._context.set_forkserver_preload(["pathfollow.sweep.worker"])
+        self._context.set_forkserver_preload(PRELOAD)
         self._root = tempfile.mkdtemp(prefix="pathfollow-sweep-")
         self.stop = self._context.Event()
         self._executor: cf.ProcessPoolExecutor | None = None
@@ -189,11 +192,18 @@ class DaskBackend:
         self.address = address
         self.client = connect(address, timeout)
         try:
+            self.client.wait_for_workers(1, timeout=timeout)
+        except (TimeoutError, OSError):
+            self.client.close()
+            raise SchedulerError(f"--scheduler {address}: the scheduler has no workers "
+                                 f"(none joined within {timeout:g} s)") from None
+        try:
             workers = self.client.scheduler_info(n_workers=-1).get("workers", {})
         except TypeError:  # older distributed: no n_workers argument
             workers = self.client.scheduler_info().get("workers", {})
         self.workers = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
         self._job = self.client.scatter(job, broadcast=True, hash=False)
+        self._submitted: list[Any] = []
         self._prefix = f"pathfollow-sweep-{job.digest[:12]}-{os.getpid()}-{time.time_ns()}"
 
     @property
@@ -201,8 +211,10 @@ class DaskBackend:
         return self.workers * IN_FLIGHT_PER_WORKER
 
     def submit(self, task: Task):
-        return self.client.submit(dask_call, self._job, task, pure=False,
-                                  key=f"{self._prefix}-{task.index}")
+        future = self.client.submit(dask_call, self._job, task, pure=False,
+                                    key=f"{self._prefix}-{task.index}")
+        self._submitted.append(future)
+        return future
 
     def wait(self, futures: Iterable[Any], timeout: float) -> set:
         # distributed.wait() needs a default client; ours is not one (set_as_default=False).
@@ -229,7 +241,10 @@ class DaskBackend:
 
     def close(self, kill: bool = False) -> None:
         try:
-            self.client.cancel(list(self.client.futures.values()), force=True)
+            pending = [f for f in self._submitted if not f.done()]
+            if pending:
+                self.client.cancel(pending, force=True)
+            self.client.cancel([self._job], force=True)
         except Exception:  # noqa: BLE001 - closing must not mask what ended the sweep
             pass
         self.client.close()

@@ -26,6 +26,7 @@ RUNS = {
     "bench_expression_budget": ["--quick"],
     "bench_master": ["--quick", "--build-dir", "{fmus}"],
     "bench_native": ["--quick", "--build-dir", "{fmus}"],
+    "bench_sweep": ["--quick", "--build-dir", "{fmus}"],
     "bench_implicit_forms": ["--quick"],
     "scenario_table": ["--stop-time", "1", "--build-dir", "{fmus}", "unicycle_tfl_circle"],
     "chapter5_tables": ["--samples", "401"],
@@ -76,6 +77,19 @@ def test_bench_native(runs):
                         out, re.M)
         assert row, scenario
         assert all(float(v) > 0 for v in row.groups())
+
+
+def test_bench_sweep(runs):
+    out = finished(runs, "bench_sweep")
+    for label in ("python | 1", "python | 2", "python dask | 2"):
+        row = re.search(rf"^\| {re.escape(label)} \| ([\d.]+) \| ([\d.]+) \| ([\d.]+) \|", out,
+                        re.M)
+        assert row, label
+        assert all(float(v) > 0 for v in row.groups())
+    assert re.search(r"^SPEEDUP python 2 workers / 1: steady [\d.]+x, total [\d.]+x", out, re.M)
+    assert re.search(r"^OVERHEAD per run in a 1-worker sweep [\d.]+ s vs `pathfollow run`", out,
+                     re.M)
+    assert re.search(r"^DASK LocalCluster 2 workers: steady [\d.]+ runs/s", out, re.M)
 
 
 def test_bench_dtfl(runs):
