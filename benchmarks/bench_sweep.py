@@ -14,7 +14,8 @@ every run converges and every run differs) is timed:
    parts of a run: the co-simulation (``simulate``, median of 3) and the
    metrics a sweep computes for its row (:func:`pathfollow.sweep.measure`).
 2. **Local workers**: the sweep with 1 and with 2 worker processes
-   (:func:`pathfollow.sweep.run_sweep`, into a fresh folder each). ``total``
+   (:func:`pathfollow.sweep.run_sweep`, into a fresh folder each; the
+   fastest of ``--repeat``, as the machines are shared). ``total``
    is the call's wall time (start-up of the workers, the first run's cold
    FMU load and law set-up, the table and plots included); ``steady`` is
    the rate from the first finished row to the last, the throughput of a
@@ -24,6 +25,10 @@ every run converges and every run differs) is timed:
    against the in-process simulate + metrics of one run (what the sweep's
    machinery adds: IPC, the row file, the worker's bookkeeping).
 4. **Memory per worker**: the largest ``ru_maxrss`` a worker reported.
+   Beside it, how busy the workers were (between a worker's first and last
+   row, the share of the time it was running a run: the engine keeps them
+   fed if this is near 100 %) and the machine's busy cores during the sweep
+   (/proc/stat: well above the worker count means other processes competed).
 5. **Dask**: the same sweep on a ``LocalCluster(n_workers=2, processes=True)``
    on loopback through ``--scheduler`` (cluster start-up timed apart).
 6. With ``--native``, the same sweep of the scenario exported as native FMUs.
@@ -52,6 +57,14 @@ from pathfollow.sweep import SweepSettings, measure, parse_vary, run_sweep
 
 def _load() -> str:
     return ", ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+def _cpu() -> tuple[int, int]:
+    """(busy, total) jiffies of the whole machine, from /proc/stat."""
+    with open("/proc/stat") as handle:
+        values = [int(v) for v in handle.readline().split()[1:]]
+    idle = values[3] + values[4]
+    return sum(values) - idle, sum(values)
 
 
 def reference(scenario: str, stop: float, build_dir: Path | None, work: Path,
@@ -85,12 +98,22 @@ def reference(scenario: str, stop: float, build_dir: Path | None, work: Path,
 
 
 def sweep(target: str, runs: int, stop: float, build_dir: Path | None, work: Path,
-          label: str, **where) -> dict[str, float]:
+          label: str, repeat: int = 1, **where) -> dict[str, float]:
+    """The sweep ``repeat`` times, each into a fresh folder; the one of the best steady rate."""
+    found = [_sweep(target, runs, stop, build_dir, work, f"{label}-{k}", **where)
+             for k in range(repeat)]
+    return max(found, key=lambda r: r["steady"])
+
+
+def _sweep(target: str, runs: int, stop: float, build_dir: Path | None, work: Path,
+           label: str, **where) -> dict[str, float]:
     settings = SweepSettings(parse_vary([f"plant.y0=lin:0.5:1.5:{runs}"]), stop_time=stop,
                              build_dir=build_dir)
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), _cpu()
     report = run_sweep(target, settings, work / label, progress=False, **where)
     total = time.perf_counter() - started
+    after = _cpu()
+    busy_cores = (os.cpu_count() or 1) * (after[0] - cpu[0]) / max(1, after[1] - cpu[1])
     outcome = report.outcome
     assert outcome is not None and outcome.finished == runs, report.counts()
     statuses = report.counts()
@@ -99,11 +122,22 @@ def sweep(target: str, runs: int, stop: float, build_dir: Path | None, work: Pat
     steady_time = outcome.elapsed - (outcome.first_row or 0.0)
     steady = (runs - 1) / steady_time if runs > 1 and steady_time > 0 else float("nan")
     memory: dict[str, float] = {}
+    arrivals: dict[str, list[tuple[float, float]]] = {}
     for row in rows:
         memory[row["worker"]] = max(memory.get(row["worker"], 0.0), row["worker_maxrss_mb"])
+        arrived = (work / label / "rows" / f"run-{row['run']:06d}.json").stat().st_mtime
+        arrivals.setdefault(row["worker"], []).append((arrived, row["elapsed_s"]))
+    # Per worker, between its first and its last row: the share of the time it ran a run.
+    busy = []
+    for found in arrivals.values():
+        found.sort()
+        span = found[-1][0] - found[0][0]
+        if len(found) > 1 and span > 0:
+            busy.append(min(1.0, sum(e for _, e in found[1:]) / span))
     return {"total": total, "rate_total": runs / total, "steady": steady,
             "first_row": outcome.first_row or 0.0, "workers": report.workers,
             "memory": max(memory.values()), "processes": len(memory),
+            "busy": statistics.mean(busy) if busy else float("nan"), "cores": busy_cores,
             "sim": statistics.median(r["sim_s"] for r in rows),
             "metrics": statistics.median(r["metrics_s"] for r in rows)}
 
@@ -113,7 +147,8 @@ def main() -> int:
     parser.add_argument("--scenario", default="unicycle_tfl_circle")
     parser.add_argument("--runs", type=int, default=24)
     parser.add_argument("--stop-time", type=float, default=20.0)
-    parser.add_argument("--repeat", type=int, default=3, help="of the reference runs")
+    parser.add_argument("--repeat", type=int, default=3, help="of the reference runs, and of "
+                        "each sweep (the fastest kept: the machines are shared)")
     parser.add_argument("--native", action="store_true", help="also the exported native FMUs")
     parser.add_argument("--no-dask", action="store_true")
     parser.add_argument("--build-dir", type=Path, default=None)
@@ -144,7 +179,7 @@ def main() -> int:
     for kind, target in targets:
         for n in (1, 2):
             results[f"{kind} {n}"] = sweep(target, args.runs, args.stop_time, args.build_dir,
-                                           work, f"{kind}-{n}", workers=n)
+                                           work, f"{kind}-{n}", args.repeat, workers=n)
     cluster_start = None
     if not args.no_dask:
         from distributed import LocalCluster
@@ -153,18 +188,20 @@ def main() -> int:
                           host="127.0.0.1", dashboard_address=None) as cluster:
             cluster_start = time.perf_counter() - started
             results["python dask 2"] = sweep(args.scenario, args.runs, args.stop_time,
-                                             args.build_dir, work, "dask-2",
+                                             args.build_dir, work, "dask-2", args.repeat,
                                              scheduler=cluster.scheduler_address)
 
-    print("\n2. Sweeps (total: the call's wall time; steady: first row to last)")
+    print(f"\n2. Sweeps, fastest of {args.repeat} (total: the call's wall time; steady: first "
+          "row to last)")
     print("| FMUs | workers | total s | runs/s total | runs/s steady | first row s | "
-          "sim s/run | metrics s/run | max RSS per worker MB |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          "sim s/run | metrics s/run | max RSS per worker MB | worker busy | busy cores |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for label, r in results.items():
         kind, _, n = label.rpartition(" ")
         print(f"| {kind} | {n} | {r['total']:.2f} | {r['rate_total']:.2f} | "
               f"{r['steady']:.2f} | {r['first_row']:.2f} | {r['sim']:.3f} | "
-              f"{r['metrics']:.3f} | {r['memory']:.0f} |")
+              f"{r['metrics']:.3f} | {r['memory']:.0f} | {100 * r['busy']:.0f} % | "
+              f"{r['cores']:.2f} |")
     if cluster_start is not None:
         print(f"LocalCluster(n_workers=2) start-up: {cluster_start:.2f} s (not in its total)")
 

@@ -308,7 +308,8 @@ def _run(job: Job, task: Task) -> dict[str, Any]:
     _arm(task.index, settings.timeout, started)
     try:
         loaded = _open(job)
-        options = RunOptions(step_size=task.step_size or settings.step_size,
+        step = settings.step_size if task.step_size is None else task.step_size
+        options = RunOptions(step_size=step,
                              stop_time=settings.stop_time, mode=settings.mode,  # type: ignore
                              overrides=overrides,
                              stop_requested=_stopper(settings.timeout, started))
