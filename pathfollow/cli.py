@@ -390,7 +390,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="local worker processes (default: one per core)")
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run on this dask.distributed scheduler instead "
-                            "(e.g. tcp://10.0.0.5:8786)")
+                            "(e.g. tcp://scheduler:8786)")
     sweep.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
                        help="longest one run may take (wall time); it is recorded as timeout")
     sweep.add_argument("--metric", default="settling_time",
