@@ -102,14 +102,8 @@ static void family_outputs(LawState *s, const Values *v, const double *y, const 
                            const double *diagnostics, double eta1, const Command *cmd,
                            double tube, double *out)
 {
-    int i, n = 0;
+    int n;
     (void)y; (void)z; (void)eta1; (void)tube;
-    out[n++] = v->r[VR_v_nominal];
-    out[n++] = cmd->omega;
-    for (i = 0; i < RELATIVE_DEGREE; i++)
-        out[n++] = diagnostics[i];
-    out[n++] = cmd->margin;
-    for (i = RELATIVE_DEGREE; i < DIAGNOSTIC_COUNT; i++)
-        out[n++] = diagnostics[i];
-    out[n++] = atfl_exact(s) ? 1.0 : 0.0;
+    n = tfl_outputs(v, diagnostics, cmd, out);
+    out[n] = atfl_exact(s) ? 1.0 : 0.0; /* exact_law, last */
 }

@@ -48,3 +48,19 @@ static void transversal_command(const Values *v, const double *y, const double *
              "= %.3g); omega limited to +-%g", cmd->margin, v->r[VR_margin_warn], r - 1, lg_lf,
              omega_max);
 }
+
+/* The outputs every fixed-speed law begins with (TransverseFeedbackLaw._outputs):
+ * v, omega, xi_1..xi_r, margin, then the law's diagnostics; returns how many. */
+static int tfl_outputs(const Values *v, const double *diagnostics, const Command *cmd,
+                       double *out)
+{
+    int i, n = 0;
+    out[n++] = v->r[VR_v_nominal];
+    out[n++] = cmd->omega;
+    for (i = 0; i < RELATIVE_DEGREE; i++)
+        out[n++] = diagnostics[i];
+    out[n++] = cmd->margin;
+    for (i = RELATIVE_DEGREE; i < DIAGNOSTIC_COUNT; i++)
+        out[n++] = diagnostics[i];
+    return n;
+}
