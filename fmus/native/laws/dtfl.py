@@ -16,6 +16,7 @@ from typing import Any, Mapping
 from ....controllers.compiled import symbolic_source
 from ..codegen import c_function
 from ..components import Source, define, int_array, path_law_source
+from . import tfl
 
 __all__ = ["source", "constants", "designed_gains"]
 
@@ -42,12 +43,9 @@ def designed_gains(law: Any) -> dict[str, float]:
     DynamicTransverseLaw has no sign convention: the named gains are the law's gains.
     """
     out: dict[str, float] = {}
-    for kind, names, gains in (("transversal", law.transversal_gains, law.k_transversal),
-                               ("tangential", law.tangential_gains, law.k_tangential)):
-        poles = str(law.params.get(f"{kind}_poles", "")).strip()
-        lqr = str(law.params.get(f"{kind}_lqr", "")).strip()
-        if poles or lqr:
-            out.update({name: float(k) for name, k in zip(names, gains)})
+    for kind, names in (("transversal", law.transversal_gains),
+                        ("tangential", law.tangential_gains)):
+        out.update(tfl.designed_gains(law, kind, names))
     return out
 
 
