@@ -133,15 +133,22 @@ class TrailerATFL(TransverseFeedbackLaw):
         xi = values[:r]
         neglected = values[r]
         lf_r, lg_lf, sx, sy = values[n:n + 4]
+        exact = self._exact  # the switch as the last sample left it; committed by _remember
         if self.mode == "switching":
             level = abs(neglected) / (self._scale * max(math.hypot(sx, sy), 1e-300))
-            if self._exact and level < self.switch_off:
-                self._exact = False
-            elif not self._exact and level > self.switch_on:
-                self._exact = True
-        if self._exact:  # relative degree 3: xi3' = L_f^3 alpha + L_g L_f^2 alpha u
-            return self._transversal_command(xi[:3], self.k_exact, xi[3], neglected, sx, sy, y)
-        return self._transversal_command(xi, self.k_transversal, lf_r, lg_lf, sx, sy, y)
+            if exact and level < self.switch_off:
+                exact = False
+            elif not exact and level > self.switch_on:
+                exact = True
+        if exact:  # relative degree 3: xi3' = L_f^3 alpha + L_g L_f^2 alpha u
+            command = self._transversal_command(xi[:3], self.k_exact, xi[3], neglected, sx, sy,
+                                                y)
+        else:
+            command = self._transversal_command(xi, self.k_transversal, lf_r, lg_lf, sx, sy, y)
+        return command._replace(memory=exact)
+
+    def _remember(self, memory: bool) -> None:
+        self._exact = memory
 
     def _outputs(self, y: Sequence[float], z: Sequence[float], diagnostics: Sequence[float],
                  eta1: float, command: Command, tube: float) -> tuple[float, ...]:

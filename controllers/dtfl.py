@@ -205,9 +205,14 @@ class DynamicTransverseLaw(PathFollowingLaw):
     def _outputs(self, y: Sequence[float], z: Sequence[float], diagnostics: Sequence[float],
                  eta1: float, command: Command, tube: float) -> tuple[float, ...]:
         r, k = self.relative_degree, self.order
-        finite = [w if math.isfinite(w) else 0.0 for w in (self.v_nominal + z[0], *z)]
+        speed = self._plant_speed(z) if command.speed is None else command.speed
+        finite = [w if math.isfinite(w) else 0.0 for w in (speed, *z)]
         return (finite[0], command.omega, *diagnostics[:r], eta1, *diagnostics[r:r + k],
                 command.margin, tube, *finite[1:], *diagnostics[r + k:])
+
+    def _plant_speed(self, z: Sequence[float]) -> float:
+        """``v = v_nominal + zeta1`` (2.13, 3.5)."""
+        return self.v_nominal + z[0]
 
     def _tangential(self, t: float, eta1: float, eta_rest: Sequence[float]) -> float:
         """Tangential law (2.24, 3.18 with k4 = 0), with optional feedforward.

@@ -196,6 +196,14 @@ class ControlLaw:
         """Integrate the internal states over ``h`` with ``hold`` held."""
         return list(z)
 
-    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = ()) -> Evaluation:
-        """Return the outputs for time ``t``, plant outputs ``y``, states ``z``."""
+    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = (), *,
+                 step: float | None = None, previous: Sequence[float] = ()) -> Evaluation:
+        """Return the outputs for time ``t``, plant outputs ``y``, states ``z``.
+
+        ``step`` is the communication step the outputs will be held over
+        (None: unknown, at initialization), ``previous`` the outputs of the
+        last communication point (what the plant holds until ``t`` under a
+        master with one step of delay). A law that does not look ahead
+        ignores both (see :data:`controllers.path_law.HOLDS`).
+        """
         raise NotImplementedError

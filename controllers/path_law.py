@@ -12,9 +12,41 @@ parameters. What every such law does is written here once:
   law's expressions with the form's jet (:meth:`PathFollowingLaw._compile`);
 * **each evaluation** (:meth:`PathFollowingLaw.evaluate`): *project* the
   output point on the path (warm-started), evaluate the compiled *chain*,
-  then the law's own control (:meth:`PathFollowingLaw._control`), and the
-  shared *policy*: escape where the law cannot be trusted, command limits,
-  steering limit, and log lines once per episode.
+  then the law's own control (:meth:`PathFollowingLaw._control`), the
+  *hold* (the command to hold over the next communication step:
+  :data:`HOLDS`), and the shared *policy*: escape where the law cannot be
+  trusted, command limits, steering limit, and log lines once per episode.
+
+The hold
+--------
+The plant holds each command over a communication step ``h``. ``hold =
+zoh`` holds the law at the sample (the thesis's law, sampled). On a circle
+or a line that is exact, but where the curvature varies it leaves a path
+error proportional to ``h``. ``midpoint`` and ``average`` hold instead the
+weighted mean of the continuous law along its own prediction of the next
+step: the stages of a Runge-Kutta method (midpoint: one stage at ``h/2``;
+average: the classical RK4's, weights 1/6, 1/3, 1/3, 1/6) of the closed
+loop of the controller's plant model (:attr:`PathFollowingLaw.plant` with
+the controller's :attr:`~PathFollowingLaw.model_params`: a mismatched model
+mispredicts, honestly) and the law, where stage ``i`` is the exact flow of
+that model from the sample over ``c_i h`` under the command of stage
+``i - 1`` held (the extension states advance with its rates). The flows make
+a path the robot follows exactly with a constant command (circle, line) a
+fixed point of every stage, so invariance is kept to rounding; the held
+command is second order in ``h`` (the path error falls 4x when ``h`` halves).
+What is averaged: ``omega``, the rates of the law's states (DTFL's ``u1``,
+which the controller itself integrates) and, for the dynamic laws, the
+speed ``v = v_nominal + zeta1``. The prediction assumes the next step is as
+long as the one just taken (fixed-step masters); at initialization, with no
+step known, the law is held as it is. Where the law cannot be trusted over
+the step (a stage escapes or its chain is not finite, a limit or the
+steering limit would act at a stage, the margin is below ``margin_warn``,
+the prediction fails) the step falls back to ``zoh``; the stages log
+nothing and change no state (their projections are warm-started locally).
+``*-delayed`` (for masters with one step of delay, Jacobi: the controller
+reads ``x(t - h)`` while the plant moves under the command it issued last)
+first predicts ``x(t)`` from the input under that command, then holds its
+scheme from there.
 
 A law module (``tfl.py``, ``dtfl.py``) adds only its mathematics: which
 outputs it linearizes (:meth:`~PathFollowingLaw._derive`), its control
@@ -30,7 +62,8 @@ from typing import Any, Callable, ClassVar, Mapping, NamedTuple, Sequence
 import sympy
 
 from ..plants.model import PlantModel
-from .errors import PathError, error_text
+from ..plants.integrate import step_held
+from .errors import ParameterError, PathError, error_text
 from .implicit_forms import law_jet
 from .law import (POSITIVE, ControlLaw, Evaluation, Interval, LawOutput, LawParameter,
                   symbolic_work)
@@ -40,7 +73,27 @@ from .path_setup import form_messages, path_from_params
 from .policy import Alarm, CommandLimits
 
 __all__ = ["SymbolicModel", "symbolic_model", "Command", "PathFollowingLaw",
-           "POLICY_PARAMETERS", "STEERING_PARAMETERS", "model_parameters"]
+           "POLICY_PARAMETERS", "STEERING_PARAMETERS", "HOLD_PARAMETER", "HOLDS",
+           "HOLD_TABLEAUS", "model_parameters"]
+
+HOLDS = ("zoh", "midpoint", "average", "zoh-delayed", "midpoint-delayed", "average-delayed")
+"""Values of ``hold`` (module docstring, *The hold*)."""
+
+HOLD_TABLEAUS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    "zoh": ((0.0,), (1.0,)),
+    "midpoint": ((0.0, 0.5), (0.0, 1.0)),
+    "average": ((0.0, 0.5, 0.5, 1.0), (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)),
+}
+"""Scheme -> ``(c, b)``: stage ``i`` at ``t + c_i h``, reached from the sample by the
+flow under stage ``i - 1``'s command; the held command is ``sum_i b_i u_i``."""
+
+HOLD_PARAMETER = LawParameter(
+    "hold", "String", "zoh",
+    "Command held over each communication step: zoh (the law at the sample), midpoint or "
+    "average (the mean of the law along its own prediction of the step, second order in "
+    "the step; assumes fixed steps); zoh-delayed, midpoint-delayed, average-delayed first "
+    "predict over one step of delay (Jacobi masters)")
+"""How the command held over a step is chosen (:data:`HOLDS`)."""
 
 POLICY_PARAMETERS = (
     LawParameter("omega_max", "Real", 10.0, "Rate limit: |omega| <= omega_max [rad/s]",
@@ -51,8 +104,9 @@ POLICY_PARAMETERS = (
     LawParameter("tube_min", "Real", 0.05,
                  "Tube margin 1 - kappa d below which the closest point is not trusted and "
                  "the robot drives straight on [-]", bounds=Interval(0.0, 1.0)),
+    HOLD_PARAMETER,
 )
-"""The singularity-policy parameters every path-following law takes."""
+"""The policy parameters every path-following law takes: singularity, limits, the hold."""
 
 STEERING_PARAMETERS = (
     LawParameter("phi_max", "Real", 1.2, "Steering limit: the law keeps |phi| below "
@@ -177,12 +231,33 @@ class Command(NamedTuple):
     rates : tuple of float
         Rates of the law's internal states held over the next step
         (the dynamic extension's ``u1``); limited by ``rate_limits``.
+    speed : float or None
+        The translational speed to hold, where the hold averaged it (the
+        dynamic laws); None: the law's own (:meth:`PathFollowingLaw._plant_speed`).
+    memory : object
+        The law's discrete state after this evaluation (TrailerATFL's
+        switching), committed by the base for the evaluation at the sample
+        only (:meth:`PathFollowingLaw._remember`); ``_control`` itself
+        changes nothing.
     """
 
     omega: float
     margin: float
     margin_note: Callable[[], str] = str
     rates: tuple[float, ...] = ()
+    speed: float | None = None
+    memory: Any = None
+
+
+class _Point(NamedTuple):
+    """What :meth:`PathFollowingLaw._measure_at` found at one state (no side effects)."""
+
+    values: Sequence[float] | None
+    """The chain's values where the law is to be trusted, else None."""
+    lam: float | None
+    tube: float
+    trouble: str | None
+    """None, ``"state"`` (non-finite state), ``"tube"`` or ``"chain"`` (non-finite values)."""
 
 
 class PathFollowingLaw(ControlLaw):
@@ -217,6 +292,17 @@ class PathFollowingLaw(ControlLaw):
         self.phi_max = float(p["phi_max"]) if self.plant.steering is not None else None
         self.rate_limits: tuple[float, ...] = ()
         """Limits of :attr:`Command.rates`, set by laws that hold rates."""
+        hold = str(p.get("hold", "zoh")).strip()
+        if hold not in HOLDS:
+            raise ParameterError(f"{self.model_name}: hold must be one of {', '.join(HOLDS)}, "
+                                 f"got {p.get('hold')!r}")
+        self.hold = hold
+        self.hold_delayed = hold.endswith("-delayed")
+        self.hold_scheme = hold.removesuffix("-delayed")
+        self.hold_counts = {"held": 0, "fallback": 0}
+        """Evaluations with a step where the scheme held its command, or fell back to zoh."""
+        self._command_indices = tuple(o.name for o in self.outputs).index("v"), \
+            tuple(o.name for o in self.outputs).index("omega")
         self._configure()
         self.projects = self.tracks_arc_length or self.form.uses_projection
         with symbolic_work(self.model_name):
@@ -250,6 +336,13 @@ class PathFollowingLaw(ControlLaw):
         """Rates of the internal states while the law escapes (none by default)."""
         return ()
 
+    def _plant_speed(self, z: Sequence[float]) -> float:
+        """The speed ``v`` the law commands with internal states ``z`` (the hold's prediction)."""
+        raise NotImplementedError
+
+    def _remember(self, memory: Any) -> None:
+        """Commit :attr:`Command.memory` of the evaluation at the sample (none by default)."""
+
     def _outputs(self, y: Sequence[float], z: Sequence[float], diagnostics: Sequence[float],
                  eta1: float, command: Command, tube: float) -> tuple[float, ...]:
         """All outputs in the order of :attr:`outputs`, from the limited command."""
@@ -277,8 +370,9 @@ class PathFollowingLaw(ControlLaw):
             self.path.jet_function(self._curve_order)
         return function
 
-    # -- evaluation: project -> chain -> policy ---------------------------------
-    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = ()) -> Evaluation:
+    # -- evaluation: project -> chain -> hold -> policy --------------------------
+    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = (), *,
+                 step: float | None = None, previous: Sequence[float] = ()) -> Evaluation:
         """Return the outputs for time ``t``, plant state ``y``, law states ``z``.
 
         Parameters
@@ -289,6 +383,13 @@ class PathFollowingLaw(ControlLaw):
             Plant state in the order of :attr:`inputs`.
         z : sequence of float
             The law's internal states (empty: :meth:`initial_state`).
+        step : float, optional
+            The communication step the command will be held over (the
+            hold's prediction, the steering limit's time constant); None at
+            initialization.
+        previous : sequence of float, optional
+            The outputs of the last communication point, the command the
+            plant holds until ``t`` (the ``*-delayed`` holds).
 
         Returns
         -------
@@ -297,50 +398,50 @@ class PathFollowingLaw(ControlLaw):
         """
         z = list(z) if len(z) else self.initial_state()
         notes: list[str] = []
-        values, lam, tube = self._measure(y, z, notes)
-        if lam is not None:
-            self._eta1 = self.path.arc_length(lam)
-        if values is None:
+        point = self._measure_at(y, z, self._guess)
+        self._report(point, notes)
+        if point.lam is not None:
+            self._guess = point.lam
+            self._eta1 = self.path.arc_length(point.lam)
+        at = y  # the state the policy limits the command at
+        if point.values is None:
             command = Command(self._straighten(y), 0.0, rates=self._escape_rates(z))
         else:
-            self._diagnostics = tuple(values[:self.diagnostic_count])
-            command = self._control(t, y, z, values, self._eta1)
+            self._diagnostics = tuple(point.values[:self.diagnostic_count])
+            command = self._control(t, y, z, point.values, self._eta1)
+            self._remember(command.memory)
             if self._alarms["margin"].update(command.margin < self.margin_warn,
                                              command.margin > 2.0 * self.margin_warn):
                 notes.append(command.margin_note())
-        command = self._limit(y, command, notes)
-        outputs = self._outputs(y, z, self._diagnostics, self._eta1, command, tube)
+            if step is not None and self.hold != "zoh":
+                held = self._look_ahead(t, y, z, command, point.lam, step, previous)
+                self.hold_counts["fallback" if held is None else "held"] += 1
+                if held is not None:
+                    command, at = held
+        command = self._limit(at, command, notes, step)
+        outputs = self._outputs(y, z, self._diagnostics, self._eta1, command, point.tube)
         return Evaluation(tuple(map(float, outputs)), "; ".join(notes) or None,
                           hold=command.rates)
 
-    def _measure(self, y: Sequence[float], z: Sequence[float],
-                 notes: list[str]) -> tuple[Sequence[float] | None, float | None, float]:
-        """Project and evaluate the chain; ``(values, lambda, tube margin)``.
+    def _measure_at(self, y: Sequence[float], z: Sequence[float],
+                    guess: float | None) -> _Point:
+        """Project (from ``guess``) and evaluate the chain at ``(y, z)``; no side effects.
 
         ``values`` is None where the law is not to be trusted: a non-finite
         state, the closest point outside the tube (near a centre of
         curvature), or non-finite chain values. Where ``s`` itself cannot be
         evaluated (the robot left its domain) a PathError is raised.
         """
-        state = self._alarms["state"]
         if not (all(map(math.isfinite, y)) and all(map(math.isfinite, z))):
-            if state.update(True, False):
-                notes.append("non-finite plant or law state; driving straight on")
-            return None, None, 0.0
+            return _Point(None, None, 0.0, "state")
         point = self.plant.output(y, self.model_params)
         lam: float | None = None
         tube = 1.0
         if self.projects:
-            projection = self.path.project(point, self._guess)
-            lam = self._guess = projection.l
+            lam = self.path.project(point, guess).l
             tube = self.path.tube_margin(lam, point)
-            if self._alarms["tube"].update(tube < self.tube_min, tube > 2.0 * self.tube_min):
-                notes.append(f"closest point leaves the tubular neighbourhood (tube margin "
-                             f"{tube:.3g} < tube_min {self.tube_min:g}: the robot is near a "
-                             "centre of curvature of the path); driving straight on until it "
-                             "recovers")
             if tube < self.tube_min:
-                return None, lam, tube
+                return _Point(None, lam, tube, "tube")
         try:
             jet = self._jet(point[0], point[1], lam if lam is not None else 0.0)
             curve = self.path.curve_jet(lam, self._curve_order) if lam is not None else ()
@@ -349,10 +450,89 @@ class PathFollowingLaw(ControlLaw):
             raise PathError(f"{self.form.name}: cannot evaluate s and its derivatives at the "
                             f"output of state {tuple(round(v, 6) for v in y)}: "
                             f"{error_text(error)}") from None
-        finite = all(map(math.isfinite, values))
+        if not all(map(math.isfinite, values)):
+            return _Point(None, lam, tube, "chain")
+        return _Point(values, lam, tube, None)
+
+    def _report(self, point: _Point, notes: list[str]) -> None:
+        """The alarms of :meth:`_measure_at`'s findings at the sample, logged once each."""
+        state = self._alarms["state"]
+        if point.trouble == "state":
+            if state.update(True, False):
+                notes.append("non-finite plant or law state; driving straight on")
+            return
+        if self.projects and self._alarms["tube"].update(point.tube < self.tube_min,
+                                                         point.tube > 2.0 * self.tube_min):
+            notes.append(f"closest point leaves the tubular neighbourhood (tube margin "
+                         f"{point.tube:.3g} < tube_min {self.tube_min:g}: the robot is near a "
+                         "centre of curvature of the path); driving straight on until it "
+                         "recovers")
+        if point.trouble == "tube":
+            return
+        finite = point.trouble is None
         if state.update(not finite, finite):
             notes.append("the law's chain is not finite here; driving straight on")
-        return (values if finite else None), lam, tube
+
+    def _trusted_command(self, t: float, y: Sequence[float], z: Sequence[float],
+                         guess: float | None, step: float) -> tuple[Command, float | None] | None:
+        """The law's command at a predicted state, or None where the hold must not use it.
+
+        Pure: the projection starts from ``guess``, nothing is logged or
+        remembered. None for an untrusted point (:meth:`_measure_at`), a
+        margin below ``margin_warn``, or a command a limit would change.
+        """
+        point = self._measure_at(y, z, guess)
+        if point.values is None:
+            return None
+        eta1 = self.path.arc_length(point.lam) if point.lam is not None else self._eta1
+        command = self._control(t, y, z, point.values, eta1)
+        if command.margin < self.margin_warn or self._limits.acts(y, command.omega,
+                                                                   command.rates, step):
+            return None
+        return command, point.lam
+
+    def _look_ahead(self, t: float, y: Sequence[float], z: Sequence[float], command: Command,
+                    lam: float | None, step: float, previous: Sequence[float]
+                    ) -> tuple[Command, Sequence[float]] | None:
+        """The command to hold over ``[t, t + step]`` by :attr:`hold`, and the state it is for.
+
+        ``command`` is the law at the sample ``(y, z)``, ``lam`` its closest
+        point. None: fall back to ``zoh`` (module docstring, *The hold*).
+        """
+        try:
+            if self.hold_delayed and len(previous):
+                # The plant moves under the command it holds until t: predict x(t).
+                iv, iw = self._command_indices
+                y = step_held(self.plant, t - step, y, (previous[iv], previous[iw]),
+                              self.model_params, step)
+                found = self._trusted_command(t, y, z, lam, step)
+                if found is None:
+                    return None
+                command, lam = found
+            elif command.margin < self.margin_warn or self._limits.acts(y, command.omega,
+                                                                        command.rates, step):
+                return None
+            nodes, weights = HOLD_TABLEAUS[self.hold_scheme]
+            stages = [(self._plant_speed(z), command.omega, *command.rates)]
+            for c in nodes[1:]:
+                last = stages[-1]
+                x_c = step_held(self.plant, t, y, last[:2], self.model_params, c * step)
+                z_c = self.advance(z, last[2:], c * step)
+                found = self._trusted_command(t + c * step, x_c, z_c, lam, step)
+                if found is None:
+                    return None
+                stage = found[0]
+                stages.append((self._plant_speed(z_c), stage.omega, *stage.rates))
+        except (ArithmeticError, ValueError):  # PathError, ParameterError: not over this step
+            return None
+        first = stages[0]
+        held = []
+        for k in range(len(first)):  # first + sum b_i (u_i - first): exact where all agree
+            total = 0.0
+            for b, stage in zip(weights[1:], stages[1:]):
+                total += b * (stage[k] - first[k])
+            held.append(first[k] + total)
+        return command._replace(omega=held[1], rates=tuple(held[2:]), speed=held[0]), y
 
     def _straighten(self, y: Sequence[float]) -> float:
         """The escape's steering: wheels straight (car), no turn (unicycle)."""
@@ -360,7 +540,8 @@ class PathFollowingLaw(ControlLaw):
             return 0.0
         return -y[self.plant.steering]
 
-    def _limit(self, y: Sequence[float], command: Command, notes: list[str]) -> Command:
-        """The shared limits (:class:`~controllers.policy.CommandLimits`)."""
-        omega, rates = self._limits.apply(y, command.omega, command.rates, notes)
-        return Command(omega, command.margin, command.margin_note, rates)
+    def _limit(self, y: Sequence[float], command: Command, notes: list[str],
+               step: float | None = None) -> Command:
+        """The shared limits (:class:`~controllers.policy.CommandLimits`) for a command held over ``step``."""
+        omega, rates = self._limits.apply(y, command.omega, command.rates, notes, step)
+        return command._replace(omega=omega, rates=rates)

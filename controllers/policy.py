@@ -20,7 +20,8 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-__all__ = ["Alarm", "Episodes", "CommandLimits", "STEERING_TIME", "limit_steering", "saturate", "damped_solve"]
+__all__ = ["Alarm", "Episodes", "CommandLimits", "STEERING_TIME", "STEERING_STEPS", "steering_time",
+           "limit_steering", "saturate", "damped_solve"]
 
 
 class Alarm:
@@ -80,15 +81,40 @@ def saturate(value: float, limit: float) -> float:
 
 
 STEERING_TIME = 0.02
-"""Time constant [s] with which the steering rate may approach phi_max."""
+"""Shortest time constant [s] with which the steering rate may approach phi_max."""
+
+STEERING_STEPS = 4
+"""The time constant in communication steps: ``T >= STEERING_STEPS h``."""
 
 
-def limit_steering(phi: float, omega: float, phi_max: float) -> tuple[float, bool]:
+def steering_time(step: float | None) -> float:
+    """The steering limit's time constant for a command held over ``step``.
+
+    ``max(STEERING_TIME, STEERING_STEPS * step)``. The limited rate
+    ``(phi_max - phi) / T`` is held over the step, so the distance left,
+    ``e = phi_max - phi``, evolves in steps: ``e' = (1 - h / T) e`` when the
+    command is computed from the state at the start of the step
+    (Gauss-Seidel), ``e_{k+1} = e_k - (h / T) e_{k-1}`` when it is computed
+    one step earlier (Jacobi: ecos, simulate_ssp). ``T < h`` overshoots
+    ``phi_max`` in both (at h = 0.05 and T = 0.02 by 1.5 times the distance
+    left, a growing oscillation: ``car_dtfl_sine`` under Jacobi at h = 0.05
+    reached phi = pi/2); ``T = h`` is monotone without the delay but
+    undamped with it (roots ``e^(+-i pi/3)``); ``T = 4 h`` is the critically
+    damped double root ``1/2``, monotone in both modes. At ``h <= 0.005``
+    the time constant is ``STEERING_TIME`` as before. Unknown step (the
+    evaluation at initialization): ``STEERING_TIME``.
+    """
+    return STEERING_TIME if step is None else max(STEERING_TIME, STEERING_STEPS * step)
+
+
+def limit_steering(phi: float, omega: float, phi_max: float,
+                   time: float = STEERING_TIME) -> tuple[float, bool]:
     """Bound the steering rate so that ``|phi|`` stays below ``phi_max``.
 
     The car model (3.1) is singular at ``phi = +-pi/2``. Near the limit the
-    rate towards it is cut to ``(phi_max - |phi|) / STEERING_TIME``, so the
-    steering angle approaches ``phi_max`` at most exponentially and never
+    rate towards it is cut to ``(phi_max - |phi|) / time`` (``time``:
+    :func:`steering_time` of the step), so the steering angle approaches
+    ``phi_max`` at most exponentially and, under a held command, never
     crosses it; away from the limit nothing changes.
 
     Returns
@@ -98,8 +124,8 @@ def limit_steering(phi: float, omega: float, phi_max: float) -> tuple[float, boo
     active : bool
         Whether the limit changed the rate.
     """
-    upper = (phi_max - phi) / STEERING_TIME
-    lower = (-phi_max - phi) / STEERING_TIME
+    upper = (phi_max - phi) / time
+    lower = (-phi_max - phi) / time
     limited = min(max(omega, lower), upper)
     return limited, limited != omega
 
@@ -172,12 +198,23 @@ class CommandLimits:
         self._episodes = Episodes()
         self._steering_alarm = Alarm()
 
+    def acts(self, y: Sequence[float], omega: float, rates: Sequence[float],
+             step: float | None = None) -> bool:
+        """Whether :meth:`apply` would change ``(omega, rates)`` at ``y`` (no state, no log)."""
+        if saturate(omega, self.omega_max) != omega or \
+                tuple(map(saturate, rates, self.rate_limits)) != tuple(rates):
+            return True
+        if self.phi_max is not None and math.isfinite(y[self.steering]):
+            return limit_steering(y[self.steering], omega, self.phi_max, steering_time(step))[1]
+        return False
+
     def apply(self, y: Sequence[float], omega: float, rates: Sequence[float],
-              notes: list[str]) -> tuple[float, tuple[float, ...]]:
+              notes: list[str], step: float | None = None) -> tuple[float, tuple[float, ...]]:
         """Return ``(omega, rates)`` limited at plant state ``y``; append log lines to ``notes``.
 
         The rates and ``omega`` are clipped to their limits (NaN becomes 0),
-        then the steering rate is cut near ``phi_max``.
+        then the steering rate is cut near ``phi_max`` with the time constant
+        :func:`steering_time` of ``step``, the step the command is held over.
         """
         rates = tuple(rates)
         limited = saturate(omega, self.omega_max)
@@ -191,7 +228,7 @@ class CommandLimits:
             notes.append(f"command limited: {listing} ({self._episodes.totals()})")
         if self.phi_max is not None and math.isfinite(y[self.steering]):
             phi = y[self.steering]
-            limited, active = limit_steering(phi, limited, self.phi_max)
+            limited, active = limit_steering(phi, limited, self.phi_max, steering_time(step))
             if self._steering_alarm.update(active, not active):
                 notes.append(f"steering rate limited at steering angle {phi:.3g} to keep "
                              f"|phi| below phi_max = {self.phi_max:g}")

@@ -140,7 +140,8 @@ class SteeringAngleLaw(GeometricPathLaw):
         """The steering angle asked for, the frame of the law's reference point, extras."""
         raise NotImplementedError
 
-    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = ()) -> Evaluation:
+    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = (), *,
+                 step: float | None = None, previous: Sequence[float] = ()) -> Evaluation:
         """Return the outputs in the order of :func:`steering_outputs`."""
         z = list(z) if len(z) else self.initial_state()
         x, yy, theta, phi = y
@@ -160,7 +161,7 @@ class SteeringAngleLaw(GeometricPathLaw):
         phi_ref, point, extras = self._steering(y, rear, v, direction)
         phi_ref = min(max(phi_ref, -self.phi_max), self.phi_max)
         notes: list[str] = []
-        omega, _ = self.limits.apply(y, self.k_steer * (phi_ref - phi), (), notes)
+        omega, _ = self.limits.apply(y, self.k_steer * (phi_ref - phi), (), notes, step)
         heading_error = wrap_angle(point.heading - theta)
         return Evaluation((v, omega, *extras, phi_ref, point.offset, heading_error, rear.eta1,
                            eta2, z[0]), "; ".join(notes) or None, hold=(rate,))

@@ -110,7 +110,8 @@ class UnicycleSlidingMode(GeometricPathLaw):
             return min(max(s / self.boundary, -1.0), 1.0)
         return math.tanh(s / self.boundary)
 
-    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = ()) -> Evaluation:
+    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = (), *,
+                 step: float | None = None, previous: Sequence[float] = ()) -> Evaluation:
         """Return ``(v, omega, s_theta, theta_ref, theta_ref_rate, offset, eta1)``."""
         x, yy, theta = y
         frame = self.frame((x, yy), self.direction)

@@ -123,6 +123,9 @@ class TransverseFeedbackLaw(PathFollowingLaw):
             f"{self.margin_warn:g}, L_g L_f^{r - 1} alpha = {lg_lf:.3g}); omega limited to "
             f"+-{self.omega_max:g}"))
 
+    def _plant_speed(self, z: Sequence[float]) -> float:
+        return self.v_nominal
+
     def _outputs(self, y: Sequence[float], z: Sequence[float], diagnostics: Sequence[float],
                  eta1: float, command: Command, tube: float) -> tuple[float, ...]:
         r = self.relative_degree

@@ -107,7 +107,8 @@ class UnicycleTracking(ControlLaw):
             return x, y, v_r, 0.0, 0.0
         return x, y, v_r, math.atan2(dy, dx), (dx * ddy - ddx * dy) / speed2
 
-    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = ()) -> Evaluation:
+    def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = (), *,
+                 step: float | None = None, previous: Sequence[float] = ()) -> Evaluation:
         """Return ``(v, omega, x_e, y_e, theta_e, x_r, y_r)`` at time ``t``, state ``y``."""
         x_r, y_r, v_r, theta_r, omega_r = self._targets(t)
         if v_r < _MIN_SPEED:

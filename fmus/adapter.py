@@ -356,6 +356,14 @@ class ControllerSlave(FmuAdapter):
     communication point, while the plant holds ``v`` and ``omega``. The law
     is built (symbolic setup) on first use, and again if a parameter
     changes during initialization.
+
+    The evaluation at the end of ``do_step(t, h)`` computes the command held
+    over ``[t + h, t + 2 h]``; it is given ``h`` as that step's length (a
+    fixed-step master's; the laws' ``hold`` predicts over it) and the
+    outputs of the last communication point (what the plant holds meanwhile
+    under a master with one step of delay). The evaluation at
+    initialization has no step (``step=None``); an output read after new
+    inputs reuses the step and outputs the last communication point used.
     """
 
     law: ClassVar[type[ControlLaw]]
@@ -372,6 +380,9 @@ class ControllerSlave(FmuAdapter):
         self._z: list[float] = []      # the law's internal states (dynamic laws)
         self._hold: tuple[float, ...] = ()
         self._held = False  # _hold comes from a successful communication point
+        self._step_size: float | None = None  # the step the outputs are held over (None: t0)
+        self._previous: tuple[float, ...] = ()  # the outputs of the last communication point
+        self._issued: tuple[float, ...] = ()    # the outputs of this communication point
         self._stale = True
         self._failure: str | None = None      # why the last evaluation failed
         self._build_error: str | None = None  # why the law cannot be built
@@ -438,6 +449,7 @@ class ControllerSlave(FmuAdapter):
                 self._instance = self.law(self._params)
                 self._z = self._instance.initial_state()
                 self._hold, self._held = (), False
+                self._step_size, self._previous, self._issued = None, (), ()
                 for is_warning, text in self._instance.setup_messages:
                     self._log(text, Fmi2Status.warning if is_warning else Fmi2Status.ok)
         except (ArithmeticError, ValueError, RecursionError) as error:
@@ -454,7 +466,8 @@ class ControllerSlave(FmuAdapter):
             self._log(self._failure, Fmi2Status.error)
             return False
         try:
-            result = self._instance.evaluate(self._time, self._y, self._z)
+            result = self._instance.evaluate(self._time, self._y, self._z,
+                                             step=self._step_size, previous=self._previous)
         except Exception as error:  # noqa: BLE001 - a getter must not raise
             self._failure = f"control law failed at t = {self._time:.6g}: {_describe(error)}"
             self._log(self._failure, Fmi2Status.error)
@@ -469,6 +482,7 @@ class ControllerSlave(FmuAdapter):
         self._out = list(result.values)
         if at_step:
             self._hold, self._held = result.hold, True
+            self._issued = result.values
         return True
 
     def _initialized(self) -> None:
@@ -494,11 +508,13 @@ class ControllerSlave(FmuAdapter):
                 return False
         # Internal states advance with the rates held since the last
         # communication point; the plant meanwhile held our outputs.
-        saved = self._z, self._time, self._out
+        saved = self._z, self._time, self._out, self._step_size, self._previous, self._issued
         self._z = self._instance.advance(self._z, self._hold, step_size)
         self._time = current_time + step_size
+        self._step_size, self._previous = step_size, self._issued
         self._stale = True
         if self._evaluate(at_step=True):
             return True
-        self._z, self._time, self._out = saved  # refused: still at current_time
+        # refused: still at current_time
+        self._z, self._time, self._out, self._step_size, self._previous, self._issued = saved
         return False

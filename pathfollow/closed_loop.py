@@ -255,6 +255,7 @@ def sampled_loop(plant: PlantModel, plant_params: Mapping[str, float],
         warnings.append((0, first.warning))
     u = [first.values[i] for i in commands] if initial_exchange else [0.0] * len(commands)
     hold = first.hold
+    issued = first.values
     t = float(grid[0])
     for k in range(len(grid) - 1):
         if failure:
@@ -278,8 +279,9 @@ def sampled_loop(plant: PlantModel, plant_params: Mapping[str, float],
             seen = x_next
         z = law.advance(z, hold, h)
         try:
-            # t + h, not grid[k + 1]: the time ControllerSlave.do_step computes
-            evaluation = law.evaluate(t + h, law_inputs(seen), z)
+            # t + h, not grid[k + 1]: the time ControllerSlave.do_step computes; the step
+            # and the outputs of the last communication point, as ControllerSlave gives them
+            evaluation = law.evaluate(t + h, law_inputs(seen), z, step=h, previous=issued)
         except (ArithmeticError, ValueError) as error:
             failure = f"controller: control law failed at t = {t + h:.6g}: {error}"
             break
@@ -290,6 +292,7 @@ def sampled_loop(plant: PlantModel, plant_params: Mapping[str, float],
             warnings.append((k + 1, evaluation.warning))
         u = [evaluation.values[i] for i in commands]
         hold = evaluation.hold
+        issued = evaluation.values
         x = x_next
         if order == "jacobi":
             seen = x_next  # copied at the end of the step, read in the next one

@@ -307,11 +307,11 @@ def test_law_that_raises_while_evaluating_fails_the_step():
     class Broken(UnicycleLaw):
         calls = 0
 
-        def evaluate(self, t, y, z=()):
+        def evaluate(self, t, y, z=(), **sampling):
             Broken.calls += 1
             if Broken.calls > 1:
                 raise TypeError("unexpected")
-            return super().evaluate(t, y, z)
+            return super().evaluate(t, y, z, **sampling)
 
     slave = make(UnicycleTFL)
     slave.law = Broken
@@ -364,9 +364,9 @@ def test_numerical_warnings_go_to_the_fmu_log_once_not_to_python(recwarn):
     import warnings
 
     class Noisy(UnicycleLaw):
-        def evaluate(self, t, y, z=()):
+        def evaluate(self, t, y, z=(), **sampling):
             warnings.warn("overflow encountered in exp", RuntimeWarning)
-            return super().evaluate(t, y, z)
+            return super().evaluate(t, y, z, **sampling)
 
     slave = make(UnicycleTFL)
     slave.law = Noisy

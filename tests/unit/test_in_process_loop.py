@@ -142,7 +142,7 @@ def test_plant_failure_ends_the_loop_and_keeps_the_rows():
         outputs = (LawOutput("v", "speed"), LawOutput("omega", "steering rate"))
         parameters = ()
 
-        def evaluate(self, t, y, z=()):
+        def evaluate(self, t, y, z=(), **sampling):
             return Evaluation((1.0, 20.0 if t > 0.15 else 0.0),
                               "steering hard" if t > 0.15 else None)
 
