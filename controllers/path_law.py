@@ -497,8 +497,11 @@ class PathFollowingLaw(ControlLaw):
         """The command to hold over ``[t, t + step]`` by :attr:`hold`, and the state it is for.
 
         ``command`` is the law at the sample ``(y, z)``, ``lam`` its closest
-        point. None: fall back to ``zoh`` (module docstring, *The hold*).
+        point; the held command keeps its margin (an output, as the chain's
+        states are: of the sample). None: fall back to ``zoh`` (module
+        docstring, *The hold*).
         """
+        actual = command
         try:
             if self.hold_delayed and len(previous):
                 # The plant moves under the command it holds until t: predict x(t).
@@ -532,7 +535,7 @@ class PathFollowingLaw(ControlLaw):
             for b, stage in zip(weights[1:], stages[1:]):
                 total += b * (stage[k] - first[k])
             held.append(first[k] + total)
-        return command._replace(omega=held[1], rates=tuple(held[2:]), speed=held[0]), y
+        return actual._replace(omega=held[1], rates=tuple(held[2:]), speed=held[0]), y
 
     def _straighten(self, y: Sequence[float]) -> float:
         """The escape's steering: wheels straight (car), no turn (unicycle)."""

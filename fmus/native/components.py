@@ -12,7 +12,9 @@ of runtime files (``fmus/native/runtime``) it includes, in order.
   :mod:`fmus.native.laws`; the path-following ones share
   :func:`path_law_source`: the transversal chain and the form's jet,
   re-derived with ``v_nominal`` and the controller's model lengths as
-  symbols (tunable), and the path's tables.
+  symbols (tunable), the path's tables, and for the hold the controller's
+  model of the plant (:func:`plant_model_source` with the controller's
+  lengths) and the scheme's tableau.
 """
 from __future__ import annotations
 
@@ -26,8 +28,8 @@ from ...controllers.errors import ExpressionError, ParameterError, PathError
 from ...plants.model import PlantModel
 from .codegen import ExportError, c_array, c_function
 
-__all__ = ["Source", "plant_source", "law_source", "path_law_source", "path_tables", "build_law",
-           "LAW_MODULES", "define", "int_array", "double_array"]
+__all__ = ["Source", "plant_source", "plant_model_source", "law_source", "path_law_source",
+           "path_tables", "build_law", "LAW_MODULES", "define", "int_array", "double_array"]
 
 
 @dataclass
@@ -92,40 +94,27 @@ def _wrapper(name: str, raw: str, n_args: int, params: list[int], n_out: int,
     return "\n".join(lines) + "\n"
 
 
-def plant_source(plant: PlantModel, vr: Mapping[str, int]) -> Source:
-    """``model.c``'s part for a plant: vector fields, output point, integrator tables.
+def plant_model_source(plant: PlantModel, length_vrs: list[int]) -> tuple[str, list[str]]:
+    """What ``integrate.c`` reads to integrate ``plant`` with held inputs: ``(code, runtime)``.
 
-    Parameters
-    ----------
-    plant : PlantModel
-        The plant.
-    vr : mapping
-        Value reference of every variable by name.
+    The input vector fields with the lengths read from ``length_vrs`` (the
+    plant's own parameters, or a controller's model of them), the angle
+    states, DOP853's tableau, and the exact flow where the model has one
+    (``runtime``: ``unicycle_flow.c``, then ``integrate.c``).
     """
     from scipy.integrate._ivp import dop853_coefficients as dop853
 
     x = sympy.symbols(plant.states, real=True)
     lengths = {p.name: sympy.Symbol(p.name, real=True) for p in plant.parameters}
     g_v, g_omega = plant.columns(x, lengths, sympy)
-    point = plant.output(x, lengths, sympy)
-    args = [*x, *lengths.values()]
     n = len(x)
-    length_vrs = [vr[p.name] for p in plant.parameters]
     code = [
-        define("N_STATES", n), define("N_INPUTS", len(plant.inputs)),
-        define("N_LENGTHS", len(plant.parameters)),
-        define("N_ANGLES", len(plant.angle_states)),
-        int_array("STATE_VRS", [vr[s] for s in plant.states]),
-        int_array("START_VRS", [vr[f"{s}0"] for s in plant.states]),
-        int_array("INPUT_VRS", [vr[u] for u in plant.inputs]),
-        int_array("LENGTH_VRS", length_vrs),
+        define("N_STATES", n), define("N_ANGLES", len(plant.angle_states)),
         int_array("ANGLE_STATES", list(plant.angle_states)),
-        define("PX_VR", vr["px"]), define("PY_VR", vr["py"]),
-        c_function("plant_columns_raw", args, [*g_v, *g_omega], f"{plant.name} vector fields"),
+        c_function("plant_columns_raw", [*x, *lengths.values()], [*g_v, *g_omega],
+                   f"{plant.name} vector fields"),
         _wrapper("plant_columns", "plant_columns_raw", n, length_vrs, 2 * n, ["g_v", "g_omega"]),
-        c_function("plant_point_raw", args, list(point), f"{plant.name} output point"),
-        _wrapper("plant_point", "plant_point_raw", n, length_vrs, 2, ["p"]),
-        "static const double DOP853_A[12][12] = {"
+        "static const double DOP853_A[12][12] MAYBE_UNUSED = {"
         + ", ".join(c_array(row[:12]) for row in dop853.A[:12]) + "};\n",
         double_array("DOP853_B", dop853.B[:12]),
         double_array("DOP853_C", dop853.C[:12]),
@@ -137,8 +126,40 @@ def plant_source(plant: PlantModel, vr: Mapping[str, int]) -> Source:
         runtime.append("unicycle_flow.c")
     else:
         code.append(define("PLANT_FLOW", 0))
-    runtime.append("plant.c")
-    return Source("".join(code), runtime)
+    runtime.append("integrate.c")
+    return "".join(code), runtime
+
+
+def plant_source(plant: PlantModel, vr: Mapping[str, int]) -> Source:
+    """``model.c``'s part for a plant: vector fields, output point, integrator tables.
+
+    Parameters
+    ----------
+    plant : PlantModel
+        The plant.
+    vr : mapping
+        Value reference of every variable by name.
+    """
+    x = sympy.symbols(plant.states, real=True)
+    lengths = {p.name: sympy.Symbol(p.name, real=True) for p in plant.parameters}
+    point = plant.output(x, lengths, sympy)
+    args = [*x, *lengths.values()]
+    n = len(x)
+    length_vrs = [vr[p.name] for p in plant.parameters]
+    model, runtime = plant_model_source(plant, length_vrs)
+    code = [
+        define("N_INPUTS", len(plant.inputs)),
+        define("N_LENGTHS", len(plant.parameters)),
+        int_array("STATE_VRS", [vr[s] for s in plant.states]),
+        int_array("START_VRS", [vr[f"{s}0"] for s in plant.states]),
+        int_array("INPUT_VRS", [vr[u] for u in plant.inputs]),
+        int_array("LENGTH_VRS", length_vrs),
+        define("PX_VR", vr["px"]), define("PY_VR", vr["py"]),
+        model,
+        c_function("plant_point_raw", args, list(point), f"{plant.name} output point"),
+        _wrapper("plant_point", "plant_point_raw", n, length_vrs, 2, ["p"]),
+    ]
+    return Source("".join(code), [*runtime, "plant.c"])
 
 
 # -- control laws -----------------------------------------------------------------------
@@ -243,6 +264,7 @@ def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str,
         (the piecewise resultant forms of chapter 5).
     """
     from ...controllers.implicitization import PiecewiseImplicit
+    from ...controllers.path_law import HOLD_TABLEAUS
 
     law = build_law(law_class, params)
     if isinstance(law.form, PiecewiseImplicit):
@@ -295,4 +317,16 @@ def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str,
         code.append(_curve_jet("law_curve_jet", path, law._curve_order))
     if form_order >= 0:
         code.append(_curve_jet("form_curve_jet", path, form_order))
-    return Source("".join(code), ["policy.c", "path.c", runtime, "controller.c"])
+    # The hold (a String: fixed at export) and the controller's model of the plant it
+    # predicts with: the vector fields with the controller's lengths (integrate.c).
+    nodes, weights = HOLD_TABLEAUS[law.hold_scheme]
+    names = [o.name for o in law.outputs]
+    model, model_runtime = plant_model_source(plant, length_vrs)
+    code += [
+        define("HOLD_ACTIVE", int(law.hold != "zoh")), define("HOLD_DELAYED", int(law.hold_delayed)),
+        define("HOLD_STAGES", len(nodes)), double_array("HOLD_NODES", nodes),
+        double_array("HOLD_WEIGHTS", weights),
+        define("V_OUTPUT", names.index("v")), define("OMEGA_OUTPUT", names.index("omega")),
+        model,
+    ]
+    return Source("".join(code), ["policy.c", "path.c", *model_runtime, runtime, "controller.c"])

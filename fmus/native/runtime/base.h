@@ -88,6 +88,16 @@ static MAYBE_UNUSED int failure(Message *message, const char *format, ...)
     return -1;
 }
 
+/* What a control law is told about the step its command will be held over (the adapter's
+ * step and previous outputs): the step of the doStep it is evaluated in (has_step 0 at
+ * initialization) and the outputs of the last communication point (the *-delayed holds). */
+typedef struct {
+    int has_step;
+    double step;
+    int has_previous;
+    const double *previous;
+} Sampling;
+
 static MAYBE_UNUSED int all_finite(const double *values, int n)
 {
     int k;

@@ -8,6 +8,11 @@
  * plant holds v and omega. The law is built (parameter checks) on first use
  * and again when a parameter changed.
  *
+ * The evaluation at the end of doStep(t, h) is given h (the step the command is held over,
+ * as a fixed-step master's next) and the outputs of the last communication point; the one
+ * at initialization no step; an output read after new inputs reuses what the last
+ * communication point was given (as ControllerSlave).
+ *
  * model.c defines N_Y, INPUT_VRS[], N_OUTPUTS, OUTPUT_VRS[], N_Z, MAX_HOLD,
  * check_declared(v, error) (the parameter declarations' bounds) and the law
  * module defines LawState, law_reset, family_check, family_initial_state,
@@ -26,6 +31,12 @@ typedef struct {
     int stale;
     double time;
     double out[N_OUTPUTS];
+    int has_step;                /* the step the outputs are held over (0: at t0) */
+    double step;
+    int has_previous;            /* the outputs of the last communication point */
+    double previous[N_OUTPUTS];
+    int has_issued;              /* the outputs of this communication point */
+    double issued[N_OUTPUTS];
 } Model;
 
 static void read_inputs(Model *m, const Values *v)
@@ -60,6 +71,7 @@ static int controller_evaluate(Model *m, Values *v, const Logger *log, int at_st
     const char *name;
     Notes notes;
     Message error;
+    Sampling sampling;
     int k;
     m->stale = 0;
     if (m->build_failed)
@@ -76,6 +88,7 @@ static int controller_evaluate(Model *m, Values *v, const Logger *log, int at_st
         law_reset(&m->law);
         family_initial_state(v, m->z);
         m->held = 0;
+        m->has_step = m->has_previous = m->has_issued = 0;
         m->built = 1;
     }
     name = non_finite_input(m, &bad);
@@ -87,7 +100,12 @@ static int controller_evaluate(Model *m, Values *v, const Logger *log, int at_st
     error.text[0] = '\0';
     for (k = 0; k < (MAX_HOLD > 0 ? MAX_HOLD : 1); k++)
         hold[k] = 0.0;
-    if (law_evaluate(&m->law, v, m->time, m->y, m->z, out, hold, &notes, &error) != 0) {
+    sampling.has_step = m->has_step;
+    sampling.step = m->step;
+    sampling.has_previous = m->has_previous;
+    sampling.previous = m->previous;
+    if (law_evaluate(&m->law, v, m->time, m->y, m->z, &sampling, out, hold, &notes,
+                     &error) != 0) {
         say(log, fmi2Error, "control law failed at t = %.6g: %s", m->time, error.text);
         return -1;
     }
@@ -102,6 +120,8 @@ static int controller_evaluate(Model *m, Values *v, const Logger *log, int at_st
     if (at_step) {
         memcpy(m->hold, hold, sizeof m->hold);
         m->held = 1;
+        memcpy(m->issued, out, sizeof out);
+        m->has_issued = 1;
     }
     return 0;
 }
@@ -139,7 +159,9 @@ static void model_initialized(Model *m, Values *v, const Logger *log, double t0)
 
 static int model_step(Model *m, Values *v, const Logger *log, double t, double h)
 {
-    double saved_z[N_Z > 0 ? N_Z : 1], saved_out[N_OUTPUTS], saved_time, bad;
+    double saved_z[N_Z > 0 ? N_Z : 1], saved_out[N_OUTPUTS], saved_time, bad,
+        saved_step, saved_previous[N_OUTPUTS], saved_issued[N_OUTPUTS];
+    int saved_has_step, saved_has_previous, saved_has_issued;
     const char *name;
     read_inputs(m, v);
     name = non_finite_input(m, &bad);
@@ -159,14 +181,30 @@ static int model_step(Model *m, Values *v, const Logger *log, double t, double h
     memcpy(saved_z, m->z, sizeof saved_z);
     memcpy(saved_out, m->out, sizeof saved_out);
     saved_time = m->time;
+    saved_step = m->step;
+    saved_has_step = m->has_step;
+    memcpy(saved_previous, m->previous, sizeof saved_previous);
+    saved_has_previous = m->has_previous;
+    memcpy(saved_issued, m->issued, sizeof saved_issued);
+    saved_has_issued = m->has_issued;
     family_advance(v, m->z, m->hold, h);
     m->time = t + h;
+    m->has_step = 1;
+    m->step = h;
+    memcpy(m->previous, m->issued, sizeof m->previous);
+    m->has_previous = m->has_issued;
     m->stale = 1;
     if (controller_evaluate(m, v, log, 1) == 0)
         return 0;
     memcpy(m->z, saved_z, sizeof saved_z); /* refused: still at t */
     memcpy(m->out, saved_out, sizeof saved_out);
     m->time = saved_time;
+    m->step = saved_step;
+    m->has_step = saved_has_step;
+    memcpy(m->previous, saved_previous, sizeof saved_previous);
+    m->has_previous = saved_has_previous;
+    memcpy(m->issued, saved_issued, sizeof saved_issued);
+    m->has_issued = saved_has_issued;
     write_outputs(m, v);
     return -1;
 }

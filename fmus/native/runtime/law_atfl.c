@@ -72,24 +72,43 @@ static int family_control(LawState *s, const Values *v, double t, const double *
     double k[RELATIVE_DEGREE], neglected = values[RELATIVE_DEGREE],
            lf_r = values[DIAGNOSTIC_COUNT], lg_lf = values[DIAGNOSTIC_COUNT + 1],
            sx = values[DIAGNOSTIC_COUNT + 2], sy = values[DIAGNOSTIC_COUNT + 3];
+    int exact = atfl_exact(s); /* the switch as the last sample left it */
     (void)t; (void)z; (void)eta1; (void)error;
 #if ATFL_MODE == MODE_SWITCHING
     {
         double level = fabs(neglected) / (atfl_scale(v) * fmax(py_hypot(sx, sy), 1e-300));
-        if (s->extra.exact && level < v->r[VR_switch_off])
-            s->extra.exact = 0;
-        else if (!s->extra.exact && level > v->r[VR_switch_on])
-            s->extra.exact = 1;
+        if (exact && level < v->r[VR_switch_off])
+            exact = 0;
+        else if (!exact && level > v->r[VR_switch_on])
+            exact = 1;
     }
 #endif
-    if (atfl_exact(s)) { /* relative degree 3: xi3' = L_f^3 alpha + L_g L_f^2 alpha u */
+    if (exact) { /* relative degree 3: xi3' = L_f^3 alpha + L_g L_f^2 alpha u */
         transversal_command(v, y, values, K_EXACT, N_EXACT, values[N_EXACT], neglected, sx,
                             sy, cmd);
-        return 0;
+    } else {
+        tfl_gains(v, k);
+        transversal_command(v, y, values, k, RELATIVE_DEGREE, lf_r, lg_lf, sx, sy, cmd);
     }
-    tfl_gains(v, k);
-    transversal_command(v, y, values, k, RELATIVE_DEGREE, lf_r, lg_lf, sx, sy, cmd);
+    cmd->memory = exact;
     return 0;
+}
+
+/* _remember: commit the switch of the evaluation at the sample. */
+static void family_remember(LawState *s, const Command *cmd)
+{
+#if ATFL_MODE == MODE_SWITCHING
+    s->extra.exact = cmd->memory;
+#else
+    (void)s; (void)cmd;
+#endif
+}
+
+/* _plant_speed: v_nominal. */
+static double family_plant_speed(const Values *v, const double *z)
+{
+    (void)z;
+    return v->r[VR_v_nominal];
 }
 
 static void family_escape_rates(const Values *v, const double *z, Command *cmd)

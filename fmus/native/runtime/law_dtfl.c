@@ -144,6 +144,14 @@ static int family_control(LawState *s, const Values *v, double t, const double *
     return 0;
 }
 
+static void family_remember(LawState *s, const Command *cmd) { (void)s; (void)cmd; }
+
+/* _plant_speed: v = v_nominal + zeta1. */
+static double family_plant_speed(const Values *v, const double *z)
+{
+    return v->r[VR_v_nominal] + z[0];
+}
+
 /* _escape_rates: the speed back to v_nominal, the extension chain with poles at -1. */
 static void family_escape_rates(const Values *v, const double *z, Command *cmd)
 {
@@ -165,7 +173,7 @@ static void family_outputs(LawState *s, const Values *v, const double *y, const 
     double finite[EXTENSION_ORDER + 1];
     int i, n = 0;
     (void)s; (void)y;
-    finite[0] = v->r[VR_v_nominal] + z[0];
+    finite[0] = cmd->has_speed ? cmd->speed : family_plant_speed(v, z);
     for (i = 0; i < EXTENSION_ORDER; i++)
         finite[1 + i] = z[i];
     for (i = 0; i <= EXTENSION_ORDER; i++)

@@ -55,8 +55,8 @@ static double smc_switch(double s, double boundary)
 
 /* UnicycleSlidingMode.evaluate: (v, omega, s_theta, theta_ref, theta_ref_rate, offset, eta1). */
 static int law_evaluate(LawState *s, const Values *v, double t, const double *y,
-                        const double *z, double *out, double *hold, Notes *notes,
-                        Message *error)
+                        const double *z, const Sampling *sampling, double *out, double *hold,
+                        Notes *notes, Message *error)
 {
     int direction = v->i[VR_path_direction];
     double m = v->r[VR_M], c = v->r[VR_c], speed = v->r[VR_v_nominal], ce, theta_ref, sliding,
@@ -77,7 +77,9 @@ static int law_evaluate(LawState *s, const Values *v, double t, const double *y,
         note(notes, "reaching condition lost: |theta_ref'| = %.3g >= M = %g; the sliding "
              "surface is not attractive here", fabs(rate), m);
     omega = -m * smc_switch(sliding, v->r[VR_boundary]);
-    limits_apply(&s->limits, y, v->r[VR_omega_max], NULL, 0, 0.0, -1, &omega, rates, notes);
+    (void)sampling;
+    limits_apply(&s->limits, y, v->r[VR_omega_max], NULL, 0, 0.0, -1, &omega, rates, notes,
+                 STEERING_TIME);
     out[0] = speed;
     out[1] = omega;
     out[2] = sliding;

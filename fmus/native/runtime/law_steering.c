@@ -98,8 +98,8 @@ static int steering_angle(LawState *s, const Values *v, const double *y, const P
 /* SteeringAngleLaw.evaluate: (v, omega, *extras, phi_ref, offset, heading_error, eta1,
  * eta2, zeta), and the rate of zeta to hold. */
 static int law_evaluate(LawState *s, const Values *v, double t, const double *y,
-                        const double *z, double *out, double *hold, Notes *notes,
-                        Message *error)
+                        const double *z, const Sampling *sampling, double *out, double *hold,
+                        Notes *notes, Message *error)
 {
     double x = y[0], yy = y[1], theta = y[2], phi = y[3], speed_max = v->r[VR_speed_max],
            phi_max = v->r[VR_phi_max], ref, raw, speed, eta2, rate, phi_ref, omega,
@@ -128,7 +128,7 @@ static int law_evaluate(LawState *s, const Values *v, double t, const double *y,
     phi_ref = clamp(phi_ref, -phi_max, phi_max);
     omega = v->r[VR_k_steer] * (phi_ref - phi);
     limits_apply(&s->limits, y, v->r[VR_omega_max], NULL, 0, phi_max, PLANT_STEERING, &omega,
-                 rates, notes);
+                 rates, notes, steering_time(sampling->has_step, sampling->step));
     heading_error = wrap_angle(point.heading - theta);
     out[n++] = speed;
     out[n++] = omega;

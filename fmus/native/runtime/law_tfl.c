@@ -40,6 +40,15 @@ static int family_control(LawState *s, const Values *v, double t, const double *
     return 0;
 }
 
+static void family_remember(LawState *s, const Command *cmd) { (void)s; (void)cmd; }
+
+/* _plant_speed: v_nominal. */
+static double family_plant_speed(const Values *v, const double *z)
+{
+    (void)z;
+    return v->r[VR_v_nominal];
+}
+
 static void family_escape_rates(const Values *v, const double *z, Command *cmd)
 {
     (void)v; (void)z;

@@ -58,8 +58,8 @@ static int tracking_targets(double t, double *target, Message *error)
 
 /* UnicycleTracking.evaluate: (v, omega, x_e, y_e, theta_e, x_r, y_r). */
 static int law_evaluate(LawState *s, const Values *v, double t, const double *y,
-                        const double *z, double *out, double *hold, Notes *notes,
-                        Message *error)
+                        const double *z, const Sampling *sampling, double *out, double *hold,
+                        Notes *notes, Message *error)
 {
     double target[5] = {0.0, 0.0, 0.0, 0.0, 0.0}, x_r, y_r, v_r, theta_r, omega_r, x = y[0],
            yy = y[1], theta = y[2], dx, dy, c, sn, x_e, y_e, theta_e, speed, omega, rates[1];
@@ -83,7 +83,9 @@ static int law_evaluate(LawState *s, const Values *v, double t, const double *y,
     theta_e = atan2(sin(theta_r - theta), cos(theta_r - theta));
     speed = v_r * cos(theta_e) + v->r[VR_k_x] * x_e;
     omega = omega_r + v_r * (v->r[VR_k_y] * y_e + v->r[VR_k_theta] * sin(theta_e));
-    limits_apply(&s->limits, y, v->r[VR_omega_max], NULL, 0, 0.0, -1, &omega, rates, notes);
+    (void)sampling;
+    limits_apply(&s->limits, y, v->r[VR_omega_max], NULL, 0, 0.0, -1, &omega, rates, notes,
+                 STEERING_TIME);
     out[0] = speed;
     out[1] = omega;
     out[2] = x_e;

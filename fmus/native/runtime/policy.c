@@ -1,6 +1,15 @@
 /* The shared singularity and saturation policy: controllers/policy.py in C. */
 
 #define STEERING_TIME 0.02
+#define STEERING_STEPS 4
+
+/* steering_time: the steering limit's time constant for a command held over h (h <= 0: none). */
+static MAYBE_UNUSED double steering_time(int has_step, double h)
+{
+    if (!has_step)
+        return STEERING_TIME;
+    return STEERING_TIME > STEERING_STEPS * h ? STEERING_TIME : STEERING_STEPS * h;
+}
 
 typedef struct {
     int raised;
@@ -58,9 +67,9 @@ static MAYBE_UNUSED double clamp(double value, double low, double high)
 }
 
 /* limit_steering: cut the rate towards phi_max near it; returns whether it acted. */
-static MAYBE_UNUSED int limit_steering(double phi, double *omega, double phi_max)
+static MAYBE_UNUSED int limit_steering(double phi, double *omega, double phi_max, double time)
 {
-    double upper = (phi_max - phi) / STEERING_TIME, lower = (-phi_max - phi) / STEERING_TIME;
+    double upper = (phi_max - phi) / time, lower = (-phi_max - phi) / time;
     double limited = clamp(*omega, lower, upper);
     int active = limited != *omega;
     *omega = limited;
@@ -98,10 +107,27 @@ typedef struct {
     Alarm steering;
 } CommandLimits;
 
-/* CommandLimits.apply: omega and the rates clipped, then the steering limit. */
+/* CommandLimits.acts: whether limits_apply would change omega or the rates (no state). */
+static MAYBE_UNUSED int limits_acts(const double *y, double omega_max, const double *rate_limits,
+                                    int n_rates, double phi_max, int steering, double omega,
+                                    const double *rates, double time)
+{
+    int k;
+    if (saturate(omega, omega_max) != omega)
+        return 1;
+    for (k = 0; k < n_rates; k++)
+        if (!(saturate(rates[k], rate_limits[k]) == rates[k]))
+            return 1;
+    if (steering >= 0 && isfinite(y[steering]))
+        return limit_steering(y[steering], &omega, phi_max, time);
+    return 0;
+}
+
+/* CommandLimits.apply: omega and the rates clipped, then the steering limit (time constant
+ * steering_time of the step the command is held over). */
 static MAYBE_UNUSED void limits_apply(CommandLimits *lim, const double *y, double omega_max,
                          const double *rate_limits, int n_rates, double phi_max, int steering,
-                         double *omega, double *rates, Notes *notes)
+                         double *omega, double *rates, Notes *notes, double time)
 {
     double limited = saturate(*omega, omega_max), limited_rates[MAX_RATES];
     int k, changed = limited != *omega;
@@ -136,7 +162,7 @@ static MAYBE_UNUSED void limits_apply(CommandLimits *lim, const double *y, doubl
         rates[k] = limited_rates[k];
     if (steering >= 0 && isfinite(y[steering])) {
         double phi = y[steering];
-        int active = limit_steering(phi, &limited, phi_max);
+        int active = limit_steering(phi, &limited, phi_max, time);
         if (alarm_update(&lim->steering, active, !active))
             note(notes, "steering rate limited at steering angle %.3g to keep |phi| below "
                  "phi_max = %g", phi, phi_max);
