@@ -300,7 +300,8 @@ class PathFollowingLaw(ControlLaw):
         self.hold_delayed = hold.endswith("-delayed")
         self.hold_scheme = hold.removesuffix("-delayed")
         self.hold_counts = {"held": 0, "fallback": 0}
-        """Evaluations with a step where the scheme held its command, or fell back to zoh."""
+        """Evaluations with a step where the scheme held its mean, or fell back to the law
+        (at the sample, or at the predicted state for a delayed hold)."""
         self._command_indices = tuple(o.name for o in self.outputs).index("v"), \
             tuple(o.name for o in self.outputs).index("omega")
         self._configure()
@@ -415,7 +416,6 @@ class PathFollowingLaw(ControlLaw):
                 notes.append(command.margin_note())
             if step is not None and self.hold != "zoh":
                 held = self._look_ahead(t, y, z, command, point.lam, step, previous)
-                self.hold_counts["fallback" if held is None else "held"] += 1
                 if held is not None:
                     command, at = held
         command = self._limit(at, command, notes, step)
@@ -498,23 +498,30 @@ class PathFollowingLaw(ControlLaw):
 
         ``command`` is the law at the sample ``(y, z)``, ``lam`` its closest
         point; the held command keeps its margin (an output, as the chain's
-        states are: of the sample). None: fall back to ``zoh`` (module
-        docstring, *The hold*).
+        states are: of the sample). None: fall back to ``zoh`` at the sample
+        (module docstring, *The hold*). A delayed hold falls back to the law
+        at the predicted ``x(t)`` where only its stages fail (so that under
+        Jacobi it does what the undelayed hold does under Gauss-Seidel), to
+        the sample where the prediction itself fails.
         """
-        actual = command
+        actual, fallback = command, None
+        self.hold_counts["fallback"] += 1  # until the mean is formed
         try:
             if self.hold_delayed and len(previous):
                 # The plant moves under the command it holds until t: predict x(t).
                 iv, iw = self._command_indices
                 y = step_held(self.plant, t - step, y, (previous[iv], previous[iw]),
                               self.model_params, step)
-                found = self._trusted_command(t, y, z, lam, step)
-                if found is None:
+                point = self._measure_at(y, z, lam)
+                if point.values is None:
                     return None
-                command, lam = found
-            elif command.margin < self.margin_warn or self._limits.acts(y, command.omega,
-                                                                        command.rates, step):
-                return None
+                lam = point.lam
+                eta1 = self.path.arc_length(lam) if lam is not None else self._eta1
+                command = self._control(t, y, z, point.values, eta1)
+                fallback = actual._replace(omega=command.omega, rates=command.rates), y
+            if command.margin < self.margin_warn or self._limits.acts(y, command.omega,
+                                                                      command.rates, step):
+                return fallback
             nodes, weights = HOLD_TABLEAUS[self.hold_scheme]
             stages = [(self._plant_speed(z), command.omega, *command.rates)]
             for c in nodes[1:]:
@@ -523,11 +530,11 @@ class PathFollowingLaw(ControlLaw):
                 z_c = self.advance(z, last[2:], c * step)
                 found = self._trusted_command(t + c * step, x_c, z_c, lam, step)
                 if found is None:
-                    return None
+                    return fallback
                 stage = found[0]
                 stages.append((self._plant_speed(z_c), stage.omega, *stage.rates))
         except (ArithmeticError, ValueError):  # PathError, ParameterError: not over this step
-            return None
+            return fallback
         first = stages[0]
         held = []
         for k in range(len(first)):  # first + sum b_i (u_i - first): exact where all agree
@@ -535,6 +542,8 @@ class PathFollowingLaw(ControlLaw):
             for b, stage in zip(weights[1:], stages[1:]):
                 total += b * (stage[k] - first[k])
             held.append(first[k] + total)
+        self.hold_counts["fallback"] -= 1
+        self.hold_counts["held"] += 1
         return actual._replace(omega=held[1], rates=tuple(held[2:]), speed=held[0]), y
 
     def _straighten(self, y: Sequence[float]) -> float:
@@ -545,6 +554,6 @@ class PathFollowingLaw(ControlLaw):
 
     def _limit(self, y: Sequence[float], command: Command, notes: list[str],
                step: float | None = None) -> Command:
-        """The shared limits (:class:`~controllers.policy.CommandLimits`) for a command held over ``step``."""
+        """The shared limits (:class:`~controllers.policy.CommandLimits`), held over ``step``."""
         omega, rates = self._limits.apply(y, command.omega, command.rates, notes, step)
         return command._replace(omega=omega, rates=rates)

@@ -323,7 +323,8 @@ def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str,
     names = [o.name for o in law.outputs]
     model, model_runtime = plant_model_source(plant, length_vrs)
     code += [
-        define("HOLD_ACTIVE", int(law.hold != "zoh")), define("HOLD_DELAYED", int(law.hold_delayed)),
+        define("HOLD_ACTIVE", int(law.hold != "zoh")),
+        define("HOLD_DELAYED", int(law.hold_delayed)),
         define("HOLD_STAGES", len(nodes)), double_array("HOLD_NODES", nodes),
         double_array("HOLD_WEIGHTS", weights),
         define("V_OUTPUT", names.index("v")), define("OMEGA_OUTPUT", names.index("omega")),

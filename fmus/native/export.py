@@ -45,7 +45,8 @@ RUNTIME_DIR = Path(__file__).resolve().parent / "runtime"
 HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
 GENERATION_TOOL = "pathfollow-fmu native export (SymPy C99 printer)"
 _FIXED_NUMBERS = ("path_l0", "path_l1", "path_closed", "path_implicit_pieces")
-_CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Wextra")
+_CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Wextra",
+           "-Werror=implicit-function-declaration")
 
 
 def compiler() -> str | None:

@@ -229,8 +229,10 @@ static int law_trusted_command(const LawState *s, const Values *v, double t, con
 }
 
 /* _look_ahead: the command to hold over [t, t + h] by HOLD_* (fixed at export) in *held and
- * the state the policy limits it at in at[], 1; 0: fall back to zoh. cmd is the law at the
- * sample (y, z), (has_lam, lam) its closest point; the held command keeps cmd's margin. */
+ * the state the policy limits it at in at[], 1; 0: fall back to zoh at the sample. cmd is the
+ * law at the sample (y, z), (has_lam, lam) its closest point; the held command keeps cmd's
+ * margin. A delayed hold falls back to the law at the predicted x(t) where only its stages
+ * fail, to the sample where the prediction itself fails. */
 static int law_look_ahead(const LawState *s, const Values *v, double t, const double *y,
                           const double *z, const Command *cmd, int has_lam, double lam,
                           const Sampling *sampling, Command *held, double *at)
@@ -239,27 +241,46 @@ static int law_look_ahead(const LawState *s, const Values *v, double t, const do
            x[N_Y], zc[N_Z > 0 ? N_Z : 1];
     Command first = *cmd, stage;
     Message reason;
-    int i, k, width;
+    int i, k, width, fallback = 0; /* 1: *held is the law at the predicted state */
     zc[0] = 0.0; /* the dummy element of a law without states */
     for (k = 0; k < N_Y; k++)
         at[k] = y[k];
 #if HOLD_DELAYED
     if (sampling->has_previous) {
+        double values[N_VALUES > 0 ? N_VALUES : 1], eta1 = s->eta1;
+        Point pt;
+        Message error;
         /* The plant moves under the command it holds until t: predict x(t). */
         u[0] = sampling->previous[V_OUTPUT];
         u[1] = sampling->previous[OMEGA_OUTPUT];
         if (plant_step_held(v, t - step, at, u, step, &reason) != 0)
             return 0;
-        if (!law_trusted_command(s, v, t, at, z, has_lam, lam, sampling, &first, &has_lam,
-                                 &lam))
+        if (law_measure_at(v, at, z, has_lam, lam, values, &pt, &error) != 0
+            || pt.trouble != TROUBLE_NONE)
             return 0;
-    } else
+        has_lam = pt.has_lam;
+        lam = pt.lam;
+#if PROJECTS
+        if (pt.has_lam && path_arc_length(pt.lam, &eta1, &error) != 0)
+            return 0;
 #endif
-    if (cmd->margin < law_param(v, VR_margin_warn)
-        || limits_acts(y, law_param(v, VR_omega_max), RATE_LIMITS(v), cmd->n_rates, PHI_MAX(v),
-                       PLANT_STEERING, cmd->omega, cmd->rates,
+        memset(&first, 0, sizeof first);
+        /* family_control reads, never writes, the state */
+        if (family_control((LawState *)s, v, t, at, z, values, eta1, &first, &error) != 0)
+            return 0;
+        *held = *cmd;
+        held->omega = first.omega;
+        held->n_rates = first.n_rates;
+        for (k = 0; k < first.n_rates; k++)
+            held->rates[k] = first.rates[k];
+        fallback = 1;
+    }
+#endif
+    if (first.margin < law_param(v, VR_margin_warn)
+        || limits_acts(at, law_param(v, VR_omega_max), RATE_LIMITS(v), first.n_rates,
+                       PHI_MAX(v), PLANT_STEERING, first.omega, first.rates,
                        steering_time(sampling->has_step, step)))
-        return 0;
+        return fallback;
     width = 2 + first.n_rates;
     stages[0][0] = family_plant_speed(v, z);
     stages[0][1] = first.omega;
@@ -276,11 +297,11 @@ static int law_look_ahead(const LawState *s, const Values *v, double t, const do
         u[0] = stages[i - 1][0];
         u[1] = stages[i - 1][1];
         if (plant_step_held(v, t, x, u, c * step, &reason) != 0)
-            return 0;
+            return fallback;
         family_advance(v, zc, &stages[i - 1][2], c * step);
         if (!law_trusted_command(s, v, t + c * step, x, zc, has_lam, lam, sampling, &stage,
                                  &stage_has_lam, &stage_lam))
-            return 0;
+            return fallback;
         stages[i][0] = family_plant_speed(v, zc);
         stages[i][1] = stage.omega;
         for (k = 0; k < stage.n_rates; k++)
