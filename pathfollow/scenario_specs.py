@@ -86,7 +86,9 @@ SCENARIOS: tuple[Scenario, ...] = (
             " no constants), given only parametrically: path_implicit is empty, so the "
             "controller derives it (path_implicit_method: distance by default; chebyshev, "
             "bernstein-lsq, bernstein with --set). Start 0.3 m outside the oval at (1.9, 0), "
-            "heading pi/2, speed ref 0.5."),
+            "heading pi/2, speed ref 0.5."
+            " hold = average (issue 14): the controller holds the mean of its law over each "
+            "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Car",
         plant_parameters=dict(x0=1.9, y0=0.0, theta0=math.pi / 2, phi0=0.0, wheelbase=0.5),
         controller="CarDTFL",
@@ -95,7 +97,8 @@ SCENARIOS: tuple[Scenario, ...] = (
             path_y="sqrt(cos(2*l) + sqrt(1.25**4 - 1 + cos(2*l)**2))*sin(l)", path_implicit="",
             path_implicit_method="distance", path_l0=0.0, path_l1=2 * math.pi, path_closed=True,
             v_nominal=0.5, speed_ref="0.5", wheelbase=0.5, zeta1_0=0.0, zeta2_0=0.0,
-            transversal_poles="-3, -3, -3"),
+            transversal_poles="-3, -3, -3",
+            hold="average"),
         stop_time=30,
     ),
     Scenario(
@@ -106,7 +109,9 @@ SCENARIOS: tuple[Scenario, ...] = (
         comment=(
             "Thesis Fig. 3.8: x(0) = (6, -3, 3pi/4, 0, 0, 0), eta2_ref = 0.5. The start lies on "
             "the curve (lambda = -1.38) about 15 degrees off its tangent; v_nominal = 0.5; "
-            "transversal poles -3."),
+            "transversal poles -3."
+            " hold = average (issue 14): the controller holds the mean of its law over each "
+            "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Car",
         plant_parameters=dict(x0=6.0, y0=-3.0, theta0=3 * math.pi / 4, phi0=0.0, wheelbase=1.0),
         controller="CarDTFL",
@@ -114,7 +119,8 @@ SCENARIOS: tuple[Scenario, ...] = (
             path_implicit=("-y**4 + x**3 + 7*y**3 + 4*x*y**2 - 5*x**2 - 22*y**2 - 13*x*y"
                            " + 18*x + 34*y - 23"),
             path_l0=-2.5, path_l1=2.5, path_closed=False, v_nominal=0.5, speed_ref="0.5",
-            wheelbase=1.0, zeta1_0=0.0, zeta2_0=0.0, transversal_poles="-3, -3, -3"),
+            wheelbase=1.0, zeta1_0=0.0, zeta2_0=0.0, transversal_poles="-3, -3, -3",
+            hold="average"),
         stop_time=30,
     ),
     Scenario(
@@ -125,13 +131,16 @@ SCENARIOS: tuple[Scenario, ...] = (
         comment=(
             "Thesis Fig. 3.5, speed reference (3.26). The thesis gives no start: with a negative"
             " reference the robot must move along -sigma', so it starts heading -x (theta = pi) "
-            "with v = v_nominal = 0.5 forward, 0.7 m below the crest at x = 0."),
+            "with v = v_nominal = 0.5 forward, 0.7 m below the crest at x = 0."
+            " hold = average (issue 14): the controller holds the mean of its law over each "
+            "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Car",
         plant_parameters=dict(x0=0.0, y0=0.3, theta0=math.pi, phi0=0.0, wheelbase=1.0),
         controller="CarDTFL",
         controller_parameters=dict(path_x="l", path_y="cos(l)", path_implicit="y - cos(x)",
             path_closed=False, path_l0=-40.0, path_l1=10.0, v_nominal=0.5,
-            speed_ref="-0.5 - 0.5*step(t - 10)", wheelbase=1.0, zeta1_0=0.0, zeta2_0=0.0),
+            speed_ref="-0.5 - 0.5*step(t - 10)", wheelbase=1.0, zeta1_0=0.0, zeta2_0=0.0,
+            hold="average"),
         stop_time=20,
     ),
     Scenario(
@@ -141,14 +150,17 @@ SCENARIOS: tuple[Scenario, ...] = (
             "decaying oscillation around -0.4"),
         comment=(
             "Thesis Fig. 3.6, speed reference (3.27), a function of time. Start as car_dtfl_sine"
-            " (heading -x, the reference being negative), v_nominal = 0.4, the reference's mean."),
+            " (heading -x, the reference being negative), v_nominal = 0.4, the reference's mean."
+            " hold = average (issue 14): the controller holds the mean of its law over each "
+            "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Car",
         plant_parameters=dict(x0=0.0, y0=0.3, theta0=math.pi, phi0=0.0, wheelbase=1.0),
         controller="CarDTFL",
         controller_parameters=dict(path_x="l", path_y="cos(l)", path_implicit="y - cos(x)",
             path_closed=False, path_l0=-40.0, path_l1=10.0, v_nominal=0.4,
             speed_ref="-(1/5)*(exp(-0.1*t)*0.6*sin(t - pi/3) + 2)", wheelbase=1.0, zeta1_0=0.0,
-            zeta2_0=0.0),
+            zeta2_0=0.0,
+            hold="average"),
         stop_time=40,
     ),
     Scenario(
@@ -162,14 +174,17 @@ SCENARIOS: tuple[Scenario, ...] = (
             "the crest at x = 0 (outside the bend: below it, inside the radius of curvature, the"
             " closest point moves 3.3 times faster than the robot and the tangential loop brakes"
             " it to a stop). At 2 m/s the zero-order hold costs more, so the transversal poles "
-            "are -4 (the thesis: transversal gains much larger than tangential ones)."),
+            "are -4 (the thesis: transversal gains much larger than tangential ones)."
+            " hold = average (issue 14): the controller holds the mean of its law over each "
+            "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Car",
         plant_parameters=dict(x0=0.0, y0=1.3, theta0=0.0, phi0=0.0, wheelbase=1.0),
         controller="CarDTFL",
         controller_parameters=dict(path_x="l", path_y="cos(l)", path_implicit="y - cos(x)",
             path_closed=False, path_l0=-10.0, path_l1=60.0, v_nominal=2.0,
             speed_ref="(1/5)*sin(eta1) + 2", wheelbase=1.0, zeta1_0=0.0, zeta2_0=0.0,
-            transversal_poles="-4, -4, -4"),
+            transversal_poles="-4, -4, -4",
+            hold="average"),
         stop_time=20,
     ),
     Scenario(
@@ -220,12 +235,15 @@ SCENARIOS: tuple[Scenario, ...] = (
             "Thesis Fig. 3.9 (section 3.6): nominal model l = 1; set plant.wheelbase to 1 + "
             "delta (delta = 0.1, 0.5, 1, 50 in the thesis) for the robustness study. Start 0.7 m"
             " below the crest at x = 0 (inside the radius of curvature 1, so the closest point "
-            "is unique), heading +x, wheels straight."),
+            "is unique), heading +x, wheels straight."
+            " hold = average (issue 14): the controller holds the mean of its law over each "
+            "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Car",
         plant_parameters=dict(x0=0.0, y0=0.3, theta0=0.0, phi0=0.0, wheelbase=1.0),
         controller="CarTFL",
         controller_parameters=dict(path_x="l", path_y="cos(l)", path_implicit="y - cos(x)",
-            path_l0=-10.0, path_l1=60.0, path_closed=False, v_nominal=1.0, wheelbase=1.0),
+            path_l0=-10.0, path_l1=60.0, path_closed=False, v_nominal=1.0, wheelbase=1.0,
+            hold="average"),
         stop_time=30,
     ),
     Scenario(
@@ -262,14 +280,17 @@ SCENARIOS: tuple[Scenario, ...] = (
             "Beyond the thesis: the trailer laws on the sinusoid of chapter 3 (radius of "
             "curvature 1 at the crests, ten times d1 = l = 0.1). Start with the trailer axle "
             "0.1 m below the crest at x = 0, car and trailer heading +x, driving forward at "
-            "the reference 0.3 m/s."),
+            "the reference 0.3 m/s."
+            " hold = average (issue 14): the controller holds the mean of its law over each "
+            "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Trailer",
         plant_parameters=dict(x0=0.1, y0=0.9, theta0=0.0, phi0=0.0, theta_trailer0=0.0,
             wheelbase=0.1, hitch_length=0.1),
         controller="TrailerADTFL",
         controller_parameters=dict(path_x="l", path_y="cos(l)", path_implicit="y - cos(x)",
             path_l0=-10.0, path_l1=60.0, path_closed=False, v_nominal=0.3, speed_ref="0.3",
-            wheelbase=0.1, hitch_length=0.1, zeta1_0=0.0, zeta2_0=0.0),
+            wheelbase=0.1, hitch_length=0.1, zeta1_0=0.0, zeta2_0=0.0,
+            hold="average"),
         stop_time=40,
     ),
     Scenario(
@@ -379,12 +400,15 @@ SCENARIOS: tuple[Scenario, ...] = (
         description="Fig. 2.5(b): unicycle, fixed-speed TFL on y = sin(x), v = 1",
         comment=(
             "Thesis Fig. 2.5(b): the starts are not stated; this one is 1 m above the curve at x"
-            " = 0, heading +x."),
+            " = 0, heading +x."
+            " hold = average (issue 14): the controller holds the mean of its law over each "
+            "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Unicycle",
         plant_parameters=dict(x0=0.0, y0=1.0, theta0=0.0),
         controller="UnicycleTFL",
         controller_parameters=dict(path_x="l", path_y="sin(l)", path_implicit="y - sin(x)",
-            path_l0=-10.0, path_l1=40.0, path_closed=False, v_nominal=1.0),
+            path_l0=-10.0, path_l1=40.0, path_closed=False, v_nominal=1.0,
+            hold="average"),
         stop_time=20,
     ),
     Scenario(
