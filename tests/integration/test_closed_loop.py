@@ -71,15 +71,20 @@ def test_scenario_converges_and_stays(fmu_dir, name):
     assert np.all(np.abs(result.column("controller.omega")) <= 10.0)
 
 
-def test_sampling_error_on_varying_curvature_is_first_order(fmu_dir):
-    """On y = sin x the zero-order hold leaves a tail error proportional to h."""
+@pytest.mark.parametrize("hold, low, high", [("zoh", 0.4, 0.6), ("average", 0.2, 0.3)])
+def test_sampling_error_on_varying_curvature_has_the_order_of_the_hold(fmu_dir, hold, low,
+                                                                       high):
+    """On y = sin x the zero-order hold leaves a tail error proportional to h
+    (halving with h: 8.6e-4, 4.3e-4, 2.2e-4); the average hold one
+    proportional to h^2 (quartered: 1.7e-5, 4.3e-6, 1.1e-6)."""
     tails = []
     for h in (0.02, 0.01, 0.005):
-        result, path = run("unicycle_tfl_sine", fmu_dir, step_size=h)
+        result, path = run("unicycle_tfl_sine", fmu_dir, step_size=h,
+                           overrides={("controller", "hold"): hold})
         d = distances(result, path)
         tails.append(d[int(0.8 * (len(d) - 1)):].max())
     ratios = [tails[1] / tails[0], tails[2] / tails[1]]
-    assert all(0.4 < r < 0.6 for r in ratios), (tails, ratios)
+    assert all(low < r < high for r in ratios), (tails, ratios)
 
 
 @pytest.mark.parametrize("plant, law, name", [(UNICYCLE, UnicycleTFL, "unicycle_tfl_sine"),

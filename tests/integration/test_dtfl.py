@@ -68,7 +68,7 @@ EXPECT = {
     "unicycle_dtfl_circle": Expect(0.1, 1e-6, (2.8, 3.0), 0.15, 0.99),
     "car_dtfl_sine": Expect(0.6, 2e-3, (5.0, 5.3), 0.6, 0.29),
     "car_dtfl_sine_decay": Expect(0.6, 2e-3, (5.2, 5.45), 0.75, 0.29),
-    "car_dtfl_sine_pathspeed": Expect(0.25, 2e-3, (2.75, 2.95), 0.6, 0.99),
+    "car_dtfl_sine_pathspeed": Expect(0.25, 2e-3, (2.5, 2.7), 0.6, 0.99),  # hold average: 2.58
     "car_dtfl_poly": Expect(3e-3, 1e-6, (2.8, 3.0), 0.6, 0.99),
 }
 
@@ -198,9 +198,10 @@ def test_eta2_error_after_a_reference_step_follows_the_tangential_poles(default_
 
 
 @pytest.mark.parametrize("name, bound", [
-    ("car_dtfl_sine_decay", 1e-4),      # (3.27), time varying: measured 1.13e-5
-    ("car_dtfl_sine_pathspeed", 2.5e-3),  # (3.28), of eta1: measured 2.0e-3 (O(h))
-    ("car_dtfl_poly", 1e-6),            # constant 0.5 from t = 0: measured 7.3e-10
+    # the scenarios hold the average (issue 14); zoh's figures in parentheses
+    ("car_dtfl_sine_decay", 1e-4),      # (3.27), time varying: measured 1.8e-7 (1.13e-5)
+    ("car_dtfl_sine_pathspeed", 2.5e-3),  # (3.28), of eta1: 1.7e-4, O(h^2) (2.0e-3, O(h))
+    ("car_dtfl_poly", 1e-6),            # constant 0.5 from t = 0: 4.2e-10 (7.3e-10)
 ])
 def test_eta2_tracks_a_varying_reference_with_feedforward(default_run, fmu_dir, name, bound):
     """With the reference's derivatives fed forward the tail speed error is small."""
@@ -212,15 +213,18 @@ def test_eta2_tracks_a_varying_reference_with_feedforward(default_run, fmu_dir, 
     assert np.abs(tail(error)).max() < bound, np.abs(tail(error)).max()
 
 
-def test_pathspeed_tracking_error_is_the_zero_order_hold(default_run, fmu_dir):
-    """car_dtfl_sine_pathspeed: the tail speed error halves with h (2.0e-3 at
-    h = 0.01, 1.03e-3 at 0.005): a sampling effect at 2 m/s, the feedforward
-    of d eta2_ref / d eta1 is exact."""
+def test_pathspeed_tracking_error_is_the_zero_order_hold(fmu_dir):
+    """car_dtfl_sine_pathspeed with hold = zoh: the tail speed error halves with
+    h (2.0e-3 at h = 0.01, 1.03e-3 at 0.005): a sampling effect at 2 m/s, the
+    feedforward of d eta2_ref / d eta1 is exact (the scenario's average hold:
+    test_hold_fmus.py)."""
     name = "car_dtfl_sine_pathspeed"
     _, law_params = scenario_setup(name, fmu_dir)
     ref = speed_reference(law_params["speed_ref"])
     errors = []
-    for result in (default_run(name)[0], run(name, fmu_dir, step_size=0.005)[0]):
+    zoh = {("controller", "hold"): "zoh"}
+    for result in (run(name, fmu_dir, overrides=zoh)[0],
+                   run(name, fmu_dir, step_size=0.005, overrides=zoh)[0]):
         t = result.column("time")
         error = result.column("controller.eta2") - ref(t, result.column("controller.eta1"))
         errors.append(np.abs(tail(error)).max())
@@ -343,16 +347,17 @@ def test_path_invariance_on_cos_of_the_continuous_loop(fmu_dir):
 ])
 def test_master_converges_to_the_continuous_closed_loop(fmu_dir, plant, law, name, speed_ref):
     """Over the first 10 s, with the reference stepping at t = 5, the max gap
-    in (x, y) between our Gauss-Seidel run and the continuous loop halves
-    with h: measured unicycle 0.144, 0.075, 0.039 and car 0.770, 0.425,
-    0.219 at h = 0.04, 0.02, 0.01 (ratios 0.52, 0.52 and 0.55, 0.51). The
+    in (x, y) between our Gauss-Seidel run with hold = zoh and the continuous
+    loop halves with h: measured unicycle 0.144, 0.075, 0.039 and car 0.70,
+    0.425, 0.219 at h = 0.04, 0.02, 0.01 (ratios 0.52, 0.52 and 0.61, 0.51);
+    the average hold's: test_hold_fmus.py. The
     gaps are along the path (at h = 0.01 the eta1 offset is 0.039 / 0.219,
     the distances to the path differ by at most 4.0e-3 / 4.4e-3): the loop
     stabilizes the speed, not the position along the path, so the
     transient's O(h) speed error stays. (Jacobi is not monotone here and at
     h = 0.04 the car's Jacobi loop diverges: v reaches 47 m/s and the plant
     fails at t = 8.16 with phi at -pi/2.)"""
-    overrides = controller(speed_ref=speed_ref)
+    overrides = controller(speed_ref=speed_ref, hold="zoh")
     plant_params, law_params = scenario_setup(name, fmu_dir, overrides)
     fine = 0.01
     times = np.arange(0, round(10.0 / fine) + 1) * fine

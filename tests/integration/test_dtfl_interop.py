@@ -78,10 +78,16 @@ class Scenario(PackedScenario):
     """A packed dynamic-law scenario: the rows before a reference step, the extension."""
 
     @property
+    def looks_ahead(self) -> bool:
+        """Whether the controller's hold predicts over the next step (not zoh):
+        its command at t_k sees the reference at t_k + h, one row earlier."""
+        return self.law_params.get("hold", "zoh") != "zoh"
+
+    @property
     def compared_rows(self) -> slice:
         """Rows the engines share: up to the reference step, if any."""
         if self.name in STEP_AT:
-            return slice(0, round(STEP_AT[self.name] / H) + 1)
+            return slice(0, round(STEP_AT[self.name] / H) + 1 - self.looks_ahead)
         return slice(0, self.steps + 1)
 
     @property
@@ -118,7 +124,9 @@ def engine_loop(s: Scenario, *, refresh: bool, accumulate: bool, zero_start: boo
     the inputs of the step (``x_k``): the outputs and the rate for the next
     step. ``refresh``: the engine records the controller read again with the
     inputs ``x_k+1`` (ecos), which changes neither: the law at its own row
-    ``(t_k, x_k, zeta_k)``. ``accumulate``: time is ``t += h`` (ecos, fmpy).
+    ``(t_k, x_k, zeta_k)``, given the step and the outputs of the communication
+    point before, as ControllerSlave gives an output read (the scenarios'
+    average hold depends on both). ``accumulate``: time is ``t += h`` (ecos, fmpy).
     ``zero_start``: every connector starts at 0.0 and the first row is the
     state after the first step (fmpy). ``string_defaults``: String
     parameters keep the FMU defaults (fmpy). Rows: the states at every
@@ -138,8 +146,10 @@ def engine_loop(s: Scenario, *, refresh: bool, accumulate: bool, zero_start: boo
     outputs = loop.outputs
     if refresh:  # one law, row after row: its warm starts follow the run
         law = law_class(law_params)
-        outputs = np.array([law.evaluate(t, list(x), list(z)).values
-                            for t, x, z in zip(loop.time, loop.states, loop.law_states)])
+        outputs = np.array([
+            law.evaluate(t, list(x), list(z), step=H if k else None,
+                         previous=loop.outputs[k - 1] if k else ()).values
+            for k, (t, x, z) in enumerate(zip(loop.time, loop.states, loop.law_states))])
     rows = slice(1, None) if zero_start else slice(None)
     return Loop(loop.states[rows], loop.law_states[rows], outputs[rows], loop.failure)
 
@@ -201,6 +211,9 @@ def test_ecos_plant_outputs_equal_our_jacobi_run(scenarios, name):
     """ecos's plant outputs, extension states and speed v equal our jacobi
     master's to 1e-9 at every row (up to the reference step for the two
     step references, see STEP_AT; measured below 5e-13), t = 0 included.
+    The speed v only where the hold is zoh (v = v_nominal + zeta1): the
+    average hold's v is the mean along the prediction from the inputs, and
+    ecos records the outputs read again after the new inputs (its refresh).
 
     Before the adapter held only the rate of its communication-point
     evaluations (fdb32ba), ecos's refresh replaced it and the runs parted
@@ -213,7 +226,8 @@ def test_ecos_plant_outputs_equal_our_jacobi_run(scenarios, name):
     assert np.all(np.isfinite(ecos.rows))  # ecos would not report an FMU failure
     np.testing.assert_allclose(ecos.column("time"), ours.column("time"), rtol=0, atol=1e-9)
     rows = s.compared_rows
-    for column in (*s.plant_columns, *s.zeta_columns, "controller.v"):
+    speed = ("controller.v",) if s.law_params.get("hold", "zoh") == "zoh" else ()
+    for column in (*s.plant_columns, *s.zeta_columns, *speed):
         gap = np.abs(ecos.column(column)[rows] - ours.column(column)[rows])
         assert gap[0] == 0.0, column  # both start from the bound x0, y0, ... and zeta_0
         assert gap.max() < 1e-9, (f"{name}: {column} differs by {gap.max():.3g} (first at "
@@ -251,22 +265,25 @@ def test_ecos_sees_a_reference_step_one_row_late(scenarios, name):
     """ecos accumulates time: 9.99999999999983 at row 1000, so step(t - 10)
     switches one row after our grid's t = 10. The in-process ecos loop on
     the grid k h equals ecos to 1e-9 up to row 1000 and departs right after
-    (measured 1.0e-2 circle, 5.0e-3 sine, by the end)."""
+    (measured 1.0e-2 circle, 5.0e-3 sine, by the end); one row earlier for
+    car_dtfl_sine's average hold, whose last stage looks at t_k + h."""
     s = scenarios(name)
     ecos = s.ecos
     k = round(STEP_AT[name] / H)
     assert ecos.column("time")[k] < STEP_AT[name] <= s.ours.column("time")[k]
     on_grid = ecos_loop(s, accumulate=False)
     gap = np.abs(table_states(ecos, s) - on_grid.states).max(axis=1)
-    assert gap[:k + 1].max() < 1e-9
-    assert gap[k + 1] > 0.0 and gap.max() > 1e-3, gap.max()
+    last = k - s.looks_ahead  # the last row the two share
+    assert gap[:last + 1].max() < 1e-9
+    assert gap[last + 1] > 0.0 and gap.max() > 1e-3, gap.max()
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_our_jacobi_controller_rows_are_the_law_at_the_inputs_of_the_step(scenarios, name):
     """Our row k + 1 of the controller is the law at t_k+1 with the plant
-    state of row k (the inputs of the step) and zeta of row k + 1, to 1e-9:
-    the command the plant holds over [t_k+1, t_k+2] (row 0 = law(x_0))."""
+    state of row k (the inputs of the step), zeta of row k + 1, the step and
+    the outputs of row k, to 1e-9: the command the plant holds over
+    [t_k+1, t_k+2] (row 0 = law(x_0), no step)."""
     s = scenarios(name)
     ours = s.ours
     law = LAWS[s.law_model](s.law_params)
@@ -276,7 +293,8 @@ def test_our_jacobi_controller_rows_are_the_law_at_the_inputs_of_the_step(scenar
     got = np.column_stack([ours.column(f"controller.{o.name}") for o in law.outputs])
     expected = [law.evaluate(0.0, list(states[0]), list(zeta[0])).values]
     for k in range(s.steps):
-        expected.append(law.evaluate(t[k + 1], list(states[k]), list(zeta[k + 1])).values)
+        expected.append(law.evaluate(t[k + 1], list(states[k]), list(zeta[k + 1]), step=H,
+                                     previous=got[k]).values)
     assert np.abs(got - np.array(expected)).max() < 1e-9
 
 
@@ -488,8 +506,9 @@ def test_dtfl_fmu_validates_clean(fmu_dir, model):
 def test_dtfl_fmu_runs_standalone_with_held_inputs(fmu_dir, law):
     """simulate_fmu with the inputs held at a point off the default unit
     circle: every output finite at every row, row 0 the law at t = 0, and
-    row k the law at t_k with zeta advanced k times by the held rate (to
-    1e-9): the robot does not move, so the speed keeps changing."""
+    row k the law at t_k with zeta advanced k times by the held rate, given
+    the step (the steering limit's time constant), to 1e-9: the robot does
+    not move, so the speed keeps changing."""
     from fmpy import simulate_fmu
 
     state = [1.2, 0.3, 1.9] + ([0.1] if law is CarDTFL else [])
@@ -506,7 +525,8 @@ def test_dtfl_fmu_runs_standalone_with_held_inputs(fmu_dir, law):
     expected = [evaluation.values]
     for k in range(round(stop / h)):
         z = instance.advance(z, evaluation.hold, h)
-        evaluation = instance.evaluate((k + 1) * h, state, z)
+        evaluation = instance.evaluate((k + 1) * h, state, z, step=h,
+                                       previous=evaluation.values)
         expected.append(evaluation.values)
     expected = np.array(expected)
     for i, out in enumerate(law.outputs):

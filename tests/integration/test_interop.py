@@ -110,21 +110,28 @@ def test_ecos_controller_outputs_run_one_row_ahead_of_ours(scenarios, name):
     records law(x_k) as the command held over the following step. Row 0 is
     law(x_0) in both (ours holds it twice, rows 0 and 1). Row by row the
     two differ (omega by more than 1e-3), so the shift is real, and ecos's
-    row k is the law evaluated in-process at ecos's plant state of row k.
+    row k is the law evaluated in-process at ecos's plant state of row k,
+    given the step from row 1 on. With the sinusoids' average hold the rows
+    from 1 on shift so; row 0, the law at initialization (no step known), is
+    the law at x_0 in both, which our row 1, an average, is not.
     """
     s = scenarios(name)
     ours, ecos = s.ours, s.ecos
     law = LAWS[s.law_model](s.law_params)
     states = np.column_stack([ecos.column(f"plant.{v}") for v in s.plant_states])
+    first = 0 if s.law_params.get("hold", "zoh") == "zoh" else 1
     for column in s.controller_columns:
         e, o = ecos.column(column), ours.column(column)
         assert abs(e[0] - o[0]) < 1e-9, column
-        assert np.abs(e[:-1] - o[1:]).max() < 1e-9, (column, np.abs(e[:-1] - o[1:]).max())
-        assert o[0] == o[1], column  # our first command is held over two steps
+        gap = np.abs(e[first:-1] - o[first + 1:]).max()
+        assert gap < 1e-9, (column, gap)
+        if first == 0:
+            assert o[0] == o[1], column  # our first command is held over two steps
         if column == "controller.omega":
             assert np.abs(e - o).max() > 1e-3  # same-row comparison does not hold
     for k in (0, 1, s.steps // 2, s.steps):  # the refresh: ecos row k = law(x_k)
-        expected = law.evaluate(ecos.column("time")[k], list(states[k])).values
+        expected = law.evaluate(ecos.column("time")[k], list(states[k]),
+                                step=H if k else None).values
         got = [ecos.column(f"controller.{out.name}")[k] for out in law.outputs]
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
 
@@ -201,20 +208,24 @@ def test_libcosim_equals_our_jacobi_run_row_by_row(scenarios, name):
 def test_libcosim_controller_rows_are_the_commands_held(scenarios, name):
     """libcosim reads outputs right after ``doStep`` and sets the transferred
     inputs only at the next step, without a refresh: its controller row
-    k >= 1 is law(x_k-1), the command held over [t_k, t_k+1] (to 1e-9),
-    and row 0 law(x_0), held over the first two steps as in ours. ecos's
-    one-row shift does not apply (shifted, omega differs by > 1e-3)."""
+    k >= 1 is law(x_k-1), the command held over [t_k, t_k+1] (to 1e-9; given
+    the step, the sinusoids' average hold needs it), and row 0 law(x_0), held
+    over the first two steps as in ours where the hold is zoh (row 1 is the
+    average's). ecos's one-row shift does not apply (shifted, omega differs
+    by > 1e-3)."""
     s = scenarios(name)
     lc = s.libcosim
     law = LAWS[s.law_model](s.law_params)
     states = np.column_stack([lc.column(f"plant.{v}") for v in s.plant_states])
     t = lc.column("time")
     for k in (0, 1, 2, s.steps // 2, s.steps):
-        expected = law.evaluate(t[k], list(states[max(k - 1, 0)])).values
+        expected = law.evaluate(t[k], list(states[max(k - 1, 0)]),
+                                step=H if k else None).values
         got = [lc.column(f"controller.{out.name}")[k] for out in law.outputs]
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9, err_msg=f"row {k}")
     for column in s.controller_columns:
-        assert lc.column(column)[0] == lc.column(column)[1], column
+        if s.law_params.get("hold", "zoh") == "zoh":
+            assert lc.column(column)[0] == lc.column(column)[1], column
     omega, ours = lc.column("controller.omega"), s.ours.column("controller.omega")
     assert np.abs(omega[:-1] - ours[1:]).max() > 1e-3
 

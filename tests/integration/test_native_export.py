@@ -167,8 +167,11 @@ def test_c_host_runs_the_native_loop_without_python(host, car_loop, exported, fm
     ("plant", "v", "x0"), ("controller", "x", "k1")])
 def test_native_lifecycle(host, car_loop, component, input_name, parameter):
     values = (8.0, 6.0) if parameter == "k1" else None
+    # The controller at h = 0.01: at 0.1 the steering limit's time constant (4 h = 0.4 s)
+    # caps omega at (phi_max - phi) / 0.4 = 3 rad/s for both gains, and A equals B.
+    step = 0.01 if component == "controller" else 0.1
     result = c_host.run_lifecycle(host, car_loop[component], input_name, parameter,
-                                  parameter_values=values)
+                                  parameter_values=values, step_size=step)
     assert not result.failed(), result.failed()
     assert result.checks["get_real_bad_vr"].status == c_host.ERROR
     assert result.checks["nan_input_step"].status in (c_host.DISCARD, c_host.ERROR)
