@@ -4,7 +4,8 @@ Usage::
 
     python benchmarks/bench_hold.py [--cases NAME ...] [--steps 0.001,0.002,...]
                                     [--stop-time T] [--plot PNG] [--no-native]
-                                    [--build-dir DIR] [--quick]
+                                    [--cost-only] [--repeat N] [--build-dir DIR]
+                                    [--quick]
 
 For each case (a scenario, or a scenario's set-up with another law) and
 each ``hold`` (:data:`pathfollow.controllers.path_law.HOLDS`), in both master
@@ -22,12 +23,13 @@ Cost per step: the time inside the controller's evaluation, Python
 (``law.evaluate`` in the in-process loop at ``h = 0.01``) and native (the
 controller's ``fmi2DoStep`` in our master on the exported ``.ssp``: the
 extension's advance and the evaluation, through fmpy's ctypes layer), for
-each scheme. ``--no-native`` skips the export.
+each scheme, the fastest of ``--repeat`` runs. ``--no-native`` skips the
+export, ``--cost-only`` the sweep.
 
 The plot (``--plot``, default ``benchmarks/hold_order.png``): one log-log
 panel per case, the tail error against ``h``, one line per scheme and mode.
 This is a script, not a test; ``--quick`` is a smoke run (two cases, two
-steps, 4 s, one native export pair).
+steps, 10 s, one native export pair).
 """
 from __future__ import annotations
 
@@ -131,7 +133,7 @@ def slope(steps: list[float], errors: list[float]) -> float:
 
 
 def native_costs(case: Case, holds: list[str], h: float, stop_time: float | None,
-                 build_dir: FilePath | None) -> dict[str, float]:
+                 build_dir: FilePath | None, repeat: int = 1) -> dict[str, float]:
     """Seconds per native controller fmi2DoStep in our master, per hold (exported .ssp)."""
     from pathfollow.export import export_system
     from pathfollow.scenarios import open_target
@@ -146,25 +148,28 @@ def native_costs(case: Case, holds: list[str], h: float, stop_time: float | None
             kwargs = {} if build_dir is None else {"build_dir": build_dir}
             export_system(case.scenario, ssp, overrides={("controller", "hold"): hold},
                           **kwargs)
-            spent = [0.0, 0]
-            original = Simulation._step
+            best = math.inf
+            for _ in range(repeat):
+                spent = [0.0, 0]
+                original = Simulation._step
 
-            def step(self, i, t, dt):
-                started = time.perf_counter()
-                original(self, i, t, dt)
-                if self.instances[i].name == "controller":
-                    spent[0] += time.perf_counter() - started
-                    spent[1] += 1
-            Simulation._step = step
-            try:
-                with open_target(str(ssp)) as opened:
-                    result = simulate(opened.system, opened.fmus,
-                                      RunOptions(step_size=h, stop_time=stop_time))
-            finally:
-                Simulation._step = original
-            if result.error:
-                raise SystemExit(f"{case.name} native, hold = {hold}: {result.error}")
-            out[hold] = spent[0] / spent[1]
+                def step(self, i, t, dt, spent=spent, original=original):
+                    started = time.perf_counter()
+                    original(self, i, t, dt)
+                    if self.instances[i].name == "controller":
+                        spent[0] += time.perf_counter() - started
+                        spent[1] += 1
+                Simulation._step = step
+                try:
+                    with open_target(str(ssp)) as opened:
+                        result = simulate(opened.system, opened.fmus,
+                                          RunOptions(step_size=h, stop_time=stop_time))
+                finally:
+                    Simulation._step = original
+                if result.error:
+                    raise SystemExit(f"{case.name} native, hold = {hold}: {result.error}")
+                best = min(best, spent[0] / spent[1])
+            out[hold] = best
     return out
 
 
@@ -192,7 +197,13 @@ def plot(results: dict, steps: list[float], path: FilePath) -> None:
                 ax.loglog(hs, es, "o--" if hold.endswith("-delayed") else "s:",
                           color=colours[scheme], ms=3, lw=1, label=f"{hold}, Jacobi")
         ref = np.array([min(steps), max(steps)])
-        for order, at in ((1, 1e-3), (2, 1e-6)):
+        middle = min(steps, key=lambda h: abs(math.log(h / 0.01)))
+        for order, hold in ((1, "zoh"), (2, "average")):  # guides a third below the lines
+            errors = results[name].get(("gauss-seidel", hold))
+            value = errors[steps.index(middle)] if errors else math.inf
+            if not 0.0 < value < math.inf:
+                continue
+            at = value / 3 / (middle / 0.01) ** order
             ax.loglog(ref, at * (ref / 0.01) ** order, "-", color="grey", lw=0.6)
             ax.text(ref[-1], at * (ref[-1] / 0.01) ** order, f" slope {order}", fontsize=7,
                     color="grey", va="center")
@@ -216,13 +227,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plot", type=FilePath, default=ROOT / "benchmarks" / "hold_order.png")
     parser.add_argument("--no-native", action="store_true")
     parser.add_argument("--build-dir", type=FilePath, default=None)
+    parser.add_argument("--cost-only", action="store_true",
+                        help="only the cost per step (no sweep, no plot)")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="the fastest of N timed runs per cost figure")
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args(argv)
     steps = [float(s) for s in args.steps.split(",")]
     cases = [c for c in CASES if args.cases is None or c.name in args.cases]
     native_cases = cases
     if args.quick:
-        steps, args.stop_time = [0.02, 0.05], 4.0
+        steps, args.stop_time = [0.02, 0.05], 10.0
         cases = [c for c in CASES if c.name in ("unicycle_tfl_sine", "car_dtfl_sine")]
         native_cases = cases[:1]
     print(f"tail path error [m], max over the last 20 % of the run; slope fitted over h in "
@@ -231,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| case | master | hold | {header} | slope |")
     print("| --- | --- | --- |" + " --- |" * len(steps) + " --- |")
     results: dict[str, dict] = {}
-    for case in cases:
+    for case in cases if not args.cost_only else ():
         results[case.name] = {}
         for mode, holds in SCHEMES.items():
             for hold in holds:
@@ -241,25 +256,25 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"| {case.name} | {mode} | {hold} | {cells} | {slope(steps, errors):.2f} |",
                       flush=True)
     print()
+    h = 0.01 if 0.01 in steps else steps[0]
     print("cost per step [us]: the controller's evaluation (Python: law.evaluate in-process; "
-          "native: the controller's fmi2DoStep in our master), Gauss-Seidel, h = 0.01")
+          f"native: the controller's fmi2DoStep in our master), Gauss-Seidel, h = {h:g}")
     holds = list(SCHEMES["jacobi"])
     print("| case | engine | " + " | ".join(holds) + " |")
     print("| --- | --- |" + " --- |" * len(holds))
-    h = 0.01 if 0.01 in steps else steps[0]
     for case in cases:
-        python = [tail_error(case, hold, h, "gauss-seidel", args.stop_time, timed=True)[1]
-                  for hold in holds]
+        python = [min(tail_error(case, hold, h, "gauss-seidel", args.stop_time, timed=True)[1]
+                      for _ in range(args.repeat)) for hold in holds]
         print(f"| {case.name} | Python | " + " | ".join(f"{1e6 * c:.0f}" for c in python)
               + " |", flush=True)
         if not args.no_native and case in native_cases:
             native = native_costs(case, holds if not args.quick else ["zoh", "average"], h,
-                                  args.stop_time, args.build_dir)
+                                  args.stop_time, args.build_dir, args.repeat)
             if native:
                 print(f"| {case.name} | native | "
                       + " | ".join(f"{1e6 * native[k]:.1f}" if k in native else "-"
                                    for k in holds) + " |", flush=True)
-    if args.plot and not args.quick:
+    if args.plot and not args.quick and not args.cost_only:
         plot(results, steps, args.plot)
         print(f"\nplot: {args.plot}")
     return 0

@@ -5,16 +5,19 @@ Two loops, the two references the co-simulation is measured against:
 :func:`sampled_loop`
     The sampled-data loop the FMUs run under our master: the plant
     integrated with :func:`pathfollow.plants.step_held` while it holds the
-    law's commands (zero-order hold), the law evaluated at the
-    communication points, its internal states advanced with the rate of
-    the previous communication point (:meth:`ControlLaw.advance` with
-    :attr:`Evaluation.hold`), in the order of ``fmus/adapter.py``
+    law's commands (held over each step), the law evaluated at the
+    communication points (given the step and the last outputs, as the
+    adapter gives them: the laws' ``hold``), its internal states advanced
+    with the rate of the previous communication point
+    (:meth:`ControlLaw.advance` with :attr:`Evaluation.hold`), in the order
+    of ``fmus/adapter.py``
     (``PlantSlave``, ``ControllerSlave``) under the master's ``gauss-seidel``
     or ``jacobi`` stepping. Its rows equal the master's to rounding.
 :func:`continuous_loop`
     The same law applied continuously, plant and internal states closed in
     one :func:`scipy.integrate.solve_ivp` model: the limit the sampled loop
-    approaches as the step shrinks (first order in ``h``).
+    approaches as the step shrinks (first order in ``h`` with ``hold =
+    zoh``, second with ``average``).
 
 Both use only the public interface of :class:`ControlLaw` (``inputs``,
 ``outputs``, ``initial_state``, ``evaluate``, ``advance``), so they serve

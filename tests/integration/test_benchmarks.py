@@ -23,6 +23,7 @@ TIMEOUT = 300  # s, for all of them together
 
 RUNS = {
     "bench_dtfl": ["--quick", "--build-dir", "{fmus}"],
+    "bench_hold": ["--quick", "--build-dir", "{fmus}"],
     "bench_expression_budget": ["--quick"],
     "bench_master": ["--quick", "--build-dir", "{fmus}"],
     "bench_native": ["--quick", "--build-dir", "{fmus}"],
@@ -75,6 +76,25 @@ def test_bench_native(runs):
                         out, re.M)
         assert row, scenario
         assert all(float(v) > 0 for v in row.groups())
+
+
+def test_bench_hold(runs):
+    """Every scheme's row with a finite error at both steps; the average hold 5 times
+    below zoh or more; a cost row per engine."""
+    out = finished(runs, "bench_hold")
+    rows = {}
+    for line in out.splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) == 6 and cells[1] in ("gauss-seidel", "jacobi"):
+            rows[tuple(cells[:3])] = [float(c) for c in cells[3:5]]
+    assert len(rows) == 2 * 9, sorted(rows)
+    for case in ("unicycle_tfl_sine", "car_dtfl_sine"):
+        zoh = rows[(case, "gauss-seidel", "zoh")]
+        average = rows[(case, "gauss-seidel", "average")]
+        assert all(5 * a < z for a, z in zip(average, zoh)), (case, average, zoh)
+        assert rows[(case, "jacobi", "average-delayed")] == average
+    assert re.search(r"^\| unicycle_tfl_sine \| Python \|( \d+ \|){6}$", out, re.M)
+    assert re.search(r"^\| unicycle_tfl_sine \| native \| [\d.]+ \| - \| [\d.]+ \|", out, re.M)
 
 
 def test_bench_dtfl(runs):
