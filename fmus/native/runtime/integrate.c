@@ -23,8 +23,8 @@ static MAYBE_UNUSED void plant_rhs(const Values *v, const double *x, const doubl
 }
 
 /* step_held: advance x over h with u held; 0, or -1 with the reason. */
-static MAYBE_UNUSED int plant_step_held(const Values *v, double t, double *x, const double *u, double h,
-                           Message *reason)
+static MAYBE_UNUSED int plant_step_held(const Values *v, double t, double *x, const double *u,
+                                        double h, Message *reason)
 {
     double k[STAGES][N_STATES], xs[N_STATES], done = 0.0;
     int step, s, j, i;
