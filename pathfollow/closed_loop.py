@@ -5,16 +5,19 @@ Two loops, the two references the co-simulation is measured against:
 :func:`sampled_loop`
     The sampled-data loop the FMUs run under our master: the plant
     integrated with :func:`pathfollow.plants.step_held` while it holds the
-    law's commands (zero-order hold), the law evaluated at the
-    communication points, its internal states advanced with the rate of
-    the previous communication point (:meth:`ControlLaw.advance` with
-    :attr:`Evaluation.hold`), in the order of ``fmus/adapter.py``
+    law's commands (held over each step), the law evaluated at the
+    communication points (given the step and the last outputs, as the
+    adapter gives them: the laws' ``hold``), its internal states advanced
+    with the rate of the previous communication point
+    (:meth:`ControlLaw.advance` with :attr:`Evaluation.hold`), in the order
+    of ``fmus/adapter.py``
     (``PlantSlave``, ``ControllerSlave``) under the master's ``gauss-seidel``
     or ``jacobi`` stepping. Its rows equal the master's to rounding.
 :func:`continuous_loop`
     The same law applied continuously, plant and internal states closed in
     one :func:`scipy.integrate.solve_ivp` model: the limit the sampled loop
-    approaches as the step shrinks (first order in ``h``).
+    approaches as the step shrinks (first order in ``h`` with ``hold =
+    zoh``, second with ``average``).
 
 Both use only the public interface of :class:`ControlLaw` (``inputs``,
 ``outputs``, ``initial_state``, ``evaluate``, ``advance``), so they serve
@@ -255,6 +258,7 @@ def sampled_loop(plant: PlantModel, plant_params: Mapping[str, float],
         warnings.append((0, first.warning))
     u = [first.values[i] for i in commands] if initial_exchange else [0.0] * len(commands)
     hold = first.hold
+    issued = first.values
     t = float(grid[0])
     for k in range(len(grid) - 1):
         if failure:
@@ -278,8 +282,9 @@ def sampled_loop(plant: PlantModel, plant_params: Mapping[str, float],
             seen = x_next
         z = law.advance(z, hold, h)
         try:
-            # t + h, not grid[k + 1]: the time ControllerSlave.do_step computes
-            evaluation = law.evaluate(t + h, law_inputs(seen), z)
+            # t + h, not grid[k + 1]: the time ControllerSlave.do_step computes; the step
+            # and the outputs of the last communication point, as ControllerSlave gives them
+            evaluation = law.evaluate(t + h, law_inputs(seen), z, step=h, previous=issued)
         except (ArithmeticError, ValueError) as error:
             failure = f"controller: control law failed at t = {t + h:.6g}: {error}"
             break
@@ -290,6 +295,7 @@ def sampled_loop(plant: PlantModel, plant_params: Mapping[str, float],
             warnings.append((k + 1, evaluation.warning))
         u = [evaluation.values[i] for i in commands]
         hold = evaluation.hold
+        issued = evaluation.values
         x = x_next
         if order == "jacobi":
             seen = x_next  # copied at the end of the step, read in the next one
