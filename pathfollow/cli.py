@@ -245,6 +245,40 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 1 if problems else 0
 
 
+def _cmd_check(args: argparse.Namespace) -> int:
+    from .crosscheck import (FMUS_CASES, CaseFileError, CheckInputError, GenerationError,
+                             check_fmu, regenerate)
+    cases = args.cases or FMUS_CASES
+    try:
+        if args.regenerate:
+            if args.fmus:
+                raise UsageError("--regenerate writes the cases from our own FMUs: give no "
+                                 "FMU files (--model NAME to choose)")
+            for generated in regenerate(cases, args.model or None, args.build_dir,
+                                        progress=lambda g: print(g.line(), flush=True)):
+                pass
+            return 0
+        if args.model:
+            raise UsageError("--model goes with --regenerate")
+        if not args.fmus:
+            raise UsageError("give the FMU files to check (or --regenerate)")
+        if not cases.is_dir():
+            raise UsageError(f"--cases {str(cases)!r}: not a folder")
+        counts = {"passed": 0, "failed": 0, "skipped": 0}
+        for fmu in args.fmus:
+            for outcome in check_fmu(fmu, cases):
+                print(outcome.line(), flush=True)
+                counts[outcome.status] += 1
+    except (CheckInputError, CaseFileError) as error:
+        print(f"pathfollow: {error}", file=sys.stderr)
+        return 2
+    except GenerationError as error:
+        print(f"pathfollow: {error}", file=sys.stderr)
+        return 1
+    print(", ".join(f"{n} {status}" for status, n in counts.items()))
+    return 1 if counts["failed"] else 0
+
+
 IMPLICITIZE_METHODS = ("bernstein", "bernstein-lsq", "chebyshev")
 """``controllers.approximation.METHODS``, spelt out for the help text (a test keeps them equal)."""
 
@@ -433,6 +467,24 @@ def _parser() -> argparse.ArgumentParser:
     validate.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
                           help=argparse.SUPPRESS)
     validate.set_defaults(func=_cmd_validate)
+
+    check = sub.add_parser(
+        "check", help="run FMUs open-loop on their reference cases (FMI Cross-Check layout)",
+        description="Run each FMU through fmpy on the cases of its model (CASES/<Model>/<case>/: "
+                    "<Model>_in.csv, _ref.csv, _ref.opt, _start.json) and compare every "
+                    "reference output with fmpy's band of RelTol times the output's range. "
+                    "One line per case; exit 1 if any fails.")
+    check.add_argument("fmus", nargs="*", type=Path, metavar="FMU",
+                       help="FMU files (ours, rebuilt, or exported natively)")
+    check.add_argument("--cases", type=Path, default=None, metavar="DIR",
+                       help="the cases folder (default: the project's fmus/cases)")
+    check.add_argument("--regenerate", action="store_true",
+                       help="write the cases anew from the references and our built FMUs")
+    check.add_argument("--model", action="append", metavar="NAME",
+                       help="with --regenerate: only this model's cases (repeatable)")
+    check.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
+                       help=argparse.SUPPRESS)
+    check.set_defaults(func=_cmd_check)
 
     demo = sub.add_parser("demo", help=f"run the headline scenario ({DEMO_SCENARIO})")
     run_options(demo)

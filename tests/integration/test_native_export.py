@@ -23,7 +23,9 @@ from fmpy.validation import validate_fmu
 import c_host
 import native_fmus
 from pathfollow.cli import main
+from pathfollow.crosscheck import CASES, FMUS_CASES, ControllerCase, check_fmu, read_case
 from pathfollow.export import export_system
+from pathfollow.fmus.native.export import export_fmu
 from pathfollow.scenarios import open_target, scenario_names
 from pathfollow.ssp.master import RunOptions, simulate
 
@@ -241,3 +243,44 @@ def exported_path(folder: Path, fmu_dir: Path) -> Path:
     path = folder / "circle.ssp"
     export_system("unicycle_tfl_circle", path, build_dir=fmu_dir)
     return path
+
+
+def _unpack_fmus(ssp: Path, folder: Path) -> list[Path]:
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, data in _members(ssp).items():
+        paths.append(folder / Path(name).name)
+        paths[-1].write_bytes(data)
+    return paths
+
+
+def test_native_fmus_pass_the_reference_cases(exported, tmp_path):
+    """Issue 15: each case passes on a native FMU (the scenarios' exports, else one
+    exported with the case's own start values); none fails where it applies."""
+    passed: set[str] = set()
+    scenarios = sorted({c.scenario for c in CASES if isinstance(c, ControllerCase)})
+    for scenario in scenarios:
+        for fmu in _unpack_fmus(exported[scenario], tmp_path / scenario):
+            for outcome in check_fmu(fmu):
+                assert outcome.status != "failed", outcome.line()
+                if outcome.status == "passed":
+                    passed.add(outcome.case)
+    for case in (c for c in CASES if f"{c.model}/{c.name}" not in passed):
+        values = read_case(FMUS_CASES / case.model / case.name).start_values
+        fmu = export_fmu(case.model, values, tmp_path / case.name / f"{case.model}.fmu")
+        outcomes = {o.case: o for o in check_fmu(fmu)}
+        assert outcomes[f"{case.model}/{case.name}"].status == "passed", \
+            outcomes[f"{case.model}/{case.name}"].line()
+        passed.add(f"{case.model}/{case.name}")
+    assert passed == {f"{c.model}/{c.name}" for c in CASES}
+
+
+def test_a_native_fmu_with_a_changed_gain_fails_its_cases(tmp_path):
+    values = read_case(FMUS_CASES / "CarTFL" / "sine").start_values
+    fmu = export_fmu("CarTFL", {**values, "k1": 8.0 * 1.01}, tmp_path / "CarTFL.fmu")
+    outcomes = {o.case: o for o in check_fmu(fmu)}
+    sine = outcomes["CarTFL/sine"]
+    assert sine.status == "failed"
+    assert sine.variable in read_case(FMUS_CASES / "CarTFL" / "sine").outputs
+    assert 0 <= sine.time <= 4 and abs(sine.value - sine.expected) > sine.band
+    assert outcomes["CarTFL/steering_limit"].status == "failed"

@@ -1,0 +1,215 @@
+"""The reference cases on disk: the FMI Cross-Check layout, one folder per case.
+
+``CASES/<Model>/<case>/`` holds the files of the FMI Cross-Check rules,
+
+- ``<Model>_in.csv``: the input signals (``"time"`` then one column per
+  input, as :func:`fmpy.util.read_csv` reads them), sampled at every
+  communication point;
+- ``<Model>_ref.csv``: the reference outputs at the same points;
+- ``<Model>_ref.opt``: ``StartTime``, ``StopTime``, ``StepSize`` and
+  ``RelTol`` (:func:`fmpy.util.read_ref_opt_file`). ``RelTol`` is the
+  half-width of the tolerance band, as a fraction of each output's range;
+- ``ReadMe.txt``: what the case pins and how it was made;
+
+and one file the rules have no place for, since a case needs the FMU's
+parameters and not only its defaults: ``<Model>_start.json``, the start
+values set before initialization (``{"name": value}``; strings, numbers,
+booleans).
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from fmpy.util import read_csv, read_ref_opt_file
+
+from ..controllers.errors import one_line
+
+__all__ = ["Case", "CaseFileError", "read_case", "read_cases", "write_case", "case_models"]
+
+
+class CaseFileError(ValueError):
+    """A case file that cannot be read: the message names the file and the reason."""
+
+
+@dataclass(frozen=True)
+class Case:
+    """One open-loop reference case of one FMU model.
+
+    Attributes
+    ----------
+    model : str
+        FMU model name (the folder above the case's).
+    name : str
+        Case name (the case's folder).
+    folder : Path
+        Where its files are.
+    start_values : dict
+        Variable name -> value set before initialization.
+    inputs : ndarray or None
+        Structured array, ``time`` then the inputs; None for an FMU without inputs.
+    reference : ndarray
+        Structured array, ``time`` then the reference outputs.
+    start_time, stop_time, step_size, rel_tol, abs_tol : float
+        The ``_ref.opt`` entries.
+    """
+
+    model: str
+    name: str
+    folder: Path
+    start_values: dict[str, Any]
+    inputs: np.ndarray | None
+    reference: np.ndarray
+    start_time: float
+    stop_time: float
+    step_size: float
+    rel_tol: float
+    abs_tol: float = 0.0
+
+    @property
+    def label(self) -> str:
+        """``Model/case``, as reports name it."""
+        return f"{self.model}/{self.name}"
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        """The reference's output names, in file order."""
+        return tuple(self.reference.dtype.names[1:])
+
+
+def _file(folder: Path, model: str, suffix: str) -> Path:
+    return folder / f"{model}{suffix}"
+
+
+def _read_table(path: Path) -> np.ndarray:
+    try:
+        table = read_csv(str(path))
+    except FileNotFoundError:
+        raise CaseFileError(f"{path}: file not found") from None
+    except Exception as error:  # noqa: BLE001 - fmpy raises bare errors for bad CSV
+        raise CaseFileError(f"{path}: not a cross-check CSV ({one_line(str(error))})") from None
+    names = table.dtype.names
+    if not names or names[0] != "time" or len(table) < 2:
+        raise CaseFileError(f"{path}: needs a 'time' column first and at least two rows")
+    for name in names:
+        if table[name].ndim != 1 or not np.all(np.isfinite(table[name])):
+            raise CaseFileError(f"{path}: column '{name}' is not one finite number per row")
+    if np.any(np.diff(table["time"]) <= 0):
+        raise CaseFileError(f"{path}: the times do not increase")
+    return table
+
+
+def _read_start(path: Path) -> dict[str, Any]:
+    try:
+        values = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return {}
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise CaseFileError(f"{path}: not JSON ({one_line(str(error))})") from None
+    if not isinstance(values, dict) or not all(
+            isinstance(v, (str, bool, int, float)) for v in values.values()):
+        raise CaseFileError(f"{path}: needs one object of name -> string, number or boolean")
+    return values
+
+
+def read_case(folder: Path) -> Case:
+    """Read the case in ``folder`` (``<Model>/<case>``).
+
+    Raises
+    ------
+    CaseFileError
+        For a missing or malformed file, naming it and the reason.
+    """
+    folder = Path(folder)
+    model, name = folder.parent.name, folder.name
+    opt_path = _file(folder, model, "_ref.opt")
+    try:
+        opts = read_ref_opt_file(str(opt_path))
+    except FileNotFoundError:
+        raise CaseFileError(f"{opt_path}: file not found") from None
+    except Exception as error:  # noqa: BLE001 - fmpy raises bare Exceptions
+        raise CaseFileError(f"{opt_path}: {one_line(str(error))}") from None
+    abs_tol = opts.get("AbsTol", 0.0)
+    if not all(math.isfinite(v) for v in opts.values()) or opts["StepSize"] <= 0 \
+            or not opts["RelTol"] > 0 or abs_tol < 0:
+        raise CaseFileError(f"{opt_path}: StepSize and RelTol must be positive and finite, "
+                            "AbsTol finite and not negative")
+    reference = _read_table(_file(folder, model, "_ref.csv"))
+    in_path = _file(folder, model, "_in.csv")
+    inputs = _read_table(in_path) if in_path.is_file() else None
+    return Case(model, name, folder, _read_start(_file(folder, model, "_start.json")), inputs,
+                reference, opts["StartTime"], opts["StopTime"], opts["StepSize"], opts["RelTol"],
+                abs_tol)
+
+
+def case_models(root: Path) -> list[str]:
+    """The model names that have a folder of cases under ``root``."""
+    root = Path(root)
+    return sorted(p.name for p in root.iterdir() if p.is_dir()) if root.is_dir() else []
+
+
+def read_cases(root: Path, model: str) -> list[Case]:
+    """Every case of one model under ``root`` (``root/<model>/<case>/``), by name."""
+    folder = Path(root) / model
+    if not folder.is_dir():
+        return []
+    return [read_case(case) for case in sorted(folder.iterdir()) if case.is_dir()]
+
+
+def _number(value: float) -> str:
+    return repr(float(value))  # the shortest text that reads back to the same double
+
+
+def _write_table(path: Path, time: np.ndarray, columns: Mapping[str, np.ndarray]) -> None:
+    names = ["time", *columns]
+    data = np.column_stack([time, *columns.values()])
+    lines = [",".join(f'"{n}"' for n in names)]
+    lines += [",".join(map(_number, row)) for row in data]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def write_case(root: Path, model: str, name: str, *, start_values: Mapping[str, Any],
+               time: np.ndarray, step_size: float, inputs: Mapping[str, np.ndarray] | None,
+               outputs: Mapping[str, np.ndarray], rel_tol: float, abs_tol: float,
+               readme: Sequence[str]) -> Path:
+    """Write one case in the layout and return its folder (files replaced whole).
+
+    Parameters
+    ----------
+    root : Path
+        The cases folder.
+    model, name : str
+        FMU model name and case name.
+    start_values : mapping
+        Start values set before initialization.
+    time : ndarray
+        The communication points, start to stop.
+    step_size : float
+        The communication step.
+    inputs : mapping or None
+        Input name -> values at ``time``.
+    outputs : mapping
+        Output name -> reference values at ``time``.
+    rel_tol : float
+        Half-width of the band as a fraction of each output's range.
+    abs_tol : float
+        The band's least half-width.
+    readme : sequence of str
+        Lines of ``ReadMe.txt``.
+    """
+    folder = Path(root) / model / name
+    folder.mkdir(parents=True, exist_ok=True)
+    _file(folder, model, "_ref.opt").write_text(
+        f"StartTime, {_number(time[0])}\nStopTime, {_number(time[-1])}\n"
+        f"StepSize, {_number(step_size)}\nRelTol, {rel_tol:g}\nAbsTol, {abs_tol:g}\n", encoding="utf-8")
+    if inputs:
+        _write_table(_file(folder, model, "_in.csv"), time, inputs)
+    _write_table(_file(folder, model, "_ref.csv"), time, outputs)
+    _file(folder, model, "_start.json").write_text(
+        json.dumps(dict(start_values), indent=1) + "\n", encoding="utf-8")
+    (folder / "ReadMe.txt").write_text("\n".join(readme) + "\n", encoding="utf-8")
+    return folder
