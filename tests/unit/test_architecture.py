@@ -110,3 +110,19 @@ def test_the_graph_is_read():
     assert "pathfollow.controllers.path_law" in GRAPH["pathfollow.controllers.tfl"]
     assert "pathfollow.plants.model" in GRAPH["pathfollow.controllers.path_law"]
     assert "pathfollow.ssp.reader" in GRAPH["pathfollow.ssp.packing"]
+
+
+def test_every_package_is_installed():
+    """pyproject's explicit package list names every folder with an ``__init__.py``
+    (a missing one works in an editable install and breaks a wheel)."""
+    import tomllib
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+                 ["packages"])
+    found = set()
+    for folder, package in FOLDERS.items():
+        for init in (ROOT / folder).rglob("__init__.py"):
+            rel = init.parent.relative_to(ROOT / folder)
+            if rel.parts and rel.parts[0] == "build":
+                continue
+            found.add(".".join((package, *rel.parts)))
+    assert found == listed
