@@ -141,30 +141,39 @@ def _compare(fmu: str, case: Case, result: np.ndarray, log: tuple[str, ...]) -> 
                    band=float(half[k]), worst=worst, rows=rows, outputs=outputs, log=log)
 
 
+def _same(var: Any, value: Any) -> bool:
+    """Whether a fixed variable's start value (XML text) is ``value``."""
+    fixed = var.start
+    if fixed is None:
+        return False
+    try:
+        if var.type in ("Real", "Integer", "Enumeration"):
+            return float(fixed) == float(value)
+        if var.type == "Boolean":
+            return (fixed.strip().lower() in ("true", "1")) == bool(value)
+    except (TypeError, ValueError):
+        return False
+    return fixed == str(value)
+
+
 def _settable(case: Case, variables: dict[str, Any]) -> tuple[dict[str, Any], str | None]:
     """The start values to set, or why the case does not apply to this FMU."""
     values: dict[str, Any] = {}
     for name, value in case.start_values.items():
-        var = variables.get(name)
-        if var is None:
-            return {}, f"the FMU has no variable '{name}'"
+        var = variables[name]
         if var.causality in ("parameter", "input"):
             values[name] = value
-            continue
-        fixed = var.start  # the XML text of the start value
-        if var.type in ("Real", "Integer", "Enumeration"):
-            same = fixed is not None and float(fixed) == float(value)
-        elif var.type == "Boolean":
-            same = fixed is not None and (fixed.strip().lower() in ("true", "1")) == bool(value)
-        else:
-            same = fixed == str(value)
-        if not same:
-            return {}, (f"'{name}' is fixed in this FMU to {fixed!r}; the case needs "
+        elif not _same(var, value):
+            return {}, (f"'{name}' is fixed in this FMU to {var.start!r}; the case needs "
                         f"{value!r}")
     return values, None
 
 
 def _missing(case: Case, variables: dict[str, Any]) -> str | None:
+    """What the case needs and the FMU lacks, if anything."""
+    for name in case.start_values:
+        if name not in variables:
+            return f"the FMU has no variable '{name}'"
     for name in case.outputs:
         if name not in variables or variables[name].causality != "output":
             return f"the FMU has no output '{name}'"

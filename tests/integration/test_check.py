@@ -101,15 +101,14 @@ def test_check_command(tmp_path, fmu_dir, capsys):
     assert len(lines) == len(cases) + 1  # one per case, then the counts
 
 
-def test_a_case_whose_fixed_value_differs_is_skipped_and_none_applying_fails(tmp_path,
-                                                                            fmu_dir):
+def test_a_case_setting_a_variable_the_fmu_lacks_fails(tmp_path, fmu_dir):
     root = _copy_case(tmp_path, "UnicycleTFL", "sine")
     start = root / "UnicycleTFL" / "sine" / "UnicycleTFL_start.json"
     values = json.loads(start.read_text())
     values["no_such_parameter"] = 1.0
     start.write_text(json.dumps(values))
-    outcomes = check_fmu(fmu_dir / "UnicycleTFL.fmu", root)
-    assert [o.status for o in outcomes] == ["skipped", "failed"]
+    [outcome] = check_fmu(fmu_dir / "UnicycleTFL.fmu", root)
+    assert (outcome.status, outcome.variable) == ("failed", None)
 
 
 @pytest.mark.parametrize("problem", ["no fmu", "missing fmu", "unknown model", "no folder",

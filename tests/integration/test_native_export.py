@@ -11,6 +11,7 @@ cannot be exported is one line and exit 2.
 """
 from __future__ import annotations
 
+import shutil
 import subprocess
 import zipfile
 from pathlib import Path
@@ -284,3 +285,7 @@ def test_a_native_fmu_with_a_changed_gain_fails_its_cases(tmp_path):
     assert sine.variable in read_case(FMUS_CASES / "CarTFL" / "sine").outputs
     assert 0 <= sine.time <= 4 and abs(sine.value - sine.expected) > sine.band
     assert outcomes["CarTFL/steering_limit"].status == "failed"
+    assert outcomes["CarTFL/centre"].status == "skipped"  # its path is fixed otherwise here
+    only_centre = tmp_path / "cases"
+    shutil.copytree(FMUS_CASES / "CarTFL" / "centre", only_centre / "CarTFL" / "centre")
+    assert [o.status for o in check_fmu(fmu, only_centre)] == ["skipped", "failed"]
