@@ -28,6 +28,7 @@ class ModelVariable(Protocol):
     name: str
     type: str
     causality: str
+    variability: str
     start: Any
 
 
@@ -151,8 +152,10 @@ def start_values(system: SystemDescription, component: str,
                  overrides: Mapping[tuple[str, str], Any] | None = None) -> dict[str, Any]:
     """Return a component's parameter values as a run will see them.
 
-    The FMU's start values of its parameters, updated by
-    :func:`bound_values` (which may also hold inputs given by ``--set``).
+    The FMU's start values of its parameters and constants (a native
+    export's path strings are constants: the run sees them as fixed
+    parameters), updated by :func:`bound_values` (which may also hold
+    inputs given by ``--set``).
 
     Parameters
     ----------
@@ -172,7 +175,8 @@ def start_values(system: SystemDescription, component: str,
     """
     values: dict[str, Any] = {}
     for var in variables.values():
-        if var.causality == "parameter" and var.start is not None:
+        if (var.causality == "parameter" or var.variability == "constant") \
+                and var.start is not None:
             values[var.name] = convert_value(var.start, var.type, f"{component}.{var.name}")
     values.update(bound_values(system, component, variables, parameter_set, overrides))
     return values

@@ -27,7 +27,7 @@ from pathfollow.cli import main
 from pathfollow.crosscheck import CASES, FMUS_CASES, ControllerCase, check_fmu, read_case
 from pathfollow.export import export_system
 from pathfollow.fmus.native.export import export_fmu
-from pathfollow.scenarios import open_target, scenario_names
+from pathfollow.scenarios import controller_path, open_target, scenario_names
 from pathfollow.ssp.master import RunOptions, simulate
 
 pytestmark = pytest.mark.integration
@@ -289,3 +289,15 @@ def test_a_native_fmu_with_a_changed_gain_fails_its_cases(tmp_path):
     only_centre = tmp_path / "cases"
     shutil.copytree(FMUS_CASES / "CarTFL" / "centre", only_centre / "CarTFL" / "centre")
     assert [o.status for o in check_fmu(fmu, only_centre)] == ["skipped", "failed"]
+
+
+@pytest.mark.parametrize("scenario", ["car_dtfl_sine", "trailer_adtfl_circle"])
+def test_tools_see_the_native_controllers_path(scenario, exported, fmu_dir):
+    """`pathfollow run --plot` and `compare` build the path from the start values; a native
+    FMU's path strings are constants, and must be read, not replaced by the defaults."""
+    paths = []
+    for target in (str(exported[scenario]), scenario):
+        with open_target(target, fmu_dir) as opened:
+            paths.append(controller_path(opened))
+    native, python = paths
+    assert np.array_equal(native.sample(50), python.sample(50))

@@ -437,8 +437,10 @@ def test_master_still_offers_convert_value():
 
 # -- start values: one resolution for the master and the tools ------------------------
 
-def _var(name, type_name, causality, start=None):
-    return SimpleNamespace(name=name, type=type_name, causality=causality, start=start)
+def _var(name, type_name, causality, start=None, variability=None):
+    variability = variability or ("fixed" if causality == "parameter" else "continuous")
+    return SimpleNamespace(name=name, type=type_name, causality=causality, start=start,
+                           variability=variability)
 
 
 UNICYCLE = {v.name: v for v in (
@@ -459,6 +461,13 @@ def test_start_values_are_fmu_starts_then_bindings_then_overrides(circle):
     assert values == {"x0": 0.3, "y0": -2.0, "theta0": 0.0, "wheelbase": 1.0}
     assert bound_values(circle, "plant", UNICYCLE, None, {("plant", "v"): 0.5}) == {
         "x0": 0.3, "y0": -1.5, "theta0": 0.0, "v": 0.5}
+
+
+def test_start_values_include_the_constants_fixed_at_export(circle):
+    """A native export's path strings are constants: tools building the path from the
+    start values must see them, not the law's defaults."""
+    exported = {**UNICYCLE, "wheelbase": _var("wheelbase", "Real", "local", "2.5", "constant")}
+    assert start_values(circle, "plant", exported, "scenario")["wheelbase"] == 2.5
 
 
 @pytest.mark.parametrize("overrides, match", [
