@@ -24,6 +24,7 @@ from typing import Any, Callable, Mapping
 import sympy
 
 from ...controllers.compiled import symbolic_source
+from ...controllers.gains import MAX_POLE
 from ...controllers.errors import ExpressionError, ParameterError, PathError
 from ...plants.model import PlantModel
 from .codegen import ExportError, c_array, c_function
@@ -294,7 +295,7 @@ def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str,
         define("N_VALUES", len(exprs)), define("DIAGNOSTIC_COUNT", law.diagnostic_count),
         define("PROJECTS", int(law.projects)), define("N_JET", len(indices)),
         define("LAW_CURVE_ORDER", law._curve_order), define("FORM_CURVE_ORDER", form_order),
-        define("N_CHAIN_PARAMS", len(tail)),
+        define("N_CHAIN_PARAMS", len(tail)), define("MAX_POLE", f"{MAX_POLE!r}"),
         int_array("CHAIN_PARAM_VRS", [vr[str(s)] for s in tail]),
         define("HOLD_JET_AT_ENDS", int(hold_at_ends)),
         int_array("JET_KEEP", [int(k == 0) for _, _, k in indices]),

@@ -301,3 +301,29 @@ def test_tools_see_the_native_controllers_path(scenario, exported, fmu_dir):
             paths.append(controller_path(opened))
     native, python = paths
     assert np.array_equal(native.sample(50), python.sample(50))
+
+
+@pytest.mark.parametrize("scenario, model, fast, within", [
+    ("car_tfl_sine", "CarTFL", {"k1": 8e18, "k2": 12e12, "k3": 6e6},          # (s + 2e6)^3
+     {"k1": 7.29e17, "k2": 2.43e12, "k3": 2.7e6}),                            # (s + 0.9e6)^3
+    ("unicycle_dtfl_circle", "UnicycleDTFL", {"k1": -4e12, "k2": -4e6},       # (s + 2e6)^2
+     {"k1": -0.81e12, "k2": -1.8e6}),                                         # (s + 0.9e6)^2
+])
+def test_native_gains_are_refused_beyond_the_fastest_pole_as_in_python(
+        scenario, model, fast, within, exported, fmu_dir, tmp_path):
+    """Both FMUs refuse stable gains with a pole beyond MAX_POLE = 1e6 (an fmi2Error in
+    the log, every step refused) and accept them just within."""
+    from fmpy import simulate_fmu
+    from fmpy.fmi2 import fmi2Error
+
+    def errors(fmu: Path, gains: dict) -> list[int]:
+        statuses: list[int] = []
+        simulate_fmu(str(fmu), stop_time=0.02, step_size=0.01, start_values=gains,
+                     debug_logging=True, logger=lambda *a: statuses.append(a[2]))
+        return [s for s in statuses if s >= fmi2Error]
+
+    native = next(p for p in _unpack_fmus(exported[scenario], tmp_path)
+                  if p.name == f"{model}.fmu")
+    for fmu in (native, fmu_dir / f"{model}.fmu"):
+        assert errors(fmu, within) == [], fmu
+        assert errors(fmu, fast) != [], fmu

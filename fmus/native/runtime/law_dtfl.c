@@ -41,12 +41,15 @@ static int dtfl_check_chain(const Values *v, const int *vrs, int n, const char *
     size_t used = 0;
     int i;
     dtfl_gains(v, vrs, n, k);
-    if (all_finite(k, n) && chain_stable(k, n))
+    if (all_finite(k, n) && chain_stable(k, n) && chain_poles_within(k, n, MAX_POLE))
         return 0;
     listing[0] = '\0';
     for (i = 0; i < n && used < sizeof listing; i++)
         used += (size_t)snprintf(listing + used, sizeof listing - used, "%s%s = %g",
                                  i ? ", " : "", VARIABLES[vrs[i]].name, k[i]);
+    if (all_finite(k, n) && chain_stable(k, n))
+        return failure(error, "%s: gains %s put a pole of the %s chain faster than the fastest "
+                       "accepted, |p| <= %g 1/s", MODEL_NAME, listing, kind, MAX_POLE);
     return failure(error, "%s: gains %s do not stabilize the %s chain; the thesis convention "
                    "needs k_i < 0", MODEL_NAME, listing, kind);
 }

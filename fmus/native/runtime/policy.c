@@ -189,3 +189,28 @@ static MAYBE_UNUSED int chain_stable(const double *k, int r)
         return 0;
     }
 }
+
+/* Whether every root of s^r - k_r s^(r-1) - ... - k_1 lies within |s| < bound (the
+ * Schur-Cohn test of the polynomial scaled to the unit disk, s = bound z): the chain's
+ * fastest pole, as chain_gains bounds it by MAX_POLE. */
+static MAYBE_UNUSED int chain_poles_within(const double *k, int r, double bound)
+{
+    double c[5], next[5], scale = 1.0;
+    int i, n;
+    if (r < 1 || r > 4)
+        return 0;
+    c[r] = 1.0;
+    for (i = r - 1; i >= 0; i--) { /* c_i = -k_(i+1) / bound^(r-i) */
+        scale *= bound;
+        c[i] = -k[i] / scale;
+    }
+    for (n = r; n > 0; n--) {
+        if (!(fabs(c[0]) < fabs(c[n])))
+            return 0;
+        for (i = 0; i < n; i++) /* (c_n f(z) - c_0 f*(z)) / z */
+            next[i] = c[n] * c[i + 1] - c[0] * c[n - 1 - i];
+        for (i = 0; i < n; i++)
+            c[i] = next[i];
+    }
+    return 1;
+}

@@ -20,6 +20,9 @@ static int tfl_check_gains(const Values *v, Message *error)
     if (!(all_finite(k, RELATIVE_DEGREE) && chain_stable(k, RELATIVE_DEGREE)))
         return failure(error, "%s: gains do not stabilize the transversal chain; the thesis "
                        "convention needs k_i %s 0", MODEL_NAME, GAIN_SIGN > 0 ? "<" : ">");
+    if (!chain_poles_within(k, RELATIVE_DEGREE, MAX_POLE))
+        return failure(error, "%s: gains put a pole of the transversal chain faster than the "
+                       "fastest accepted, |p| <= %g 1/s", MODEL_NAME, MAX_POLE);
     return 0;
 }
 
