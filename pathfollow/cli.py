@@ -246,14 +246,19 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from .crosscheck import (FMUS_CASES, CaseFileError, CheckInputError, GenerationError,
-                             check_fmu, regenerate)
+    from .crosscheck import (CASES, FMUS_CASES, CaseFileError, CheckInputError,
+                             GenerationError, check_fmu, regenerate)
     cases = args.cases or FMUS_CASES
     try:
         if args.regenerate:
             if args.fmus:
                 raise UsageError("--regenerate writes the cases from our own FMUs: give no "
                                  "FMU files (--model NAME to choose)")
+            defined = list(dict.fromkeys(case.model for case in CASES))
+            unknown = sorted(set(args.model or ()) - set(defined))
+            if unknown:
+                raise UsageError(f"--model {unknown[0]}: no cases are defined for it "
+                                 f"(models: {', '.join(defined)})")
             for generated in regenerate(cases, args.model or None, args.build_dir,
                                         progress=lambda g: print(g.line(), flush=True)):
                 pass

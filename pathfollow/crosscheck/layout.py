@@ -3,9 +3,9 @@
 ``CASES/<Model>/<case>/`` holds the files of the FMI Cross-Check rules,
 
 - ``<Model>_in.csv``: the input signals (``"time"`` then one column per
-  input, as :func:`fmpy.util.read_csv` reads them), sampled at every
-  communication point;
-- ``<Model>_ref.csv``: the reference outputs at the same points;
+  input, as :func:`fmpy.util.read_csv` reads them), covering the run;
+- ``<Model>_ref.csv``: the reference outputs at ``StartTime + k StepSize``
+  up to ``StopTime`` (checked: a reference off that grid is refused);
 - ``<Model>_ref.opt``: ``StartTime``, ``StopTime``, ``StepSize`` and
   ``RelTol`` (:func:`fmpy.util.read_ref_opt_file`). ``RelTol`` is the
   half-width of the tolerance band, as a fraction of each output's range;
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -81,6 +82,25 @@ class Case:
         return tuple(self.reference.dtype.names[1:])
 
 
+MAX_ROWS = 1_000_000
+"""Most communication points a case may have (a tiny ``StepSize`` would never end)."""
+
+OPT_KEYS = ("StartTime", "StopTime", "StepSize", "RelTol", "AbsTol")
+"""The ``_ref.opt`` entries read; any other is refused (a misspelt ``AbsTol`` must not be
+silently ignored)."""
+
+MAX_REL_TOL = 0.1
+"""The widest band accepted, fmpy's own default (``dy = 0.1``)."""
+
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*")
+"""A model or case name that is one plain folder name (reports print it on one line)."""
+
+
+def plain_name(name: str) -> bool:
+    """Whether ``name`` can be a model's or a case's folder (no separators, no ``..``)."""
+    return bool(_NAME.fullmatch(name)) and name not in (".", "..")
+
+
 def _file(folder: Path, model: str, suffix: str) -> Path:
     return folder / f"{model}{suffix}"
 
@@ -98,22 +118,73 @@ def _read_table(path: Path) -> np.ndarray:
     for name in names:
         if table[name].ndim != 1 or not np.all(np.isfinite(table[name])):
             raise CaseFileError(f"{path}: column '{name}' is not one finite number per row")
-    if np.any(np.diff(table["time"]) <= 0):
+    if np.any(np.diff(table["time"]) <= 0):  # the rules' duplicate times (events): none here
         raise CaseFileError(f"{path}: the times do not increase")
     return table
 
 
+def _refuse_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    names = [name for name, _ in pairs]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"'{twice[0]}' is given twice")
+    return dict(pairs)
+
+
+def _no_constant(text: str) -> Any:
+    raise ValueError(f"{text} is not a finite number")
+
+
 def _read_start(path: Path) -> dict[str, Any]:
     try:
-        values = json.loads(path.read_text(encoding="utf-8"))
+        values = json.loads(path.read_text(encoding="utf-8"),
+                            object_pairs_hook=_refuse_duplicates, parse_constant=_no_constant)
     except FileNotFoundError:
         return {}
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise CaseFileError(f"{path}: not JSON ({one_line(str(error))})") from None
+    except (OSError, UnicodeDecodeError, ValueError) as error:  # JSONDecodeError is one
+        raise CaseFileError(f"{path}: not a JSON object of start values "
+                            f"({one_line(str(error))})") from None
     if not isinstance(values, dict) or not all(
             isinstance(v, (str, bool, int, float)) for v in values.values()):
         raise CaseFileError(f"{path}: needs one object of name -> string, number or boolean")
+    for name, value in values.items():
+        if isinstance(value, float) and not math.isfinite(value):
+            raise CaseFileError(f"{path}: '{name}' = {value} is not a finite number")
     return values
+
+
+def _read_opt(path: Path) -> dict[str, float]:
+    """``read_ref_opt_file``, refusing what it would ignore (unknown or repeated keys)."""
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        raise CaseFileError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise CaseFileError(f"{path}: cannot be read ({one_line(str(error))})") from None
+    keys = [line.split(",")[0].strip() for line in lines if line.strip()]
+    unknown = [k for k in keys if k not in OPT_KEYS]
+    if unknown or len(set(keys)) != len(keys):
+        what = f"unknown entry '{unknown[0]}'" if unknown else "an entry given twice"
+        raise CaseFileError(f"{path}: {what} (entries: {', '.join(OPT_KEYS)})")
+    try:
+        return read_ref_opt_file(str(path))
+    except Exception as error:  # noqa: BLE001 - fmpy raises bare Exceptions
+        raise CaseFileError(f"{path}: {one_line(str(error))}") from None
+
+
+def _check_grid(path: Path, table: np.ndarray, start: float, stop: float, step: float,
+                exact: bool) -> None:
+    """The reference is on the grid ``start + k step`` up to ``stop``; the inputs cover it."""
+    t = table["time"]
+    if exact:
+        expected = start + np.arange(len(t)) * step
+        if not (np.allclose(t, expected, rtol=0, atol=1e-9 * step)
+                and abs(t[-1] - stop) <= 1e-9 * step):
+            raise CaseFileError(f"{path}: the times are not StartTime + k StepSize up to "
+                                f"StopTime ({start:g}, {step:g}, {stop:g} in the _ref.opt)")
+    elif t[0] > start + 1e-9 * step or t[-1] < stop - 1e-9 * step:
+        raise CaseFileError(f"{path}: the inputs cover t = {t[0]:g} to {t[-1]:g}, not "
+                            f"StartTime {start:g} to StopTime {stop:g}")
 
 
 def read_case(folder: Path) -> Case:
@@ -126,34 +197,44 @@ def read_case(folder: Path) -> Case:
     """
     folder = Path(folder)
     model, name = folder.parent.name, folder.name
+    if not (plain_name(model) and plain_name(name)):
+        raise CaseFileError(f"{folder!r}: a model or case folder name must be letters, digits "
+                            "and _ . + - only")
     opt_path = _file(folder, model, "_ref.opt")
-    try:
-        opts = read_ref_opt_file(str(opt_path))
-    except FileNotFoundError:
-        raise CaseFileError(f"{opt_path}: file not found") from None
-    except Exception as error:  # noqa: BLE001 - fmpy raises bare Exceptions
-        raise CaseFileError(f"{opt_path}: {one_line(str(error))}") from None
+    opts = _read_opt(opt_path)
+    start, stop, step = opts["StartTime"], opts["StopTime"], opts["StepSize"]
     abs_tol = opts.get("AbsTol", 0.0)
-    if not all(math.isfinite(v) for v in opts.values()) or opts["StepSize"] <= 0 \
-            or not opts["RelTol"] > 0 or abs_tol < 0:
-        raise CaseFileError(f"{opt_path}: StepSize and RelTol must be positive and finite, "
-                            "AbsTol finite and not negative")
-    reference = _read_table(_file(folder, model, "_ref.csv"))
+    if not all(math.isfinite(v) for v in opts.values()) or step <= 0 \
+            or not 0 < opts["RelTol"] <= MAX_REL_TOL or abs_tol < 0:
+        raise CaseFileError(f"{opt_path}: StepSize must be positive, RelTol in (0, "
+                            f"{MAX_REL_TOL:g}], AbsTol not negative, all finite")
+    if (stop - start) / step > MAX_ROWS:
+        raise CaseFileError(f"{opt_path}: more than {MAX_ROWS} steps from StartTime to "
+                            "StopTime")
+    ref_path = _file(folder, model, "_ref.csv")
+    reference = _read_table(ref_path)
+    if len(reference.dtype.names) < 2:
+        raise CaseFileError(f"{ref_path}: no output column after 'time'")
+    _check_grid(ref_path, reference, start, stop, step, exact=True)
     in_path = _file(folder, model, "_in.csv")
     inputs = _read_table(in_path) if in_path.is_file() else None
+    if inputs is not None:
+        _check_grid(in_path, inputs, start, stop, step, exact=False)
     return Case(model, name, folder, _read_start(_file(folder, model, "_start.json")), inputs,
-                reference, opts["StartTime"], opts["StopTime"], opts["StepSize"], opts["RelTol"],
-                abs_tol)
+                reference, start, stop, step, opts["RelTol"], abs_tol)
 
 
 def case_models(root: Path) -> list[str]:
     """The model names that have a folder of cases under ``root``."""
     root = Path(root)
-    return sorted(p.name for p in root.iterdir() if p.is_dir()) if root.is_dir() else []
+    return sorted(p.name for p in root.iterdir() if p.is_dir() and plain_name(p.name)) \
+        if root.is_dir() else []
 
 
 def read_cases(root: Path, model: str) -> list[Case]:
     """Every case of one model under ``root`` (``root/<model>/<case>/``), by name."""
+    if not plain_name(model):
+        return []
     folder = Path(root) / model
     if not folder.is_dir():
         return []

@@ -9,7 +9,9 @@ RelTol`` of the output's range either side, sampled on the reference's own
 grid (``num`` = its rows) and one sample wide (``dx = 1``), so that the
 band is the reference itself widened by ``RelTol``, not by the signal's
 slope over fmpy's default 20 of 1000 samples, which would hide a changed
-gain; and at least ``AbsTol`` wide. Unlike fmpy's outlier count, the first and last rows are judged too.
+gain; and at least ``AbsTol`` wide. An output whose reference is constant
+gets ``RelTol`` of its value (fmpy would give ``+-0.5`` to a zero), at
+least ``AbsTol``. Unlike fmpy's outlier count, the first and last rows are judged too.
 
 A case applies to an FMU of its model whose variables take its start
 values: a variable fixed in the FMU (a native FMU's strings, constants at
@@ -19,6 +21,7 @@ one rebuilt elsewhere, or a native export.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Sequence
@@ -31,7 +34,7 @@ from .. import fmus as fmus_package
 from ..controllers.errors import one_line
 from ..ssp.archive import extracted
 from ..ssp.errors import ArchiveError
-from .layout import Case, case_models, read_cases
+from .layout import Case, CaseFileError, case_models, read_cases
 
 __all__ = ["Outcome", "CheckInputError", "check_case", "check_fmu", "check_fmus", "FMUS_CASES"]
 
@@ -104,6 +107,8 @@ def _band(t: np.ndarray, y: np.ndarray, t_ref: np.ndarray, y_ref: np.ndarray,
     t_band, low, high, _ = validate_signal(t=t, y=y, t_ref=t_ref.copy(), y_ref=y_ref,
                                            num=len(t_ref), dx=1, dy=rel_tol)
     centre = np.interp(t_band, t_ref, y_ref)
+    if np.ptp(y_ref) == 0:  # fmpy's band is then +-0.5 around 0, or rel_tol |y|: not ours
+        low, high = centre - rel_tol * np.abs(centre), centre + rel_tol * np.abs(centre)
     low, high = np.minimum(low, centre - abs_tol), np.maximum(high, centre + abs_tol)
     low_t, high_t = np.interp(t, t_band, low), np.interp(t, t_band, high)
     return low_t, high_t, 0.5 * (high_t - low_t)
@@ -113,9 +118,11 @@ def _compare(fmu: str, case: Case, result: np.ndarray, log: tuple[str, ...]) -> 
     t_ref = case.reference["time"]
     t = result["time"]
     if len(t) != len(t_ref) or not np.allclose(t, t_ref, rtol=0, atol=1e-9 * case.step_size):
-        return Outcome(fmu, case.label, "failed", f"the run gave {len(t)} rows from "
-                       f"t = {t[0]:g} to {t[-1]:g}, the reference {len(t_ref)} to "
-                       f"{t_ref[-1]:g}", log=log)
+        why = (f"the run gave {len(t)} rows from t = {t[0]:g} to {t[-1]:g}, the reference "
+               f"{len(t_ref)} from {t_ref[0]:g} to {t_ref[-1]:g}")
+        if log:
+            why += f" (log: {log[-1]})"
+        return Outcome(fmu, case.label, "failed", why, log=log)
     first: tuple[float, int, str] | None = None
     worst = 0.0
     for name in case.outputs:
@@ -169,18 +176,55 @@ def _settable(case: Case, variables: dict[str, Any]) -> tuple[dict[str, Any], st
     return values, None
 
 
+_INT32 = 2 ** 31
+
+
+def _type_problem(var: Any, value: Any) -> str | None:
+    """Why ``value`` cannot be the start value of ``var``, if it cannot."""
+    kind = var.type
+    if kind == "Real":
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        try:
+            ok = ok and math.isfinite(float(value))
+        except OverflowError:
+            ok = False
+    elif kind in ("Integer", "Enumeration"):
+        ok = isinstance(value, int) and not isinstance(value, bool) and -_INT32 <= value < _INT32
+    elif kind == "Boolean":
+        ok = isinstance(value, bool)
+    else:
+        ok = isinstance(value, str)
+    return None if ok else f"'{var.name}' is {'a finite ' if kind == 'Real' else ''}{kind}, " \
+        f"got {value!r}"
+
+
 def _missing(case: Case, variables: dict[str, Any]) -> str | None:
-    """What the case needs and the FMU lacks, if anything."""
+    """What the case needs of the FMU and does not find, or gives it that it cannot take."""
     for name in case.start_values:
         if name not in variables:
             return f"the FMU has no variable '{name}'"
+        var = variables[name]
+        if var.causality in ("output", "calculatedParameter", "independent") or (
+                var.causality == "local" and var.variability != "constant"):
+            return f"the case sets '{name}', which is not a parameter ({var.causality})"
     for name in case.outputs:
         if name not in variables or variables[name].causality != "output":
             return f"the FMU has no output '{name}'"
-    for name in (case.inputs.dtype.names[1:] if case.inputs is not None else ()):
+    given = case.inputs.dtype.names[1:] if case.inputs is not None else ()
+    for name in given:
         if name not in variables or variables[name].causality != "input":
             return f"the FMU has no input '{name}'"
+    for var in variables.values():
+        if var.causality == "input" and var.name not in given:
+            return f"the case gives no values for the input '{var.name}'"
     return None
+
+
+def _check_types(case: Case, variables: dict[str, Any]) -> None:
+    for name, value in case.start_values.items():
+        problem = _type_problem(variables[name], value)
+        if problem:
+            raise CaseFileError(f"{case.folder / (case.model + '_start.json')}: {problem}")
 
 
 def check_case(fmu: Path, folder: Path, model_description: Any, case: Case) -> Outcome:
@@ -200,11 +244,17 @@ def check_case(fmu: Path, folder: Path, model_description: Any, case: Case) -> O
     Returns
     -------
     Outcome
+
+    Raises
+    ------
+    CaseFileError
+        A start value that does not fit its variable's type.
     """
     variables = {v.name: v for v in model_description.modelVariables}
     missing = _missing(case, variables)
     if missing:
         return Outcome(fmu.name, case.label, "failed", missing)
+    _check_types(case, variables)
     values, reason = _settable(case, variables)
     if reason:
         return Outcome(fmu.name, case.label, "skipped", reason)
@@ -254,7 +304,7 @@ def check_fmu(fmu: Path, cases: Path = FMUS_CASES) -> list[Outcome]:
     """
     fmu = Path(fmu)
     if not fmu.is_file():
-        raise CheckInputError(f"{fmu}: file not found")
+        raise CheckInputError(f"{fmu}: {'not a file' if fmu.exists() else 'file not found'}")
     try:
         with extracted(fmu) as folder:
             try:

@@ -111,8 +111,75 @@ def test_a_case_setting_a_variable_the_fmu_lacks_fails(tmp_path, fmu_dir):
     assert (outcome.status, outcome.variable) == ("failed", None)
 
 
+def _edit(path: Path, change) -> None:
+    path.write_text(change(path.read_text()))
+
+
+def _set_start(root: Path, model: str, name: str, **values) -> None:
+    path = root / model / name / f"{model}_start.json"
+    path.write_text(json.dumps({**json.loads(path.read_text()), **values}))
+
+
+def test_a_constant_reference_is_banded_by_its_value_not_fmpys_half(tmp_path, fmu_dir):
+    """fmpy gives an output whose reference is 0 throughout a band of +-0.5; ours is
+    AbsTol there, so a trailer 0.45 m off the axis fails at once."""
+    root = _copy_case(tmp_path, "Trailer", "straight")
+    _set_start(root, "Trailer", "straight", y0=0.45)
+    [outcome] = check_fmu(fmu_dir / "Trailer.fmu", root)
+    assert (outcome.status, outcome.variable, outcome.time) == ("failed", "y", 0.0)
+
+
+@pytest.mark.parametrize("change", ["input column", "sets an output", "stops early"])
+def test_a_case_the_fmu_cannot_run_fails_with_the_reason(change, tmp_path, fmu_dir):
+    model, name = ("Unicycle", "arc") if change != "stops early" else ("UnicycleTFL", "sine")
+    root = _copy_case(tmp_path, model, name)
+    folder = root / model / name
+    if change == "input column":  # no omega: fmpy would apply its default silently
+        _edit(folder / f"{model}_in.csv",
+              lambda text: "\n".join(",".join(r.split(",")[:2]) for r in text.splitlines()))
+    elif change == "sets an output":
+        _set_start(root, model, name, x=0.5)
+    else:  # the FMU refuses the hold at initialization: no step is made
+        _set_start(root, model, name, hold="bogus")
+    [outcome] = check_fmu(fmu_dir / f"{model}.fmu", root)
+    assert (outcome.status, outcome.variable) == ("failed", None)
+    assert bool(outcome.log) == (change == "stops early")
+
+
+BAD_CASES = {
+    "no outputs": ("_ref.csv", lambda t: "\n".join(r.split(",")[0] for r in t.splitlines())),
+    "tiny step": ("_ref.opt", lambda t: t.replace("StepSize, 0.01", "StepSize, 1e-300")),
+    "other grid": ("_ref.opt", lambda t: t.replace("StepSize, 0.01", "StepSize, 0.02")),
+    "inputs cut short": ("_in.csv", lambda t: "\n".join(t.splitlines()[:100])),
+    "unknown entry": ("_ref.opt", lambda t: t + "AbsTolerance, 1\n"),
+    "band too wide": ("_ref.opt", lambda t: t.replace("RelTol, 1e-06", "RelTol, 0.5")),
+    "text for a Real": ("_start.json", lambda t: t.replace("0.5", '"abc"', 1)),
+    "NaN": ("_start.json", lambda t: t.replace("0.5", "NaN", 1)),
+    "a key twice": ("_start.json", lambda t: t.replace("{", '{"x0": 1, ', 1)),
+    "a bool for a Real": ("_start.json", lambda t: t.replace("0.5", "true", 1)),
+}
+
+
+@pytest.mark.parametrize("problem", sorted(BAD_CASES))
+def test_a_malformed_case_is_exit_2_in_one_line(problem, tmp_path, fmu_dir, capsys):
+    root = _copy_case(tmp_path, "Unicycle", "arc")
+    suffix, change = BAD_CASES[problem]
+    _edit(root / "Unicycle" / "arc" / f"Unicycle{suffix}", change)
+    assert main(["check", str(fmu_dir / "Unicycle.fmu"), "--cases", str(root)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_a_case_folder_name_cannot_forge_report_lines(tmp_path, fmu_dir, capsys):
+    root = _copy_case(tmp_path, "Unicycle", "arc")
+    (root / "Unicycle" / "arc").rename(root / "Unicycle" / "arc: failed\nUnicycle.fmu: x")
+    assert main(["check", str(fmu_dir / "Unicycle.fmu"), "--cases", str(root)]) == 2
+    assert capsys.readouterr().out == ""
+
+
 @pytest.mark.parametrize("problem", ["no fmu", "missing fmu", "unknown model", "no folder",
-                                     "bad opt", "regenerate with fmu", "model without regenerate"])
+                                     "bad opt", "regenerate with fmu", "model without regenerate",
+                                     "regenerate an unknown model"])
 def test_check_refusals_are_one_line_and_exit_2(problem, tmp_path, fmu_dir, capsys):
     unicycle = str(fmu_dir / "Unicycle.fmu")
     if problem == "no fmu":
@@ -130,6 +197,8 @@ def test_check_refusals_are_one_line_and_exit_2(problem, tmp_path, fmu_dir, caps
         argv = ["check", unicycle, "--cases", str(root)]
     elif problem == "regenerate with fmu":
         argv = ["check", "--regenerate", unicycle]
+    elif problem == "regenerate an unknown model":
+        argv = ["check", "--regenerate", "--model", "Bogus", "--cases", str(tmp_path)]
     else:
         argv = ["check", "--model", "Unicycle", unicycle]
     assert main(argv) == 2
