@@ -6,12 +6,22 @@ tables, and the figures that are not timings (the engines that compute the
 same loop agree). Nothing asserts a speed. The scripts run concurrently
 (each is one Python process), so the whole module takes about as long as
 the slowest of them.
+
+A script killed by a signal is run once more, alone, with a warning:
+pythonfmu's native library has been seen to crash, rarely, in a process
+that loads several Python FMUs one after the other (CI of 9087271:
+bench_native died of SIGSEGV after its first scenario, under the load of
+the other scripts; six reruns under load did not crash). A second crash, or
+any other failure, fails the test. The scripts run with PYTHONFAULTHANDLER,
+so a crash leaves its stacks in the warning.
 """
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import pytest
@@ -20,6 +30,8 @@ pytestmark = pytest.mark.integration
 
 BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 TIMEOUT = 300  # s, for all of them together
+
+ENV = {**os.environ, "PYTHONFAULTHANDLER": "1"}  # a crash prints every thread's stack
 
 RUNS = {
     "bench_dtfl": ["--quick", "--build-dir", "{fmus}"],
@@ -46,11 +58,18 @@ def runs(fmu_dir, tmp_path_factory) -> dict[str, subprocess.CompletedProcess]:
         command = [sys.executable, str(BENCHMARKS / f"{name}.py"),
                    *(o.format(fmus=fmu_dir, work=work) for o in options)]
         started[name] = (command, subprocess.Popen(command, cwd=work, stdout=subprocess.PIPE,
-                                                   stderr=subprocess.PIPE, text=True))
+                                                   stderr=subprocess.PIPE, text=True, env=ENV))
     done = {}
     try:
         for name, (command, proc) in started.items():
             out, err = proc.communicate(timeout=TIMEOUT)
+            if proc.returncode < 0:  # killed by a signal: once more, alone (module docstring)
+                warnings.warn(f"{name} died of signal {-proc.returncode}; rerun once: "
+                              f"{err[-2000:]}")
+                again = subprocess.run(command, cwd=work, capture_output=True, text=True,
+                                       timeout=TIMEOUT, env=ENV)
+                out, err = again.stdout, again.stderr
+                proc.returncode = again.returncode
             done[name] = subprocess.CompletedProcess(command, proc.returncode, out, err)
     finally:
         for _, proc in started.values():
