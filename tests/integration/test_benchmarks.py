@@ -8,12 +8,16 @@ same loop agree). Nothing asserts a speed. The scripts run concurrently
 the slowest of them.
 
 A script killed by a signal is run once more, alone, with a warning:
-pythonfmu's native library has been seen to crash, rarely, in a process
-that loads several Python FMUs one after the other (CI of 9087271:
-bench_native died of SIGSEGV after its first scenario, under the load of
-the other scripts; six reruns under load did not crash). A second crash, or
-any other failure, fails the test. The scripts run with PYTHONFAULTHANDLER,
-so a crash leaves its stacks in the warning.
+pythonfmu's native library has been seen to corrupt the heap, rarely, in a
+process that loads and frees several Python FMUs (``pathfollow.cli.end_process``).
+On CI bench_native twice died of SIGSEGV in its second scenario, in the
+``fmi2ExitInitializationMode`` of a native FMU called from
+``fmi_call_floor``, after four pythonfmu FMUs had come and gone in that
+process; valgrind finds no error in that native FMU's initialization, and
+six reruns under load and 600 floor loops did not crash: a corrupted heap
+failing at the next allocation fits. A second crash, or any other failure,
+fails the test. The scripts run with PYTHONFAULTHANDLER, so a crash leaves
+its stacks in the warning.
 """
 from __future__ import annotations
 
