@@ -151,20 +151,26 @@ def main(argv: list[str] | None = None) -> int:
     print("| scenario | export [s] | Python FMUs | native FMUs | ratio | FMI-call floor "
           "| native set-up [s] | Python set-up [s] |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    native_figures = {}
     with tempfile.TemporaryDirectory() as tmp:
+        # Every native figure before any Python FMU is loaded: pythonfmu's library has been
+        # seen to corrupt the heap of a process that loads and frees its FMUs, and a native
+        # FMU measured after that crashed once in its initialization (test_benchmarks.py).
         for scenario in args.scenarios:
             ssp = Path(tmp) / f"{scenario}.ssp"
             started = time.perf_counter()
             export_system(scenario, ssp, build_dir=BUILD_DIR)
             export_seconds = time.perf_counter() - started
-            python, python_setup = per_step(scenario, args.stop_time, args.step_size,
-                                            args.repeat)
             native, native_setup = per_step(str(ssp), args.stop_time, args.step_size,
                                             args.repeat)
             floor = fmi_call_floor(ssp, 2000 if args.quick else 20000)
-            print(f"| {scenario} | {export_seconds:.2f} | {python * 1e6:.1f} | "
-                  f"{native * 1e6:.1f} | {python / native:.1f} | {floor * 1e6:.1f} | "
-                  f"{native_setup:.3f} | {python_setup:.3f} |")
+            native_figures[scenario] = export_seconds, native, native_setup, floor
+    for scenario in args.scenarios:
+        export_seconds, native, native_setup, floor = native_figures[scenario]
+        python, python_setup = per_step(scenario, args.stop_time, args.step_size, args.repeat)
+        print(f"| {scenario} | {export_seconds:.2f} | {python * 1e6:.1f} | "
+              f"{native * 1e6:.1f} | {python / native:.1f} | {floor * 1e6:.1f} | "
+              f"{native_setup:.3f} | {python_setup:.3f} |")
     sys.stdout.flush()
     return 0
 

@@ -15,7 +15,8 @@ On CI bench_native twice died of SIGSEGV in its second scenario, in the
 ``fmi_call_floor``, after four pythonfmu FMUs had come and gone in that
 process; valgrind finds no error in that native FMU's initialization, and
 six reruns under load and 600 floor loops did not crash: a corrupted heap
-failing at the next allocation fits. A second crash, or any other failure,
+failing at the next allocation fits, and bench_native now measures every
+native FMU before it loads any Python FMU. A second crash, or any other failure,
 fails the test. The scripts run with PYTHONFAULTHANDLER, so a crash leaves
 its stacks in the warning.
 """
