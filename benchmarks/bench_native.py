@@ -153,9 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     native_figures = {}
     with tempfile.TemporaryDirectory() as tmp:
-        # Every native figure before any Python FMU is loaded: pythonfmu's library has been
-        # seen to corrupt the heap of a process that loads and frees its FMUs, and a native
-        # FMU measured after that crashed once in its initialization (test_benchmarks.py).
+        # Every native figure before any Python FMU is loaded, so that the native ones run
+        # in a process pythonfmu has not touched (see test_benchmarks.py on a CI crash).
         for scenario in args.scenarios:
             ssp = Path(tmp) / f"{scenario}.ssp"
             started = time.perf_counter()

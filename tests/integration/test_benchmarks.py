@@ -7,18 +7,17 @@ same loop agree). Nothing asserts a speed. The scripts run concurrently
 (each is one Python process), so the whole module takes about as long as
 the slowest of them.
 
-A script killed by a signal is run once more, alone, with a warning:
-pythonfmu's native library has been seen to corrupt the heap, rarely, in a
-process that loads and frees several Python FMUs (``pathfollow.cli.end_process``).
-On CI bench_native twice died of SIGSEGV in its second scenario, in the
-``fmi2ExitInitializationMode`` of a native FMU called from
-``fmi_call_floor``, after four pythonfmu FMUs had come and gone in that
-process; valgrind finds no error in that native FMU's initialization, and
-six reruns under load and 600 floor loops did not crash: a corrupted heap
-failing at the next allocation fits, and bench_native now measures every
-native FMU before it loads any Python FMU. A second crash, or any other failure,
-fails the test. The scripts run with PYTHONFAULTHANDLER, so a crash leaves
-its stacks in the warning.
+A script killed by a signal is run once more, alone, with a warning. This
+is a mitigation of an open defect, not a fix: on CI, three times in six
+runs, bench_native died of SIGSEGV in ``fmi2ExitInitializationMode`` of a
+native FMU called from ``fmi_call_floor`` (fmpy's ``FMU2Slave``, default
+parameters, inputs at their start values). It happened even with every
+native figure measured before any Python FMU was loaded, so it is not
+pythonfmu's. It has not been reproduced here: valgrind finds no error in
+the initialization of the native Unicycle, UnicycleTFL, Car and CarDTFL, and
+600 floor loops and six concurrent reruns did not crash. A second crash, or
+any other failure, fails the test. The scripts run with PYTHONFAULTHANDLER,
+so a crash leaves its stacks in the warning.
 """
 from __future__ import annotations
 
