@@ -45,7 +45,6 @@ from __future__ import annotations
 import math
 import shutil
 import tempfile
-from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Literal, Mapping, Sequence
@@ -53,11 +52,9 @@ from typing import Any, Callable, Literal, Mapping, Sequence
 import numpy as np
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-from fmpy.fmi2 import (calloc, fmi2Boolean, fmi2Integer, fmi2Real, fmi2String,
-                       fmi2ValueReference, free)
+from fmpy.fmi2 import FMU2Slave, fmi2Boolean, fmi2Integer, fmi2Real, fmi2String, fmi2ValueReference
 
+from . import fmi_logger
 from .archive import safe_extract
 from .description import SystemDescription
 from .errors import SimulationError, SystemDescriptionError
@@ -172,8 +169,7 @@ class Instance:
     """One running FMU of the system: its slave, value references, log."""
 
     def __init__(self, name: str, fmu_path: Path, unpack_root: Path,
-                 log: list[LogRecord], echo: Callable[[LogRecord], None] | None,
-                 registry: dict[str, "Instance"]) -> None:
+                 log: list[LogRecord], echo: Callable[[LogRecord], None] | None) -> None:
         self.name = name
         self.instantiated = False
         self.last_error: str | None = None
@@ -197,24 +193,13 @@ class Instance:
         except Exception as error:  # noqa: BLE001 - e.g. "Cannot find shared library"
             raise SystemDescriptionError(f"{fmu_path.name}: component '{name}': cannot load "
                                          f"the FMU: {_one_line(error)}") from None
-        # fmpy's C logger proxy keeps ONE static callback per process, the
-        # one registered last; every instance's callback therefore routes
-        # the message by instance name through the shared registry.
-        registry[name] = self
-        self._registry = registry
-        self._callbacks = fmi2CallbackFunctions()  # kept alive with the slave
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        from fmpy.logging import addLoggerProxy  # formats the C varargs for us
-        addLoggerProxy(byref(self._callbacks))
+        # The callbacks stay referenced by the slave until it is freed, as FMI
+        # 2.0 requires; the one process-wide logger routes this instance's
+        # messages to self.record (held weakly: no cycle keeps us alive).
+        self._callbacks = fmi_logger.callbacks(self)
         self.feedthrough = has_feedthrough(self.description)
         self.readers: list[_Channel] = []
         self.writers: list[_Channel] = []
-
-    def _on_log(self, env, instance_name, status, category, message) -> None:
-        name = (instance_name or b"").decode("utf-8", "replace")
-        self._registry.get(name, self).record(status, category, message)
 
     def record(self, status: int, category: bytes | None, message: bytes | None) -> None:
         """Keep one FMU log message (and echo it)."""
@@ -236,6 +221,7 @@ class Instance:
                                          f"'{self.name}'") from None
 
     def instantiate(self, start_time: float) -> None:
+        fmi_logger.install()  # other code may have moved the process-wide pointer since
         self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
         self.instantiated = True
         self.slave.setupExperiment(startTime=start_time)
@@ -415,7 +401,6 @@ class Simulation:
         self._fmus = dict(fmus)
         self._root: Path | None = None
         self.instances: list[Instance] = []
-        self._registry: dict[str, Instance] = {}
         self._fatal = False  # after fmi2Fatal no FMI function may be called
 
     # -- set-up ----------------------------------------------------------------
@@ -458,7 +443,7 @@ class Simulation:
                                              f"'{component.name}': no FMU for source "
                                              f"'{component.source}'")
             self.instances.append(Instance(component.name, Path(path), self._root,
-                                           self.log, self._echo, self._registry))
+                                           self.log, self._echo))
         self._index = {inst.name: i for i, inst in enumerate(self.instances)}
         # Every output of every component is recorded, one get per kind and step;
         # per instance: kind -> output names, in model-description order.

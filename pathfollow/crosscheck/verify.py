@@ -28,10 +28,12 @@ from typing import Any, Literal, Sequence
 
 import numpy as np
 from fmpy import read_model_description, simulate_fmu
+from fmpy.fmi2 import FMU2Slave
 from fmpy.util import validate_signal
 
 from .. import fmus as fmus_package
 from ..controllers.errors import one_line
+from ..ssp import fmi_logger
 from ..ssp.archive import extracted
 from ..ssp.errors import ArchiveError
 from .layout import Case, CaseFileError, case_models, read_cases
@@ -227,6 +229,17 @@ def _check_types(case: Case, variables: dict[str, Any]) -> None:
             raise CaseFileError(f"{case.folder / (case.model + '_start.json')}: {problem}")
 
 
+class _Messages:
+    """The messages of one case's run that are not fmi2OK, each on one line."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def record(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        if status != 0:
+            self.lines.append(one_line((message or b"").decode("utf-8", "replace")))
+
+
 def check_case(fmu: Path, folder: Path, model_description: Any, case: Case) -> Outcome:
     """Run one case on an unpacked FMU and judge it.
 
@@ -258,25 +271,31 @@ def check_case(fmu: Path, folder: Path, model_description: Any, case: Case) -> O
     values, reason = _settable(case, variables)
     if reason:
         return Outcome(fmu.name, case.label, "skipped", reason)
-    log: list[str] = []
-
-    def logger(component, instance, status, category, message):  # fmpy's logger signature
-        if status != 0:  # anything but fmi2OK
-            log.append(one_line(message.decode("utf-8", "replace")))
-
+    log = _Messages()
     try:
-        result = simulate_fmu(str(folder), model_description=model_description,
-                              start_time=case.start_time, stop_time=case.stop_time,
-                              step_size=case.step_size, output_interval=case.step_size,
-                              start_values=values, input=case.inputs,
-                              output=list(case.outputs), debug_logging=True, logger=logger)
+        # Instantiated here with callbacks of the process-wide logger: fmpy's
+        # simulate_fmu(logger=...) would hand its C proxy a callback that is
+        # freed when the call returns, and the next FMU to log in the process
+        # would jump into freed memory.
+        slave = FMU2Slave(guid=model_description.guid, unzipDirectory=str(folder),
+                          modelIdentifier=model_description.coSimulation.modelIdentifier,
+                          instanceName=model_description.modelName)
+        slave.instantiate(callbacks=fmi_logger.callbacks(log), loggingOn=True)
+        try:
+            result = simulate_fmu(str(folder), model_description=model_description,
+                                  start_time=case.start_time, stop_time=case.stop_time,
+                                  step_size=case.step_size, output_interval=case.step_size,
+                                  start_values=values, input=case.inputs,
+                                  output=list(case.outputs), fmu_instance=slave)
+        finally:
+            slave.freeInstance()
     except Exception as error:  # noqa: BLE001 - fmpy raises FMICallException and bare errors
         why = one_line(str(error)) or type(error).__name__
-        if log:
-            why += f" (log: {log[-1]})"
+        if log.lines:
+            why += f" (log: {log.lines[-1]})"
         return Outcome(fmu.name, case.label, "failed", f"the run failed: {why}",
-                       log=tuple(log))
-    return _compare(fmu.name, case, result, tuple(log))
+                       log=tuple(log.lines))
+    return _compare(fmu.name, case, result, tuple(log.lines))
 
 
 def check_fmu(fmu: Path, cases: Path = FMUS_CASES) -> list[Outcome]:

@@ -7,17 +7,11 @@ same loop agree). Nothing asserts a speed. The scripts run concurrently
 (each is one Python process), so the whole module takes about as long as
 the slowest of them.
 
-A script killed by a signal is run once more, alone, with a warning. This
-is a mitigation of an open defect, not a fix: on CI, three times in six
-runs, bench_native died of SIGSEGV in ``fmi2ExitInitializationMode`` of a
-native FMU called from ``fmi_call_floor`` (fmpy's ``FMU2Slave``, default
-parameters, inputs at their start values). It happened even with every
-native figure measured before any Python FMU was loaded, so it is not
-pythonfmu's. It has not been reproduced here: valgrind finds no error in
-the initialization of the native Unicycle, UnicycleTFL, Car and CarDTFL, and
-600 floor loops and six concurrent reruns did not crash. A second crash, or
-any other failure, fails the test. The scripts run with PYTHONFAULTHANDLER,
-so a crash leaves its stacks in the warning.
+A script killed by a signal fails its test; the scripts run with
+PYTHONFAULTHANDLER, so a crash leaves every thread's stack in the failure.
+(bench_native once died so on CI, in a native FMU's logging from
+``fmi_call_floor``: the master had left fmpy's process-wide logger pointer
+on a freed callback; ``tests/integration/test_fmi_logger.py`` pins the fix.)
 """
 from __future__ import annotations
 
@@ -25,7 +19,6 @@ import os
 import re
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import pytest
@@ -67,13 +60,6 @@ def runs(fmu_dir, tmp_path_factory) -> dict[str, subprocess.CompletedProcess]:
     try:
         for name, (command, proc) in started.items():
             out, err = proc.communicate(timeout=TIMEOUT)
-            if proc.returncode < 0:  # killed by a signal: once more, alone (module docstring)
-                warnings.warn(f"{name} died of signal {-proc.returncode}; rerun once: "
-                              f"{err[-2000:]}")
-                again = subprocess.run(command, cwd=work, capture_output=True, text=True,
-                                       timeout=TIMEOUT, env=ENV)
-                out, err = again.stdout, again.stderr
-                proc.returncode = again.returncode
             done[name] = subprocess.CompletedProcess(command, proc.returncode, out, err)
     finally:
         for _, proc in started.values():

@@ -1,4 +1,4 @@
-"""The FMI 2.0 lifecycle of our FMUs, through the built FMUs and fmpy (issue 11).
+"""The FMI 2.0 lifecycle of our FMUs, through the built FMUs and fmpy.
 
 Every illegal call is refused with a status (never fmi2Fatal, never a
 crash) and an fmi2Error log line; the instance stays usable. pythonfmu 0.7
@@ -12,16 +12,14 @@ from __future__ import annotations
 import math
 import re
 import sys
-from ctypes import byref
 from itertools import count
 from pathlib import Path
 
 import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
-                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                       fmi2CallbackLoggerTYPE, free)
-from fmpy.logging import addLoggerProxy
+from fmpy.fmi2 import FMU2Slave
+
+from pathfollow.ssp import fmi_logger
 
 pytestmark = pytest.mark.integration
 
@@ -29,7 +27,6 @@ OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
 REFUSED = DISCARD  # see the module docstring and fmus/adapter.py
 
 _NAMES = count()
-_BY_NAME: dict[str, "Instance"] = {}
 
 
 class Instance:
@@ -48,21 +45,11 @@ class Instance:
                                modelIdentifier=self.description.coSimulation.modelIdentifier,
                                instanceName=self.name)
         self.log: list[tuple[int, str]] = []
-        # fmpy's logger proxy keeps one callback per process (the last one
-        # registered): every instance registers its own structure, and the
-        # callback routes each message by instance name.
-        _BY_NAME[self.name] = self
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(self._callbacks))
+        self._callbacks = fmi_logger.callbacks(self)
         self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
 
-    def _on_log(self, env, instance, status, category, message) -> None:
-        name = (instance or b"").decode("utf-8", "replace")
-        target = _BY_NAME.get(name, self)
-        target.log.append((status, (message or b"").decode("utf-8", "replace")))
+    def record(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        self.log.append((status, (message or b"").decode("utf-8", "replace")))
 
     def outputs(self) -> list[str]:
         return [v.name for v in self.description.modelVariables if v.causality == "output"]
