@@ -1,7 +1,8 @@
 """``pathfollow validate``: every problem of FMUs and system descriptions.
 
-FMUs get fmpy's validation plus what masters rely on and fmpy does not
-check: declared output dependencies. System descriptions get the SSP 1.0
+FMUs get fmpy's validation, and a note on outputs that declare no
+dependencies in an FMU with inputs (legal in FMI 2.0: they depend on every
+input; masters order the FMU after its sources). System descriptions get the SSP 1.0
 XSD and the semantic checks of :mod:`ssp.validation` against the FMUs
 they reference, with what our master needs to run them (``for_master``):
 the checks the master makes before a run, so that ``validate`` and ``run``
@@ -27,8 +28,24 @@ from .ssp.validation import read_interfaces, validate_system
 __all__ = ["check_fmu", "check_system", "validate_paths"]
 
 
-def check_fmu(path: Path) -> list[str]:
-    """Return the problems of one FMU, each prefixed with its file name."""
+def check_fmu(path: Path, notes: list[str] | None = None) -> list[str]:
+    """Return the problems of one FMU, each prefixed with its file name.
+
+    Parameters
+    ----------
+    path : Path
+        The ``.fmu``.
+    notes : list of str, optional
+        Receives what is legal but worth knowing, one line each: an output
+        of an FMU with inputs that declares no ``dependencies`` (FMI 2.0:
+        it then depends on every input, so a master must step the FMU
+        after its sources). Without inputs there is nothing to depend on.
+
+    Returns
+    -------
+    list of str
+        The problems; empty when the FMU is fine.
+    """
     try:
         with extracted(path) as folder:  # refuses unsafe or oversized archives first
             problems = [f"{path.name}: {p}" for p in validate_fmu(str(folder))]
@@ -39,10 +56,11 @@ def check_fmu(path: Path) -> list[str]:
         return [str(error)]
     except Exception as error:  # noqa: BLE001 - fmpy raises bare Exceptions
         return [f"{path.name}: cannot read the FMU: {one_line(str(error))}"]
+    has_inputs = any(v.causality == "input" for v in md.modelVariables)
     for unknown in md.outputs:
-        if unknown.dependencies is None:
-            problems.append(f"{path.name}: output '{unknown.variable.name}' declares no "
-                            "dependencies (masters must assume it depends on every input)")
+        if unknown.dependencies is None and has_inputs and notes is not None:
+            notes.append(f"{path.name}: note: output '{unknown.variable.name}' declares no "
+                         "dependencies, so it depends on every input")
     if md.coSimulation is None:
         problems.append(f"{path.name}: no CoSimulation interface")
     return problems
@@ -62,19 +80,24 @@ def check_system(path: Path, build_dir: Path) -> list[str]:
         return [f"{path.name}: {one_line(str(error)) or type(error).__name__}"]
 
 
-def validate_paths(paths: Sequence[Path], build_dir: Path) -> list[str]:
-    """Validate the given files, or every scenario and FMU when none is given."""
+def validate_paths(paths: Sequence[Path], build_dir: Path,
+                   notes: list[str] | None = None) -> list[str]:
+    """Validate the given files, or every scenario and FMU when none is given.
+
+    Returns the problems; ``notes``, when given, receives the FMUs' notes
+    (:func:`check_fmu`).
+    """
     problems: list[str] = []
     if not paths:
         for fmu in ensure_built(out_dir=build_dir).values():
-            problems += check_fmu(fmu)
+            problems += check_fmu(fmu, notes)
         paths = [SCENARIO_DIR / f"{name}.ssd" for name in scenario_names()]
     for path in paths:
         path = Path(path)
         if not path.is_file():
             problems.append(f"{path}: file not found")
         elif path.suffix.lower() == ".fmu":
-            problems += check_fmu(path)
+            problems += check_fmu(path, notes)
         elif path.suffix.lower() in (".ssd", ".ssp"):
             problems += check_system(path, build_dir)
         else:

@@ -98,6 +98,9 @@ def _run(target_name: str, args: argparse.Namespace, csv_path: Path | None,
     if result.error:
         print(f"pathfollow: run stopped early: {result.error}", file=sys.stderr)
         return 1
+    if result.termination is not None:  # an FMU may end the run: a success
+        print(f"pathfollow: component '{result.termination.component}' ended the simulation "
+              f"at t = {result.termination.time:.6g}", file=sys.stderr)
     return 0
 
 
@@ -237,9 +240,10 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from .checks import validate_paths
-    problems = validate_paths(args.paths, args.build_dir)
-    for problem in problems:
-        print(problem)
+    notes: list[str] = []
+    problems = validate_paths(args.paths, args.build_dir, notes)
+    for line in problems + notes:
+        print(line)
     if not problems:
         print("no problems found")
     return 1 if problems else 0

@@ -52,8 +52,12 @@ Variables
 Limits of fmpy 0.3.32's library
     With pythonfmu components, a container instantiated with ``loggingOn =
     true`` crashes the importer (SIGSEGV) at the first message a component
-    logs; native components (``pathfollow export``) do not (tested in fmpy
-    and in the C host of ``tests/data/c_host``). The components' messages
+    logs. The container instantiates each component with a pointer to a
+    callback structure on its own stack; pythonfmu 0.7 keeps that pointer
+    (its ``Fmi2Logger``) instead of a copy, and reads a logger from reused
+    stack later. Native components (``pathfollow export``) copy the
+    structure and may log (tested in fmpy and in the C host of
+    ``tests/data/c_host``). The components' messages
     do not always reach the importer (never with logging off, not in the C
     host), and the container's own errors go to standard output. A
     component's fmi2Discard is the container's fmi2Error. No

@@ -39,12 +39,20 @@ numeric table (integers exactly, Booleans as 0 or 1), String outputs beside
 it (:attr:`SimulationResult.strings`). A Real output that is not finite
 (NaN or infinite) stops the run at the communication point it appeared,
 naming component, variable and time; the rows before it are kept.
+
+A component may end the simulation (FMI 2.0: ``fmi2DoStep`` returns
+fmi2Discard and ``fmi2GetBooleanStatus(fmi2Terminated)`` is true): the run
+stops there and succeeds, with one last row at the component's
+``fmi2LastSuccessfulTime`` (:attr:`SimulationResult.termination`), as fmpy
+records it. A discarded step during which the component logged an error is
+a failure all the same.
 """
 from __future__ import annotations
 
 import math
 import shutil
 import tempfile
+from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Literal, Mapping, Sequence
@@ -52,7 +60,8 @@ from typing import Any, Callable, Literal, Mapping, Sequence
 import numpy as np
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave, fmi2Boolean, fmi2Integer, fmi2Real, fmi2String, fmi2ValueReference
+from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2Integer, fmi2LastSuccessfulTime, fmi2Real,
+                       fmi2String, fmi2Terminated, fmi2ValueReference)
 
 from . import fmi_logger
 from .archive import safe_extract
@@ -63,7 +72,8 @@ from .start_values import (bound_values, check_override_components, check_overri
                            convert_value)
 from .validation import read_interfaces, validate_system
 
-__all__ = ["Mode", "RunOptions", "LogRecord", "SimulationResult", "Instance", "Simulation",
+__all__ = ["Mode", "RunOptions", "LogRecord", "Termination", "SimulationResult", "Instance",
+           "Simulation",
            "ReusableSimulation",
            "AlgebraicLoopError", "simulate", "convert_value", "time_grid", "dependency_order"]
 
@@ -120,6 +130,31 @@ class LogRecord:
     message: str
 
 
+@dataclass(frozen=True)
+class Termination:
+    """A component ended the simulation (FMI 2.0: its step returned
+    fmi2Discard and fmi2Terminated is true).
+
+    Attributes
+    ----------
+    component : str
+        The component that ended it.
+    time : float
+        Its ``fmi2LastSuccessfulTime``: the time of the run's last row.
+    """
+
+    component: str
+    time: float
+
+
+class _Ended(Exception):
+    """Raised out of a step when a component ends the simulation."""
+
+    def __init__(self, termination: Termination) -> None:
+        super().__init__(termination)
+        self.termination = termination
+
+
 @dataclass
 class SimulationResult:
     """Recorded outputs and, if the run stopped early, why.
@@ -143,6 +178,10 @@ class SimulationResult:
     strings : dict of str to list of str
         String outputs, ``<component>.<variable>`` -> one value per row
         (they are not numbers, so not columns of ``rows``).
+    termination : Termination or None
+        Set when a component ended the simulation before the stop time; the
+        run then succeeded (``error`` is None) and its last row is at
+        ``termination.time``.
     """
 
     columns: list[str]
@@ -151,6 +190,7 @@ class SimulationResult:
     log: list[LogRecord] = field(default_factory=list)
     types: dict[str, str] = field(default_factory=dict)
     strings: dict[str, list[str]] = field(default_factory=dict)
+    termination: Termination | None = None
 
     def column(self, name: str) -> np.ndarray:
         """Return one column by name (``time`` or ``component.variable``).
@@ -175,6 +215,9 @@ class Instance:
         self.last_error: str | None = None
         self._log = log
         self._echo = echo
+        self.errors = 0  # messages logged with fmi2Error or fmi2Fatal
+        self._probing = False
+        self._probe_log: list[tuple[int, bytes | None, bytes | None]] = []
         folder = Path(tempfile.mkdtemp(prefix=f"{_ascii(name)}-", dir=unpack_root))
         safe_extract(fmu_path, folder)  # checks every entry before reading any
         try:
@@ -203,14 +246,44 @@ class Instance:
 
     def record(self, status: int, category: bytes | None, message: bytes | None) -> None:
         """Keep one FMU log message (and echo it)."""
+        if self._probing:
+            self._probe_log.append((status, category, message))
+            return
         entry = LogRecord(self.name, _STATUS[status] if 0 <= status < 6 else str(status),
                           (category or b"").decode("utf-8", "replace"),
                           (message or b"").decode("utf-8", "replace"))
         self._log.append(entry)
         if status >= 2:
             self.last_error = entry.message
+        if status >= 3:
+            self.errors += 1
         if self._echo is not None:
             self._echo(entry)
+
+    def ended_at(self, t: float) -> float | None:
+        """After a step from ``t`` returned fmi2Discard: when the FMU ended the simulation.
+
+        Asks ``fmi2GetBooleanStatus(fmi2Terminated)``, as FMI 2.0 provides
+        for a discarded step, and then ``fmi2GetRealStatus
+        (fmi2LastSuccessfulTime)`` (``t`` if the FMU cannot tell). Returns
+        None when the FMU did not end it: the step failed. Many FMUs
+        (pythonfmu's) answer neither inquiry and log an error saying so;
+        that line is about our question, not the run, so it is kept only
+        if the FMU did end the simulation.
+        """
+        dll, component = self.slave.dll, self.slave.component
+        flag, last = fmi2Boolean(0), fmi2Real(math.nan)
+        self._probing, self._probe_log = True, []
+        try:
+            if dll.fmi2GetBooleanStatus(component, fmi2Terminated, byref(flag)) != 0 \
+                    or not flag.value:
+                return None
+            asked = dll.fmi2GetRealStatus(component, fmi2LastSuccessfulTime, byref(last))
+        finally:
+            self._probing = False
+        for entry in self._probe_log:
+            self.record(*entry)
+        return last.value if asked == 0 and math.isfinite(last.value) else t
 
     def variable(self, name: str, where: str):
         """Return the model variable ``name`` or raise naming ``where``."""
@@ -565,8 +638,14 @@ class Simulation:
 
     def _step(self, i: int, t: float, h: float) -> None:
         inst = self.instances[i]
+        errors = inst.errors
         status = inst.c_step(inst.slave.component, t, h, 1)
         if status > 1:
+            # A discarded step that logged an error failed, whatever the FMU
+            # then says: pythonfmu 0.7 reports fmi2Terminated after every
+            # discarded step, and its slaves can only discard to fail.
+            if status == 2 and inst.errors == errors and (end := inst.ended_at(t)) is not None:
+                raise _Ended(Termination(inst.name, end))
             raise self._failure(inst, "fmi2DoStep", status, t, "doStep")
 
     def _advance(self, t: float, t_next: float) -> None:
@@ -630,6 +709,7 @@ class Simulation:
         table = np.empty((0, 1))
         rows = 0
         error = None
+        termination: Termination | None = None
         try:
             if not self.instances:  # a ReusableSimulation's second run has them
                 self._check()
@@ -682,7 +762,20 @@ class Simulation:
                 if stop_requested is not None and (reason := stop_requested()):
                     error = f"{reason} at t = {grid[k]:.6g}"
                     break
-                self._advance(grid[k], grid[k + 1])
+                try:
+                    self._advance(grid[k], grid[k + 1])
+                except _Ended as ended:
+                    # As fmpy and the FMI Cross-Check results do: one last row,
+                    # at the FMU's last successful time, of every component's
+                    # outputs as they are now (those later in the order still
+                    # at t_k).
+                    termination = ended.termination
+                    if termination.time > grid[k]:
+                        for i in range(len(self.instances)):
+                            self._read(i, termination.time, "termination")
+                        record(k + 1, termination.time)
+                        rows = k + 2
+                    break
                 record(k + 1, grid[k + 1])
                 rows = k + 2
         except SimulationError as failure:
@@ -693,7 +786,8 @@ class Simulation:
             self._end_run()
         decoded = {name: [b.decode("utf-8", "replace") for b in values[:rows]]
                    for name, values in text.items()}
-        return SimulationResult(columns, table[:rows].copy(), error, self.log, types, decoded)
+        return SimulationResult(columns, table[:rows].copy(), error, self.log, types, decoded,
+                                termination)
 
     def _end_run(self) -> None:
         """What follows a run, however it ended: :meth:`close` for a one-off run."""

@@ -269,3 +269,91 @@ def test_no_compiler_fails_on_ci_and_skips_elsewhere(monkeypatch):
     with pytest.raises(pytest.skip.Exception, match="no C compiler"):
         native_fmus.require_compiler()
     assert os.environ.get("CI") is None
+
+
+# -- an FMU ends the simulation -------------------------------------------------------
+
+@pytest.mark.parametrize("mode", MODES)
+def test_an_fmu_that_ends_the_simulation_ends_the_run_cleanly_with_its_last_row(
+        native_fmus_dir, tmp_path, mode):
+    """Counter's step [0.5, 0.6] stops at its end_time 0.55 and is discarded with
+    fmi2Terminated: the run succeeds, its last row is at 0.55 with Counter's outputs
+    there. Gain, later in the order, has not stepped; its outputs (direct
+    feedthrough) are those of the inputs it holds: Counter's row 5 in both modes
+    (in Gauss-Seidel it read them in step 5, in Jacobi they were set for step 6)."""
+    ssd = _system(tmp_path, native_fmus_dir)
+    done = pathfollow("run", ssd.name, "--step-size", "0.1", "--stop-time", "1",
+                      "--master", mode, "--set", "counter.end_time=0.55",
+                      "--output", "r.csv", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    note, = done.stderr.splitlines()  # one line, naming the component and the time
+    assert "'counter'" in note and "0.55" in note
+    columns, rows = read_csv(tmp_path / "r.csv")
+    assert rows[:, 0].tolist() == [k * 0.1 for k in range(6)] + [0.55]
+    expected = _expected(mode, 6)
+    counter = rows[:, columns.index("counter.counter")].tolist()
+    assert counter == expected["counter.counter"] + [expected["counter.counter"][-1] + 1]
+    assert rows[:-1, columns.index("gain.y")].tolist() == expected["gain.y"]
+    assert rows[-1, columns.index("gain.y")] == 2.0 * expected["counter.counter"][-1]
+    assert read_csv_strings(tmp_path / "r.csv")["counter.parity"][-1] == "odd"  # 9
+
+
+def test_the_api_reports_who_ended_the_simulation_and_when(native_fmus_dir, tmp_path):
+    from pathfollow.ssp.master import Termination
+
+    ssd = _system(tmp_path, native_fmus_dir)
+    with open_target(str(ssd), tmp_path / "build") as target:
+        ended = simulate(target.system, target.fmus,
+                         RunOptions(step_size=0.1, stop_time=1.0,
+                                    overrides={("counter", "end_time"): "0.3"}))
+        whole = simulate(target.system, target.fmus, RunOptions(step_size=0.1, stop_time=1.0))
+    assert ended.error is None and ended.termination == Termination("counter", 0.3)
+    assert ended.column("time").tolist() == [0.0, 0.1, 0.2, 0.3]  # the step to 0.4 ended at 0.3
+    assert whole.error is None and whole.termination is None and len(whole.rows) == 11
+    assert not [r for r in ended.log if r.status in ("error", "fatal")]
+
+
+# -- outputs that declare no dependencies ------------------------------------------
+
+def _without_dependencies(fmu: Path, out: Path) -> Path:
+    """``fmu`` with every output's ``dependencies`` attribute removed."""
+    import re
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(out, "w") as target:
+        for item in source.infolist():
+            data = source.read(item)
+            if item.filename == "modelDescription.xml":
+                text, n = re.subn(r'(<Unknown index="\d+") dependencies="[^"]*"', r"\1",
+                                  data.decode())
+                assert n > 0
+                data = text.encode()
+            target.writestr(item, data)
+    return out
+
+
+def test_outputs_without_dependencies_are_legal_and_validate_and_run_agree(native_fmus_dir,
+                                                                           tmp_path):
+    """FMI 2.0: an output that lists no dependencies depends on every input. Counter has
+    no inputs, so there is nothing to say; Gain has inputs, so it is a note; validate
+    passes both and run runs them (Gain still after Counter)."""
+    stripped = tmp_path / "stripped"
+    stripped.mkdir()
+    for model in ("Counter", "Gain"):
+        _without_dependencies(native_fmus_dir / f"{model}.fmu", stripped / f"{model}.fmu")
+    done = pathfollow("validate", str(stripped / "Counter.fmu"), cwd=tmp_path)
+    assert (done.returncode, done.stdout) == (0, "no problems found\n"), done.stdout
+    done = pathfollow("validate", str(stripped / "Gain.fmu"), cwd=tmp_path)
+    assert done.returncode == 0, done.stdout
+    lines = done.stdout.splitlines()
+    assert lines[-1] == "no problems found"
+    assert len(lines) - 1 == 4 and all("note" in line for line in lines[:-1])  # four outputs
+
+    (tmp_path / "sys").mkdir()
+    ssd = _system(tmp_path / "sys", stripped)
+    assert pathfollow("validate", str(ssd), cwd=tmp_path).returncode == 0
+    done = pathfollow("run", str(ssd), "--step-size", "0.1", "--output", "r.csv", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    columns, rows = read_csv(tmp_path / "r.csv")
+    expected = _expected("gauss-seidel", 6)
+    assert rows[:, columns.index("gain.y")].tolist() == expected["gain.y"]

@@ -205,9 +205,18 @@ def test_a_plain_importer_loop_that_accumulates_time(container):
     assert np.max(np.abs(np.array(px) - simulate(fmu)["plant.px"][1:])) < 1e-12
 
 
-@pytest.mark.xfail(strict=True, reason="fmpy 0.3.32's container crashes (SIGSEGV) when a "
-                   "pythonfmu component logs while the container was instantiated with loggingOn")
+@pytest.mark.xfail(strict=True, reason="fmpy 0.3.32's container passes each component a "
+                   "pointer to callbacks on its stack; pythonfmu 0.7 keeps the pointer, so the "
+                   "first message it logs calls garbage (SIGSEGV)")
 def test_logging_on_with_python_components(container):
+    """Pins the crash of a pythonfmu component logging inside fmpy's container.
+
+    Not the process-wide logger of ``ssp.fmi_logger``: nothing but fmpy
+    runs in this process. Under gdb, fmi2Instantiate of both components
+    receives the same stack address as ``functions``; the fault is the
+    call through the logger that pythonfmu read from it after that frame
+    was reused. Native components copy the structure (next test).
+    """
     script = textwrap.dedent(f"""
         from fmpy import simulate_fmu
         simulate_fmu({str(container[DYNAMIC])!r}, stop_time=0.05, output_interval={H},

@@ -170,6 +170,7 @@ class _Fake:
         self.readers = [self.channel] if n_out else []
         self.writers = [self.channel] if n_in else []
         self.last_error = None
+        self.errors = 0  # error messages logged (none: failures are statuses here)
         self.fail_at: float | None = None
         self.received: list[list[float]] = []
 
@@ -309,6 +310,7 @@ class _Typed:
         self.name, self.calls, self.feedthrough = name, calls, feedthrough
         self.slave = SimpleNamespace(component=name)
         self.last_error = None
+        self.errors = 0
         self.outputs = dict(outputs)          # name -> (kind, value)
         self.set_values: dict[str, list] = {}
         kinds = dict.fromkeys([k for k, _ in outputs.values()] + [k for k, _ in inputs])

@@ -58,6 +58,11 @@
                     description="'even' or 'odd'">
       <String/>
     </ScalarVariable>
+    <!-- index 7 -->
+    <ScalarVariable name="end_time" valueReference="6" causality="parameter" variability="fixed" initial="exact"
+                    description="the FMU ends the simulation at this time (fmi2Discard, then fmi2Terminated)">
+      <Real start="1e300"/>
+    </ScalarVariable>
   </ModelVariables>
 
   <ModelStructure>

@@ -59,3 +59,9 @@ void model_step(ModelData *m, fmi2Real t, fmi2Real h)
     (void)t;
     (void)h;  /* no state: the outputs follow the inputs */
 }
+
+fmi2Real model_end_time(const ModelData *m)
+{
+    (void)m;
+    return 1e300;  /* never ends the simulation */
+}

@@ -47,5 +47,9 @@ void model_start(ModelData *m);
 void model_outputs(ModelData *m);
 /* Advance the model's own state over one communication step. */
 void model_step(ModelData *m, fmi2Real t, fmi2Real h);
+/* The time at which the model asks the master to end the simulation
+ * (fmi2Discard from the step that would pass it, then fmi2Terminated);
+ * a value no step reaches (1e300) never ends it. */
+fmi2Real model_end_time(const ModelData *m);
 
 #endif

@@ -23,6 +23,7 @@ typedef struct {
     fmi2Boolean logging;
     State state;
     fmi2Real time;
+    fmi2Boolean terminated;  /* the model asked to end the simulation */
     ModelData data;
 } Instance;
 
@@ -208,6 +209,7 @@ fmi2Status fmi2Reset(fmi2Component c)
         return fmi2Error;
     inst->state = STATE_INSTANTIATED;
     inst->time = 0.0;
+    inst->terminated = fmi2False;
     model_start(&inst->data);
     return fmi2OK;
 }
@@ -418,7 +420,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     Instance *inst = (Instance *)c;
-    fmi2Real scale;
+    fmi2Real scale, end;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (inst == NULL)
         return fmi2Error;
@@ -431,6 +433,22 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         || inst->time - currentCommunicationPoint > 1e-9 * (1.0 + scale))
         return fail(inst, "fmi2DoStep", "step from t = %.17g, but the FMU is at t = %.17g",
                     currentCommunicationPoint, inst->time);
+    if (inst->terminated)
+        return fail(inst, "fmi2DoStep", "the simulation was ended at t = %.17g", inst->time);
+    end = model_end_time(&inst->data);
+    if (currentCommunicationPoint + communicationStepSize > end) {
+        /* As the FMI 2.0 standard has an FMU end the simulation: the step
+         * stops at the model's end time and is discarded, fmi2Terminated is
+         * true and fmi2LastSuccessfulTime that time. */
+        if (end > currentCommunicationPoint) {
+            model_step(&inst->data, currentCommunicationPoint, end - currentCommunicationPoint);
+            inst->data.steps += 1;
+            inst->time = end;
+        }
+        inst->terminated = fmi2True;
+        say(inst, fmi2OK, "logEvents", "the model ends the simulation at t = %.17g", inst->time);
+        return fmi2Discard;
+    }
     model_step(&inst->data, currentCommunicationPoint, communicationStepSize);
     inst->data.steps += 1;
     inst->time = currentCommunicationPoint + communicationStepSize;
@@ -464,10 +482,11 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
-    (void)c;
-    (void)s;
-    (void)value;
-    return fmi2Discard;
+    Instance *inst = (Instance *)c;
+    if (inst == NULL || s != fmi2Terminated)
+        return fmi2Discard;
+    *value = inst->terminated;
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
