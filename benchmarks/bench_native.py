@@ -153,8 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     native_figures = {}
     with tempfile.TemporaryDirectory() as tmp:
-        # Every native figure before any Python FMU is loaded, so that the native ones run
-        # in a process pythonfmu has not touched (see test_benchmarks.py on a CI crash).
+        # Every native figure before any Python FMU is loaded: the native timings then
+        # share the process with no Python FMU's interpreter state or garbage.
         for scenario in args.scenarios:
             ssp = Path(tmp) / f"{scenario}.ssp"
             started = time.perf_counter()
