@@ -23,7 +23,8 @@ from collections.abc import Iterator
 
 from .errors import ArchiveError
 
-__all__ = ["extracted", "safe_extract", "check_entry_name", "CHUNK"]
+__all__ = ["extracted", "safe_extract", "check_entry_name", "write_entry", "plain_names",
+           "ZIP_DATE", "CHUNK"]
 
 MiB = 1024 * 1024
 
@@ -32,6 +33,10 @@ MiB = 1024 * 1024
 # and cannot expand into anything harmful
 _RATIO_MIN_SIZE = 1 * MiB
 CHUNK = 64 * 1024
+
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+"""The date of every entry we write: the earliest a zip can hold, so equal
+contents give equal archives whenever and wherever they are written."""
 
 
 def check_entry_name(name: str, archive: pathlib.Path) -> str:
@@ -321,3 +326,70 @@ def extracted(
     finally:
         # ignore_errors: a failed clean-up must not hide the body's error
         shutil.rmtree(folder, ignore_errors=True)
+
+
+def write_entry(
+    zf: zipfile.ZipFile,
+    entry: str,
+    content: bytes | os.PathLike[str],
+    *,
+    executable: bool = False,
+) -> None:
+    """Add a file to a zip being written, reproducibly.
+
+    The entry gets :data:`ZIP_DATE`, deflate compression and the mode
+    ``0o644`` (``0o755`` if `executable`), never the file's own date or
+    mode, so equal contents give byte-identical archives.
+
+    Parameters
+    ----------
+    zf : zipfile.ZipFile
+        Open for writing.
+    entry : str
+        The name in the archive (``resources/plant.fmu``).
+    content : bytes or os.PathLike
+        The bytes, or the file to copy them from (streamed in chunks).
+    executable : bool, optional
+        Mark the entry executable (shared libraries).
+    """
+    info = zipfile.ZipInfo(entry, date_time=ZIP_DATE)
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.external_attr = (stat.S_IFREG | (0o755 if executable else 0o644)) << 16
+    if isinstance(content, (bytes, bytearray)):
+        zf.writestr(info, bytes(content))
+        return
+    path = pathlib.Path(content)
+    info.file_size = path.stat().st_size  # lets zipfile pick zip64 if needed
+    with open(path, "rb") as src, zf.open(info, "w") as dst:
+        shutil.copyfileobj(src, dst, CHUNK)
+
+
+def plain_names(names: list[str], default: str = "component") -> list[str]:
+    """One plain, distinct file name stem per name, in order.
+
+    Characters other than ASCII letters, digits, ``_`` and ``-`` become
+    ``_``; a stem already taken (ignoring case, as Windows and macOS file
+    systems do) gets ``_2``, ``_3``, ... appended. For archive entries made
+    from user-given names (component names of an SSD).
+
+    Parameters
+    ----------
+    names : list of str
+        The names, e.g. the components of a system.
+    default : str, optional
+        The stem of a name with no character left.
+
+    Returns
+    -------
+    list of str
+        As many stems as `names`, pairwise distinct ignoring case.
+    """
+    stems: list[str] = []
+    for name in names:
+        base = "".join(c if c.isascii() and (c.isalnum() or c in "_-") else "_" for c in name)
+        stem, n = base or default, 1
+        while stem.lower() in (s.lower() for s in stems):
+            n += 1
+            stem = f"{base or default}_{n}"
+        stems.append(stem)
+    return stems

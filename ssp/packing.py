@@ -5,12 +5,10 @@ from __future__ import annotations
 import io
 import os
 import pathlib
-import shutil
-import stat
 import zipfile
 from collections.abc import Mapping
 
-from .archive import CHUNK, check_entry_name
+from .archive import check_entry_name, write_entry
 from .errors import ArchiveError, SystemDescriptionError
 from .output_files import open_output
 from .reader import read_ssd
@@ -27,7 +25,10 @@ def pack(
 
     The archive holds ``SystemStructure.ssd`` (the SSD's bytes
     unchanged), ``resources/<name>`` for each FMU, and the external
-    ``.ssv`` files the SSD references, at their relative paths.  It
+    ``.ssv`` files the SSD references, at their relative paths (the SSD
+    first, the others sorted by name), each with a fixed date and
+    mode (:func:`~ssp.archive.write_entry`): the same files give a
+    byte-identical archive wherever and whenever it is written.  It
     is written to a temporary file next to `output` and renamed, so
     a failure never leaves a partial archive behind; a device, FIFO or
     symbolic link is written through, never replaced
@@ -98,19 +99,9 @@ def pack(
     with open_output(output, binary=True) as f:
         buffer = f if f.seekable() else io.BytesIO()
         with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as zf:
-            _add(zf, "SystemStructure.ssd", ssd_path)
-            for entry, path in members.items():
-                _add(zf, entry, path)
+            write_entry(zf, "SystemStructure.ssd", ssd_path)
+            for entry in sorted(members):
+                write_entry(zf, entry, members[entry])
         if buffer is not f:
             f.write(buffer.getvalue())
     return output
-
-
-def _add(zf: zipfile.ZipFile, entry: str, path: pathlib.Path) -> None:
-    """Add a file with a fixed date, so equal inputs give equal zips."""
-    info = zipfile.ZipInfo(entry, date_time=(1980, 1, 1, 0, 0, 0))
-    info.compress_type = zipfile.ZIP_DEFLATED
-    info.external_attr = (stat.S_IFREG | 0o644) << 16
-    info.file_size = path.stat().st_size  # lets zipfile pick zip64 if needed
-    with open(path, "rb") as src, zf.open(info, "w") as dst:
-        shutil.copyfileobj(src, dst, CHUNK)

@@ -306,7 +306,7 @@ def test_pack_failure_leaves_no_half_archive(tmp_path, scenario, monkeypatch):
             raise OSError("disk full")
         zf.writestr(entry, path.read_bytes())
 
-    monkeypatch.setattr(packing, "_add", failing_add)
+    monkeypatch.setattr(packing, "write_entry", failing_add)
     with pytest.raises(OSError, match="disk full"):
         pack(ssd, fmus, output)
     assert output.read_bytes() == b"previous"
