@@ -15,6 +15,10 @@ the parameter values of one component,
   tables depend on (strings, the path's interval and closure) are fixed at
   export: they become constants, listed in the FMU's description. Every
   other parameter stays a parameter, with the component's value as start.
+
+The FMU is byte-reproducible: the same model, values, compiler and
+Python FMU interface give the same bytes, wherever and whenever it is
+written (no dates, no paths of the build folder, fixed zip entries).
 """
 from __future__ import annotations
 
@@ -22,6 +26,7 @@ import hashlib
 import math
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
 import uuid
@@ -38,8 +43,8 @@ from .. import registry
 from .codegen import ExportError, c_string
 from .components import Source, law_source, plant_source
 
-__all__ = ["ExportError", "export_fmu", "fixed_at_export", "compiler", "RUNTIME_DIR",
-           "GENERATION_TOOL"]
+__all__ = ["ExportError", "export_fmu", "fixed_at_export", "parameter_types", "compiler",
+           "RUNTIME_DIR", "GENERATION_TOOL"]
 
 RUNTIME_DIR = Path(__file__).resolve().parent / "runtime"
 HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
@@ -61,12 +66,33 @@ def fixed_at_export(name: str, type_name: str) -> bool:
     return type_name == "String" or name in _FIXED_NUMBERS
 
 
-def _python_description(model: str) -> ET.Element:
-    from ..build import ensure_built
+def _python_description(model: str, build_dir: Path | str | None = None) -> ET.Element:
+    from ..build import DEFAULT_BUILD_DIR, ensure_built
 
-    fmu = ensure_built([model])[model]
+    fmu = ensure_built([model], DEFAULT_BUILD_DIR if build_dir is None else build_dir)[model]
     with zipfile.ZipFile(fmu) as archive:
         return ET.fromstring(archive.read("modelDescription.xml"))
+
+
+def parameter_types(model: str, build_dir: Path | str | None = None) -> dict[str, str]:
+    """The parameters :func:`export_fmu` takes for ``model``: name -> FMI type.
+
+    Those of the Python FMU, whose interface the native one copies: a
+    native FMU holds the ones fixed at export as constants, so its own
+    ``causality="parameter"`` variables are not all of them.
+
+    Parameters
+    ----------
+    model : str
+        A model of the registry.
+    build_dir : path, optional
+        Where the Python FMU is built on demand (default: the build cache).
+    """
+    return _parameters(_variables(_python_description(model, build_dir)))
+
+
+def _parameters(variables: list[dict[str, Any]]) -> dict[str, str]:
+    return {v["name"]: v["type"] for v in variables if v["causality"] == "parameter"}
 
 
 def _typed(type_name: str, value: Any) -> Any:
@@ -164,6 +190,9 @@ def _native_description(root: ET.Element, variables: list[dict[str, Any]],
     root.set("description", description)
     root.set("guid", guid)
     root.set("generationTool", GENERATION_TOOL)
+    # The Python FMU's build time is not this FMU's, and a date would make
+    # two exports of the same law differ (the attribute is optional).
+    root.attrib.pop("generationDateAndTime", None)
     cosim = root.find("CoSimulation")
     for key in list(cosim.attrib):
         if key not in ("modelIdentifier",):
@@ -196,7 +225,7 @@ def _source(entry: registry.FmuEntry, params: Mapping[str, Any],
 
 
 def export_fmu(model: str, values: Mapping[str, Any], output: Path | str,
-               cc: str | None = None) -> Path:
+               cc: str | None = None, build_dir: Path | str | None = None) -> Path:
     """Write the native FMU of ``model`` for parameter ``values`` to ``output``.
 
     Parameters
@@ -210,6 +239,9 @@ def export_fmu(model: str, values: Mapping[str, Any], output: Path | str,
         The ``.fmu`` to write.
     cc : str, optional
         The C compiler (default: :func:`compiler`).
+    build_dir : path, optional
+        Where the Python FMU (the interface's template) is built on demand
+        (default: the build cache).
 
     Returns
     -------
@@ -229,10 +261,10 @@ def export_fmu(model: str, values: Mapping[str, Any], output: Path | str,
     cc = cc or compiler()
     if cc is None:
         raise ExportError("no C compiler (cc, gcc or $CC) to build the native FMU")
-    root = _python_description(model)
+    root = _python_description(model, build_dir)
     variables = _variables(root)
     vr = {v["name"]: v["vr"] for v in variables}
-    types = {v["name"]: v["type"] for v in variables if v["causality"] == "parameter"}
+    types = _parameters(variables)
     unknown = sorted(set(values) - set(types))
     if unknown:
         raise ExportError(f"{model}: unknown parameter {unknown[0]!r}")
@@ -261,9 +293,11 @@ def export_fmu(model: str, values: Mapping[str, Any], output: Path | str,
             shutil.copy(RUNTIME_DIR / name, sources / name)
         binary = stage / "binaries" / fmpy.platform / f"{model}{fmpy.sharedLibraryExtension}"
         binary.parent.mkdir(parents=True)
-        command = [cc, *_CFLAGS, "-I", str(HEADERS), "-I", str(sources),
-                   str(sources / "model.c"), "-o", str(binary), "-lm"]
-        done = subprocess.run(command, capture_output=True, text=True)
+        # Run in the stage with relative names: no path of the temporary
+        # folder can reach the library.
+        command = [cc, *_CFLAGS, "-I", str(HEADERS), "-I", "sources", "sources/model.c",
+                   "-o", binary.relative_to(stage).as_posix(), "-lm"]
+        done = subprocess.run(command, capture_output=True, text=True, cwd=stage)
         if done.returncode != 0:
             first = next((line for line in done.stderr.splitlines() if "error" in line),
                          done.stderr.strip().splitlines()[0] if done.stderr.strip() else "")
@@ -274,9 +308,22 @@ def export_fmu(model: str, values: Mapping[str, Any], output: Path | str,
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
             for path in sorted(stage.rglob("*")):
                 if path.is_file():
-                    archive.write(path, path.relative_to(stage).as_posix())
+                    _write_entry(archive, path.relative_to(stage).as_posix(),
+                                 path.read_bytes(), executable=path == binary)
         partial.replace(output)
     return output
+
+
+def _write_entry(archive: zipfile.ZipFile, entry: str, data: bytes, executable: bool) -> None:
+    """An entry with a fixed date and mode: equal contents, equal FMUs.
+
+    As ``ssp.archive.write_entry`` writes the archives of the SSP layer,
+    which this layer does not import.
+    """
+    info = zipfile.ZipInfo(entry, date_time=(1980, 1, 1, 0, 0, 0))
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.external_attr = (stat.S_IFREG | (0o755 if executable else 0o644)) << 16
+    archive.writestr(info, data)
 
 
 def _shared_runtime(runtime: list[str]) -> list[str]:
