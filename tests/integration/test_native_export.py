@@ -136,7 +136,7 @@ def car_loop(exported, tmp_path_factory) -> dict[str, c_host.UnpackedFmu]:
     unpacked = {}
     for component, model in (("plant", "Car"), ("controller", "CarTFL")):
         fmu = folder / f"{model}.fmu"
-        fmu.write_bytes(members[f"resources/{model}.fmu"])
+        fmu.write_bytes(members[f"resources/{component}.fmu"])
         unpacked[component] = c_host.unpack(fmu, folder, component)
     return unpacked
 
@@ -323,7 +323,7 @@ def test_native_gains_are_refused_beyond_the_fastest_pole_as_in_python(
         return [s for s in statuses if s >= fmi2Error]
 
     native = next(p for p in _unpack_fmus(exported[scenario], tmp_path)
-                  if p.name == f"{model}.fmu")
+                  if p.name == "controller.fmu")
     for fmu in (native, fmu_dir / f"{model}.fmu"):
         assert errors(fmu, within) == [], fmu
         assert errors(fmu, fast) != [], fmu
