@@ -209,28 +209,37 @@ def _cmd_pack(args: argparse.Namespace) -> int:
 
 def _cmd_export(args: argparse.Namespace) -> int:
     from .export import ExportError, export_system
-    if str(args.output) == "-":
+    output = args.output
+    if str(output) == "-":
         raise UsageError("export --output -: an archive is not written to standard output; "
                          "give a file name")
-    check_output(args.output)
+    # Refused before any FMU is built: the wrong kind of file under the asked-for name.
+    suffix = output.suffix.lower()
+    if args.container and suffix == ".ssp":
+        raise UsageError(f"export --container --output {str(output)!r}: the container is one "
+                         "FMU, not an SSP archive; name it .fmu (or drop --container)")
+    if not args.container and suffix == ".fmu":
+        raise UsageError(f"export --output {str(output)!r}: without --container the export is "
+                         "an SSP archive, not an FMU; name it .ssp (or add --container)")
+    if args.step_size is not None and not args.container:
+        raise UsageError("export --step-size: only the container (--container) has an internal "
+                         "step; an .ssp is stepped by whatever runs it")
     overrides = _parse_set(args.set or [])
     try:
         if not args.container:
-            report = export_system(args.target, args.output, overrides, args.build_dir)
-        else:  # the native SSP first, then its loop as one container FMU
-            import tempfile
-
-            from .container import build_container
-            with tempfile.TemporaryDirectory(prefix="pathfollow-container-") as tmp:
-                ssp = Path(tmp) / "native.ssp"
-                report = export_system(args.target, ssp, overrides, args.build_dir)
-                report.output = build_container(ssp, args.output, step_size=args.step_size,
-                                                build_dir=args.build_dir)
+            check_output(output)
+            report = export_system(args.target, output, overrides, args.build_dir)
+        else:
+            from .container import export_container
+            step = 0.01 if args.step_size is None else args.step_size
+            report = export_container(args.target, output, step_size=step, overrides=overrides,
+                                      build_dir=args.build_dir, what="--step-size")
     except ExportError as error:
         raise UsageError(str(error)) from None
     for component, seconds in report.seconds.items():
         fixed = ", ".join(report.fixed[component]) or "none"
-        print(f"{component}: native FMU in {seconds:.2f} s (fixed at export: {fixed})")
+        print(f"{component}: native FMU {report.resources[component]} in {seconds:.2f} s "
+              f"(fixed at export: {fixed})")
     print(f"wrote {report.output}")
     return 0
 
@@ -458,8 +467,9 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--container", action="store_true",
                         help="write the closed loop as one container FMU (.fmu) instead of "
                              "an .ssp, for tools that cannot read SSP")
-    export.add_argument("--step-size", type=float, default=0.01, metavar="H",
-                        help="the container's internal step (default 0.01 s)")
+    export.add_argument("--step-size", type=float, default=None, metavar="H",
+                        help="with --container: its internal step, dividing the system's "
+                             "DefaultExperiment (default 0.01 s)")
     export.add_argument("--output", type=Path, required=True,
                         help="the .ssp (or, with --container, the .fmu) to write")
     export.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,

@@ -17,6 +17,8 @@ Stepping
     stepSize`` of the FMU). A ``doStep`` of the importer must last a whole
     multiple of ``h`` (another length is fmi2Error) and start where the last
     one ended (``t0 + n h``; a time accumulated as ``t += h`` is accepted).
+    So ``h`` must divide the system's default experiment, or an importer
+    could not reach its stop time (:func:`check_step_size` refuses it).
     Each internal step first steps *every* component from ``t`` to ``t + h``
     with the inputs it holds (a Jacobi step), then copies the connections
     one after the other in the order of the configuration. The coupling
@@ -70,7 +72,6 @@ import math
 import os
 import re
 import shutil
-import stat
 import tempfile
 import uuid
 import zipfile
@@ -84,13 +85,15 @@ from lxml import etree
 from . import __version__
 from .fmus.build import DEFAULT_BUILD_DIR
 from .scenarios import Target, component_parameters, open_target, preflight
-from .ssp.archive import CHUNK, safe_extract
+from .ssp.archive import plain_names, safe_extract, write_entry
+from .ssp.description import DefaultExperiment
 from .ssp.errors import SystemDescriptionError
 from .ssp.ordering import dependency_order, has_feedthrough
 from .ssp.output_files import check_output, open_output
 from .ssp.start_values import convert_value
 
-__all__ = ["ContainerError", "build_container", "container_binaries", "MODEL_IDENTIFIER"]
+__all__ = ["ContainerError", "build_container", "export_container", "check_step_size",
+           "container_binaries", "MODEL_IDENTIFIER"]
 
 MODEL_IDENTIFIER = "container_fmu"
 """The container's ``modelIdentifier``: the name of fmpy's shared library."""
@@ -184,19 +187,6 @@ def _binary_platforms(fmu: Path, identifier: str) -> set[str]:
             if f"binaries/{p}/{identifier}{suffix}" in names}
 
 
-def _folder_names(names: list[str]) -> list[str]:
-    """A distinct plain folder name under ``resources/`` per component."""
-    folders: list[str] = []
-    for name in names:
-        base = "".join(c if c.isascii() and (c.isalnum() or c in "_-") else "_" for c in name)
-        folder, n = base or "component", 1
-        while folder.lower() in (f.lower() for f in folders):
-            n += 1
-            folder = f"{base}_{n}"
-        folders.append(folder)
-    return folders
-
-
 def _plan(target: Target, overrides: Mapping[tuple[str, str], Any],
           parameter_set: str | None) -> tuple[list[_Component], list[_Variable], list[dict]]:
     """The container's components, variables and connections (JSON form)."""
@@ -210,7 +200,7 @@ def _plan(target: Target, overrides: Mapping[tuple[str, str], Any],
     if not names:
         raise refuse("the system has no components: nothing to put in a container")
     components = []
-    for component, folder in zip(system.components, _folder_names(names)):
+    for component, folder in zip(system.components, plain_names(names)):
         fmu = target.fmus[component.name]
         md = read_model_description(str(fmu), validate=False)
         if md.fmiVersion != "2.0":
@@ -342,21 +332,90 @@ def _model_description(system_name: str, description: str, guid: str, step_size:
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
-def _add_file(zf: zipfile.ZipFile, entry: str, path: Path) -> None:
-    """Add a file with a fixed date, so equal inputs give equal archives."""
-    info = zipfile.ZipInfo(entry, date_time=(1980, 1, 1, 0, 0, 0))
-    info.compress_type = zipfile.ZIP_DEFLATED
-    info.external_attr = (stat.S_IFREG | 0o644) << 16
-    info.file_size = path.stat().st_size
-    with open(path, "rb") as src, zf.open(info, "w") as dst:
-        shutil.copyfileobj(src, dst, CHUNK)
+def check_step_size(step_size: Any, experiment: DefaultExperiment | None = None,
+                    file: Path | None = None, what: str = "step size") -> None:
+    """Refuse an internal step the container (or our master) could not run with.
+
+    Positive and finite; with the system's default experiment also what
+    our master needs of that run (:func:`~pathfollow.ssp.master.time_grid`:
+    not too many steps, longer than the time resolution there) and a whole
+    number of steps in it, as the container's steps all last ``h`` (an
+    importer stepping by ``h`` would otherwise stop short of the stop time).
+
+    Parameters
+    ----------
+    step_size : float
+        The internal step ``h`` [s].
+    experiment : DefaultExperiment, optional
+        The system's; without a stop time only the first check applies.
+    file : path, optional
+        The system's file, named in the message.
+    what : str
+        How the message names the step (``--step-size`` in the CLI).
+
+    Raises
+    ------
+    ContainerError
+        One line naming the step, its value and the reason.
+    """
+    if isinstance(step_size, bool) or not isinstance(step_size, (int, float)) \
+            or not (math.isfinite(step_size) and step_size > 0):
+        raise ContainerError(f"{what} must be positive and finite, not {step_size!r}")
+    if experiment is None or experiment.stop_time is None:
+        return
+    from .ssp.master import time_grid
+
+    start, stop = float(experiment.start_time), float(experiment.stop_time)
+    where = f"the DefaultExperiment, {start:g} to {stop:g} s"
+    try:
+        time_grid(start, stop, float(step_size))
+    except SystemDescriptionError as error:
+        raise ContainerError(f"{what} {step_size!r}: {error.reason} ({where})",
+                             file=file) from None
+    steps = (stop - start) / step_size
+    if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
+        raise ContainerError(f"{what} {step_size!r} does not divide {where} ({steps:.6g} "
+                             "steps): the container's steps all last the step size, so it "
+                             "could not end at the stop time", file=file)
 
 
-def _add_bytes(zf: zipfile.ZipFile, entry: str, data: bytes) -> None:
-    info = zipfile.ZipInfo(entry, date_time=(1980, 1, 1, 0, 0, 0))
-    info.compress_type = zipfile.ZIP_DEFLATED
-    info.external_attr = (stat.S_IFREG | 0o644) << 16
-    zf.writestr(info, data)
+def export_container(target: str | os.PathLike[str], output: str | os.PathLike[str], *,
+                     step_size: float = 0.01,
+                     overrides: Mapping[tuple[str, str], Any] | None = None,
+                     build_dir: str | os.PathLike[str] = DEFAULT_BUILD_DIR,
+                     what: str = "step size") -> Any:
+    """``pathfollow export --container``: the native FMUs of ``target`` as one FMU.
+
+    The step size and the destination are checked first, then the
+    target's default experiment (:func:`check_step_size`), all before the
+    native FMUs are built; then the system is exported natively
+    (:func:`~pathfollow.export.export_system`) and its loop put in a
+    container (:func:`build_container`).
+
+    Parameters
+    ----------
+    target, output, step_size, overrides, build_dir
+        As for :func:`build_container` (``overrides`` are exported with).
+    what : str
+        How messages name the step size.
+
+    Returns
+    -------
+    ExportReport
+        Of the native export, its ``output`` the container.
+    """
+    from .export import export_system
+
+    output = Path(output)
+    check_step_size(step_size, what=what)
+    check_output(output)
+    with open_target(str(target), build_dir) as opened:
+        check_step_size(step_size, opened.system.default_experiment, opened.system.file, what)
+    with tempfile.TemporaryDirectory(prefix="pathfollow-container-") as tmp:
+        ssp = Path(tmp) / "native.ssp"
+        report = export_system(str(target), ssp, overrides, build_dir)
+        report.output = build_container(ssp, output, step_size=step_size, build_dir=build_dir)
+    return report
 
 
 def build_container(target: str | os.PathLike[str], output: str | os.PathLike[str], *,
@@ -377,7 +436,8 @@ def build_container(target: str | os.PathLike[str], output: str | os.PathLike[st
         The container's fixed internal step ``h`` [s], the step at which its
         components exchange values (``pathfollow run``'s ``--step-size``,
         default 0.01). The importer's communication step must be a whole
-        multiple of it; it is the FMU's ``DefaultExperiment/stepSize``.
+        multiple of it; it is the FMU's ``DefaultExperiment/stepSize``, and
+        must divide the system's default experiment (:func:`check_step_size`).
     parameter_set : str, optional
         Apply only the SSD's bindings of this parameter set (all when None).
     overrides : mapping, optional
@@ -398,7 +458,7 @@ def build_container(target: str | os.PathLike[str], output: str | os.PathLike[st
         system the container cannot hold: a component that is not an FMI 2.0
         co-simulation FMU, a connection to the system's own connectors, no
         output to expose, no platform on which every component and fmpy's
-        container have a binary, a step size that is not positive and finite.
+        container have a binary, a step size :func:`check_step_size` refuses.
     SystemDescriptionError, ArchiveError, ParameterError, PathError, ...
         What ``pathfollow run`` refuses the same target with (bad SSD or
         archive, bad parameter values, an algebraic loop).
@@ -406,13 +466,12 @@ def build_container(target: str | os.PathLike[str], output: str | os.PathLike[st
         When ``output`` cannot be written.
     """
     output = Path(output)
-    if not (isinstance(step_size, (int, float)) and math.isfinite(step_size)
-            and step_size > 0):
-        raise ContainerError(f"step size must be positive and finite, not {step_size!r}")
+    check_step_size(step_size)
     check_output(output)  # before any work: a bad destination costs nothing
     binaries = container_binaries()
     overrides = dict(overrides or {})
     with open_target(str(target), build_dir) as opened:
+        check_step_size(step_size, opened.system.default_experiment, opened.system.file)
         preflight(opened, overrides, parameter_set)  # validation and our laws' parameters
         components, variables, connections = _plan(opened, overrides, parameter_set)
         platforms = set(binaries)
@@ -462,18 +521,18 @@ def build_container(target: str | os.PathLike[str], output: str | os.PathLike[st
             with open_output(output, binary=True) as f:
                 buffer = f if f.seekable() else io.BytesIO()
                 with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as zf:
-                    _add_bytes(zf, "modelDescription.xml", md)
+                    write_entry(zf, "modelDescription.xml", md)
                     for platform in sorted(platforms):
                         library = binaries[platform]
-                        _add_file(zf, f"binaries/{platform}/{library.name}", library)
-                    _add_bytes(zf, "resources/container.json",
-                               json.dumps(config, indent=2).encode())
+                        write_entry(zf, f"binaries/{platform}/{library.name}", library)
+                    write_entry(zf, "resources/container.json",
+                                json.dumps(config, indent=2).encode())
                     for c in components:
                         root = stage / c.folder
                         for path in sorted(root.rglob("*")):
                             if path.is_file():
                                 rel = path.relative_to(root).as_posix()
-                                _add_file(zf, f"resources/{c.folder}/{rel}", path)
+                                write_entry(zf, f"resources/{c.folder}/{rel}", path)
                 if buffer is not f:
                     f.write(buffer.getvalue())
         finally:

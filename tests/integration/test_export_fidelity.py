@@ -9,6 +9,8 @@
 * The archives are byte-reproducible: two exports of one scenario into
   different folders (and from different builds of the Python FMUs) are the
   same bytes, for the native ``.ssp``, ``pathfollow pack`` and the container.
+* An output name of the wrong kind, or a step size the container cannot run
+  with, is refused in one line, exit 2, before any native FMU is built.
 """
 from __future__ import annotations
 
@@ -255,3 +257,56 @@ def test_external_parameter_files_are_refused(fmu_dir, tmp_path, capsys, monkeyp
     status, err = export(capsys, str(ssd), "--output", str(tmp_path / "x.ssp"), fmu_dir=fmu_dir)
     assert status == 2 and len(err.strip().splitlines()) == 1
     assert built == [] and not (tmp_path / "x.ssp").exists()
+
+
+def test_a_set_input_is_refused_not_dropped(fmu_dir, tmp_path, capsys):
+    """An export has parameter values only: a free input's --set value would vanish."""
+    ssd = tmp_path / "free_input.ssd"
+    ssd.write_text("".join(line for line in OBSERVER.read_text().splitlines(keepends=True)
+                           if 'endElement="observer" endConnector="theta"' not in line))
+    overrides = ("--set", "observer.theta=0.5")
+    with open_target(str(ssd), fmu_dir) as opened:  # our master takes it
+        result = simulate(opened.system, opened.fmus,
+                          RunOptions(stop_time=0.1, overrides={("observer", "theta"): "0.5"}))
+    assert result.error is None
+    status, err = export(capsys, str(ssd), *overrides, "--output", str(tmp_path / "x.ssp"),
+                         fmu_dir=fmu_dir)
+    assert status == 2 and len(err.strip().splitlines()) == 1 and "observer.theta" in err
+    assert not (tmp_path / "x.ssp").exists()
+
+
+# -- refusals before anything is built ---------------------------------------------------
+
+REFUSED = {
+    "container into .ssp": (["--container"], "x.ssp", "--container"),
+    "ssp into .fmu": ([], "x.fmu", "x.fmu"),
+    "step size without --container": (["--step-size", "0.02"], "x.ssp", "--step-size"),
+    "step size nan": (["--container", "--step-size", "nan"], "x.fmu", "--step-size"),
+    "step size inf": (["--container", "--step-size", "inf"], "x.fmu", "--step-size"),
+    "step size zero": (["--container", "--step-size", "0"], "x.fmu", "--step-size"),
+    "step size negative": (["--container", "--step-size=-0.01"], "x.fmu", "--step-size"),
+    # 20 s / 0.03 s is not a whole number of steps: the container could not reach 20 s
+    "step size not dividing": (["--container", "--step-size", "0.03"], "x.fmu", "--step-size"),
+    # more steps over the 20 s than our master runs
+    "step size too small": (["--container", "--step-size", "1e-9"], "x.fmu", "--step-size"),
+}
+
+
+@pytest.mark.parametrize("case", REFUSED)
+def test_refused_in_one_line_before_any_build(case, fmu_dir, tmp_path, capsys, monkeypatch):
+    options, name, named = REFUSED[case]
+    built = []
+    monkeypatch.setattr(export_module, "export_fmu", lambda *a, **k: built.append(a))
+    status, err = export(capsys, "unicycle_tfl_circle", *options, "--output",
+                         str(tmp_path / name), fmu_dir=fmu_dir)
+    assert status == 2
+    assert len(err.strip().splitlines()) == 1 and named in err
+    assert built == [] and list(tmp_path.iterdir()) == []
+
+
+def test_a_step_size_dividing_the_experiment_is_the_containers(fmu_dir, tmp_path, capsys):
+    loop = tmp_path / "loop.fmu"
+    status, err = export(capsys, "unicycle_tfl_circle", "--container", "--step-size", "0.02",
+                         "--output", str(loop), fmu_dir=fmu_dir)
+    assert status == 0, err
+    assert read_model_description(str(loop)).defaultExperiment.stepSize == "0.02"
