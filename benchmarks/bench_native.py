@@ -175,4 +175,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    end_process(main() or 0)  # past pythonfmu's rare abort at interpreter teardown
+    end_process(main() or 0)  # past pythonfmu's heap corruption at exit (end_process)

@@ -88,4 +88,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    end_process(main() or 0)  # past pythonfmu's rare abort at interpreter teardown
+    end_process(main() or 0)  # past pythonfmu's heap corruption at exit (end_process)

@@ -96,4 +96,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    end_process(main())  # past pythonfmu's rare abort at interpreter teardown
+    end_process(main())  # past pythonfmu's heap corruption at exit (end_process)

@@ -579,11 +579,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 def end_process(status: int) -> None:
     """Flush the standard streams and end the process at once with ``status``.
 
-    Skips the interpreter's teardown: pythonfmu's native library has been
-    seen (rarely, after a session with many FMUs) to abort with a corrupted
-    heap while Python finalizes, which would turn a clean exit status into
-    SIGABRT after the results were written. Everything must be written
-    before this is called.
+    Skips the exit handlers, because pythonfmu 0.7 corrupts the heap in
+    them in every process that ran a Python FMU: its library releases its
+    ``std::shared_ptr<PyState>`` in the C++ static destructor and again in
+    its destructor function ``finalizePythonInterpreter``, which decrements
+    a count inside the freed block. glibc then aborts ("corrupted
+    double-linked list") when it happens to check that chunk, rarely,
+    turning a clean exit status into SIGABRT after the results were
+    written. ``tests/integration/test_pythonfmu_teardown.py`` shows it.
+    Everything must be written before this is called.
     """
     for stream in (sys.stdout, sys.stderr):
         try:

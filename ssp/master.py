@@ -355,9 +355,9 @@ class Instance:
                 self.slave.terminate()
             except FMICallException:
                 pass  # already failed; freeing is what matters now
-            # Free the instance but keep the shared library loaded: unloading
-            # pythonfmu's library while the interpreter still holds objects
-            # it created corrupts the heap at exit (seen after a Discard).
+            # The library stays loaded for a ReusableSimulation's next run;
+            # pythonfmu's could not be unloaded anyway (its C++ unique
+            # symbols make the loader mark it NODELETE).
             self.slave.fmi2FreeInstance(self.slave.component)
             self.instantiated = False
 

@@ -28,11 +28,11 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 def pytest_unconfigure(config: pytest.Config) -> None:
     """End the process with pytest's status once everything is reported.
 
-    pythonfmu's native library has been seen to abort the interpreter's
-    teardown ("corrupted double-linked list") after a session that loaded
-    many FMUs, which would turn a passing run into SIGABRT after its summary
-    was printed (the `pathfollow` command ends the same way, for the same
-    reason, :func:`pathfollow.cli.end_process`). Everything is written by now.
+    Past the exit handlers, in which pythonfmu 0.7 corrupts the heap of a
+    process that ran a Python FMU and glibc may then abort ("corrupted
+    double-linked list"), turning a passing run into SIGABRT after its
+    summary: :func:`pathfollow.cli.end_process` says why and
+    ``tests/integration/test_pythonfmu_teardown.py`` shows it.
     """
     if _EXIT_STATUS:
         end_process(_EXIT_STATUS[-1])

@@ -90,4 +90,7 @@ def main(case: str, *paths: str) -> None:
 
 
 if __name__ == "__main__":
+    from pathfollow.cli import end_process
+
     main(*sys.argv[1:])
+    end_process(0)  # past pythonfmu 0.7's heap corruption at exit (test_pythonfmu_teardown)

@@ -80,9 +80,7 @@ class Instance:
 
     def free(self) -> None:
         self.slave.terminate()
-        # keep pythonfmu's library loaded (as our master does): unloading it
-        # under the interpreter's feet corrupts the heap at exit
-        self.slave.fmi2FreeInstance(self.slave.component)
+        self.slave.fmi2FreeInstance(self.slave.component)  # as our master frees them
 
 
 @pytest.fixture

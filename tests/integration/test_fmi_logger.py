@@ -72,7 +72,7 @@ def test_a_native_controller_warns_from_the_circles_centre_after_a_native_run(tm
     export_system("unicycle_tfl_circle", ssp)
     controller = tmp_path / "UnicycleTFL.fmu"
     with zipfile.ZipFile(ssp) as archive:
-        controller.write_bytes(archive.read("resources/UnicycleTFL.fmu"))
+        controller.write_bytes(archive.read("resources/controller.fmu"))
     _survives("native", ssp, controller)
 
 
