@@ -44,6 +44,8 @@ _SET_OPTION = {"Real": "--set", "Integer": "--set-integer", "Enumeration": "--se
 _CHECK = re.compile(r"CHECK (\S+) status=(-?\d+) ok=([01])")
 _SKIP = re.compile(r"SKIP (\S+) (\S+)")
 _MAPS = re.compile(r"MAPS lines=(\d+) python=(\d+) fmu=(\d+)")
+_STATE = re.compile(r"STATE (\S+) reached=([01])(?: at=(\S+) status=(-?\d+))?")
+_CELL = re.compile(r"CELL (\S+) (\S+) status=(-?\d+) then=(\S+) logged=(-?\d+)")
 _LOG = re.compile(r"LOG (\S+) (-?\d+) (\S+) ?(.*)")
 
 
@@ -385,7 +387,8 @@ def lifecycle_args(fmu: UnpackedFmu, input_name: str | None, parameter_name: str
                    parameter_values: tuple[float, float] | None = None,
                    input_value: float | None = None, parameters: Mapping[str, Any] | None = None,
                    outputs: Sequence[str] | None = None, steps: int = 3,
-                   step_size: float = 0.1, maps: bool = False) -> list[str]:
+                   step_size: float = 0.1, invalid: tuple[str, float] | None = None,
+                   maps: bool = False) -> list[str]:
     """The host's ``lifecycle`` arguments (see :func:`run_lifecycle`)."""
     parameter = fmu.variable(parameter_name)
     if parameter.type != "Real":
@@ -398,6 +401,22 @@ def lifecycle_args(fmu: UnpackedFmu, input_name: str | None, parameter_name: str
         args += _setting(fmu, name, value)
     p1, p2 = (repr(float(p)) for p in parameter_values)
     args += ["--parameter", f"{fmu.ref(parameter_name)}={p1},{p2}"]
+    args += _probe_args(fmu, input_name, input_value, outputs)
+    args += ["--steps", str(steps), "--step", repr(float(step_size))]
+    if invalid is not None:
+        name, value = invalid
+        if fmu.variable(name).type != "Real":
+            raise ValueError(f"{fmu.name}.{name}: the invalid parameter must be Real")
+        args += ["--invalid", f"{fmu.ref(name)}={float(value)!r}"]
+    if maps:
+        args.append("--maps")
+    return args
+
+
+def _probe_args(fmu: UnpackedFmu, input_name: str | None, input_value: float | None,
+                outputs: Sequence[str] | None) -> list[str]:
+    """``--input`` (start + 0.5 by default), ``--output`` (all by default), ``--bad-vr``."""
+    args = []
     if input_name is not None:
         variable = fmu.variable(input_name)
         if variable.type != "Real" or variable.causality != "input":
@@ -407,18 +426,15 @@ def lifecycle_args(fmu: UnpackedFmu, input_name: str | None, parameter_name: str
         args += ["--input", f"{fmu.ref(input_name)}={float(input_value)!r}"]
     for name in outputs if outputs is not None else fmu.names("output"):
         args += ["--output", fmu.ref(name)]
-    args += ["--bad-vr", str(fmu.unknown_vr()), "--steps", str(steps),
-             "--step", repr(float(step_size))]
-    if maps:
-        args.append("--maps")
-    return args
+    return args + ["--bad-vr", str(fmu.unknown_vr())]
 
 
 def run_lifecycle(host: Path, fmu: UnpackedFmu, input_name: str | None, parameter_name: str,
                   *, parameter_values: tuple[float, float] | None = None,
                   input_value: float | None = None, parameters: Mapping[str, Any] | None = None,
                   outputs: Sequence[str] | None = None, steps: int = 3,
-                  step_size: float = 0.1, maps: bool = False) -> LifecycleResult:
+                  step_size: float = 0.1, invalid: tuple[str, float] | None = None,
+                  maps: bool = False) -> LifecycleResult:
     """Run the host's lifecycle checks on one FMU.
 
     Parameters
@@ -443,6 +459,11 @@ def run_lifecycle(host: Path, fmu: UnpackedFmu, input_name: str | None, paramete
         The Real outputs compared; by default all of them.
     steps, step_size : int, float
         The steps of each run (N) and their size (H).
+    invalid : (str, float), optional
+        A Real parameter and a value of it that the FMU must refuse: an
+        initialization with it then fails at ``fmi2ExitInitializationMode``
+        with fmi2Error, and the instance reset runs as a fresh one (the
+        ``invalid_`` checks).
     maps : bool
         Ask for the ``/proc/self/maps`` report.
 
@@ -458,7 +479,7 @@ def run_lifecycle(host: Path, fmu: UnpackedFmu, input_name: str | None, paramete
     """
     args = lifecycle_args(fmu, input_name, parameter_name, parameter_values=parameter_values,
                           input_value=input_value, parameters=parameters, outputs=outputs,
-                          steps=steps, step_size=step_size, maps=maps)
+                          steps=steps, step_size=step_size, invalid=invalid, maps=maps)
     done = run_host(host, args)
     if done.returncode in (EXIT_USAGE, EXIT_LOAD):
         raise HostError(f"the C host exited {done.returncode}:\n{done.stderr}", done)
@@ -473,3 +494,101 @@ def run_lifecycle(host: Path, fmu: UnpackedFmu, input_name: str | None, paramete
                         f"{done.stderr}", done)
     return LifecycleResult(checks, skipped, done.returncode, _maps(done.stdout),
                            done.stdout, done.stderr)
+
+
+STATES = ("instantiated", "initializationMode", "stepComplete", "stepFailed", "terminated",
+          "error")
+"""The FMI 2.0 co-simulation states the host's ``matrix`` brings an FMU to, in its order."""
+
+
+class Cell(NamedTuple):
+    """One call of the matrix: the fmi2Status it returned, the state it left the FMU in and
+    the worst status of what the FMU logged in it (-1: nothing)."""
+
+    status: int
+    then: str  # a name of STATES, or "unknown"
+    logged: int
+
+
+@dataclass
+class MatrixResult:
+    """What :func:`run_matrix` got from the host.
+
+    Attributes
+    ----------
+    cells : dict
+        ``(state, function)`` -> :class:`Cell`, for every state reached and
+        every function the host calls (``"fmi2DoStep"``, ...).
+    unreached : dict
+        State -> ``(function, status)``: the call that went otherwise on the
+        way there (``("fmi2ExitInitializationMode", 3)`` for parameters the
+        FMU refuses).
+    returncode : int
+        0, or 1 when the FMU returned fmi2Fatal (the matrix ends there).
+    stdout, stderr : str
+        The host's output (the FMUs' log on stderr).
+    """
+
+    cells: dict[tuple[str, str], Cell]
+    unreached: dict[str, tuple[str, int]]
+    returncode: int
+    stdout: str
+    stderr: str
+
+    def functions(self) -> list[str]:
+        """The functions called, in the host's order."""
+        return list(dict.fromkeys(function for _, function in self.cells))
+
+
+def run_matrix(host: Path, fmu: UnpackedFmu, input_name: str, *,
+               input_value: float | None = None, parameters: Mapping[str, Any] | None = None,
+               outputs: Sequence[str] | None = None, step_size: float = 0.1,
+               timeout: float = 300.0) -> MatrixResult:
+    """Call every FMI function in every state of the co-simulation state machine.
+
+    Parameters
+    ----------
+    host : Path
+        The executable of :func:`build_host`.
+    fmu : UnpackedFmu
+        The FMU.
+    input_name : str
+        A Real input: ``input_value`` (start + 0.5 by default) before the
+        initialization ends and in ``fmi2SetReal``, NaN for the step that
+        brings the FMU to stepFailed.
+    parameters : mapping
+        Variable name -> value, set before ``fmi2EnterInitializationMode``
+        (parameters the FMU refuses leave the states after initialization
+        unreached).
+    outputs : sequence of str, optional
+        The Real outputs ``fmi2GetReal`` reads; by default all of them.
+    step_size : float
+        The step of ``fmi2DoStep``.
+
+    Returns
+    -------
+    MatrixResult
+
+    Raises
+    ------
+    HostError
+        For a usage or load error (exit 2 or 3), or output without cells.
+    """
+    args = ["matrix", *fmu.fmu_args()]
+    for name, value in (parameters or {}).items():
+        args += _setting(fmu, name, value)
+    args += _probe_args(fmu, input_name, input_value, outputs)
+    args += ["--step", repr(float(step_size))]
+    done = run_host(host, args, timeout=timeout)
+    if done.returncode in (EXIT_USAGE, EXIT_LOAD):
+        raise HostError(f"the C host exited {done.returncode}:\n{done.stderr}", done)
+    cells, unreached = {}, {}
+    for line in done.stdout.splitlines():
+        if m := _CELL.fullmatch(line):
+            cells[m[1], m[2]] = Cell(int(m[3]), m[4], int(m[5]))
+        elif (m := _STATE.fullmatch(line)) and m[2] == "0":
+            unreached[m[1]] = (m[3], int(m[4]))
+    if not cells:
+        raise HostError(f"the C host printed no cells (exit {done.returncode}):\n"
+                        f"{done.stderr}", done)
+    return MatrixResult(cells, unreached, done.returncode, done.stdout, done.stderr)

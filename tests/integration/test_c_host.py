@@ -35,14 +35,15 @@ SSD = Path(__file__).resolve().parents[1] / "data" / "ssd" / "counter_gain.ssd"
 PARAMETERS = {"counter.start_count": 3, "counter.slope": 0.25, "gain.k": 2.0}
 REFUSED = (DISCARD, ERROR)
 
-LIFECYCLE = ["instantiate_a", "step_before_initialization", "initialize_a",
-             "step_in_initialization_mode", "instantiate_b", "initialize_b",
-             "interleaved_steps", "instances_independent", "get_real_bad_vr",
-             "set_real_bad_vr", "step_after_bad_vr", "terminate_a", "step_after_terminate",
-             "reset_a", "step_after_reset", "initialize_after_reset", "steps_after_reset",
-             "reset_matches_fresh_instance", "nan_set_real", "nan_input_step", "nan_recovers",
-             "terminate", "free_instances"]
-NAN_CHECKS = ["nan_set_real", "nan_input_step", "nan_recovers"]
+LIFECYCLE = ["instantiate_a", "step_before_initialization", "step_in_initialization_mode",
+             "get_real_bad_vr", "set_real_bad_vr", "initialize_a", "instantiate_b",
+             "initialize_b", "interleaved_steps", "instances_independent", "terminate_a",
+             "step_after_terminate", "reset_a", "step_after_reset", "initialize_after_reset",
+             "steps_after_reset", "reset_matches_fresh_instance", "invalid_parameter",
+             "invalid_then_reset", "nan_set_real", "nan_input_step", "nan_step_time",
+             "nan_recovers", "terminate", "free_instances"]
+NAN_CHECKS = ["nan_set_real", "nan_input_step", "nan_step_time", "nan_recovers"]
+INVALID_CHECKS = ["invalid_parameter", "invalid_then_reset"]
 
 
 @pytest.fixture(scope="session")
@@ -207,9 +208,10 @@ def test_counter_lifecycle(host, counter):
     """No inputs: the NaN checks are skipped, every other one behaves."""
     result = c_host.run_lifecycle(host, counter, None, "slope", maps=True)
     assert result.returncode == 0, result.stdout
-    assert list(result.checks) == [c for c in LIFECYCLE if c not in NAN_CHECKS]
+    assert list(result.checks) == [c for c in LIFECYCLE if c not in NAN_CHECKS + INVALID_CHECKS]
     assert result.failed() == {}
-    assert result.skipped == dict.fromkeys(NAN_CHECKS, "no-input")
+    assert result.skipped == {**dict.fromkeys(INVALID_CHECKS, "no-invalid"),
+                              **dict.fromkeys(NAN_CHECKS, "no-input")}
     for name in ("step_before_initialization", "step_in_initialization_mode",
                  "step_after_terminate", "step_after_reset"):
         assert result.checks[name].status in REFUSED, name
@@ -222,10 +224,12 @@ def test_gain_lifecycle_flags_the_nan_it_lets_through(host, gain):
     refuse a NaN input, and that is the one check that fails (exit 1)."""
     result = c_host.run_lifecycle(host, gain, "u", "k", parameter_values=(1.5, 2.0),
                                   input_value=0.5)
-    assert list(result.checks) == [c for c in LIFECYCLE if c != "nan_recovers"]
+    skipped = ["nan_step_time", "nan_recovers"]
+    assert list(result.checks) == [c for c in LIFECYCLE if c not in skipped + INVALID_CHECKS]
     assert result.failed() == {"nan_input_step": Check(0, False)}
     assert result.checks["nan_set_real"] == (0, True)
-    assert result.skipped == {"nan_recovers": "nan-step-not-refused"}
+    assert result.skipped == {**dict.fromkeys(INVALID_CHECKS, "no-invalid"),
+                              **dict.fromkeys(skipped, "nan-step-not-refused")}
     assert result.returncode == EXIT_FAILED
 
 

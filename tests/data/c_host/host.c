@@ -11,7 +11,10 @@
  *   host loop      FMU... [SET...] [--connect FROM.VR:TO.VR]... [--output NAME.VR]...
  *                  --step H --stop T [--start T0] [--maps]
  *   host lifecycle FMU [SET...] --parameter NAME.VR=P1,P2 [--input NAME.VR=U]
- *                  --output NAME.VR... --bad-vr VR [--step H] [--steps N] [--maps]
+ *                  --output NAME.VR... --bad-vr VR [--invalid NAME.VR=P] [--step H]
+ *                  [--steps N] [--maps]
+ *   host matrix    FMU [SET...] --input NAME.VR=U --output NAME.VR... --bad-vr VR
+ *                  [--step H]
  *   host --help
  *
  *   FMU  is  --fmu NAME DIR MODEL_IDENTIFIER GUID   (four arguments)
@@ -46,15 +49,14 @@
  *   in this order:
  *     instantiate_a                 fmi2Instantiate gives an instance A
  *     step_before_initialization    fmi2DoStep right after it is refused
+ *     step_in_initialization_mode   set up, enter: fmi2DoStep refused
+ *     get_real_bad_vr               set up, enter: fmi2GetReal(VR) is fmi2Error
+ *     set_real_bad_vr               fmi2SetReal(VR) in instantiated: fmi2Error
  *     initialize_a                  setup, SET values, parameter = P1, enter,
  *                                   input = U, exit: all fmi2OK (or Warning)
- *     step_in_initialization_mode   fmi2DoStep in initialization mode refused
  *     instantiate_b, initialize_b   a second instance B alongside, P2
  *     interleaved_steps             N steps of A and B, alternating, input U
  *     instances_independent         A's outputs differ from B's (P1 vs P2)
- *     get_real_bad_vr               fmi2GetReal(VR) on A: fmi2Error exactly
- *     set_real_bad_vr               fmi2SetReal(VR) on A: fmi2Error exactly
- *     step_after_bad_vr             A steps on: fmi2OK
  *     terminate_a                   fmi2Terminate(A)
  *     step_after_terminate          fmi2DoStep refused
  *     reset_a                       fmi2Reset(A)
@@ -64,22 +66,62 @@
  *     reset_matches_fresh_instance  A's outputs equal B's bit for bit: reset
  *                                   gives a fresh instance, and B was not
  *                                   disturbed by A stepping beside it
+ *     invalid_parameter             reset, initialize A with P2 and the
+ *                                   --invalid variable = P (a value the FMU
+ *                                   must refuse): fmi2ExitInitializationMode
+ *                                   is fmi2Error (every call before passed)
+ *     invalid_then_reset            reset, initialize with P2, N steps: A's
+ *                                   outputs equal B's bit for bit
  *     nan_set_real                  fmi2SetReal(input, NaN) on A: not Fatal
  *     nan_input_step                the next fmi2DoStep is refused
  *                                   (fmi2Discard or fmi2Error, reported)
- *     nan_recovers                  input = U again, the same step: fmi2OK, and
- *                                   A's outputs equal B's after the same step
+ *     nan_step_time                 after an fmi2Discard, fmi2GetRealStatus(
+ *                                   fmi2LastSuccessfulTime) is the step's start
+ *     nan_recovers                  reset, initialize with P2, N steps: A's
+ *                                   outputs equal B's bit for bit
  *     terminate                     fmi2Terminate of A and B
  *     free_instances                fmi2FreeInstance of both: every block
  *                                   allocated through the callbacks freed
  *   "Refused" is fmi2Discard or fmi2Error (our Python FMUs return fmi2Discard
- *   from a refused step, the C test FMUs fmi2Error); fmi2Fatal never passes
- *   and ends the checks (no FMI call may follow it). Without --input the
- *   three nan_ checks are reported as "SKIP <name> no-input", nan_recovers
- *   as "SKIP nan_recovers nan-step-not-refused" after a NaN step taken (which
- *   failed nan_input_step already). N defaults to
- *   3, H to 0.1; NAME.VR of --parameter, --input and --output name the one
- *   --fmu; --output lists the Real outputs compared.
+ *   from a refused step, the C FMUs fmi2Error). A call the FMU refused may
+ *   have left it in the error state of FMI 2.0, from which only fmi2Reset
+ *   leads on: every refusal is followed by fmi2Reset (which must pass for its
+ *   check to), and A is initialized again where the checks go on. fmi2Fatal
+ *   never passes and ends the checks (no FMI call may follow it). Without
+ *   --input the four nan_ checks are reported as "SKIP <name> no-input";
+ *   nan_step_time and nan_recovers as "SKIP <name> nan-step-not-refused"
+ *   after a NaN step taken (which failed nan_input_step already), and
+ *   nan_step_time as "SKIP nan_step_time not-discarded" after an fmi2Error.
+ *   Without --invalid the two invalid_ checks are "SKIP <name> no-invalid".
+ *   N defaults to 3, H to 0.1; NAME.VR of --parameter, --input and --output
+ *   name the one --fmu; --output lists the Real outputs compared.
+ *
+ * matrix: every FMI function called in every state of the FMI 2.0
+ *   co-simulation state machine (section 4.2.4) that the FMU can be brought
+ *   to, each call on a fresh instance. The states and how they are reached:
+ *     instantiated        fmi2Instantiate
+ *     initializationMode  + fmi2SetupExperiment(0), the SET values,
+ *                           fmi2EnterInitializationMode, fmi2SetReal(input = U)
+ *     stepComplete        + fmi2ExitInitializationMode
+ *     stepFailed          + fmi2SetReal(input = NaN), fmi2DoStep(0, H) returning
+ *                           fmi2Discard
+ *     terminated          stepComplete + fmi2Terminate
+ *     error               stepComplete + fmi2GetReal(VR) returning fmi2Error
+ *   (every other call passing). Each state is reported as
+ *   "STATE <state> reached=1", or "STATE <state> reached=0 at=<function>
+ *   status=<fmi2Status>" naming the call that went otherwise (its cells are
+ *   then left out). Then for each function F of FUNCTIONS below, called with
+ *   arguments it accepts (the outputs, the input = U, the time the instance
+ *   is at, step H, no values for the other types):
+ *     "CELL <state> <F> status=<fmi2Status> then=<state> logged=<fmi2Status>"
+ *   with the state the instance is in after F, told by what five calls do on
+ *   fresh instances brought there (the same state, then F, then one of
+ *   fmi2SetupExperiment, fmi2SetReal(input = U), fmi2DoStep,
+ *   fmi2Terminate, fmi2GetRealStatus: which of them pass tells the state,
+ *   WITNESSES below), or "unknown" when that pattern is no state's; logged is
+ *   the worst status of the messages the FMU logged in the call of F (-1:
+ *   none).
+ *   fmi2FreeInstance, which returns nothing, ends every instance.
  *
  * --maps: at the end (FMU libraries still loaded) print "MAP <line>" for each
  *   line of /proc/self/maps containing "python" (any case) and then
@@ -90,9 +132,10 @@
  *   message replaced by spaces, long messages cut), and the host's own
  *   errors ("host: ...").
  *
- * Exit status: 0 when every FMI call (loop) or check (lifecycle) behaved,
- * 1 when one did not, 2 for a usage error, 3 when an FMU cannot be loaded
- * (library missing, a function missing, wrong FMI version or platform types).
+ * Exit status: 0 when every FMI call (loop) or check (lifecycle) behaved or
+ * the matrix was printed, 1 when one did not, 2 for a usage error, 3 when an
+ * FMU cannot be loaded (library missing, a function missing, wrong FMI
+ * version or platform types).
  *
  * Compile: cc -std=c99 -Wall -Wextra -Werror -I <fmpy>/c-code host.c -o host -ldl
  */
@@ -145,12 +188,31 @@ typedef struct {
     fmi2ExitInitializationModeTYPE *exitInitializationMode;
     fmi2TerminateTYPE *terminate;
     fmi2ResetTYPE *reset;
+    fmi2SetDebugLoggingTYPE *setDebugLogging;
     fmi2GetRealTYPE *getReal;
+    fmi2GetIntegerTYPE *getInteger;
+    fmi2GetBooleanTYPE *getBoolean;
+    fmi2GetStringTYPE *getString;
     fmi2SetRealTYPE *setReal;
     fmi2SetIntegerTYPE *setInteger;
     fmi2SetBooleanTYPE *setBoolean;
     fmi2SetStringTYPE *setString;
+    fmi2GetFMUstateTYPE *getFMUstate;
+    fmi2SetFMUstateTYPE *setFMUstate;
+    fmi2FreeFMUstateTYPE *freeFMUstate;
+    fmi2SerializedFMUstateSizeTYPE *serializedFMUstateSize;
+    fmi2SerializeFMUstateTYPE *serializeFMUstate;
+    fmi2DeSerializeFMUstateTYPE *deSerializeFMUstate;
+    fmi2GetDirectionalDerivativeTYPE *getDirectionalDerivative;
+    fmi2SetRealInputDerivativesTYPE *setRealInputDerivatives;
+    fmi2GetRealOutputDerivativesTYPE *getRealOutputDerivatives;
     fmi2DoStepTYPE *doStep;
+    fmi2CancelStepTYPE *cancelStep;
+    fmi2GetStatusTYPE *getStatus;
+    fmi2GetRealStatusTYPE *getRealStatus;
+    fmi2GetIntegerStatusTYPE *getIntegerStatus;
+    fmi2GetBooleanStatusTYPE *getBooleanStatus;
+    fmi2GetStringStatusTYPE *getStringStatus;
 } Api;
 
 typedef struct {
@@ -204,6 +266,9 @@ typedef struct {
     int have_input;
     fmi2ValueReference bad_vr;
     int have_bad_vr;
+    Ref invalid;
+    double invalid_value;
+    int have_invalid;
     long steps;
     int have_steps;
     int maps;
@@ -228,7 +293,10 @@ static void usage(FILE *out)
     fputs("usage: host loop FMU... [SET...] [--connect FROM.VR:TO.VR]... [--output NAME.VR]...\n"
           "                 --step H --stop T [--start T0] [--maps]\n"
           "       host lifecycle FMU [SET...] --parameter NAME.VR=P1,P2 [--input NAME.VR=U]\n"
-          "                 --output NAME.VR... --bad-vr VR [--step H] [--steps N] [--maps]\n"
+          "                 --output NAME.VR... --bad-vr VR [--invalid NAME.VR=P] [--step H]\n"
+          "                 [--steps N] [--maps]\n"
+          "       host matrix FMU [SET...] --input NAME.VR=U --output NAME.VR... --bad-vr VR\n"
+          "                 [--step H]\n"
           "  FMU: --fmu NAME DIR MODEL_IDENTIFIER GUID\n"
           "  SET: --set NAME.VR=REAL | --set-integer NAME.VR=INT\n"
           "       | --set-boolean NAME.VR=0|1|true|false | --set-string NAME.VR=TEXT\n"
@@ -257,12 +325,16 @@ static void error(const char *format, ...)
     fputc('\n', stderr);
 }
 
+static int logged = -1;  /* the worst status logged since it was last set to -1 */
+
 static void logger(fmi2ComponentEnvironment environment, fmi2String instance, fmi2Status status,
                    fmi2String category, fmi2String message, ...)
 {
     char text[MAX_LOG];
     char *c;
     (void)environment;
+    if ((int)status > logged)
+        logged = (int)status;
     text[0] = '\0';
     if (message != NULL) {
         va_list args;
@@ -454,7 +526,7 @@ static int parse_connection(const char *text)
 
 static const char *const VALUE_OPTIONS[] = {
     "--set", "--set-integer", "--set-boolean", "--set-string", "--connect", "--output", "--step",
-    "--stop", "--start", "--steps", "--parameter", "--input", "--bad-vr"};
+    "--stop", "--start", "--steps", "--parameter", "--input", "--bad-vr", "--invalid"};
 
 static int takes_value(const char *option)
 {
@@ -567,6 +639,12 @@ static int parse(int argc, char **argv, int pass)
             if (!parse_vr(arg, &options.bad_vr))
                 return usage_error("--bad-vr %s: expected a value reference", arg);
             options.have_bad_vr = 1;
+        } else if (strcmp(option, "--invalid") == 0) {
+            const char *value;
+            if (!parse_assignment(arg, &options.invalid, &value)
+                || !parse_double(value, &options.invalid_value))
+                return usage_error("--invalid %s: expected NAME.VR=P", arg);
+            options.have_invalid = 1;
         }
         if (status != 0)
             return status;
@@ -586,17 +664,25 @@ static int check_options(void)
             return usage_error("--stop %.17g must be after --start %.17g", options.stop,
                                options.start);
         if (options.have_parameter || options.have_input || options.have_bad_vr
-            || options.have_steps)
-            return usage_error("--parameter, --input, --bad-vr and --steps are lifecycle "
-                               "options");
+            || options.have_steps || options.have_invalid)
+            return usage_error("--parameter, --input, --bad-vr, --invalid and --steps are "
+                               "lifecycle or matrix options");
         return 0;
     }
     if (options.n_fmus != 1)
-        return usage_error("lifecycle takes one --fmu");
-    if (!options.have_parameter || !options.have_bad_vr || options.n_outputs == 0)
-        return usage_error("lifecycle needs --parameter, --bad-vr and --output");
+        return usage_error("%s takes one --fmu", options.mode);
     if (options.n_links > 0 || options.have_stop || options.have_start)
         return usage_error("--connect, --start and --stop are loop options");
+    if (strcmp(options.mode, "matrix") == 0) {
+        if (!options.have_input || !options.have_bad_vr || options.n_outputs == 0)
+            return usage_error("matrix needs --input, --bad-vr and --output");
+        if (options.have_parameter || options.have_steps || options.have_invalid
+            || options.maps)
+            return usage_error("--parameter, --steps, --invalid and --maps are lifecycle "
+                               "options");
+    } else if (!options.have_parameter || !options.have_bad_vr || options.n_outputs == 0) {
+        return usage_error("lifecycle needs --parameter, --bad-vr and --output");
+    }
     if (!options.have_step)
         options.step = 0.1;
     if (!options.have_steps)
@@ -684,12 +770,31 @@ static int load(Fmu *f)
           && RESOLVE(exitInitializationMode, "fmi2ExitInitializationMode")
           && RESOLVE(terminate, "fmi2Terminate")
           && RESOLVE(reset, "fmi2Reset")
+          && RESOLVE(setDebugLogging, "fmi2SetDebugLogging")
           && RESOLVE(getReal, "fmi2GetReal")
+          && RESOLVE(getInteger, "fmi2GetInteger")
+          && RESOLVE(getBoolean, "fmi2GetBoolean")
+          && RESOLVE(getString, "fmi2GetString")
           && RESOLVE(setReal, "fmi2SetReal")
           && RESOLVE(setInteger, "fmi2SetInteger")
           && RESOLVE(setBoolean, "fmi2SetBoolean")
           && RESOLVE(setString, "fmi2SetString")
-          && RESOLVE(doStep, "fmi2DoStep")))
+          && RESOLVE(getFMUstate, "fmi2GetFMUstate")
+          && RESOLVE(setFMUstate, "fmi2SetFMUstate")
+          && RESOLVE(freeFMUstate, "fmi2FreeFMUstate")
+          && RESOLVE(serializedFMUstateSize, "fmi2SerializedFMUstateSize")
+          && RESOLVE(serializeFMUstate, "fmi2SerializeFMUstate")
+          && RESOLVE(deSerializeFMUstate, "fmi2DeSerializeFMUstate")
+          && RESOLVE(getDirectionalDerivative, "fmi2GetDirectionalDerivative")
+          && RESOLVE(setRealInputDerivatives, "fmi2SetRealInputDerivatives")
+          && RESOLVE(getRealOutputDerivatives, "fmi2GetRealOutputDerivatives")
+          && RESOLVE(doStep, "fmi2DoStep")
+          && RESOLVE(cancelStep, "fmi2CancelStep")
+          && RESOLVE(getStatus, "fmi2GetStatus")
+          && RESOLVE(getRealStatus, "fmi2GetRealStatus")
+          && RESOLVE(getIntegerStatus, "fmi2GetIntegerStatus")
+          && RESOLVE(getBooleanStatus, "fmi2GetBooleanStatus")
+          && RESOLVE(getStringStatus, "fmi2GetStringStatus")))
         return 0;
     text = f->api.getVersion();
     if (text == NULL || strcmp(text, FMI2_VERSION) != 0) {
@@ -719,7 +824,7 @@ static void unload_all(void)
     }
 }
 
-static fmi2Component instantiate(Fmu *f, const char *instance_name)
+static fmi2Component instantiate(const Fmu *f, const char *instance_name)
 {
     return f->api.instantiate(instance_name, fmi2CoSimulation, f->guid, f->resources,
                               &CALLBACKS, fmi2False, fmi2True);
@@ -1025,27 +1130,53 @@ static int check(const char *name, int status, int ok)
 static int passed(int status) { return status == fmi2OK || status == fmi2Warning; }
 static int refused(int status) { return status == fmi2Discard || status == fmi2Error; }
 static int worst(int a, int b) { return a < 0 || b < 0 ? -1 : (a > b ? a : b); }
+static int fatal_status(int status) { return status < fmi2OK || status >= fmi2Fatal; }
 
-/* Set up, settings, parameter = p, enter, input = U, exit. With probe, the
- * status of an fmi2DoStep in initialization mode goes to *probe. */
-static int lc_initialize(const Fmu *f, fmi2Component c, double p, int *probe)
+/* A call that was to be refused (ok: it was, as expected), then fmi2Reset: the way out of the
+ * error state it may have left the FMU in. The check fails if the reset does not pass. */
+static int check_then_reset(const char *name, fmi2Component c, int status, int ok)
+{
+    int reset;
+    if (fatal_status(status))
+        return check(name, status, 0);
+    reset = options.fmus[0].api.reset(c);
+    return check(name, passed(reset) ? status : worst(status, reset), ok && passed(reset));
+}
+
+#define CHECK_THEN_RESET(name, c, status, ok) \
+    do { if (!check_then_reset(name, c, status, ok)) goto done; } while (0)
+
+/* Set up, settings, parameter = p (and, with invalid, the --invalid variable = P), enter,
+ * input = U, exit: the worst status; *last names the call that did not pass (NULL: none). */
+static int lc_initialize(const Fmu *f, fmi2Component c, double p, int invalid,
+                         const char **last)
 {
     int status = f->api.setupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0);
-    if (passed(status))
+    *last = "fmi2SetupExperiment";
+    if (passed(status)) {
         status = worst(status, apply_settings(0, c));
-    if (passed(status))
-        status = worst(status, f->api.setReal(c, &options.parameter.vr, 1, &p));
-    if (passed(status))
-        status = worst(status, f->api.enterInitializationMode(c));
-    if (passed(status) && probe != NULL) {
-        *probe = f->api.doStep(c, 0.0, options.step, fmi2True);
-        if (*probe < fmi2OK || *probe >= fmi2Fatal)
-            return status;  /* no further call: the probe's check ends the run */
+        *last = "SET";
     }
-    if (passed(status) && options.have_input)
+    if (passed(status)) {
+        status = worst(status, f->api.setReal(c, &options.parameter.vr, 1, &p));
+        *last = "fmi2SetReal";
+    }
+    if (passed(status) && invalid)
+        status = worst(status, f->api.setReal(c, &options.invalid.vr, 1, &options.invalid_value));
+    if (passed(status)) {
+        status = worst(status, f->api.enterInitializationMode(c));
+        *last = "fmi2EnterInitializationMode";
+    }
+    if (passed(status) && options.have_input) {
         status = worst(status, f->api.setReal(c, &options.input.vr, 1, &options.input_value));
-    if (passed(status))
+        *last = "fmi2SetReal";
+    }
+    if (passed(status)) {
         status = worst(status, f->api.exitInitializationMode(c));
+        *last = "fmi2ExitInitializationMode";
+    }
+    if (passed(status))
+        *last = NULL;
     return status;
 }
 
@@ -1079,15 +1210,30 @@ static int same_rows(long first, long count)
     return 1;
 }
 
+/* Reset A, initialize it with P2 and take N steps: the worst status, A's rows in rows_a. */
+static int lc_rerun(const Fmu *f, fmi2Component a)
+{
+    const char *last;
+    long k;
+    int status = f->api.reset(a);
+    if (passed(status))
+        status = worst(status, lc_initialize(f, a, options.parameter_values[1], 0, &last));
+    for (k = 0; k < options.steps && passed(status); k++)
+        status = worst(status, lc_step(f, a, k, rows_a[k]));
+    return status;
+}
+
 static int run_lifecycle(void)
 {
     const Fmu *f = &options.fmus[0];
     char name_a[MAX_NAME + 2], name_b[MAX_NAME + 2];
     fmi2Component a = NULL, b = NULL;
     long n = options.steps, k;
-    int status = fmi2OK, probe = fmi2OK;
+    int status = fmi2OK;
+    const char *last;
     fmi2Real value = 1.0, nan_value = NAN;
-    const char *const nan_checks[] = {"nan_set_real", "nan_input_step", "nan_recovers"};
+    const char *const nan_checks[] = {"nan_set_real", "nan_input_step", "nan_step_time",
+                                      "nan_recovers"};
 
     snprintf(name_a, sizeof name_a, "%s_a", f->name);
     snprintf(name_b, sizeof name_b, "%s_b", f->name);
@@ -1097,10 +1243,31 @@ static int run_lifecycle(void)
     if (a == NULL)
         goto done;
     status = f->api.doStep(a, 0.0, options.step, fmi2True);
-    CHECK("step_before_initialization", status, refused(status));
-    status = lc_initialize(f, a, options.parameter_values[0], &probe);
+    CHECK_THEN_RESET("step_before_initialization", a, status, refused(status));
+    status = f->api.setupExperiment(a, fmi2False, 0.0, 0.0, fmi2False, 0.0);
+    if (passed(status))
+        status = f->api.enterInitializationMode(a);
+    if (passed(status)) {
+        status = f->api.doStep(a, 0.0, options.step, fmi2True);
+        CHECK_THEN_RESET("step_in_initialization_mode", a, status, refused(status));
+    } else {
+        CHECK_THEN_RESET("step_in_initialization_mode", a, status, 0);
+    }
+    status = f->api.setupExperiment(a, fmi2False, 0.0, 0.0, fmi2False, 0.0);
+    if (passed(status))
+        status = f->api.enterInitializationMode(a);
+    if (passed(status)) {
+        status = f->api.getReal(a, &options.bad_vr, 1, &value);
+        CHECK_THEN_RESET("get_real_bad_vr", a, status, status == fmi2Error);
+    } else {
+        CHECK_THEN_RESET("get_real_bad_vr", a, status, 0);
+    }
+    value = 1.0;
+    status = f->api.setReal(a, &options.bad_vr, 1, &value);
+    CHECK_THEN_RESET("set_real_bad_vr", a, status, status == fmi2Error);
+
+    status = lc_initialize(f, a, options.parameter_values[0], 0, &last);
     CHECK("initialize_a", status, passed(status));
-    CHECK("step_in_initialization_mode", probe, refused(probe));
     if (!passed(status))
         goto done;
 
@@ -1108,7 +1275,7 @@ static int run_lifecycle(void)
     CHECK("instantiate_b", b != NULL ? fmi2OK : fmi2Error, b != NULL);
     if (b == NULL)
         goto done;
-    status = lc_initialize(f, b, options.parameter_values[1], NULL);
+    status = lc_initialize(f, b, options.parameter_values[1], 0, &last);
     CHECK("initialize_b", status, passed(status));
     if (!passed(status))
         goto done;
@@ -1124,25 +1291,17 @@ static int run_lifecycle(void)
         goto done;
     CHECK("instances_independent", fmi2OK, !same_rows(0, n));
 
-    status = f->api.getReal(a, &options.bad_vr, 1, &value);
-    CHECK("get_real_bad_vr", status, status == fmi2Error);
-    value = 1.0;
-    status = f->api.setReal(a, &options.bad_vr, 1, &value);
-    CHECK("set_real_bad_vr", status, status == fmi2Error);
-    status = lc_step(f, a, n, rows_a[n]);
-    CHECK("step_after_bad_vr", status, passed(status));
-
     status = f->api.terminate(a);
     CHECK("terminate_a", status, passed(status));
-    status = f->api.doStep(a, (double)(n + 1) * options.step, options.step, fmi2True);
+    status = f->api.doStep(a, (double)n * options.step, options.step, fmi2True);
     CHECK("step_after_terminate", status, refused(status));
     status = f->api.reset(a);
     CHECK("reset_a", status, passed(status));
     if (!passed(status))
         goto done;
     status = f->api.doStep(a, 0.0, options.step, fmi2True);
-    CHECK("step_after_reset", status, refused(status));
-    status = lc_initialize(f, a, options.parameter_values[1], NULL);
+    CHECK_THEN_RESET("step_after_reset", a, status, refused(status));
+    status = lc_initialize(f, a, options.parameter_values[1], 0, &last);
     CHECK("initialize_after_reset", status, passed(status));
     if (!passed(status))
         goto done;
@@ -1153,27 +1312,47 @@ static int run_lifecycle(void)
         goto done;
     CHECK("reset_matches_fresh_instance", fmi2OK, same_rows(0, n));
 
+    if (options.have_invalid) {  /* A and B are at t = n h, in the same state */
+        status = f->api.reset(a);
+        if (passed(status))
+            status = lc_initialize(f, a, options.parameter_values[1], 1, &last);
+        CHECK("invalid_parameter", status, status == fmi2Error && last != NULL
+              && strcmp(last, "fmi2ExitInitializationMode") == 0);
+        status = lc_rerun(f, a);
+        CHECK("invalid_then_reset", status, passed(status) && same_rows(0, n));
+        if (!passed(status))
+            goto done;
+    } else {
+        printf("SKIP invalid_parameter no-invalid\nSKIP invalid_then_reset no-invalid\n");
+    }
+
     if (options.have_input) {  /* A and B are at t = n h, in the same state */
-        int second;
+        int step;
         status = f->api.setReal(a, &options.input.vr, 1, &nan_value);
         CHECK("nan_set_real", status, status >= fmi2OK && status <= fmi2Error);
-        status = f->api.doStep(a, (double)n * options.step, options.step, fmi2True);
-        CHECK("nan_input_step", status, refused(status));
-        if (refused(status)) {
-            status = lc_step(f, a, n, rows_a[n]);
-            second = lc_step(f, b, n, rows_b[n]);
-            CHECK("nan_recovers", worst(status, second),
-                  passed(status) && passed(second) && same_rows(n, 1));
+        step = f->api.doStep(a, (double)n * options.step, options.step, fmi2True);
+        CHECK("nan_input_step", step, refused(step));
+        if (step == fmi2Discard) {  /* stepFailed: still at the step's start */
+            double expected = (double)(n - 1) * options.step + options.step, at = NAN;
+            status = f->api.getRealStatus(a, fmi2LastSuccessfulTime, &at);
+            CHECK("nan_step_time", status, passed(status) && at == expected);
+        } else {
+            printf("SKIP nan_step_time %s\n", refused(step) ? "not-discarded"
+                                                            : "nan-step-not-refused");
+        }
+        if (refused(step)) {
+            status = lc_rerun(f, a);
+            CHECK("nan_recovers", status, passed(status) && same_rows(0, n));
         } else {  /* A took the step: there is nothing to recover from */
             printf("SKIP nan_recovers nan-step-not-refused\n");
         }
     } else {
-        for (k = 0; k < 3; k++)
+        for (k = 0; k < 4; k++)
             printf("SKIP %s no-input\n", nan_checks[k]);
     }
 
     status = f->api.terminate(a);
-    if (status >= fmi2OK && status < fmi2Fatal)  /* no call after a Fatal */
+    if (!fatal_status(status))  /* no call after a Fatal */
         status = worst(status, f->api.terminate(b));
     CHECK("terminate", status, passed(status));
     f->api.freeInstance(a);
@@ -1197,6 +1376,225 @@ done:
     return failures == 0 && !fatal ? 0 : EXIT_FAILED;
 }
 
+/* -- matrix ----------------------------------------------------------------------- */
+
+/* The functions the matrix calls, and three calls that only bring an instance to a state. */
+typedef enum {
+    F_SET_DEBUG_LOGGING, F_SETUP_EXPERIMENT, F_ENTER_INITIALIZATION_MODE,
+    F_EXIT_INITIALIZATION_MODE, F_TERMINATE, F_RESET, F_GET_REAL, F_GET_INTEGER,
+    F_GET_BOOLEAN, F_GET_STRING, F_SET_REAL, F_SET_INTEGER, F_SET_BOOLEAN, F_SET_STRING,
+    F_GET_FMU_STATE, F_SET_FMU_STATE, F_FREE_FMU_STATE, F_SERIALIZED_FMU_STATE_SIZE,
+    F_SERIALIZE_FMU_STATE, F_DESERIALIZE_FMU_STATE, F_GET_DIRECTIONAL_DERIVATIVE,
+    F_SET_REAL_INPUT_DERIVATIVES, F_GET_REAL_OUTPUT_DERIVATIVES, F_DO_STEP, F_CANCEL_STEP,
+    F_GET_STATUS, F_GET_REAL_STATUS, F_GET_INTEGER_STATUS, F_GET_BOOLEAN_STATUS,
+    F_GET_STRING_STATUS,
+    N_FUNCTIONS,
+    D_SETTINGS = N_FUNCTIONS, D_SET_NAN, D_GET_BAD_VR
+} Function;
+
+static const char *const FUNCTIONS[] = {
+    "fmi2SetDebugLogging", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
+    "fmi2ExitInitializationMode", "fmi2Terminate", "fmi2Reset", "fmi2GetReal",
+    "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString", "fmi2SetReal", "fmi2SetInteger",
+    "fmi2SetBoolean", "fmi2SetString", "fmi2GetFMUstate", "fmi2SetFMUstate",
+    "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate",
+    "fmi2DeSerializeFMUstate", "fmi2GetDirectionalDerivative", "fmi2SetRealInputDerivatives",
+    "fmi2GetRealOutputDerivatives", "fmi2DoStep", "fmi2CancelStep", "fmi2GetStatus",
+    "fmi2GetRealStatus", "fmi2GetIntegerStatus", "fmi2GetBooleanStatus",
+    "fmi2GetStringStatus", "SET", "fmi2SetReal(nan)", "fmi2GetReal(bad-vr)"};
+
+typedef struct {
+    fmi2Component c;
+    double time;  /* where the instance is: the end of its last passed fmi2DoStep */
+} Subject;
+
+/* Call function on the subject with arguments it accepts; its status. */
+static int call(const Api *api, Subject *s, Function function)
+{
+    static fmi2ValueReference vr[MAX_VARS];
+    static fmi2Real reals[MAX_VARS];
+    fmi2Integer integer = 0, order = 1;
+    fmi2Boolean boolean = fmi2False;
+    fmi2String text = NULL;
+    fmi2FMUstate state = NULL;
+    fmi2Status inquired = fmi2OK;
+    fmi2Byte byte = 0;
+    fmi2Real real = 0.0, nan_value = NAN, zero = 0.0;
+    size_t size = 0, n = (size_t)options.n_outputs, i;
+    const fmi2ValueReference *input = &options.input.vr;
+    int status;
+    for (i = 0; i < n; i++)
+        vr[i] = options.outputs[i].vr;
+    switch (function) {
+    case F_SET_DEBUG_LOGGING: return api->setDebugLogging(s->c, fmi2True, 0, NULL);
+    case F_SETUP_EXPERIMENT:
+        return api->setupExperiment(s->c, fmi2False, 0.0, 0.0, fmi2False, 0.0);
+    case F_ENTER_INITIALIZATION_MODE: return api->enterInitializationMode(s->c);
+    case F_EXIT_INITIALIZATION_MODE: return api->exitInitializationMode(s->c);
+    case F_TERMINATE: return api->terminate(s->c);
+    case F_RESET:
+        status = api->reset(s->c);
+        if (passed(status))
+            s->time = 0.0;
+        return status;
+    case F_GET_REAL: return api->getReal(s->c, vr, n, reals);
+    case F_GET_INTEGER: return api->getInteger(s->c, vr, 0, &integer);
+    case F_GET_BOOLEAN: return api->getBoolean(s->c, vr, 0, &boolean);
+    case F_GET_STRING: return api->getString(s->c, vr, 0, &text);
+    case F_SET_REAL: return api->setReal(s->c, input, 1, &options.input_value);
+    case F_SET_INTEGER: return api->setInteger(s->c, vr, 0, &integer);
+    case F_SET_BOOLEAN: return api->setBoolean(s->c, vr, 0, &boolean);
+    case F_SET_STRING: return api->setString(s->c, vr, 0, &text);
+    case F_GET_FMU_STATE: return api->getFMUstate(s->c, &state);
+    case F_SET_FMU_STATE: return api->setFMUstate(s->c, state);
+    case F_FREE_FMU_STATE: return api->freeFMUstate(s->c, &state);
+    case F_SERIALIZED_FMU_STATE_SIZE: return api->serializedFMUstateSize(s->c, state, &size);
+    case F_SERIALIZE_FMU_STATE: return api->serializeFMUstate(s->c, state, &byte, 0);
+    case F_DESERIALIZE_FMU_STATE: return api->deSerializeFMUstate(s->c, &byte, 0, &state);
+    case F_GET_DIRECTIONAL_DERIVATIVE:
+        return api->getDirectionalDerivative(s->c, vr, 0, input, 0, &zero, &real);
+    case F_SET_REAL_INPUT_DERIVATIVES:
+        return api->setRealInputDerivatives(s->c, input, 1, &order, &zero);
+    case F_GET_REAL_OUTPUT_DERIVATIVES:
+        return api->getRealOutputDerivatives(s->c, vr, 1, &order, reals);
+    case F_DO_STEP:
+        status = api->doStep(s->c, s->time, options.step, fmi2True);
+        if (passed(status))
+            s->time += options.step;
+        return status;
+    case F_CANCEL_STEP: return api->cancelStep(s->c);
+    case F_GET_STATUS: return api->getStatus(s->c, fmi2DoStepStatus, &inquired);
+    case F_GET_REAL_STATUS: return api->getRealStatus(s->c, fmi2LastSuccessfulTime, &real);
+    case F_GET_INTEGER_STATUS: return api->getIntegerStatus(s->c, fmi2DoStepStatus, &integer);
+    case F_GET_BOOLEAN_STATUS: return api->getBooleanStatus(s->c, fmi2Terminated, &boolean);
+    case F_GET_STRING_STATUS: return api->getStringStatus(s->c, fmi2PendingStatus, &text);
+    case D_SETTINGS: return apply_settings(0, s->c);
+    case D_SET_NAN: return api->setReal(s->c, input, 1, &nan_value);
+    case D_GET_BAD_VR: return api->getReal(s->c, &options.bad_vr, 1, reals);
+    default: return -1;
+    }
+}
+
+/* How each state is reached from fmi2Instantiate: the calls, and the status the last one must
+ * return (every call before it must pass). */
+enum { EXPECT_PASS, EXPECT_DISCARD, EXPECT_ERROR };
+#define MAX_DRIVE 8
+static const struct {
+    const char *name;
+    Function calls[MAX_DRIVE];
+    int n, last;
+} STATES[] = {
+    {"instantiated", {0}, 0, EXPECT_PASS},
+    {"initializationMode", {F_SETUP_EXPERIMENT, D_SETTINGS, F_ENTER_INITIALIZATION_MODE,
+                            F_SET_REAL}, 4, EXPECT_PASS},
+    {"stepComplete", {F_SETUP_EXPERIMENT, D_SETTINGS, F_ENTER_INITIALIZATION_MODE, F_SET_REAL,
+                      F_EXIT_INITIALIZATION_MODE}, 5, EXPECT_PASS},
+    {"stepFailed", {F_SETUP_EXPERIMENT, D_SETTINGS, F_ENTER_INITIALIZATION_MODE, F_SET_REAL,
+                    F_EXIT_INITIALIZATION_MODE, D_SET_NAN, F_DO_STEP}, 7, EXPECT_DISCARD},
+    {"terminated", {F_SETUP_EXPERIMENT, D_SETTINGS, F_ENTER_INITIALIZATION_MODE, F_SET_REAL,
+                    F_EXIT_INITIALIZATION_MODE, F_TERMINATE}, 6, EXPECT_PASS},
+    {"error", {F_SETUP_EXPERIMENT, D_SETTINGS, F_ENTER_INITIALIZATION_MODE, F_SET_REAL,
+               F_EXIT_INITIALIZATION_MODE, D_GET_BAD_VR}, 6, EXPECT_ERROR},
+};
+#define N_STATES ((int)(sizeof STATES / sizeof STATES[0]))
+
+/* Which of these pass in each state, per the standard's table: together they tell the states
+ * apart whatever the parameters (fmi2DoStep with input = U, from where the instance is). */
+#define N_WITNESSES 5
+static const Function WITNESSES[N_WITNESSES] = {F_SETUP_EXPERIMENT, F_SET_REAL, F_DO_STEP,
+                                                F_TERMINATE, F_GET_REAL_STATUS};
+static const unsigned char WITNESSED[][N_WITNESSES] = {
+    {1, 1, 0, 0, 0},  /* instantiated */
+    {0, 1, 0, 0, 0},  /* initializationMode */
+    {0, 1, 1, 1, 1},  /* stepComplete */
+    {0, 0, 0, 1, 1},  /* stepFailed */
+    {0, 0, 0, 0, 1},  /* terminated */
+    {0, 0, 0, 0, 0},  /* error */
+};
+
+/* A fresh instance brought to state; 1 when it got there, else 0 with *at the call that went
+ * otherwise and *status what it returned (the subject then freed). */
+static int drive(const Fmu *f, int state, Subject *s, int *at, int *status)
+{
+    int k, expected;
+    s->c = instantiate(f, f->name);
+    s->time = 0.0;
+    *at = -1;
+    *status = s->c != NULL ? fmi2OK : fmi2Error;
+    if (s->c == NULL)
+        return 0;
+    for (k = 0; k < STATES[state].n; k++) {
+        *at = (int)STATES[state].calls[k];
+        *status = call(&f->api, s, STATES[state].calls[k]);
+        expected = k + 1 < STATES[state].n ? EXPECT_PASS : STATES[state].last;
+        if (!(expected == EXPECT_PASS ? passed(*status)
+              : *status == (expected == EXPECT_DISCARD ? fmi2Discard : fmi2Error))) {
+            if (fatal_status(*status))
+                fatal = 1;
+            else
+                f->api.freeInstance(s->c);
+            s->c = NULL;
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Drive to state, call function, then (witness >= 0) that witness: the status of the last
+ * call made, -2 when the state could not be reached; logged is then the worst status the FMU
+ * logged in the call of function. */
+static int cell(const Fmu *f, int state, Function function, int witness)
+{
+    Subject s;
+    int at, status;
+    if (!drive(f, state, &s, &at, &status))
+        return -2;
+    logged = -1;
+    status = call(&f->api, &s, function);
+    if (witness >= 0 && !fatal_status(status))
+        status = call(&f->api, &s, WITNESSES[witness]);
+    if (fatal_status(status))
+        fatal = 1;
+    else
+        f->api.freeInstance(s.c);
+    return status;
+}
+
+static int run_matrix(void)
+{
+    const Fmu *f = &options.fmus[0];
+    int state, function, w, k, at, status;
+    for (state = 0; state < N_STATES && !fatal; state++) {
+        Subject s;
+        if (!drive(f, state, &s, &at, &status)) {
+            printf("STATE %s reached=0 at=%s status=%d\n", STATES[state].name,
+                   at >= 0 ? FUNCTIONS[at] : "fmi2Instantiate", status);
+            continue;
+        }
+        f->api.freeInstance(s.c);
+        printf("STATE %s reached=1\n", STATES[state].name);
+        for (function = 0; function < N_FUNCTIONS && !fatal; function++) {
+            unsigned char seen[N_WITNESSES];
+            const char *then = "unknown";
+            int in_call;
+            status = cell(f, state, (Function)function, -1);
+            in_call = logged;
+            for (w = 0; w < N_WITNESSES && !fatal && !fatal_status(status); w++)
+                seen[w] = (unsigned char)passed(cell(f, state, (Function)function, w));
+            for (k = 0; k < N_STATES && w == N_WITNESSES; k++)
+                if (memcmp(seen, WITNESSED[k], sizeof seen) == 0)
+                    then = STATES[k].name;
+            printf("CELL %s %s status=%d then=%s logged=%d\n", STATES[state].name,
+                   FUNCTIONS[function], status, then, in_call);
+        }
+    }
+    if (fflush(stdout) != 0 || ferror(stdout)) {
+        error("writing the output failed");
+        return EXIT_FAILED;
+    }
+    return fatal ? EXIT_FAILED : 0;
+}
+
 /* -- main ------------------------------------------------------------------------- */
 
 int main(int argc, char **argv)
@@ -1206,8 +1604,9 @@ int main(int argc, char **argv)
         usage(stdout);
         return 0;
     }
-    if (argc < 2 || (strcmp(argv[1], "loop") != 0 && strcmp(argv[1], "lifecycle") != 0))
-        return usage_error("the first argument must be loop or lifecycle");
+    if (argc < 2 || (strcmp(argv[1], "loop") != 0 && strcmp(argv[1], "lifecycle") != 0
+                     && strcmp(argv[1], "matrix") != 0))
+        return usage_error("the first argument must be loop, lifecycle or matrix");
     options.mode = argv[1];
     status = parse(argc, argv, 1);
     if (status == 0)
@@ -1221,7 +1620,12 @@ int main(int argc, char **argv)
             unload_all();
             return EXIT_LOAD;
         }
-    status = strcmp(options.mode, "loop") == 0 ? run_loop() : run_lifecycle();
+    if (strcmp(options.mode, "loop") == 0)
+        status = run_loop();
+    else if (strcmp(options.mode, "lifecycle") == 0)
+        status = run_lifecycle();
+    else
+        status = run_matrix();
     if (!fatal)
         unload_all();  /* after fmi2Fatal the library is left as it is */
     return status;
