@@ -101,7 +101,8 @@ def test_usage_errors_exit_2(host, counter):
                  ["loop", *fmu, "--step", "0.1", "--stop", "1", "--output", "other.4"],
                  ["loop", *fmu, "--step", "0.1", "--stop", "1", "--set", "counter.1=half"],
                  ["loop", *fmu, *fmu, "--step", "0.1", "--stop", "1"],  # a name twice
-                 ["lifecycle", *fmu, "--output", "counter.4"]):         # no --parameter
+                 ["lifecycle", *fmu, "--output", "counter.4"],          # no --parameter
+                 ["matrix", *fmu, "--output", "counter.4", "--bad-vr", "9"]):  # no --input
         done = c_host.run_host(host, args)
         assert done.returncode == EXIT_USAGE, (args, done.stderr)
         assert done.stdout == ""
@@ -247,3 +248,19 @@ def test_a_guid_mismatch_fails_the_first_check_and_ends_the_run(host, counter):
     done = c_host.run_host(host, args)
     assert done.returncode == EXIT_FAILED
     assert done.stdout.splitlines() == ["CHECK instantiate_a status=3 ok=0"]
+
+
+# -- the matrix -------------------------------------------------------------------------
+
+def test_the_matrix_names_the_call_that_kept_it_from_a_state(host, gain):
+    """Gain steps with a NaN input (fmi2OK), so stepFailed is not reached; the other states
+    are, and every function is called in each of them."""
+    result = c_host.run_matrix(host, gain, "u", input_value=0.5)
+    assert result.returncode == 0
+    assert result.unreached == {"stepFailed": ("fmi2DoStep", 0)}
+    functions = result.functions()
+    assert len(functions) == 30 and "fmi2DoStep" in functions
+    assert set(result.cells) == {(state, f) for state in c_host.STATES
+                                 for f in functions if state != "stepFailed"}
+    assert result.cells["stepComplete", "fmi2DoStep"].status == 0
+    assert result.cells["stepComplete", "fmi2GetFMUstate"] == (ERROR, "stepComplete", ERROR)
