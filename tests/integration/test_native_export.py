@@ -312,14 +312,19 @@ def test_tools_see_the_native_controllers_path(scenario, exported, fmu_dir):
 def test_native_gains_are_refused_beyond_the_fastest_pole_as_in_python(
         scenario, model, fast, within, exported, fmu_dir, tmp_path):
     """Both FMUs refuse stable gains with a pole beyond MAX_POLE = 1e6 (an fmi2Error in
-    the log, every step refused) and accept them just within."""
+    the log; the native FMU's fmi2ExitInitializationMode returns it, the Python one
+    refuses every step) and accept them just within."""
     from fmpy import simulate_fmu
+    from fmpy.fmi1 import FMICallException
     from fmpy.fmi2 import fmi2Error
 
     def errors(fmu: Path, gains: dict) -> list[int]:
         statuses: list[int] = []
-        simulate_fmu(str(fmu), stop_time=0.02, step_size=0.01, start_values=gains,
-                     debug_logging=True, logger=lambda *a: statuses.append(a[2]))
+        try:
+            simulate_fmu(str(fmu), stop_time=0.02, step_size=0.01, start_values=gains,
+                         debug_logging=True, logger=lambda *a: statuses.append(a[2]))
+        except FMICallException as error:
+            assert (error.function, error.status) == ("fmi2ExitInitializationMode", fmi2Error)
         return [s for s in statuses if s >= fmi2Error]
 
     native = next(p for p in _unpack_fmus(exported[scenario], tmp_path)

@@ -183,11 +183,14 @@ static MAYBE_UNUSED double py_hypot(double a, double b)
 
 #ifndef PATHFOLLOW_NATIVE_LOGGER
 #define PATHFOLLOW_NATIVE_LOGGER
-/* Where a model's log lines go: the host's logger, under the instance name. */
+/* Where a model's log lines go: the host's logger, under the instance name. `logged` is the
+ * worst status logged since the current fmi2 call began: the call returns at least that (a
+ * message is logged with the status its call returns, as FMI 2.0 has it). */
 typedef struct {
     fmi2CallbackFunctions callbacks;
     char name[128];
     fmi2Boolean logging;
+    fmi2Status logged;
 } Logger;
 
 static const char *const STATUS_CATEGORY[] = {"logStatusOK", "logStatusWarning",
@@ -195,11 +198,15 @@ static const char *const STATUS_CATEGORY[] = {"logStatusOK", "logStatusWarning",
                                               "logStatusFatal", "logStatusPending"};
 
 /* Log "<instance>: <message>"; fmi2OK lines only with debug logging on. */
-static void say(const Logger *log, fmi2Status status, const char *format, ...)
+static void say(Logger *log, fmi2Status status, const char *format, ...)
 {
     char text[1536];
     va_list args;
-    if (log == NULL || log->callbacks.logger == NULL)
+    if (log == NULL)
+        return;
+    if (status > log->logged)
+        log->logged = status;
+    if (log->callbacks.logger == NULL)
         return;
     if (status == fmi2OK && !log->logging)
         return;

@@ -6,7 +6,9 @@
  * and at the end of each doStep. A dynamic law's states are integrated in
  * doStep with the rates held from the last communication point, while the
  * plant holds v and omega. The law is built (parameter checks) on first use
- * and again when a parameter changed.
+ * and again when a parameter changed; parameters it cannot use fail the
+ * read or the initialization that built it (fmi2Error), so a law that
+ * steps was built. What fails in a step is that step's fmi2Discard.
  *
  * The evaluation at the end of doStep(t, h) is given h (the step the command is held over,
  * as a fixed-step master's next) and the outputs of the last communication point; the one
@@ -22,12 +24,9 @@
 typedef struct {
     LawState law;
     int built;
-    int build_failed;
-    Message build_error;
     double y[N_Y];
     double z[N_Z > 0 ? N_Z : 1];
     double hold[MAX_HOLD > 0 ? MAX_HOLD : 1];
-    int held; /* hold comes from a successful communication point */
     int stale;
     double time;
     double out[N_OUTPUTS];
@@ -64,8 +63,10 @@ static const char *non_finite_input(const Model *m, double *value)
     return NULL;
 }
 
-/* _evaluate: recompute the outputs; on failure keep the last finite ones. */
-static int controller_evaluate(Model *m, Values *v, const Logger *log, int at_step)
+/* _evaluate: recompute the outputs; on failure keep the last finite ones and log why with
+ * the status `failure` (that of the call that evaluates). */
+static int controller_evaluate(Model *m, Values *v, Logger *log, int at_step,
+                               fmi2Status failure)
 {
     double out[N_OUTPUTS], hold[MAX_HOLD > 0 ? MAX_HOLD : 1], bad;
     const char *name;
@@ -74,26 +75,21 @@ static int controller_evaluate(Model *m, Values *v, const Logger *log, int at_st
     Sampling sampling;
     int k;
     m->stale = 0;
-    if (m->build_failed)
-        return -1;
     read_inputs(m, v);
     if (!m->built) {
         Message why;
         if (check_declared(v, &why) != 0 || family_check(v, &why) != 0) {
-            m->build_failed = 1;
-            snprintf(m->build_error.text, MESSAGE_SIZE, "invalid parameters: %.480s", why.text);
-            say(log, fmi2Error, "%s", m->build_error.text);
+            say(log, fmi2Error, "invalid parameters: %s", why.text);
             return -1;
         }
         law_reset(&m->law);
         family_initial_state(v, m->z);
-        m->held = 0;
         m->has_step = m->has_previous = m->has_issued = 0;
         m->built = 1;
     }
     name = non_finite_input(m, &bad);
     if (name != NULL) {
-        say(log, fmi2Error, "non-finite input %s = %g at t = %.6g", name, bad, m->time);
+        say(log, failure, "non-finite input %s = %g at t = %.6g", name, bad, m->time);
         return -1;
     }
     notes.text[0] = '\0';
@@ -106,20 +102,19 @@ static int controller_evaluate(Model *m, Values *v, const Logger *log, int at_st
     sampling.previous = m->previous;
     if (law_evaluate(&m->law, v, m->time, m->y, m->z, &sampling, out, hold, &notes,
                      &error) != 0) {
-        say(log, fmi2Error, "control law failed at t = %.6g: %s", m->time, error.text);
+        say(log, failure, "control law failed at t = %.6g: %s", m->time, error.text);
         return -1;
     }
     if (notes.text[0] != '\0')
         say(log, fmi2Warning, "t = %.6g: %s", m->time, notes.text);
     if (!all_finite(out, N_OUTPUTS)) {
-        say(log, fmi2Error, "non-finite output at t = %.6g", m->time);
+        say(log, failure, "non-finite output at t = %.6g", m->time);
         return -1;
     }
     memcpy(m->out, out, sizeof out);
     write_outputs(m, v);
     if (at_step) {
         memcpy(m->hold, hold, sizeof m->hold);
-        m->held = 1;
         memcpy(m->issued, out, sizeof out);
         m->has_issued = 1;
     }
@@ -136,28 +131,27 @@ static void model_start(Model *m, Values *v)
 static void model_changed(Model *m, Values *v, Causality causality)
 {
     (void)v;
-    if (causality == CAUSALITY_PARAMETER) { /* rebuilt with the new value when needed */
+    if (causality == CAUSALITY_PARAMETER) /* rebuilt with the new value when needed */
         m->built = 0;
-        m->build_failed = 0;
-    }
     m->stale = 1;
 }
 
-static void model_outputs(Model *m, Values *v, const Logger *log)
+static int model_outputs(Model *m, Values *v, Logger *log)
 {
-    if (m->stale)
-        controller_evaluate(m, v, log, 0);
+    int failed = m->stale ? controller_evaluate(m, v, log, 0, fmi2Error) : 0;
     write_outputs(m, v);
+    return failed;
 }
 
-static void model_initialized(Model *m, Values *v, const Logger *log, double t0)
+static int model_initialized(Model *m, Values *v, Logger *log, double t0)
 {
     m->time = t0;
     m->stale = 1;
-    controller_evaluate(m, v, log, 1);
+    return controller_evaluate(m, v, log, 1, fmi2Error);
 }
 
-static int model_step(Model *m, Values *v, const Logger *log, double t, double h)
+/* Called only after a successful initialization: the law is built and has held commands. */
+static int model_step(Model *m, Values *v, Logger *log, double t, double h)
 {
     double saved_z[N_Z > 0 ? N_Z : 1], saved_out[N_OUTPUTS], saved_time, bad,
         saved_step, saved_previous[N_OUTPUTS], saved_issued[N_OUTPUTS];
@@ -166,17 +160,8 @@ static int model_step(Model *m, Values *v, const Logger *log, double t, double h
     read_inputs(m, v);
     name = non_finite_input(m, &bad);
     if (name != NULL) {
-        say(log, fmi2Error, "non-finite input %s = %g at t = %.6g", name, bad, t);
+        say(log, fmi2Discard, "non-finite input %s = %g at t = %.6g", name, bad, t);
         return -1;
-    }
-    if (!m->built || !m->held) {
-        /* not built yet, or no communication point evaluated: try again now */
-        m->stale = 1;
-        if (controller_evaluate(m, v, log, 1) != 0) {
-            if (m->build_failed)
-                say(log, fmi2Error, "%s", m->build_error.text);
-            return -1;
-        }
     }
     memcpy(saved_z, m->z, sizeof saved_z);
     memcpy(saved_out, m->out, sizeof saved_out);
@@ -194,7 +179,7 @@ static int model_step(Model *m, Values *v, const Logger *log, double t, double h
     memcpy(m->previous, m->issued, sizeof m->previous);
     m->has_previous = m->has_issued;
     m->stale = 1;
-    if (controller_evaluate(m, v, log, 1) == 0)
+    if (controller_evaluate(m, v, log, 1, fmi2Discard) == 0)
         return 0;
     memcpy(m->z, saved_z, sizeof saved_z); /* refused: still at t */
     memcpy(m->out, saved_out, sizeof saved_out);

@@ -13,8 +13,6 @@
 typedef struct {
     double x[N_STATES];
     int initialized; /* x holds the state (else the start values are the state) */
-    int invalid;     /* the parameters cannot be used: every step is refused */
-    Message reason;
 } Model;
 
 static void plant_state(const Model *m, const Values *v, double *x)
@@ -55,7 +53,7 @@ static void model_changed(Model *m, Values *v, Causality causality)
     (void)causality;
 }
 
-static void model_outputs(Model *m, Values *v, const Logger *log)
+static int model_outputs(Model *m, Values *v, Logger *log)
 {
     double x[N_STATES], p[2];
     int k;
@@ -66,42 +64,44 @@ static void model_outputs(Model *m, Values *v, const Logger *log)
     plant_point(v, x, p);
     v->r[PX_VR] = p[0];
     v->r[PY_VR] = p[1];
+    return 0;
 }
 
-static void model_initialized(Model *m, Values *v, const Logger *log, double t0)
+/* Parameters the plant cannot use fail the initialization (fmi2Error): the instance never
+ * steps with them, since parameters are fixed once initialization ends. */
+static int model_initialized(Model *m, Values *v, Logger *log, double t0)
 {
+    Message reason;
     (void)t0;
-    m->invalid = plant_check(v, &m->reason) != 0;
-    if (m->invalid)
-        say(log, fmi2Error, "%s", m->reason.text);
     plant_state(m, v, m->x);
     m->initialized = 1;
+    if (plant_check(v, &reason) == 0)
+        return 0;
+    say(log, fmi2Error, "%s", reason.text);
+    return -1;
 }
 
-static int model_step(Model *m, Values *v, const Logger *log, double t, double h)
+/* A step the plant cannot take is refused with fmi2Discard, the state left at t. */
+static int model_step(Model *m, Values *v, Logger *log, double t, double h)
 {
     double x[N_STATES], u[N_INPUTS];
     Message reason;
     int k;
-    if (m->invalid) {
-        say(log, fmi2Error, "%s", m->reason.text);
-        return -1;
-    }
     for (k = 0; k < N_INPUTS; k++) {
         u[k] = v->r[INPUT_VRS[k]];
         if (!isfinite(u[k])) {
-            say(log, fmi2Error, "non-finite input %s = %g at t = %.6g",
+            say(log, fmi2Discard, "non-finite input %s = %g at t = %.6g",
                 VARIABLES[INPUT_VRS[k]].name, u[k], t);
             return -1;
         }
     }
     memcpy(x, m->x, sizeof x);
     if (plant_step_held(v, t, x, u, h, &reason) != 0) {
-        say(log, fmi2Error, "integration failed at t = %.6g: %s", t, reason.text);
+        say(log, fmi2Discard, "integration failed at t = %.6g: %s", t, reason.text);
         return -1;
     }
     if (!all_finite(x, N_STATES)) {
-        say(log, fmi2Error, "state became non-finite in [%.6g, %.6g]", t, t + h);
+        say(log, fmi2Discard, "state became non-finite in [%.6g, %.6g]", t, t + h);
         return -1;
     }
     memcpy(m->x, x, sizeof x);
