@@ -25,8 +25,11 @@ import pytest
 
 import c_host
 from c_host import DISCARD, ERROR, OK, WARNING
+from pathfollow.export import export_system
 from pathfollow.fmus import registry
 from pathfollow.fmus.native.export import export_fmu
+from pathfollow.scenarios import open_target
+from pathfollow.ssp.master import RunOptions, simulate
 
 pytestmark = pytest.mark.integration
 
@@ -198,7 +201,22 @@ def test_an_instance_reset_after_refused_parameters_runs_as_a_fresh_one(host, na
     assert result.skipped == {}
     assert result.checks["invalid_parameter"] == (ERROR, True)
     assert result.checks["invalid_then_reset"].ok
-    # Numerical trouble in a step is fmi2Discard: stepFailed, still at the step's start.
+    # Numerical trouble in a step is fmi2Discard: stepFailed, still at the step's start,
+    # and no request to end the simulation (fmi2Terminated false).
     assert result.checks["nan_input_step"] == (DISCARD, True)
     assert result.checks["nan_step_time"] == (OK, True)
     assert result.returncode == 0
+
+
+def test_a_step_the_native_plant_cannot_take_fails_the_run(fmu_dir, tmp_path):
+    """Our master takes a discarded step with fmi2Terminated for the FMU ending the
+    simulation; a native FMU's discarded step is a failure (fmi2Terminated false)."""
+    ssp = tmp_path / "car.ssp"
+    export_system("car_tfl_sine", ssp, build_dir=fmu_dir)
+    singular = {("plant", "wheelbase"): "1e-6", ("plant", "phi0"): "0.5"}  # rates unbounded
+    with open_target(str(ssp), fmu_dir) as target:
+        result = simulate(target.system, target.fmus,
+                          RunOptions(stop_time=1.0, overrides=singular))
+    assert result.termination is None and result.error is not None
+    assert len(result.rows) == 1  # the first step failed
+    assert [(r.component, r.status) for r in result.log] == [("plant", "discard")]

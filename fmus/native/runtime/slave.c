@@ -16,7 +16,8 @@
  * built the law, returns fmi2Error). A step the model cannot take (a
  * non-finite input, a singular model) is fmi2Discard, the instance left at
  * the step's start in stepFailed, where fmi2GetRealStatus(fmi2LastSuccessfulTime)
- * tells where it is and fmi2Terminate or fmi2Reset may follow. A call returns
+ * tells where it is, fmi2GetBooleanStatus(fmi2Terminated) that the FMU does
+ * not ask to end the simulation, and fmi2Terminate or fmi2Reset may follow. A call returns
  * at least the status of what it logged. No FMU state, no directional
  * derivatives, no asynchronous steps: the model description says so.
  */
@@ -116,7 +117,6 @@ typedef struct {
     Call call;             /* the function being called (named in what it logs) */
     fmi2Real start_time;
     fmi2Real time;         /* end of the last successful step */
-    fmi2Boolean discarded; /* a step was discarded */
     Values values;
     Model model;
 } Instance;
@@ -168,7 +168,6 @@ static void start_values(Instance *inst)
     inst->state = INSTANTIATED;
     inst->start_time = 0.0;
     inst->time = 0.0;
-    inst->discarded = fmi2False;
     model_start(&inst->model, &inst->values);
 }
 
@@ -540,7 +539,6 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       "(%.17g); this FMU can neither skip ahead nor go back", t, inst->time);
     if (model_step(&inst->model, &inst->values, &inst->log, t, h) != 0) {
         inst->state = STEP_FAILED; /* the reason is logged; the instance is still at t */
-        inst->discarded = fmi2True;
         return end(inst, fmi2Discard);
     }
     inst->time = t + h;
@@ -548,7 +546,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
 }
 
 /* No step runs asynchronously: fmi2Discard (not available) but for the last successful time
- * and whether a discarded step ended the run. */
+ * and fmi2Terminated, always false: a discarded step failed, these FMUs never ask to end the
+ * simulation (a master that read it as such a request would take a failure for success). */
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
     Instance *inst = begin(c, CALL_GET_STATUS);
@@ -587,7 +586,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
         return refuse(inst, "no value");
     if (s != fmi2Terminated)
         return end(inst, fmi2Discard);
-    *value = inst->discarded; /* a discarded step ends the run, as with the Python FMUs */
+    *value = fmi2False;
     return end(inst, fmi2OK);
 }
 

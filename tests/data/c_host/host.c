@@ -77,6 +77,9 @@
  *                                   (fmi2Discard or fmi2Error, reported)
  *     nan_step_time                 after an fmi2Discard, fmi2GetRealStatus(
  *                                   fmi2LastSuccessfulTime) is the step's start
+ *                                   and fmi2GetBooleanStatus(fmi2Terminated)
+ *                                   false (a NaN input is no request to end
+ *                                   the simulation)
  *     nan_recovers                  reset, initialize with P2, N steps: A's
  *                                   outputs equal B's bit for bit
  *     terminate                     fmi2Terminate of A and B
@@ -1334,8 +1337,11 @@ static int run_lifecycle(void)
         CHECK("nan_input_step", step, refused(step));
         if (step == fmi2Discard) {  /* stepFailed: still at the step's start */
             double expected = (double)(n - 1) * options.step + options.step, at = NAN;
+            fmi2Boolean ended = fmi2True;
             status = f->api.getRealStatus(a, fmi2LastSuccessfulTime, &at);
-            CHECK("nan_step_time", status, passed(status) && at == expected);
+            if (passed(status))
+                status = worst(status, f->api.getBooleanStatus(a, fmi2Terminated, &ended));
+            CHECK("nan_step_time", status, passed(status) && at == expected && !ended);
         } else {
             printf("SKIP nan_step_time %s\n", refused(step) ? "not-discarded"
                                                             : "nan-step-not-refused");
