@@ -216,6 +216,8 @@ class Instance:
         self._log = log
         self._echo = echo
         self.errors = 0  # messages logged with fmi2Error or fmi2Fatal
+        self.in_error = False  # a call returned fmi2Error: the FMU is in its error state
+        self.initialized = False  # fmi2ExitInitializationMode succeeded
         self._probing = False
         self._probe_log: list[tuple[int, bytes | None, bytes | None]] = []
         folder = Path(tempfile.mkdtemp(prefix=f"{_ascii(name)}-", dir=unpack_root))
@@ -295,6 +297,7 @@ class Instance:
 
     def instantiate(self, start_time: float) -> None:
         fmi_logger.install()  # other code may have moved the process-wide pointer since
+        self.in_error = self.initialized = False
         self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
         self.instantiated = True
         self.slave.setupExperiment(startTime=start_time)
@@ -352,7 +355,10 @@ class Instance:
     def free(self) -> None:
         if self.instantiated:
             try:
-                self.slave.terminate()
+                # FMI 2.0 allows fmi2Terminate only once initialized, and
+                # after an fmi2Error only reset or free.
+                if self.initialized and not self.in_error:
+                    self.slave.terminate()
             except FMICallException:
                 pass  # already failed; freeing is what matters now
             # The library stays loaded for a ReusableSimulation's next run;
@@ -579,6 +585,8 @@ class Simulation:
                  what: str) -> SimulationError:
         if status >= 4:
             self._fatal = True
+        if status >= 3:
+            inst.in_error = True
         label = _STATUS[status] if 0 <= status < 6 else str(status)
         detail = f": {inst.last_error}" if inst.last_error else ""
         return SimulationError(f"component '{inst.name}': {function} returned {label} at "
@@ -684,6 +692,7 @@ class Simulation:
         for inst in self.instances:
             self._call(inst, "exitInitializationMode", start,
                        inst.slave.exitInitializationMode)
+            inst.initialized = True
         for i in range(len(self.instances)):
             self._read(i, start, "initialization")
 

@@ -220,3 +220,20 @@ def test_a_step_the_native_plant_cannot_take_fails_the_run(fmu_dir, tmp_path):
     assert result.termination is None and result.error is not None
     assert len(result.rows) == 1  # the first step failed
     assert [(r.component, r.status) for r in result.log] == [("plant", "discard")]
+
+
+def test_the_master_frees_an_fmu_in_its_error_state_without_terminating_it(fmu_dir, tmp_path):
+    """Refused gains fail fmi2ExitInitializationMode with fmi2Error; FMI 2.0 then allows
+    only fmi2Reset or fmi2FreeInstance, so the master does not call fmi2Terminate (the
+    FMU would log a refusal for it)."""
+    from pathfollow.ssp.errors import SimulationError
+    from pathfollow.ssp.master import Simulation
+
+    ssp = tmp_path / "unicycle.ssp"
+    export_system("unicycle_tfl_circle", ssp, build_dir=fmu_dir)
+    with open_target(str(ssp), fmu_dir) as target:
+        run = Simulation(target.system, target.fmus,
+                         RunOptions(stop_time=0.1, overrides={("controller", "k1"): "9"}))
+        with pytest.raises(SimulationError):
+            run.run()
+    assert [(r.component, r.status) for r in run.log] == [("controller", "error")]
