@@ -28,12 +28,12 @@ import sys
 import threading
 import weakref
 from ctypes import byref, c_void_p
-from typing import Protocol
+from typing import Any, Protocol
 
 from fmpy.fmi2 import (defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.logging import addLoggerProxy
 
-__all__ = ["LogSink", "callbacks", "install"]
+__all__ = ["LogSink", "callbacks", "install", "simulate_fmu"]
 
 _LABELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
 
@@ -113,3 +113,52 @@ def callbacks(sink: LogSink) -> fmi2CallbackFunctions:
     functions.freeMemory = defaultCallbacks.freeMemory
     functions.componentEnvironment = c_void_p(token)
     return functions
+
+
+def simulate_fmu(filename: str, sink: LogSink, model_description: Any = None,
+                 **options: Any) -> Any:
+    """:func:`fmpy.simulate_fmu` with the FMU's messages sent to ``sink``.
+
+    Use it instead of ``fmpy.simulate_fmu(logger=...)``, whose callback is
+    freed when the call returns while fmpy's C formatter keeps pointing at
+    it. The FMU is instantiated here, with :func:`callbacks`, and freed
+    after the run.
+
+    Parameters
+    ----------
+    filename : str
+        An FMU file or the folder it was extracted to.
+    sink : LogSink
+        Receives every message of the run.
+    model_description : fmpy.model_description.ModelDescription, optional
+        Read from ``filename`` when not given.
+    **options
+        Passed to :func:`fmpy.simulate_fmu` (``stop_time``, ``start_values``,
+        ``input``, ...); not ``fmu_instance`` or ``logger``.
+
+    Returns
+    -------
+    numpy structured array
+        What :func:`fmpy.simulate_fmu` returns. Its exceptions pass through.
+    """
+    import os
+    import shutil
+
+    from fmpy import extract, read_model_description
+    from fmpy import simulate_fmu as fmpy_simulate
+    from fmpy.fmi2 import FMU2Slave
+
+    folder = filename if os.path.isdir(filename) else extract(filename)
+    try:
+        md = model_description or read_model_description(folder, validate=False)
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=folder,
+                          modelIdentifier=md.coSimulation.modelIdentifier,
+                          instanceName=md.modelName)
+        slave.instantiate(callbacks=callbacks(sink), loggingOn=True)
+        try:
+            return fmpy_simulate(folder, model_description=md, fmu_instance=slave, **options)
+        finally:
+            slave.freeInstance()
+    finally:
+        if folder != filename:
+            shutil.rmtree(folder, ignore_errors=True)

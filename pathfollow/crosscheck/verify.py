@@ -27,8 +27,7 @@ from pathlib import Path
 from typing import Any, Literal, Sequence
 
 import numpy as np
-from fmpy import read_model_description, simulate_fmu
-from fmpy.fmi2 import FMU2Slave
+from fmpy import read_model_description
 from fmpy.util import validate_signal
 
 from .. import fmus as fmus_package
@@ -273,22 +272,11 @@ def check_case(fmu: Path, folder: Path, model_description: Any, case: Case) -> O
         return Outcome(fmu.name, case.label, "skipped", reason)
     log = _Messages()
     try:
-        # Instantiated here with callbacks of the process-wide logger: fmpy's
-        # simulate_fmu(logger=...) would hand its C proxy a callback that is
-        # freed when the call returns, and the next FMU to log in the process
-        # would jump into freed memory.
-        slave = FMU2Slave(guid=model_description.guid, unzipDirectory=str(folder),
-                          modelIdentifier=model_description.coSimulation.modelIdentifier,
-                          instanceName=model_description.modelName)
-        slave.instantiate(callbacks=fmi_logger.callbacks(log), loggingOn=True)
-        try:
-            result = simulate_fmu(str(folder), model_description=model_description,
-                                  start_time=case.start_time, stop_time=case.stop_time,
-                                  step_size=case.step_size, output_interval=case.step_size,
-                                  start_values=values, input=case.inputs,
-                                  output=list(case.outputs), fmu_instance=slave)
-        finally:
-            slave.freeInstance()
+        result = fmi_logger.simulate_fmu(str(folder), log, model_description=model_description,
+                                         start_time=case.start_time, stop_time=case.stop_time,
+                                         step_size=case.step_size,
+                                         output_interval=case.step_size, start_values=values,
+                                         input=case.inputs, output=list(case.outputs))
     except Exception as error:  # noqa: BLE001 - fmpy raises FMICallException and bare errors
         why = one_line(str(error)) or type(error).__name__
         if log.lines:

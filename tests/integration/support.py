@@ -119,3 +119,14 @@ def run_ecos(ssp, columns, steps: int, h: float, tmp, parameter_set: str | None 
     ecos_class()
     names, rows = interop.run_ecos(ssp, columns, steps, h, tmp, parameter_set)
     return Table(names, rows)
+
+
+class LogStatuses:
+    """A :mod:`pathfollow.ssp.fmi_logger` sink that keeps each message's status."""
+
+    def __init__(self) -> None:
+        self.statuses: list[int] = []
+
+    def record(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        self.statuses.append(status)
+

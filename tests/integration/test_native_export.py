@@ -314,18 +314,19 @@ def test_native_gains_are_refused_beyond_the_fastest_pole_as_in_python(
     """Both FMUs refuse stable gains with a pole beyond MAX_POLE = 1e6 (an fmi2Error in
     the log; the native FMU's fmi2ExitInitializationMode returns it, the Python one
     refuses every step) and accept them just within."""
-    from fmpy import simulate_fmu
     from fmpy.fmi1 import FMICallException
+
+    from pathfollow.ssp.fmi_logger import simulate_fmu
+    from support import LogStatuses
     from fmpy.fmi2 import fmi2Error
 
     def errors(fmu: Path, gains: dict) -> list[int]:
-        statuses: list[int] = []
+        sink = LogStatuses()
         try:
-            simulate_fmu(str(fmu), stop_time=0.02, step_size=0.01, start_values=gains,
-                         debug_logging=True, logger=lambda *a: statuses.append(a[2]))
+            simulate_fmu(str(fmu), sink, stop_time=0.02, step_size=0.01, start_values=gains)
         except FMICallException as error:
             assert (error.function, error.status) == ("fmi2ExitInitializationMode", fmi2Error)
-        return [s for s in statuses if s >= fmi2Error]
+        return [s for s in sink.statuses if s >= fmi2Error]
 
     native = next(p for p in _unpack_fmus(exported[scenario], tmp_path)
                   if p.name == "controller.fmu")
