@@ -104,10 +104,12 @@ FormCheck = Literal["gradient", "residual", "branch", "degree", "degenerate"]
 class ImplicitFormError(PathError):
     """A piece of a chapter 5 implicit form fails one of its checks.
 
-    Which check fails first on a badly conditioned piece can be decided by
-    rounding (a resultant of high degree shows both a vanishing gradient
-    and a large residual); the piece and the approximation are not. A
-    program reads them here instead of parsing the message.
+    A program reads the check, the piece and the measured value here
+    instead of parsing the message. A resultant of high degree whose
+    determinants lost their digits fails several checks at once, by
+    amounts rounding decides; it is always reported as ``"residual"``
+    (measured on its own polynomial curve, where ``s`` is zero in exact
+    arithmetic, before the other checks).
 
     Parameters
     ----------
@@ -116,7 +118,8 @@ class ImplicitFormError(PathError):
         (``"piece [0, 1.88496] (degree 39, bernstein): ..."``).
     check : {"gradient", "residual", "branch", "degree", "degenerate"}
         The check that refused the piece: ``|grad s|`` nearly vanishes on
-        the path; the zero set of ``s`` lies too far from the path; a
+        the path; the zero set of ``s`` lies too far from the path, or
+        from the polynomial curve it was computed from (rounding); a
         spurious branch of the zero set crosses a normal near the path;
         ``s`` would exceed the degree limit; the piece or its resultant is
         degenerate (a point, no gradient, all determinants zero).

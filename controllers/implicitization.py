@@ -26,11 +26,14 @@ do not jump at break points.
 
 Where it breaks (checked when the form is built, reported as an
 :class:`~controllers.errors.ImplicitFormError`, a ``PathError`` naming the
-piece, with the check that failed in ``check``): the residual ``|s(sigma(l))|`` grows
-with the degree (the power-basis coefficients of a degree-N piece, and
-the determinant of a 2N x 2N matrix, lose digits: at Bernstein degrees
-near 100 nothing is left), ``grad s`` vanishes at singular points of the
-polynomial curve, and the zero set of the resultant holds the *whole*
+piece, with the check that failed in ``check``): the determinants of the
+2N x 2N Sylvester matrices lose digits with the degree, until ``s`` no
+longer vanishes even on the polynomial curve it was computed from (zero
+there in exact arithmetic, so what is left is rounding: measured first,
+so that a resultant with no digits left is refused as such, whatever else
+its rounding happens to look like); ``grad s`` vanishes at singular points
+of the polynomial curve; the residual ``|s(sigma(l))|`` adds the
+approximation error; and the zero set of the resultant holds the *whole*
 polynomial curve, ``u`` outside the piece included, which may pass near
 the path (a spurious branch inside the tube).
 """
@@ -43,6 +46,7 @@ from typing import Sequence
 
 import numpy as np
 from numpy.polynomial import chebyshev as cheb
+from numpy.polynomial import polynomial as power_series
 
 from .approximation import METHODS, Piece, approximate_curve
 from .errors import ImplicitFormError, PathError
@@ -135,12 +139,20 @@ class ImplicitPolynomial:
         is valid everywhere, the basis is well conditioned in the box.
     degree : int
         Total degree in ``(x, y)`` (``max(deg a, deg b)``).
+    rounding : float
+        Largest ``|s| / max(|grad s|, 0.05)`` on the polynomial curve ``s``
+        was computed from (``u`` in [-1, 1], leading coefficients dropped
+        within the slack): zero in exact arithmetic, so this is what
+        rounding in the determinants left, a lower bound on the distance
+        [m] from that curve to the computed zero set where ``|grad s|``
+        is not small.
     """
 
     coefficients: np.ndarray
     center: tuple[float, float]
     half: tuple[float, float]
     degree: int
+    rounding: float = 0.0
 
     def __post_init__(self) -> None:
         # Per axis, the stacked derivative matrices D_k / h^k (k = 0..3):
@@ -249,7 +261,8 @@ def implicit_polynomial(piece: Piece, slack: float = 0.0,
     ImplicitPolynomial
         Zero on the whole polynomial curve ``p(u)``, ``u`` real; normalized
         so that ``|grad s| = 1`` at ``p`` of the piece's middle, pointing to
-        the left of ``p'``.
+        the left of ``p'``; its ``rounding`` says how far from zero it is
+        on that curve, in fact.
     """
     power = piece.power_coefficients()
     mid = 0.5 * (piece.l0 + piece.l1)
@@ -307,8 +320,31 @@ def implicit_polynomial(piece: Piece, slack: float = 0.0,
                                 degree=piece.degree)
     left = np.array([-tangent[1], tangent[0]])
     sign = 1.0 if grad @ left >= 0.0 else -1.0
-    return ImplicitPolynomial(coefficients * (sign / norm), poly.center, poly.half,
-                              poly.degree)
+    normalized = ImplicitPolynomial(coefficients * (sign / norm), poly.center, poly.half,
+                                    poly.degree)
+    u = np.linspace(-1.0, 1.0, 201)
+    own = np.array([center[0] + half[0] * power_series.polyval(u, a),
+                    center[1] + half[1] * power_series.polyval(u, b)])
+    values, gradient = _values_and_gradients(normalized, own)
+    # Where |grad s| is small the gradient check speaks; dividing by at least
+    # its threshold keeps this a lower bound on the distance that stays
+    # finite at a singular point of the curve (where s and grad s both vanish).
+    rounding = float(np.max(np.abs(values) / np.maximum(gradient, _GRADIENT_MIN)))
+    return ImplicitPolynomial(normalized.coefficients, poly.center, poly.half, poly.degree,
+                              rounding)
+
+
+def _values_and_gradients(poly: ImplicitPolynomial,
+                          xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``s`` and ``|grad s|`` at the points ``xy`` (shape (2, n))."""
+    c, (hx, hy) = poly.coefficients, poly.half
+    tx, ty = (xy[0] - poly.center[0]) / hx, (xy[1] - poly.center[1]) / hy
+    # The basis is 1 wide in a coordinate s is constant in: no derivative there.
+    sx = (cheb.chebval2d(tx, ty, cheb.chebder(c, axis=0)) / hx if c.shape[0] > 1
+          else np.zeros_like(tx))
+    sy = (cheb.chebval2d(tx, ty, cheb.chebder(c, axis=1)) / hy if c.shape[1] > 1
+          else np.zeros_like(ty))
+    return cheb.chebval2d(tx, ty, c), np.hypot(sx, sy)
 
 
 def _resultant_grid(a: np.ndarray, b: np.ndarray, tx: np.ndarray,
@@ -467,9 +503,9 @@ def piecewise_implicit(path: Path, method: str = "chebyshev", pieces: int = 0,
         A :class:`PathError`: a piece cannot be implicitized accurately;
         ``check`` says which check refused it (``"gradient"``,
         ``"residual"``, ``"branch"``, ``"degree"``, ``"degenerate"``),
-        ``piece``, ``degree`` and ``method`` which piece. On a badly
-        conditioned resultant rounding decides whether the gradient or the
-        residual check fires first.
+        ``piece``, ``degree`` and ``method`` which piece. A resultant
+        whose determinants lost their digits is ``"residual"``: it is
+        measured on its own polynomial curve before anything else.
     PathError
         Other failures of the path.
     """
@@ -517,12 +553,18 @@ def _build(path: Path, curve, method: str, count: int, tol: float,
         except ImplicitFormError as error:  # add what only the form knows
             error.method = method
             raise
-        ls = np.linspace(lo, hi, 201)
-        xy = curve(ls)
-        values = poly(xy[0], xy[1])
-        grads = np.array([poly.partials(x, y, 1) for x, y in xy.T])
-        gradient = np.hypot(grads[:, 1, 0], grads[:, 0, 1])
         where = f"piece [{lo:.6g}, {hi:.6g}] (degree {piece.degree}, {method})"
+        # First: rounding, which can make a resultant look like anything else
+        # (a vanishing gradient, a far zero set), by amounts the BLAS decides.
+        if not poly.rounding <= _RESIDUAL_FACTOR * tol:
+            raise ImplicitFormError(
+                f"{where}: the resultant of degree {poly.degree} does not vanish on its own "
+                f"polynomial curve (|s| / |grad s| reaches {poly.rounding:.3g} there, 0 in exact "
+                "arithmetic): its determinants lost their digits to rounding; try another "
+                "number of pieces or method", check="residual", piece=span,
+                degree=piece.degree, method=method, value=poly.rounding)
+        ls = np.linspace(lo, hi, 201)
+        values, gradient = _values_and_gradients(poly, curve(ls))
         if not float(np.min(gradient)) >= _GRADIENT_MIN:
             raise ImplicitFormError(
                 f"{where}: grad s nearly vanishes on the path (|grad s| from "
@@ -538,8 +580,8 @@ def _build(path: Path, curve, method: str, count: int, tol: float,
             raise ImplicitFormError(
                 f"{where}: the zero set of the resultant lies up to {report.residual:.3g} "
                 f"from the path (|s| / |grad s|; the approximation error is "
-                f"{piece.error:.3g}): rounding in the resultant of degree {poly.degree}; try "
-                "another number of pieces or method", check="residual", piece=span,
+                f"{piece.error:.3g}, the rounding on the polynomial curve {poly.rounding:.3g}); "
+                "try another number of pieces or method", check="residual", piece=span,
                 degree=piece.degree, method=method, value=report.residual)
         try:
             _check_branches(poly, path, ls, where)

@@ -446,40 +446,53 @@ def test_one_piece_on_a_closed_curve_has_a_singular_point(paths):
 
 def test_high_degree_resultant_loses_all_digits(paths):
     # (5.22) in 2 chebyshev pieces: degree 26; the determinant does not
-    # vanish even on the approximating polynomial itself: rounding, which
-    # shows as a gradient far from uniform along the piece or as a large
-    # residual; which of the two checks fires first is decided by rounding,
-    # the piece that is refused is not.
+    # vanish even on the approximating polynomial itself. How much rounding
+    # leaves there depends on the BLAS kernel (|s| / |grad s| 0.17 to 1.3 m,
+    # |grad s| down to 1e-3 or 1e-2), so the form measures it before the
+    # other checks: refused as rounding on every kernel, far above 2 tol.
     error = refused(piecewise_implicit, paths["5.22"], "chebyshev", pieces=2)
-    assert error.check in ("gradient", "residual"), error
+    assert error.check == "residual" and error.value > 2 * 1e-3, error
     assert error.piece == pytest.approx((-0.2 * PI, 1.2 * PI)) and error.degree == 26
     assert error.method == "chebyshev"
     assert str(error).startswith("piece [-0.628319, 3.76991] (degree 26, chebyshev): ")
     assert str(error).endswith("; try another number of pieces or method")
+    # What decides it is the degree, not the curve or the approximation:
+    # the approximation is within tol, and a piece of a quarter of the
+    # length (s of degree 10) vanishes on its own curve to ~1e-11, a
+    # million times closer.
     piece = approximate_curve(paths["5.22"].points, -0.2 * PI, 1.2 * PI, tol=1e-3,
                               method="chebyshev").pieces[0]
+    assert piece.error < 1e-3
     s = implicit_polynomial(piece)
-    assert np.max(np.abs(s(*piece.evaluate(np.linspace(piece.l0, piece.l1, 201))))) > 1e-2
+    short = implicit_polynomial(approximate_curve(paths["5.22"].points, -0.05 * PI, 0.3 * PI,
+                                                  tol=1e-3, method="chebyshev").pieces[0])
+    assert (s.degree, short.degree) == (26, 10)
+    assert s.rounding > 2 * 1e-3 and s.rounding > 1e6 * short.rounding
 
 
 def test_high_degree_bernstein_piece_fails_the_residual_check(paths):
-    # (5.8) in 8 Bernstein pieces at 0.01: the first piece has degree 39;
-    # its resultant is wrong by 0.57 on the polynomial curve itself. The
-    # gradient or the residual check refuses it, as rounding decides.
+    # (5.8) in 8 Bernstein pieces at 0.01: the first piece has degree 39,
+    # s too (78-square Sylvester matrices). s is zero on its own polynomial
+    # curve in exact arithmetic; computed, |s| / |grad s| reaches 1.2 to
+    # 3.4 m there, by OpenBLAS kernel, and the same rounding puts the
+    # smallest |grad s| on the path anywhere from 0.03 to 0.1, across the
+    # gradient check's 0.05. Measured first, rounding is what refuses it.
     error = refused(piecewise_implicit, paths["sine"], "bernstein", pieces=8, tol=0.01)
-    assert error.check in ("gradient", "residual"), error
+    assert error.check == "residual" and error.value > 2 * 0.01, error
     assert error.piece == pytest.approx((0.0, 1.2 * PI / 2)) and error.degree == 39
     assert error.method == "bernstein"
     assert str(error).startswith("piece [0, 1.88496] (degree 39, bernstein): ")
-    if error.check == "gradient":
-        assert error.value < 1e-2 and "the degree is too high" in str(error)
-    else:
-        assert error.value > 0.01 and "rounding in the resultant" in str(error)
+    # The approximation is within tol: what fails is the resultant of its
+    # degree. The same arc to 1e-6 by chebyshev needs degree 7, whose s
+    # vanishes on its own curve to rounding (~1e-15), 1e8 times closer.
     piece = approximate_curve(paths["sine"].points, 0.0, 1.2 * PI / 2, tol=0.01,
                               method="bernstein").pieces[0]
-    assert piece.degree == 39
+    assert piece.degree == 39 and piece.error < 0.01
     s = implicit_polynomial(piece)
-    assert np.max(np.abs(s(*piece.evaluate(np.linspace(piece.l0, piece.l1, 201))))) > 0.1
+    low = implicit_polynomial(approximate_curve(paths["sine"].points, 0.0, 1.2 * PI / 2,
+                                                tol=1e-6, method="chebyshev").pieces[0])
+    assert (s.degree, low.degree) == (39, 7)
+    assert s.rounding > 2 * 0.01 and s.rounding > 1e8 * low.rounding
 
 
 def test_far_from_uniform_grad_s_is_not_blamed_on_rounding(paths):
@@ -497,7 +510,9 @@ def test_far_from_uniform_grad_s_is_not_blamed_on_rounding(paths):
                               method="bernstein").pieces[0]
     s = implicit_polynomial(piece)
     ls = np.linspace(piece.l0, piece.l1, 201)
-    assert np.max(np.abs(s(*piece.evaluate(ls)))) < 1e-7
+    # rounding (1e-8 or so, by BLAS kernel) is negligible against the tolerance
+    assert s.rounding < 1e-4 * 0.2
+    assert np.max(np.abs(s(*piece.evaluate(ls)))) < 1e-4 * 0.2
     grads = np.array([s.partials(x, y, 1) for x, y in paths["sine"].points(ls).T])
     norms = np.hypot(grads[:, 1, 0], grads[:, 0, 1])
     assert norms.max() / norms.min() > 1e4
