@@ -889,4 +889,9 @@ def test_extension_chain_is_integrated_exactly_for_any_length(laws, n):
         e = np.zeros(n)
         e[j] = 1.0
         closed[n - 1, j] = law._escape_rates(list(e))[0]
-    np.testing.assert_allclose(np.linalg.eigvals(closed), -np.ones(n), atol=1e-3)
+    # All n poles at -1 is (closed + I)^n = 0 with (closed + I)^(n-1) != 0 (one
+    # Jordan block): exact in integers. eigvals would be off by ~eps^(1/n) at a
+    # defective eigenvalue (1e-4 for n = 4), rounding the test should not rest on.
+    shifted = closed + np.eye(n)
+    assert not np.any(np.linalg.matrix_power(shifted, n))
+    assert np.any(np.linalg.matrix_power(shifted, n - 1))
