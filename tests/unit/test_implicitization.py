@@ -458,8 +458,8 @@ def test_high_degree_resultant_loses_all_digits(paths):
     assert str(error).endswith("; try another number of pieces or method")
     # What decides it is the degree, not the curve or the approximation:
     # the approximation is within tol, and a piece of a quarter of the
-    # length (s of degree 10) vanishes on its own curve to ~1e-11, a
-    # million times closer.
+    # length (s of degree 10) vanishes on its own curve to ~1e-11, more
+    # than a million times closer.
     piece = approximate_curve(paths["5.22"].points, -0.2 * PI, 1.2 * PI, tol=1e-3,
                               method="chebyshev").pieces[0]
     assert piece.error < 1e-3
@@ -473,7 +473,7 @@ def test_high_degree_resultant_loses_all_digits(paths):
 def test_high_degree_bernstein_piece_fails_the_residual_check(paths):
     # (5.8) in 8 Bernstein pieces at 0.01: the first piece has degree 39,
     # s too (78-square Sylvester matrices). s is zero on its own polynomial
-    # curve in exact arithmetic; computed, |s| / |grad s| reaches 1.2 to
+    # curve in exact arithmetic; computed, |s| / |grad s| reaches 1.1 to
     # 3.4 m there, by OpenBLAS kernel, and the same rounding puts the
     # smallest |grad s| on the path anywhere from 0.03 to 0.1, across the
     # gradient check's 0.05. Measured first, rounding is what refuses it.
@@ -484,7 +484,7 @@ def test_high_degree_bernstein_piece_fails_the_residual_check(paths):
     assert str(error).startswith("piece [0, 1.88496] (degree 39, bernstein): ")
     # The approximation is within tol: what fails is the resultant of its
     # degree. The same arc to 1e-6 by chebyshev needs degree 7, whose s
-    # vanishes on its own curve to rounding (~1e-15), 1e8 times closer.
+    # vanishes on its own curve to rounding (~1e-15), over 1e8 times closer.
     piece = approximate_curve(paths["sine"].points, 0.0, 1.2 * PI / 2, tol=0.01,
                               method="bernstein").pieces[0]
     assert piece.degree == 39 and piece.error < 0.01
