@@ -150,6 +150,7 @@ def test_resultant_vanishes_on_the_whole_polynomial_curve(curve, sigma, degree):
     assert isinstance(s, ImplicitPolynomial) and s.degree == degree
     inside = np.linspace(piece.l0, piece.l1, 301)
     assert np.max(np.abs(s(*sigma(inside)))) < 1e-12
+    assert s.rounding < 1e-12  # what the form checks first: rounding only, far below any tol
     # the zero set is the whole curve, l outside the piece included
     outside = np.linspace(-6.0, 6.0, 601)
     x, y = sigma(outside)
