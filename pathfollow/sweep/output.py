@@ -9,23 +9,22 @@ Layout of ``DIR``::
     sweep.csv          the same table
     plots/*.png        a metric against each varied number; a map over two
 
-A row file is written to a temporary name and renamed, so a run is either
-finished (its file is there, whole) or not; a rerun of the same sweep reads
+Every file is written to a temporary name and renamed
+(:func:`pathfollow.ssp.output_files.open_output`, with the mode the umask
+gives), so a run is either finished (its row file is there, whole) or not; a rerun of the same sweep reads
 them and runs the others. The manifest says what a row means: a folder
 whose manifest differs in anything that changes a result is refused before
 anything is written.
 """
 from __future__ import annotations
 
-import contextlib
 import csv
 import json
 import math
-import os
-import tempfile
 from pathlib import Path as FilePath
 from typing import Any, Iterable, Mapping, Sequence
 
+from ..ssp.output_files import open_output
 from .specs import SpecError
 from .worker import METRIC_COLUMNS
 
@@ -51,17 +50,9 @@ class SweepFolderError(SpecError):
     """An output folder that cannot hold this sweep (bad input, exit status 2)."""
 
 
-def _write_atomic(path: FilePath, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, name = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(name, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(name)
-        raise
+def _write_text(path: FilePath, text: str) -> None:
+    with open_output(path) as stream:
+        stream.write(text)
 
 
 def prepare_folder(folder: FilePath, manifest: Mapping[str, Any]) -> bool:
@@ -97,7 +88,7 @@ def prepare_folder(folder: FilePath, manifest: Mapping[str, Any]) -> bool:
                                "sweep's folder); give a new or empty folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        _write_atomic(path, json.dumps(dict(manifest), indent=2) + "\n")
+        _write_text(path, json.dumps(dict(manifest), indent=2) + "\n")
     except OSError as error:
         raise SweepFolderError(f"{where}: {error.strerror or error}") from None
     return False
@@ -122,7 +113,7 @@ def series_path(folder: FilePath, index: int) -> FilePath:
 def write_row(folder: FilePath, row: Mapping[str, Any]) -> FilePath:
     """Write one finished run's row (atomically)."""
     path = row_path(folder, int(row["run"]))
-    _write_atomic(path, json.dumps(dict(row), allow_nan=True) + "\n")
+    _write_text(path, json.dumps(dict(row), allow_nan=True) + "\n")
     return path
 
 
@@ -191,18 +182,10 @@ def write_table(folder: FilePath, rows: Iterable[Mapping[str, Any]], names: Sequ
         arrays.append(pa.array(values, type=kind, from_pandas=False))
     table = pa.Table.from_arrays(arrays, names=columns)
     parquet = folder / TABLE_PARQUET
-    handle, name = tempfile.mkstemp(prefix=f".{parquet.name}.", dir=folder)
-    os.close(handle)
-    try:
-        pq.write_table(table, name)
-        os.replace(name, parquet)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(name)
-        raise
-    text = _csv_text(columns, rows)
+    with open_output(parquet, binary=True) as stream:
+        pq.write_table(table, stream)
     csv_path = folder / TABLE_CSV
-    _write_atomic(csv_path, text)
+    _write_text(csv_path, _csv_text(columns, rows))
     return [parquet, csv_path]
 
 
