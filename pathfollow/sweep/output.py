@@ -9,12 +9,15 @@ Layout of ``DIR``::
     sweep.csv          the same table
     plots/*.png        a metric against each varied number; a map over two
 
-Every file is written to a temporary name and renamed
+The manifest, rows and table are written to a temporary name and renamed
 (:func:`pathfollow.ssp.output_files.open_output`, with the mode the umask
-gives), so a run is either finished (its row file is there, whole) or not; a rerun of the same sweep reads
-them and runs the others. The manifest says what a row means: a folder
-whose manifest differs in anything that changes a result is refused before
-anything is written.
+gives), so a run is either finished (its row file is there, whole) or not;
+a rerun of the same sweep reads them and runs the others. A row file that
+is not a row of this plan is run again. The manifest says what a row
+means: a folder whose manifest differs in anything that changes a result
+is refused before anything is written, and so is one where a name the
+sweep writes is taken by something it cannot write there (a folder named
+``sweep.csv``, a file named ``rows``).
 """
 from __future__ import annotations
 
@@ -24,7 +27,7 @@ import math
 from pathlib import Path as FilePath
 from typing import Any, Iterable, Mapping, Sequence
 
-from ..ssp.output_files import open_output
+from ..ssp.output_files import check_output, open_output
 from .specs import SpecError
 from .worker import METRIC_COLUMNS
 
@@ -71,17 +74,23 @@ def prepare_folder(folder: FilePath, manifest: Mapping[str, Any]) -> bool:
     if folder.exists() and not folder.is_dir():
         raise SweepFolderError(f"{where}: not a folder")
     path = folder / MANIFEST
+    if path.exists() and not path.is_file():
+        raise SweepFolderError(f"{where}: its {MANIFEST} is not a file")
     if path.is_file():
         try:
             old = json.loads(path.read_text())
         except (OSError, ValueError) as error:
             raise SweepFolderError(f"{where}: its {MANIFEST} cannot be read "
                                    f"({' '.join(str(error).split())})") from None
+        if not isinstance(old, dict):
+            raise SweepFolderError(f"{where}: its {MANIFEST} is not a sweep's manifest "
+                                   f"(a JSON {type(old).__name__}, not an object)")
         for key in IDENTITY:
             if old.get(key) != manifest.get(key):
                 raise SweepFolderError(
                     f"{where}: holds another sweep ({key} {_short(old.get(key))} there, "
                     f"{_short(manifest.get(key))} here); give a new folder")
+        _check_layout(folder)
         return True
     if folder.is_dir() and any(folder.iterdir()):
         raise SweepFolderError(f"{where}: the folder has files but no {MANIFEST} (not a "
@@ -92,6 +101,27 @@ def prepare_folder(folder: FilePath, manifest: Mapping[str, Any]) -> bool:
     except OSError as error:
         raise SweepFolderError(f"{where}: {error.strerror or error}") from None
     return False
+
+
+def _check_layout(folder: FilePath) -> None:
+    """Refuse a resumed folder where the sweep could not write one of its names.
+
+    Found only when written, such a name would fail the sweep after its runs
+    (a row's run lost, the table never written), and again on every resume.
+    """
+    for name in (ROWS, RUNS, PLOTS):
+        if (folder / name).exists() and not (folder / name).is_dir():
+            raise SweepFolderError(f"--output {folder}: {name} is not a folder; remove it "
+                                   "(the sweep writes its files in it)")
+    files = [folder / TABLE_PARQUET, folder / TABLE_CSV,
+             *(folder / ROWS).glob("run-*.json"), *(folder / RUNS).glob("run-*.csv"),
+             *(folder / PLOTS).glob("*.png")]
+    for path in files:
+        try:
+            check_output(path)
+        except OSError as error:
+            raise SweepFolderError(f"--output {folder}: {path.relative_to(folder)} "
+                                   f"{error.strerror}; remove it") from None
 
 
 def _short(value: Any) -> str:
@@ -121,8 +151,9 @@ def read_rows(folder: FilePath, points: Sequence[Sequence[Any]],
               names: Sequence[str]) -> dict[int, dict[str, Any]]:
     """The finished rows of the plan's runs (index -> row).
 
-    A row file that cannot be read, or whose values are not the plan's for
-    its index, is left out (its run is done again).
+    A row file that cannot be read, is not a row (a JSON object with the
+    table's kinds of values), or whose values are not the plan's for its
+    index, is left out (its run is done again, its row written over it).
     """
     found: dict[int, dict[str, Any]] = {}
     rows = folder / ROWS
@@ -134,12 +165,39 @@ def read_rows(folder: FilePath, points: Sequence[Sequence[Any]],
             row = json.loads(path.read_text())
         except (OSError, ValueError):
             continue
-        if not 0 <= index < len(points) or row.get("run") != index:
+        if not (isinstance(row, dict) and _is_row(row)) or not 0 <= index < len(points) \
+                or row["run"] != index:
             continue
         if [row.get(name) for name in names] != [_plain(v) for v in points[index]]:
             continue
         found[index] = row
     return found
+
+
+_INTEGERS = ("run", "seed", "warnings")
+_TEXTS = ("status", "message", "worker")
+
+
+def _is_row(row: Mapping[str, Any]) -> bool:
+    """Whether ``row`` has a status and, in each column, a value its table column takes."""
+    if not isinstance(row.get("status"), str):
+        return False
+    for column in table_columns(()):
+        value = row.get(column)
+        if value is None:
+            continue
+        if column in _INTEGERS:
+            fits = type(value) is int and -2**63 <= value < 2**63
+        elif column in _TEXTS:
+            fits = isinstance(value, str)
+        elif column == "ended_early":
+            fits = isinstance(value, bool)
+        else:
+            # a float column takes an int only where a double holds it exactly
+            fits = type(value) is float or (type(value) is int and abs(value) <= 2**53)
+        if not fits:
+            return False
+    return True
 
 
 def _plain(value: Any) -> Any:

@@ -43,7 +43,7 @@ import numpy as np
 
 __all__ = ["SpecError", "Dimension", "Plan", "parse_vary", "parse_spec", "grid_plan",
            "sample_plan", "make_plan", "format_value", "MASTER", "MASTER_VARIABLES",
-           "MAX_RUNS", "SAMPLINGS"]
+           "MAX_RUNS", "MAX_SEED", "SAMPLINGS"]
 
 MASTER = "master"
 """The pseudo-component of the run's own settings."""
@@ -52,6 +52,8 @@ MASTER_VARIABLES = ("step_size",)
 MAX_RUNS = 1_000_000
 """Most runs one sweep may have (each is a full co-simulation)."""
 SAMPLINGS = ("lhs", "random")
+MAX_SEED = 2**63 - 1
+"""Largest ``--seed``: the table stores it in a 64-bit integer column."""
 
 Kind = Literal["list", "lin", "log", "uniform", "loguniform"]
 _NUMBER = re.compile(r"[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?", re.ASCII)
@@ -275,6 +277,13 @@ def _check_count(count: int) -> None:
         raise SpecError(f"the sweep has {count} runs (at most {MAX_RUNS}); use --samples")
 
 
+def _check_seed(seed: Any) -> None:
+    # Refused before any run: a seed the table's int64 column cannot hold would fail
+    # only once every run is done, and again on every resume.
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise SpecError(f"--seed {seed}: expected an integer from 0 to {MAX_SEED} (2**63 - 1)")
+
+
 def grid_plan(dimensions: Sequence[Dimension], seed: int = 0) -> Plan:
     """Every combination of the dimensions' values (first dimension slowest).
 
@@ -299,15 +308,15 @@ def sample_plan(dimensions: Sequence[Dimension], samples: int, sampling: str = "
     Raises
     ------
     SpecError
-        For fewer than one sample, an unknown sampling, a negative seed.
+        For fewer than one sample, an unknown sampling, a seed outside
+        ``[0, MAX_SEED]``.
     """
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise SpecError(f"--samples {samples}: needs at least 1 sample")
     _check_count(samples)
     if sampling not in SAMPLINGS:
         raise SpecError(f"--sampling {sampling}: expected one of {', '.join(SAMPLINGS)}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise SpecError(f"--seed {seed}: expected a non-negative integer")
+    _check_seed(seed)
     rng = np.random.default_rng(seed)
     if sampling == "lhs":
         from scipy.stats import qmc
@@ -322,8 +331,7 @@ def make_plan(dimensions: Sequence[Dimension], samples: int | None = None,
               sampling: str = "lhs", seed: int = 0) -> Plan:
     """:func:`grid_plan` without ``samples``, else :func:`sample_plan`."""
     if samples is None:
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise SpecError(f"--seed {seed}: expected a non-negative integer")
+        _check_seed(seed)  # recorded with every row of a grid too
         return grid_plan(dimensions, seed)
     return sample_plan(dimensions, samples, sampling, seed)
 
