@@ -13,6 +13,11 @@ So:
   pipe) is written through, in place; a FIFO without a reader is refused
   instead of blocking forever;
 * a **directory, block device or socket** is refused.
+
+An input file is read the other way round (:func:`open_regular`,
+:func:`read_bounded`): only a regular file is opened (a link is followed
+to one), never a device or FIFO that would never end or never start, and
+no more bytes are read than the caller can use.
 """
 from __future__ import annotations
 
@@ -22,9 +27,9 @@ import os
 import stat
 import tempfile
 from pathlib import Path
-from typing import IO, Iterator
+from typing import IO, BinaryIO, Iterator
 
-__all__ = ["open_output", "check_output"]
+__all__ = ["open_output", "check_output", "open_regular", "read_bounded"]
 
 
 @contextlib.contextmanager
@@ -131,3 +136,67 @@ def _open_special(target: Path, given: Path, info: os.stat_result) -> Iterator[i
         raise
     finally:
         os.close(fd)
+
+
+@contextlib.contextmanager
+def open_regular(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
+    """Open an input file for binary reading if it is a regular file.
+
+    A symbolic link is followed (a folder of links to files is a fair way to
+    share inputs); what is refused is decided on the opened descriptor, so a
+    file swapped in between cannot slip past.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+
+    Yields
+    ------
+    file object
+        Binary, buffered, closed when the block ends.
+
+    Raises
+    ------
+    OSError
+        With ``path`` as ``filename``: missing (``FileNotFoundError``), a
+        link loop, a directory, a device, a FIFO or a socket.
+    """
+    given = str(path)
+    # O_NONBLOCK: opening a FIFO to read would otherwise wait for a writer.
+    try:
+        fd = os.open(given, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError as error:
+        raise type(error)(error.errno, error.strerror, given) from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = "a directory" if stat.S_ISDIR(info.st_mode) else \
+                "a device, FIFO or socket"
+            raise OSError(errno.EINVAL, f"is {kind}, not a regular file; refusing to read it",
+                          given)
+        os.set_blocking(fd, True)
+        handle = open(fd, "rb", closefd=False)
+    except BaseException:
+        os.close(fd)
+        raise
+    try:
+        with handle:
+            yield handle
+    finally:
+        os.close(fd)
+
+
+def read_bounded(handle: BinaryIO, limit: int, path: str | os.PathLike[str]) -> bytes:
+    """The rest of ``handle``, refused if it is longer than ``limit`` bytes.
+
+    Raises
+    ------
+    OSError
+        ``EFBIG`` with ``path`` as ``filename``: more than ``limit`` bytes
+        (only ``limit + 1`` are ever read).
+    """
+    data = handle.read(limit + 1)
+    if len(data) > limit:
+        raise OSError(errno.EFBIG, f"longer than the {limit} bytes it can need", str(path))
+    return data

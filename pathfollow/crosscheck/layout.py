@@ -18,17 +18,20 @@ booleans).
 """
 from __future__ import annotations
 
+import io
 import json
 import math
+import os
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from fmpy.util import read_csv, read_ref_opt_file
 
 from ..controllers.errors import one_line
+from ..ssp.output_files import open_regular, read_bounded
 
 __all__ = ["Case", "CaseFileError", "read_case", "read_cases", "write_case", "case_models"]
 
@@ -105,19 +108,63 @@ def _file(folder: Path, model: str, suffix: str) -> Path:
     return folder / f"{model}{suffix}"
 
 
-def _read_table(path: Path) -> np.ndarray:
+MAX_SMALL_FILE = 1 << 20
+"""Most bytes of a ``_ref.opt`` or ``_start.json`` (a few entries: a megabyte is plenty)."""
+
+MAX_HEADER = 1 << 16
+"""Most bytes of a CSV's header line."""
+
+MAX_FIELD = 40
+"""Most bytes of one CSV field with its comma: a double's shortest repr has at most 24."""
+
+INPUT_ROWS_PER_STEP = 10
+"""Most input rows per communication step: the FMU reads the inputs only at the
+communication points, so a table ten times finer than them is already more than a case
+can use."""
+
+
+def _read_bytes(path: Path, limit: int) -> bytes:
+    """The whole regular file ``path``, at most ``limit`` bytes."""
+    with open_regular(path) as handle:
+        return read_bounded(handle, limit, path)
+
+
+def _refusal(path: Path, error: OSError) -> CaseFileError:
+    if isinstance(error, FileNotFoundError):
+        return CaseFileError(f"{path}: file not found")
+    return CaseFileError(f"{path}: cannot be read ({one_line(error.strerror or str(error))})")
+
+
+def _read_table(path: Path, rows: int) -> np.ndarray:
+    """A cross-check CSV of at most ``rows`` rows, read no further than they can take."""
     try:
-        table = read_csv(str(path))
-    except FileNotFoundError:
-        raise CaseFileError(f"{path}: file not found") from None
-    except Exception as error:  # noqa: BLE001 - fmpy raises bare errors for bad CSV
+        with open_regular(path) as handle:
+            header = handle.readline(MAX_HEADER + 1)
+            if len(header) > MAX_HEADER:
+                raise CaseFileError(f"{path}: a header line longer than {MAX_HEADER} bytes")
+            columns = header.count(b",") + 1
+            body = read_bounded(handle, rows * columns * MAX_FIELD, path)
+    except OSError as error:
+        raise _refusal(path, error) from None
+    try:
+        names = [name.strip().strip('"') for name in header.decode("utf-8").split(",")]
+        with warnings.catch_warnings():  # an empty table is refused below, not warned about
+            warnings.simplefilter("ignore")
+            values = np.loadtxt(io.StringIO(body.decode("utf-8")), delimiter=",", dtype=float,
+                                ndmin=2)
+        if values.size and values.shape[1] != len(names):
+            raise ValueError(f"{values.shape[1]} values per row, {len(names)} names")
+        table = np.zeros(len(values), dtype=[(name, float) for name in names])
+    except (UnicodeDecodeError, ValueError) as error:  # numpy's bad-number or bad-name errors
         raise CaseFileError(f"{path}: not a cross-check CSV ({one_line(str(error))})") from None
+    for k, name in enumerate(names):
+        table[name] = values[:, k]
     names = table.dtype.names
     if not names or names[0] != "time" or len(table) < 2:
         raise CaseFileError(f"{path}: needs a 'time' column first and at least two rows")
-    for name in names:
-        if table[name].ndim != 1 or not np.all(np.isfinite(table[name])):
-            raise CaseFileError(f"{path}: column '{name}' is not one finite number per row")
+    if not all(np.all(np.isfinite(table[name])) for name in names):
+        bad = next(name for name in names if not np.all(np.isfinite(table[name])))
+        raise CaseFileError(f"{path}: column '{bad}' is not one finite number per row")
     if np.any(np.diff(table["time"]) <= 0):  # the rules' duplicate times (events): none here
         raise CaseFileError(f"{path}: the times do not increase")
     return table
@@ -136,12 +183,14 @@ def _no_constant(text: str) -> Any:
 
 
 def _read_start(path: Path) -> dict[str, Any]:
-    try:
-        values = json.loads(path.read_text(encoding="utf-8"),
-                            object_pairs_hook=_refuse_duplicates, parse_constant=_no_constant)
-    except FileNotFoundError:
+    if not os.path.lexists(path):  # a link to nowhere or a link loop is bad, not absent
         return {}
-    except (OSError, UnicodeDecodeError, ValueError) as error:  # JSONDecodeError is one
+    try:
+        values = json.loads(_read_bytes(path, MAX_SMALL_FILE).decode("utf-8"),
+                            object_pairs_hook=_refuse_duplicates, parse_constant=_no_constant)
+    except OSError as error:
+        raise _refusal(path, error) from None
+    except (UnicodeDecodeError, ValueError) as error:  # JSONDecodeError is one
         raise CaseFileError(f"{path}: not a JSON object of start values "
                             f"({one_line(str(error))})") from None
     if not isinstance(values, dict) or not all(
@@ -154,22 +203,36 @@ def _read_start(path: Path) -> dict[str, Any]:
 
 
 def _read_opt(path: Path) -> dict[str, float]:
-    """``read_ref_opt_file``, refusing what it would ignore (unknown or repeated keys)."""
+    """fmpy's ``read_ref_opt_file``, refusing what it would ignore (unknown or repeated keys).
+
+    Read here, not by fmpy, which opens the name again (a FIFO there would hang it)."""
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except FileNotFoundError:
-        raise CaseFileError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError) as error:
+        lines = _read_bytes(path, MAX_SMALL_FILE).decode("utf-8").splitlines()
+    except OSError as error:
+        raise _refusal(path, error) from None
+    except UnicodeDecodeError as error:
         raise CaseFileError(f"{path}: cannot be read ({one_line(str(error))})") from None
     keys = [line.split(",")[0].strip() for line in lines if line.strip()]
     unknown = [k for k in keys if k not in OPT_KEYS]
     if unknown or len(set(keys)) != len(keys):
         what = f"unknown entry '{unknown[0]}'" if unknown else "an entry given twice"
         raise CaseFileError(f"{path}: {what} (entries: {', '.join(OPT_KEYS)})")
-    try:
-        return read_ref_opt_file(str(path))
-    except Exception as error:  # noqa: BLE001 - fmpy raises bare Exceptions
-        raise CaseFileError(f"{path}: {one_line(str(error))}") from None
+    opts: dict[str, float] = {}
+    for line in lines:
+        if line.strip():
+            key, _, value = line.partition(",")
+            try:
+                opts[key.strip()] = float(value)
+            except ValueError:
+                raise CaseFileError(f"{path}: '{key.strip()}' is not 'name, number'") from None
+    missing = [k for k in ("StepSize", "StartTime", "StopTime", "RelTol") if k not in opts]
+    if missing:
+        raise CaseFileError(f"{path}: missing element '{missing[0]}'")
+    if not opts["StartTime"] < opts["StopTime"]:
+        raise CaseFileError(f"{path}: StartTime must be < StopTime")
+    if opts["StepSize"] > opts["StopTime"] - opts["StartTime"]:
+        raise CaseFileError(f"{path}: StepSize must be <= StopTime - StartTime")
+    return opts
 
 
 def _check_grid(path: Path, table: np.ndarray, start: float, stop: float, step: float,
@@ -211,13 +274,16 @@ def read_case(folder: Path) -> Case:
     if (stop - start) / step > MAX_ROWS:
         raise CaseFileError(f"{opt_path}: more than {MAX_ROWS} steps from StartTime to "
                             "StopTime")
+    rows = round((stop - start) / step) + 1  # the grid _check_grid demands
     ref_path = _file(folder, model, "_ref.csv")
-    reference = _read_table(ref_path)
+    reference = _read_table(ref_path, rows)
     if len(reference.dtype.names) < 2:
         raise CaseFileError(f"{ref_path}: no output column after 'time'")
     _check_grid(ref_path, reference, start, stop, step, exact=True)
     in_path = _file(folder, model, "_in.csv")
-    inputs = _read_table(in_path) if in_path.is_file() else None
+    # A link to nowhere or a link loop is a bad input file, not a missing one.
+    inputs = _read_table(in_path, INPUT_ROWS_PER_STEP * rows + 2) \
+        if os.path.lexists(in_path) else None
     if inputs is not None:
         _check_grid(in_path, inputs, start, stop, step, exact=False)
     return Case(model, name, folder, _read_start(_file(folder, model, "_start.json")), inputs,

@@ -211,6 +211,9 @@ def _missing(case: Case, variables: dict[str, Any]) -> str | None:
     for name in case.outputs:
         if name not in variables or variables[name].causality != "output":
             return f"the FMU has no output '{name}'"
+        if variables[name].type not in ("Real", "Integer", "Enumeration", "Boolean"):
+            return (f"the FMU's output '{name}' is a {variables[name].type}; the reference "
+                    "holds numbers")
     given = case.inputs.dtype.names[1:] if case.inputs is not None else ()
     for name in given:
         if name not in variables or variables[name].causality != "input":

@@ -1,0 +1,148 @@
+"""Hostile files around ``pathfollow check`` inputs and every command's outputs.
+
+As in ``test_hostile_input.py``, each command runs as a subprocess with its
+own TMPDIR and a timeout, so that a hang or an endless read fails the test
+instead of the suite. Before this work: a case file linked to ``/dev/zero``
+or ``/dev/urandom`` was read until the kernel killed the process, a FIFO
+case file hung, a 96 MB reference was read whole (1.4 GB) before being
+refused, a link loop as input file was taken for "no inputs", a String
+output ended in a traceback; ``compare`` hung on a FIFO nobody reads and a
+plot onto a FIFO failed ("not seekable") after the CSV was written.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+import subprocess
+import sys
+import threading
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from pathfollow.crosscheck import FMUS_CASES
+from pathfollow.results import read_csv
+
+pytestmark = pytest.mark.integration
+
+LINE = "unicycle_tfl_line"
+SHORT = ["--stop-time", "0.05"]
+TIMEOUT = 240  # a regression reads or waits forever: fail instead
+
+
+def pathfollow(*args: str, cwd: Path, fmu_dir: Path, tmp: Path) -> subprocess.CompletedProcess:
+    command = [sys.executable, "-m", "pathfollow.cli", *args]
+    if args and args[0] in ("run", "compare"):
+        command += ["--build-dir", str(fmu_dir)]
+    env = dict(os.environ, TMPDIR=str(tmp))
+    return subprocess.run(command, cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT,
+                          env=env)
+
+
+@pytest.fixture
+def place(tmp_path):
+    """``(work folder, scratch TMPDIR)``; the scratch must be empty at the end."""
+    work, scratch = tmp_path / "work", tmp_path / "tmp"
+    work.mkdir()
+    scratch.mkdir()
+    yield work, scratch
+    assert list(scratch.iterdir()) == []
+
+
+def refused(done: subprocess.CompletedProcess, status: int, name: str) -> str:
+    """The one stderr line of a refused command, which names ``name``."""
+    assert done.returncode == status, (done.returncode, done.stdout, done.stderr)
+    lines = [l for l in done.stderr.splitlines() if not l.startswith("[warning]")]
+    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
+    assert name in lines[0], lines[0]
+    return lines[0]
+
+
+# -- pathfollow check: case files that are not regular files, or too long -------------
+def _arc(root: Path) -> Path:
+    """A copy of the Unicycle ``arc`` case (StartTime 0, StopTime 4, StepSize 0.01: 401
+    rows) under ``root``; return its folder."""
+    folder = root / "Unicycle" / "arc"
+    shutil.copytree(FMUS_CASES / "Unicycle" / "arc", folder)
+    return folder
+
+
+def _to(target: str):
+    def make(path: Path) -> None:
+        path.unlink()
+        path.symlink_to(target)
+    return make
+
+
+def _fifo(path: Path) -> None:
+    path.unlink()
+    os.mkfifo(path)
+
+
+def _loop(path: Path) -> None:
+    path.unlink()
+    path.symlink_to(path.name)  # relative: the link points at itself
+
+
+def _padded(path: Path) -> None:
+    with open(path, "r+b") as handle:  # the real rows, then 96 MB more (sparse)
+        handle.truncate(96 * 2 ** 20)
+
+
+HOSTILE_CASE_FILES = {
+    "reference linked to /dev/zero": ("Unicycle_ref.csv", _to("/dev/zero")),
+    "inputs linked to /dev/urandom": ("Unicycle_in.csv", _to("/dev/urandom")),
+    "options linked to /dev/zero": ("Unicycle_ref.opt", _to("/dev/zero")),
+    "start values linked to /dev/urandom": ("Unicycle_start.json", _to("/dev/urandom")),
+    "reference as a FIFO": ("Unicycle_ref.csv", _fifo),
+    "options as a FIFO": ("Unicycle_ref.opt", _fifo),
+    "inputs as a link loop": ("Unicycle_in.csv", _loop),
+    "start values as a link loop": ("Unicycle_start.json", _loop),
+    "a 96 MB reference for 401 rows": ("Unicycle_ref.csv", _padded),
+}
+
+
+@pytest.mark.parametrize("case", sorted(HOSTILE_CASE_FILES))
+def test_a_case_file_that_is_no_bounded_regular_file_is_exit_2_naming_it(place, fmu_dir,
+                                                                         case):
+    work, scratch = place
+    name, make = HOSTILE_CASE_FILES[case]
+    folder = _arc(work / "cases")
+    make(folder / name)
+    before = sorted(p.name for p in folder.iterdir())
+    started = time.monotonic()
+    done = pathfollow("check", str(fmu_dir / "Unicycle.fmu"), "--cases", str(work / "cases"),
+                      cwd=work, fmu_dir=fmu_dir, tmp=scratch)
+    refused(done, 2, name)
+    assert done.stdout == ""                                   # no case was judged
+    assert time.monotonic() - started < TIMEOUT
+    assert sorted(p.name for p in folder.iterdir()) == before  # nothing written or removed
+    if make is _fifo:
+        assert stat.S_ISFIFO(os.lstat(folder / name).st_mode)
+
+
+def test_a_string_output_fails_the_case_naming_the_variable(place, fmu_dir):
+    work, scratch = place
+    _arc(work / "cases")
+    fmu = work / "Unicycle.fmu"
+    with zipfile.ZipFile(fmu_dir / "Unicycle.fmu") as source, zipfile.ZipFile(fmu, "w") as out:
+        for info in source.infolist():
+            data = source.read(info)
+            if info.filename == "modelDescription.xml":
+                text = data.decode()
+                head, sep, tail = text.partition('name="x"')
+                assert sep
+                element = tail.index("<Real")
+                end = tail.index("/>", element) + 2
+                data = (head + sep + tail[:element] + "<String/>" + tail[end:]).encode()
+            out.writestr(info, data)
+    done = pathfollow("check", str(fmu), "--cases", str(work / "cases"), cwd=work,
+                      fmu_dir=fmu_dir, tmp=scratch)
+    assert done.returncode == 1, (done.stdout, done.stderr)
+    assert "Traceback" not in done.stderr and done.stderr == "", done.stderr
+    lines = done.stdout.splitlines()
+    assert len(lines) == 2 and lines[-1] == "0 passed, 1 failed, 0 skipped"
+    assert lines[0].startswith("Unicycle.fmu: Unicycle/arc: failed") and "'x'" in lines[0]
