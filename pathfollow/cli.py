@@ -130,13 +130,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _check_plot(args.plot)
     if csv_path is not None and str(csv_path) != "-":
         check_output(csv_path)  # before the run: a bad destination loses no result
+    if args.plot is not None:
+        check_output(args.plot)
     return _run(args.target, args, csv_path, args.plot)
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    return _run(DEMO_SCENARIO, args, out / f"{DEMO_SCENARIO}.csv",
-                out / f"{DEMO_SCENARIO}.png")
+    csv_path, png_path = out / f"{DEMO_SCENARIO}.csv", out / f"{DEMO_SCENARIO}.png"
+    for output in (csv_path, png_path):
+        check_output(output)  # before the run, as for run --output
+    return _run(DEMO_SCENARIO, args, csv_path, png_path)
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:

@@ -42,10 +42,11 @@ from .controllers.paths import Path
 from .metrics import (THRESHOLDS, ClosestPoints, Metrics, closest_points, compute_metrics,
                       first_time_below)
 from .plants import PlantParameterError
-from .results import write_csv
+from .results import save_figure, write_csv
 from .scenarios import (Target, component_parameters, controller_path, controller_speed_ref,
                         open_target, preflight)
 from .ssp.errors import SystemDescriptionError
+from .ssp.output_files import check_output, open_output
 from .ssp.master import LogRecord, RunOptions, SimulationResult, simulate, time_grid
 
 __all__ = ["ComparisonError", "CompareSettings", "Run", "Comparison", "DEFAULT_OUTPUT_DIR",
@@ -381,6 +382,8 @@ def run_comparison(targets: Sequence[str], settings: CompareSettings,
     output_dir = FilePath(output_dir)
     with contextlib.ExitStack() as stack:
         runs, opened, path, stop, settle = _prepare(stack, targets, settings)
+        for output in _outputs(output_dir, runs):
+            check_output(output)  # before the runs: a bad destination loses no result
         for run in runs:
             target = opened[run.label]
             options = RunOptions(step_size=settings.step_size, stop_time=stop,
@@ -403,17 +406,22 @@ def run_comparison(targets: Sequence[str], settings: CompareSettings,
             reached = f"{t[-1]:g} s" if len(t) else "the start"
             run.notes.insert(0, f"stopped at {reached}: {one_line(result.error)}")
 
-    output_dir.mkdir(parents=True, exist_ok=True)
+    figure_path, markdown, table_path, *run_paths = _outputs(output_dir, runs)
     comparison.markdown = markdown_table(comparison)
-    figure = plot_comparison(comparison, output_dir / FIGURE_NAME)
-    markdown = output_dir / MARKDOWN_NAME
-    markdown.write_text(comparison.markdown)
-    table = write_table_csv(comparison, output_dir / CSV_NAME)
+    figure = plot_comparison(comparison, figure_path)
+    with open_output(markdown) as handle:
+        handle.write(comparison.markdown)
+    table = write_table_csv(comparison, table_path)
     comparison.files = [figure, markdown, table]
-    for run in runs:
-        comparison.files.append(write_csv(run.result, output_dir / RUNS_FOLDER
-                                          / f"{_file_name(run.label)}.csv"))
+    for run, run_path in zip(runs, run_paths):
+        comparison.files.append(write_csv(run.result, run_path))
     return comparison
+
+
+def _outputs(output_dir: FilePath, runs: Sequence[Run]) -> list[FilePath]:
+    """The files :func:`run_comparison` writes: figure, Markdown, CSV, then one per run."""
+    return [output_dir / FIGURE_NAME, output_dir / MARKDOWN_NAME, output_dir / CSV_NAME,
+            *(output_dir / RUNS_FOLDER / f"{_file_name(run.label)}.csv" for run in runs)]
 
 
 # ---------------------------------------------------------------------- tables
@@ -489,7 +497,7 @@ def write_table_csv(comparison: Comparison, output: FilePath | str) -> FilePath:
     columns = _columns(comparison)
     names = [name for name, _, _ in columns]
     names[2:2] = ["plant", "settle_time", "end_time"]
-    with open(output, "w", newline="") as handle:
+    with open_output(output) as handle:
         writer = csv.writer(handle)
         writer.writerow(names)
         for run in comparison.runs:
@@ -646,8 +654,7 @@ def plot_comparison(comparison: Comparison, output: FilePath | str) -> FilePath:
     fig.suptitle(f"comparison on plant {comparison.plant}: "
                  + ", ".join(r.label for r in comparison.runs))
     fig.tight_layout()
-    output = FilePath(output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(output, dpi=100)
-    plt.close(fig)
-    return output
+    try:
+        return save_figure(fig, output, dpi=100)
+    finally:
+        plt.close(fig)

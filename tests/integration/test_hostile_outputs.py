@@ -30,6 +30,8 @@ pytestmark = pytest.mark.integration
 
 LINE = "unicycle_tfl_line"
 SHORT = ["--stop-time", "0.05"]
+COMPARED = ["unicycle_tracking_circle", "unicycle_tfl_circle", "--set", "plant.x0=0", "--set",
+            "plant.y0=1.2", "--set", "plant.theta0=0"]  # one plant, two laws
 TIMEOUT = 240  # a regression reads or waits forever: fail instead
 
 
@@ -146,3 +148,73 @@ def test_a_string_output_fails_the_case_naming_the_variable(place, fmu_dir):
     lines = done.stdout.splitlines()
     assert len(lines) == 2 and lines[-1] == "0 passed, 1 failed, 0 skipped"
     assert lines[0].startswith("Unicycle.fmu: Unicycle/arc: failed") and "'x'" in lines[0]
+
+
+# -- every output of every command: checked before the run, written like run --output -----
+def _read_in_background(fifo: Path) -> tuple[threading.Thread, list[bytes]]:
+    received: list[bytes] = []
+    reader = threading.Thread(target=lambda: received.append(fifo.read_bytes()), daemon=True)
+    reader.start()
+    time.sleep(0.2)
+    return reader, received
+
+
+def test_a_plot_onto_a_fifo_is_written_through_with_the_csv(place, fmu_dir):
+    work, scratch = place
+    fifo = work / "plot.png"
+    os.mkfifo(fifo)
+    reader, received = _read_in_background(fifo)
+    done = pathfollow("run", LINE, *SHORT, "--output", "r.csv", "--plot", str(fifo), cwd=work,
+                      fmu_dir=fmu_dir, tmp=scratch)
+    reader.join(60)
+    assert done.returncode == 0, done.stderr
+    assert received and received[0].startswith(b"\x89PNG\r\n\x1a\n")  # the whole image
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)                       # still a FIFO
+    assert read_csv(work / "r.csv")[1].shape[0] == 6
+    assert sorted(p.name for p in work.iterdir()) == ["plot.png", "r.csv"]  # no temporary
+
+
+def test_a_plot_onto_a_socket_is_refused_before_the_run(place, fmu_dir):
+    import socket
+    work, scratch = place
+    with socket.socket(socket.AF_UNIX) as server:
+        server.bind(str(work / "plot.png"))
+        done = pathfollow("run", LINE, *SHORT, "--output", "r.csv", "--plot", "plot.png",
+                          cwd=work, fmu_dir=fmu_dir, tmp=scratch)
+    refused(done, 2, "plot.png")
+    assert sorted(p.name for p in work.iterdir()) == ["plot.png"]    # no CSV: nothing ran
+
+
+def test_a_plot_is_renamed_into_place(place, fmu_dir):
+    work, scratch = place
+    (work / "plot.png").write_bytes(b"old")
+    (work / "plot.png").chmod(0o640)
+    done = pathfollow("run", LINE, *SHORT, "--plot", "plot.png", cwd=work, fmu_dir=fmu_dir,
+                      tmp=scratch)
+    assert done.returncode == 0, done.stderr
+    assert (work / "plot.png").read_bytes().startswith(b"\x89PNG")
+    assert stat.S_IMODE((work / "plot.png").stat().st_mode) == 0o640  # the file's own mode
+    assert sorted(p.name for p in work.iterdir()) == ["plot.png"]
+
+
+def test_compare_refuses_a_fifo_nobody_reads_instead_of_waiting(place, fmu_dir):
+    work, scratch = place
+    out = work / "out"
+    out.mkdir()
+    os.mkfifo(work / "pipe")
+    (out / "comparison.csv").symlink_to(work / "pipe")
+    done = pathfollow("compare", *COMPARED, *SHORT, "--output-dir", "out",
+                      cwd=work, fmu_dir=fmu_dir, tmp=scratch)
+    refused(done, 2, "comparison.csv")
+    assert (out / "comparison.csv").is_symlink()
+    assert stat.S_ISFIFO(os.stat(work / "pipe").st_mode)              # still a FIFO
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]  # no temporary left
+
+
+def test_compare_refuses_a_directory_output_before_the_runs(place, fmu_dir):
+    work, scratch = place
+    (work / "out" / "comparison.png").mkdir(parents=True)
+    done = pathfollow("compare", *COMPARED, *SHORT, "--output-dir", "out",
+                      cwd=work, fmu_dir=fmu_dir, tmp=scratch)
+    refused(done, 2, "comparison.png")
+    assert [p.name for p in (work / "out").iterdir()] == ["comparison.png"]  # nothing written
