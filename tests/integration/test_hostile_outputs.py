@@ -16,6 +16,7 @@ import shutil
 import stat
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import zipfile
@@ -42,6 +43,24 @@ def pathfollow(*args: str, cwd: Path, fmu_dir: Path, tmp: Path) -> subprocess.Co
     env = dict(os.environ, TMPDIR=str(tmp))
     return subprocess.run(command, cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT,
                           env=env)
+
+
+def peak_memory(command: list[str], cwd: Path, tmp: Path) -> tuple[subprocess.CompletedProcess,
+                                                                  int]:
+    """Run ``command``; return its outcome and its peak resident memory in bytes."""
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        process = subprocess.Popen(command, cwd=cwd, stdout=out, stderr=err,
+                                   env=dict(os.environ, TMPDIR=str(tmp)))
+        timer = threading.Timer(TIMEOUT, process.kill)
+        timer.start()
+        _, status, usage = os.wait4(process.pid, 0)
+        timer.cancel()
+        process.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        err.seek(0)
+        done = subprocess.CompletedProcess(command, process.returncode, out.read().decode(),
+                                           err.read().decode())
+    return done, usage.ru_maxrss * 1024  # kilobytes on Linux
 
 
 @pytest.fixture
@@ -115,12 +134,13 @@ def test_a_case_file_that_is_no_bounded_regular_file_is_exit_2_naming_it(place, 
     folder = _arc(work / "cases")
     make(folder / name)
     before = sorted(p.name for p in folder.iterdir())
-    started = time.monotonic()
-    done = pathfollow("check", str(fmu_dir / "Unicycle.fmu"), "--cases", str(work / "cases"),
-                      cwd=work, fmu_dir=fmu_dir, tmp=scratch)
+    done, memory = peak_memory([sys.executable, "-m", "pathfollow.cli", "check",
+                                str(fmu_dir / "Unicycle.fmu"), "--cases", str(work / "cases")],
+                               cwd=work, tmp=scratch)
     refused(done, 2, name)
     assert done.stdout == ""                                   # no case was judged
-    assert time.monotonic() - started < TIMEOUT
+    # Read no further than 401 rows can take: about 135 MB in all, as without the file.
+    assert memory < 2 ** 29, memory
     assert sorted(p.name for p in folder.iterdir()) == before  # nothing written or removed
     if make is _fifo:
         assert stat.S_ISFIFO(os.lstat(folder / name).st_mode)
