@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import math
 import os
+import re
+import subprocess
 from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Any
@@ -130,3 +132,24 @@ class LogStatuses:
     def record(self, status: int, category: bytes | None, message: bytes | None) -> None:
         self.statuses.append(status)
 
+
+@pytest.fixture
+def place(tmp_path):
+    """``(work folder, scratch TMPDIR)``; the scratch must be empty at the end."""
+    work, scratch = tmp_path / "work", tmp_path / "tmp"
+    work.mkdir()
+    scratch.mkdir()
+    yield work, scratch
+    assert list(scratch.iterdir()) == []
+
+
+def one_line(done: subprocess.CompletedProcess, status: int, names: str) -> str:
+    """The stderr of a refused command: one line, naming ``names`` (a regex)."""
+    assert done.returncode == status, (done.returncode, done.stdout, done.stderr)
+    lines = [l for l in done.stderr.splitlines() if not l.startswith("[warning]")]
+    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
+    assert re.search(names, lines[0]), lines[0]
+    return lines[0]
+
+
+# -- 1. outputs onto devices, FIFOs and links -----------------------------------------

@@ -28,6 +28,7 @@ import pytest
 
 from pathfollow.results import read_csv
 from pathfollow.scenarios import SCENARIO_DIR
+from support import one_line, place  # noqa: F401 - place is a fixture
 
 pytestmark = pytest.mark.integration
 
@@ -45,26 +46,6 @@ def pathfollow(*args: str, cwd: Path, fmu_dir: Path, tmp: Path,
                           env=env, **popen)
 
 
-@pytest.fixture
-def place(tmp_path):
-    """``(work folder, scratch TMPDIR)``; the scratch must be empty at the end."""
-    work, scratch = tmp_path / "work", tmp_path / "tmp"
-    work.mkdir()
-    scratch.mkdir()
-    yield work, scratch
-    assert list(scratch.iterdir()) == []
-
-
-def one_line(done: subprocess.CompletedProcess, status: int, names: str) -> str:
-    """The stderr of a refused command: one line, naming ``names`` (a regex)."""
-    assert done.returncode == status, (done.returncode, done.stdout, done.stderr)
-    lines = [l for l in done.stderr.splitlines() if not l.startswith("[warning]")]
-    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
-    assert re.search(names, lines[0]), lines[0]
-    return lines[0]
-
-
-# -- 1. outputs onto devices, FIFOs and links -----------------------------------------
 def test_a_symlink_is_followed_never_replaced(place, fmu_dir):
     work, scratch = place
     target = work / "real.csv"

@@ -12,6 +12,7 @@ plot onto a FIFO failed ("not seekable") after the CSV was written.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import stat
 import subprocess
@@ -26,6 +27,7 @@ import pytest
 
 from pathfollow.crosscheck import FMUS_CASES
 from pathfollow.results import read_csv
+from support import one_line, place  # noqa: F401 - place is a fixture
 
 pytestmark = pytest.mark.integration
 
@@ -61,25 +63,6 @@ def peak_memory(command: list[str], cwd: Path, tmp: Path) -> tuple[subprocess.Co
         done = subprocess.CompletedProcess(command, process.returncode, out.read().decode(),
                                            err.read().decode())
     return done, usage.ru_maxrss * 1024  # kilobytes on Linux
-
-
-@pytest.fixture
-def place(tmp_path):
-    """``(work folder, scratch TMPDIR)``; the scratch must be empty at the end."""
-    work, scratch = tmp_path / "work", tmp_path / "tmp"
-    work.mkdir()
-    scratch.mkdir()
-    yield work, scratch
-    assert list(scratch.iterdir()) == []
-
-
-def refused(done: subprocess.CompletedProcess, status: int, name: str) -> str:
-    """The one stderr line of a refused command, which names ``name``."""
-    assert done.returncode == status, (done.returncode, done.stdout, done.stderr)
-    lines = [l for l in done.stderr.splitlines() if not l.startswith("[warning]")]
-    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
-    assert name in lines[0], lines[0]
-    return lines[0]
 
 
 # -- pathfollow check: case files that are not regular files, or too long -------------
@@ -137,7 +120,7 @@ def test_a_case_file_that_is_no_bounded_regular_file_is_exit_2_naming_it(place, 
     done, memory = peak_memory([sys.executable, "-m", "pathfollow.cli", "check",
                                 str(fmu_dir / "Unicycle.fmu"), "--cases", str(work / "cases")],
                                cwd=work, tmp=scratch)
-    refused(done, 2, name)
+    one_line(done, 2, re.escape(name))
     assert done.stdout == ""                                   # no case was judged
     # Read no further than 401 rows can take: about 135 MB in all, as without the file.
     assert memory < 2 ** 29, memory
@@ -201,7 +184,7 @@ def test_a_plot_onto_a_socket_is_refused_before_the_run(place, fmu_dir):
         server.bind(str(work / "plot.png"))
         done = pathfollow("run", LINE, *SHORT, "--output", "r.csv", "--plot", "plot.png",
                           cwd=work, fmu_dir=fmu_dir, tmp=scratch)
-    refused(done, 2, "plot.png")
+    one_line(done, 2, re.escape("plot.png"))
     assert sorted(p.name for p in work.iterdir()) == ["plot.png"]    # no CSV: nothing ran
 
 
@@ -225,7 +208,7 @@ def test_compare_refuses_a_fifo_nobody_reads_instead_of_waiting(place, fmu_dir):
     (out / "comparison.csv").symlink_to(work / "pipe")
     done = pathfollow("compare", *COMPARED, *SHORT, "--output-dir", "out",
                       cwd=work, fmu_dir=fmu_dir, tmp=scratch)
-    refused(done, 2, "comparison.csv")
+    one_line(done, 2, re.escape("comparison.csv"))
     assert (out / "comparison.csv").is_symlink()
     assert stat.S_ISFIFO(os.stat(work / "pipe").st_mode)              # still a FIFO
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]  # no temporary left
@@ -236,5 +219,5 @@ def test_compare_refuses_a_directory_output_before_the_runs(place, fmu_dir):
     (work / "out" / "comparison.png").mkdir(parents=True)
     done = pathfollow("compare", *COMPARED, *SHORT, "--output-dir", "out",
                       cwd=work, fmu_dir=fmu_dir, tmp=scratch)
-    refused(done, 2, "comparison.png")
+    one_line(done, 2, re.escape("comparison.png"))
     assert [p.name for p in (work / "out").iterdir()] == ["comparison.png"]  # nothing written
