@@ -220,7 +220,7 @@ class Instance:
         self.initialized = False  # fmi2ExitInitializationMode succeeded
         self._probing = False
         self._probe_log: list[tuple[int, bytes | None, bytes | None]] = []
-        folder = Path(tempfile.mkdtemp(prefix=f"{_ascii(name)}-", dir=unpack_root))
+        folder = Path(tempfile.mkdtemp(prefix=f"{_ascii(name)[:40]}-", dir=unpack_root))
         safe_extract(fmu_path, folder)  # checks every entry before reading any
         try:
             self.description = read_model_description(str(folder), validate=False)
@@ -449,10 +449,12 @@ def time_grid(start: float, stop: float, step_size: float) -> np.ndarray:
         raise SystemDescriptionError(f"step size must be positive, got {h}")
     if not (math.isfinite(stop) and stop > start):
         raise SystemDescriptionError(f"stop time {stop} must be after the start time {start}")
-    steps = math.ceil((stop - start) / h - 1e-9)
-    if steps > MAX_STEPS:
-        raise SystemDescriptionError(f"{steps} steps from {start} to {stop} at step size "
-                                     f"{h} (more than {MAX_STEPS}); use a larger step")
+    count = (stop - start) / h - 1e-9  # a float: inf for the widest spans, never an error
+    if not count <= MAX_STEPS:
+        many = f"{count:.3g}" if math.isfinite(count) else "more than 1e308"
+        raise SystemDescriptionError(f"{many} steps from {start:g} to {stop:g} at step size "
+                                     f"{h:g} (at most {MAX_STEPS}); use a larger step")
+    steps = math.ceil(count)
     # Doubles near t are ulp(t) apart: a step not far above that collapses
     # or distorts the grid (t0 = 1e16 and h = 0.01 give steps of 0 and 2 s).
     resolution = math.ulp(max(abs(start), abs(stop)))

@@ -31,7 +31,7 @@ from .description import Component, Connection, Connector, SystemDescription
 from .errors import SystemDescriptionError
 from .ordering import AlgebraicLoopError, dependency_order, has_feedthrough
 
-__all__ = ["FmuInterface", "read_interfaces", "validate_system"]
+__all__ = ["FmuInterface", "MAX_NAME_BYTES", "read_interfaces", "validate_system"]
 
 _FMU_TYPE = "application/x-fmu-sharedlibrary"
 
@@ -83,6 +83,9 @@ class FmuInterface:
         binary = identifier is not None and _has_binary(Path(path), identifier)
         return cls(model_name=md.modelName, variables=types.MappingProxyType(variables),
                    co_simulation=identifier, feedthrough=has_feedthrough(md), binary=binary)
+
+MAX_NAME_BYTES = 251
+"""Longest component name, in UTF-8 bytes: ``<name>.fmu`` must be a file name."""
 
 
 def _binary_name(identifier: str) -> str:
@@ -265,6 +268,13 @@ def _check_components(
         )
         if component.type not in (None, _FMU_TYPE):
             problems.append(f"{where}: type {component.type!r} is not supported, only FMUs")
+        size = len(component.name.encode("utf-8"))
+        if size > MAX_NAME_BYTES:
+            problems.append(
+                f"{_where(desc, component.line)}: component name of {size} bytes is too long "
+                f"(at most {MAX_NAME_BYTES}: an export stores its FMU as resources/<name>.fmu, "
+                "and file systems hold names of at most 255 bytes)"
+            )
         if component.name in interfaces:
             continue
         try:
