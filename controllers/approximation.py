@@ -61,6 +61,7 @@ __all__ = [
     "approximate",
     "approximate_curve",
     "curve_from_expressions",
+    "draw_approximation",
     "plot_approximation",
 ]
 
@@ -596,10 +597,9 @@ def approximate(x: str, y: str, l0: float, l1: float, *, pieces: int = 1, tol: f
 CurveLike = Curve | tuple[str, str]
 
 
-def plot_approximation(approximation: Approximation, curve: CurveLike,
-                       path: str | os.PathLike[str], *, title: str | None = None,
-                       points: int = 400) -> os.PathLike[str] | str:
-    """Draw an approximation like thesis Figures 5.1-5.6.
+def draw_approximation(approximation: Approximation, curve: CurveLike, *,
+                       title: str | None = None, points: int = 400):
+    """Draw an approximation like thesis Figures 5.1-5.6, as a figure.
 
     The curve is dashed, the approximation solid (one colour per piece),
     the partition points sigma(k_i) are solid dots; the axes are equal.
@@ -611,8 +611,6 @@ def plot_approximation(approximation: Approximation, curve: CurveLike,
     curve : callable or (str, str)
         The approximated curve: the vectorized function or the two
         expressions given to :func:`approximate`.
-    path : path-like
-        Image file to write (format from the suffix, e.g. ``.png``).
     title : str, optional
         Figure title; by default the method, tolerance and degrees.
     points : int, optional
@@ -620,8 +618,8 @@ def plot_approximation(approximation: Approximation, curve: CurveLike,
 
     Returns
     -------
-    path-like
-        ``path``.
+    matplotlib.figure.Figure
+        Not attached to pyplot (no GUI backend, no global state).
     """
     # Lazy and without pyplot: no GUI backend, no global figure state.
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -651,5 +649,18 @@ def plot_approximation(approximation: Approximation, curve: CurveLike,
         title = (f"{approximation.method}, eps = {approximation.tol:g}, "
                  f"N = {', '.join(map(str, approximation.degrees))}")
     axes.set_title(title, fontsize="medium")
-    figure.savefig(path, dpi=120)
+    return figure
+
+
+def plot_approximation(approximation: Approximation, curve: CurveLike,
+                       path: str | os.PathLike[str], *, title: str | None = None,
+                       points: int = 400) -> os.PathLike[str] | str:
+    """Write :func:`draw_approximation`'s figure to ``path`` (format from the suffix).
+
+    Returns
+    -------
+    path-like
+        ``path``.
+    """
+    draw_approximation(approximation, curve, title=title, points=points).savefig(path, dpi=120)
     return path

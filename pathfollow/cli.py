@@ -322,7 +322,8 @@ def _number(text: str, what: str) -> float:
 def _cmd_implicitize(args: argparse.Namespace) -> int:
     import json
 
-    from .controllers.approximation import approximate, plot_approximation
+    from .controllers.approximation import approximate, draw_approximation
+    from .ssp.output_files import write_figure
     l0 = _number(args.interval[0], "interval L0")
     l1 = _number(args.interval[1], "interval L1")
     approx = approximate(args.x, args.y, l0, l1, pieces=args.pieces, tol=args.tol,
@@ -339,7 +340,7 @@ def _cmd_implicitize(args: argparse.Namespace) -> int:
                     f"{IMPLICIT_MAX_DEGREE} (try --method chebyshev or more --pieces)")
             implicit.append(implicit_polynomial(piece).text())
     if args.plot is not None:  # before any output: a failure leaves none behind
-        plot_approximation(approx, (args.x, args.y), args.plot)
+        write_figure(draw_approximation(approx, (args.x, args.y)), args.plot, dpi=120)
     if args.json:
         document = approx.to_json()
         for entry, text in zip(document["pieces"], implicit):

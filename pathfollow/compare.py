@@ -42,11 +42,11 @@ from .controllers.paths import Path
 from .metrics import (THRESHOLDS, ClosestPoints, Metrics, closest_points, compute_metrics,
                       first_time_below)
 from .plants import PlantParameterError
-from .results import save_figure, write_csv
+from .results import write_csv
 from .scenarios import (Target, component_parameters, controller_path, controller_speed_ref,
                         open_target, preflight)
 from .ssp.errors import SystemDescriptionError
-from .ssp.output_files import check_output, open_output
+from .ssp.output_files import check_output, open_output, write_figure
 from .ssp.master import LogRecord, RunOptions, SimulationResult, simulate, time_grid
 
 __all__ = ["ComparisonError", "CompareSettings", "Run", "Comparison", "DEFAULT_OUTPUT_DIR",
@@ -655,6 +655,6 @@ def plot_comparison(comparison: Comparison, output: FilePath | str) -> FilePath:
                  + ", ".join(r.label for r in comparison.runs))
     fig.tight_layout()
     try:
-        return save_figure(fig, output, dpi=100)
+        return write_figure(fig, output, dpi=100)
     finally:
         plt.close(fig)

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import csv
-import io
 import os
 import sys
 from pathlib import Path as FilePath
@@ -13,10 +12,10 @@ import numpy as np
 from .controllers.paths import Path
 from .metrics import closest_points, path_speed
 from .ssp.master import SimulationResult
-from .ssp.output_files import open_output
+from .ssp.output_files import open_output, write_figure
 
 __all__ = ["write_csv", "read_csv", "read_csv_strings", "path_distance", "tangential_speed",
-           "plot_result", "save_figure"]
+           "plot_result"]
 
 
 _INTEGER_TYPES = ("Integer", "Enumeration", "Boolean")
@@ -57,28 +56,6 @@ def write_csv(result: SimulationResult, path: str | os.PathLike) -> FilePath:
     with open_output(path) as handle:
         _write_rows(result, handle)
     return path
-
-
-def save_figure(fig, output: str | os.PathLike, dpi: int) -> FilePath:
-    """Save a matplotlib figure as :func:`write_csv` writes a CSV.
-
-    The image is rendered in memory first, since a PNG writer seeks and a
-    FIFO cannot, then written through
-    :func:`pathfollow.ssp.output_files.open_output`: renamed into place
-    (an interrupted write leaves no truncated image), a device, FIFO or
-    symbolic link written through, never replaced. The format is the
-    file name's extension.
-
-    Returns
-    -------
-    pathlib.Path
-    """
-    output = FilePath(output)
-    image = io.BytesIO()
-    fig.savefig(image, format=output.suffix.lstrip(".").lower() or None, dpi=dpi)
-    with open_output(output, binary=True) as handle:
-        handle.write(image.getvalue())
-    return output
 
 
 def _write_rows(result: SimulationResult, handle) -> None:
@@ -321,6 +298,6 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
         fig.suptitle(title)
     fig.tight_layout()
     try:
-        return save_figure(fig, output, dpi=110)
+        return write_figure(fig, output, dpi=110)
     finally:
         plt.close(fig)

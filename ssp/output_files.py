@@ -29,7 +29,7 @@ import tempfile
 from pathlib import Path
 from typing import IO, BinaryIO, Iterator
 
-__all__ = ["open_output", "check_output", "open_regular", "read_bounded"]
+__all__ = ["open_output", "check_output", "write_figure", "open_regular", "read_bounded"]
 
 
 @contextlib.contextmanager
@@ -78,10 +78,42 @@ def open_output(path: str | os.PathLike[str], binary: bool = False) -> Iterator[
         with os.fdopen(fd, mode, newline=newline) as handle:
             yield handle
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as error:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(error, OSError) and error.errno is not None and error.filename is None:
+            # A failed write (ENOSPC, EFBIG, EIO) names no file: name the destination.
+            raise OSError(error.errno, error.strerror, str(given)) from None
         raise
+
+
+def write_figure(figure, path: str | os.PathLike[str], dpi: int) -> Path:
+    """Write a matplotlib figure as :func:`open_output` writes a file.
+
+    The image is rendered in memory first, since a PNG writer seeks and a
+    FIFO cannot; then it is written through :func:`open_output`, so an
+    interrupted or failed write leaves no truncated image. The format is
+    the file name's extension.
+
+    Parameters
+    ----------
+    figure : matplotlib.figure.Figure
+    path : path-like
+    dpi : int
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
+    import io
+
+    output = Path(path)
+    image = io.BytesIO()
+    figure.savefig(image, format=output.suffix.lstrip(".").lower() or None, dpi=dpi)
+    with open_output(output, binary=True) as handle:
+        handle.write(image.getvalue())
+    return output
 
 
 def check_output(path: str | os.PathLike[str]) -> tuple[Path, os.stat_result | None]:
