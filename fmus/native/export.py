@@ -54,6 +54,17 @@ _CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-Wall", 
            "-Werror=implicit-function-declaration")
 
 
+def _build_failure(cc: str, done: subprocess.CompletedProcess) -> str:
+    """What a failed compiler run said, in one line: its first error, or its status."""
+    lines = [line.strip() for line in done.stderr.splitlines() if line.strip()]
+    said = next((line for line in lines if "error" in line), lines[0] if lines else "")
+    if done.returncode < 0:
+        status = f"{cc} was killed by signal {-done.returncode}"
+    else:
+        status = f"{cc} exited with status {done.returncode}"
+    return f"{said} ({status})" if said else f"{status} and printed nothing"
+
+
 def compiler() -> str | None:
     """The C compiler: ``$CC``, else ``cc`` or ``gcc`` on the PATH (None if there is none)."""
     if os.environ.get("CC"):
@@ -297,11 +308,13 @@ def export_fmu(model: str, values: Mapping[str, Any], output: Path | str,
         # folder can reach the library.
         command = [cc, *_CFLAGS, "-I", str(HEADERS), "-I", "sources", "sources/model.c",
                    "-o", binary.relative_to(stage).as_posix(), "-lm"]
-        done = subprocess.run(command, capture_output=True, text=True, cwd=stage)
+        try:
+            done = subprocess.run(command, capture_output=True, text=True, cwd=stage)
+        except OSError as error:  # not there, not executable
+            raise ExportError(f"{model}: the C compiler {cc} cannot be run "
+                              f"({error.strerror or error})") from None
         if done.returncode != 0:
-            first = next((line for line in done.stderr.splitlines() if "error" in line),
-                         done.stderr.strip().splitlines()[0] if done.stderr.strip() else "")
-            raise ExportError(f"{model}: the C build failed: {first.strip()}")
+            raise ExportError(f"{model}: the C build failed: {_build_failure(cc, done)}")
         (stage / "modelDescription.xml").write_bytes(description)
         output.parent.mkdir(parents=True, exist_ok=True)
         partial = output.with_name(output.name + ".part")
