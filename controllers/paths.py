@@ -35,7 +35,7 @@ from .compiled import lambdify_math
 from .errors import PathError, error_text
 from .expressions import DerivativeBudget, differentiate, parse_expression
 
-__all__ = ["PathSpec", "Projection", "Path"]
+__all__ = ["PathSpec", "Projection", "Path", "MAX_PARAMETER"]
 
 # Sample grid: enough cells to resolve the curve for the global search,
 # the regularity check and the arc-length table.
@@ -52,6 +52,10 @@ _QUAD_ORDER = 8  # Gauss-Legendre points for arc-length queries
 _MAX_LEVELS = 30  # refinement levels of the arc-length table (4**-30 of a cell)
 _MAX_PIECES = 1 << 17  # size limit of the arc-length table
 _EVAL_ERRORS = (ValueError, ZeroDivisionError, OverflowError, TypeError)
+MAX_PARAMETER = 1e12
+"""Largest |l| of an interval: beyond it doubles resolve the parameter more coarsely than
+1e-4, so no projection could place the robot on the path (and the sample grid's span
+overflows near 1e308)."""
 
 
 @dataclass(frozen=True)
@@ -227,6 +231,10 @@ class Path:
             out.append(v)
         if not out[1] > out[0]:
             raise PathError(f"path_l1 (= {out[1]:g}) must be greater than path_l0 (= {out[0]:g})")
+        if max(abs(out[0]), abs(out[1])) > MAX_PARAMETER:
+            raise PathError(f"[path_l0, path_l1] = [{out[0]:g}, {out[1]:g}] is beyond what the "
+                            f"path can be sampled on: |l| at most {MAX_PARAMETER:g}, where a "
+                            "double still resolves the parameter to 1e-4")
         return out[0], out[1]
 
     def _build_grid(self) -> None:
