@@ -20,7 +20,7 @@ import functools
 
 from .model import PlantModel
 
-__all__ = ["MAX_SUBSTEP", "MAX_TURN", "MAX_SUBSTEPS", "step_held"]
+__all__ = ["MAX_SUBSTEP", "MAX_TURN", "MAX_SUBSTEPS", "MAX_STEP", "step_held"]
 
 MAX_SUBSTEP = 0.02
 """Longest substep [s]."""
@@ -28,6 +28,8 @@ MAX_TURN = 0.05
 """Largest change of any angle state over one substep [rad]."""
 MAX_SUBSTEPS = 20000
 """Substeps one step may take before the model is declared singular."""
+MAX_STEP = MAX_SUBSTEPS * MAX_SUBSTEP
+"""Longest step [s] the integrator takes (a model with a closed-form flow takes any)."""
 
 _STAGES = 12  # stages of DOP853's 8th-order formula
 
@@ -78,13 +80,18 @@ def step_held(model: PlantModel, t: float, x: Sequence[float], u: Sequence[float
     Raises
     ------
     ArithmeticError
-        If the rates grow without bound within the step.
+        If the step is longer than :data:`MAX_STEP`, or the rates grow
+        without bound within it.
     """
     x = [float(xi) for xi in x]
     if h <= 0.0:
         return x
     if model.flow is not None:  # the exact solution, where there is one
         return model.flow(x, u, params, h)
+    if h > MAX_STEP:
+        raise ArithmeticError(f"{model.name}: a step of {h:g} s is too large for the plant's "
+                              f"integrator (at most {MAX_STEP:g} s: {MAX_SUBSTEPS} substeps of "
+                              f"at most {MAX_SUBSTEP:g} s)")
     rhs = model.rhs
     _A, _B, _C = _tableau()
     dim = range(len(x))
@@ -112,5 +119,6 @@ def step_held(model: PlantModel, t: float, x: Sequence[float], u: Sequence[float
     # The rates grew without bound (the car's steering angle reaching
     # +-pi/2): there is no solution to continue, only a reason to report.
     raise ArithmeticError(f"{model.name}: the state rates grow without bound in "
-                          f"[{t:.6g}, {t + h:.6g}] (singular model, e.g. steering angle at "
-                          "+-pi/2)")
+                          f"[{t:.6g}, {t + h:.6g}] with the inputs held over the step (a "
+                          f"steering angle reaching +-pi/2): the step of {h:g} s is too long "
+                          "for the loop, or the model is singular")

@@ -11,6 +11,7 @@
 #define MAX_SUBSTEP 0.02
 #define MAX_TURN 0.05
 #define MAX_SUBSTEPS 20000
+#define MAX_STEP (MAX_SUBSTEPS * MAX_SUBSTEP)
 #define STAGES 12
 
 static MAYBE_UNUSED void plant_rhs(const Values *v, const double *x, const double *u, double *dx)
@@ -34,6 +35,10 @@ static MAYBE_UNUSED int plant_step_held(const Values *v, double t, double *x, co
     plant_flow(x, u, h);
     return 0;
 #endif
+    if (h > MAX_STEP)
+        return failure(reason, "%s: a step of %.6g s is too large for the plant's integrator "
+                       "(at most %.6g s: %d substeps of at most %.6g s)", MODEL_NAME, h,
+                       (double)MAX_STEP, MAX_SUBSTEPS, MAX_SUBSTEP);
     plant_rhs(v, x, u, k[0]);
     for (step = 0; step < MAX_SUBSTEPS; step++) {
         double remaining = h - done, rate = 0.0, dt, tj;
@@ -75,7 +80,9 @@ static MAYBE_UNUSED int plant_step_held(const Values *v, double t, double *x, co
         done += dt;
         plant_rhs(v, x, u, k[0]);
     }
-    return failure(reason, "%s: the state rates grow without bound in [%.6g, %.6g] (singular "
-                   "model, e.g. steering angle at +-pi/2)", MODEL_NAME, t, t + h);
+    return failure(reason, "%s: the state rates grow without bound in [%.6g, %.6g] with the "
+                   "inputs held over the step (a steering angle reaching +-pi/2): the step of "
+                   "%.6g s is too long for the loop, or the model is singular", MODEL_NAME, t,
+                   t + h, h);
 }
 
