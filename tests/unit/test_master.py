@@ -69,8 +69,16 @@ def test_bad_grid_is_refused(start, stop, h, match):
 def test_too_many_steps_are_refused_before_allocating(monkeypatch):
     monkeypatch.setattr(master, "MAX_STEPS", 100)
     assert len(time_grid(0.0, 1.0, 0.01)) == 101
-    with pytest.raises(SystemDescriptionError, match=r"^1000 steps from 0.0 to 1.0"):
+    with pytest.raises(SystemDescriptionError, match=r"^1e\+03 steps .*\b100\b"):
         time_grid(0.0, 1.0, 0.001)
+
+
+@pytest.mark.parametrize("stop", [1e300, 1e308])
+def test_a_grid_of_any_length_is_refused_in_a_few_digits(stop):
+    """The count is printed in scientific notation (not 300 digits), inf included."""
+    with pytest.raises(SystemDescriptionError) as refused:
+        time_grid(-1e308, stop, 0.01)
+    assert len(str(refused.value)) < 120
 
 
 def _system(stop_time=20.0, start_time=0.0):
