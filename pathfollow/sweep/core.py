@@ -1,6 +1,7 @@
 """``run_sweep``: check a sweep, run what is left of it, write its table and plots."""
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import tempfile
@@ -15,8 +16,8 @@ from ..plants import PlantParameterError
 from ..ssp.errors import ArchiveError, SystemDescriptionError
 from .engine import (CONNECT_TIMEOUT, DaskBackend, LocalBackend, Outcome, default_workers,
                      execute)
-from .output import (FORMAT, read_rows, series_path, write_plots, write_row, write_table,
-                     prepare_folder)
+from .output import (FORMAT, locked_folder, prepare_folder, read_rows, series_path,
+                     write_plots, write_row, write_table)
 from .specs import MASTER, Dimension, Plan, SpecError, format_value, make_plan
 from .worker import METRIC_COLUMNS, Job, RunSettings, Task
 
@@ -359,8 +360,10 @@ def run_sweep(target: str, settings: SweepSettings, output_dir: FilePath | str, 
     report: SweepReport | None = None
     # From here on a signal is recorded, not raised: the engine stops at it, and the
     # table of the runs finished so far is written whole before the command ends.
-    with interrupts.deferred():
+    with interrupts.deferred(), contextlib.ExitStack() as held:
         try:
+            # One sweep at a time in a folder, from the check to the table's last write.
+            held.enter_context(locked_folder(folder))
             prepare_folder(folder, prepared.manifest)
             rows = read_rows(folder, plan.points, plan.names)
             report = SweepReport(folder, plan, rows, len(rows))

@@ -8,6 +8,7 @@ Layout of ``DIR``::
     sweep.parquet      the table: one row per finished run, in run order
     sweep.csv          the same table
     plots/*.png        a metric against each varied number; a map over two
+    sweep.lock         held (``flock``) by the sweep writing in the folder
 
 The manifest, rows and table are written to a temporary name and renamed
 (:func:`pathfollow.ssp.output_files.open_output`, with the mode the umask
@@ -18,25 +19,38 @@ means: a folder whose manifest differs in anything that changes a result
 is refused before anything is written, and so is one where a name the
 sweep writes is taken by something it cannot write there (a folder named
 ``sweep.csv``, a file named ``rows``).
+
+One sweep at a time writes in a folder (:func:`locked_folder`): from the
+manifest's check to the table's last write it holds an exclusive ``flock``
+on ``sweep.lock``, and a second sweep started meanwhile is refused instead of
+interleaving its rows and table with the first's. The lock file stays (a
+lock removed by its holder races with the next sweep opening it); the
+kernel releases the lock when the process ends, however it ends.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
+import errno
+import fcntl
 import json
 import math
+import os
 from pathlib import Path as FilePath
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Sequence
 
-from ..ssp.output_files import check_output, open_output
+from ..ssp.output_files import check_output, open_output, write_figure
 from .specs import SpecError
 from .worker import METRIC_COLUMNS
 
-__all__ = ["MANIFEST", "TABLE_PARQUET", "TABLE_CSV", "ROWS", "RUNS", "PLOTS",
-           "FORMAT", "IDENTITY", "SweepFolderError", "prepare_folder", "read_rows",
+__all__ = ["MANIFEST", "TABLE_PARQUET", "TABLE_CSV", "ROWS", "RUNS", "PLOTS", "LOCK",
+           "FORMAT", "IDENTITY", "SweepFolderError", "locked_folder", "prepare_folder",
+           "read_rows",
            "write_row", "row_path", "series_path", "table_columns", "write_table",
            "read_table", "plot_metric", "plot_map", "write_plots", "PLOT_METRICS", "MAX_LINES"]
 
 MANIFEST, TABLE_PARQUET, TABLE_CSV = "manifest.json", "sweep.parquet", "sweep.csv"
+LOCK = "sweep.lock"
 ROWS, RUNS, PLOTS = "rows", "runs", "plots"
 FORMAT = 1
 """Version of the folder's layout and row format."""
@@ -56,6 +70,53 @@ class SweepFolderError(SpecError):
 def _write_text(path: FilePath, text: str) -> None:
     with open_output(path) as stream:
         stream.write(text)
+
+
+@contextlib.contextmanager
+def locked_folder(folder: FilePath) -> Iterator[None]:
+    """Hold the sweep folder's lock for the block; refuse a folder another sweep holds.
+
+    A missing folder is created, a folder with files but no manifest is
+    refused before anything is written in it (:func:`prepare_folder`
+    repeats that check under the lock).
+
+    Raises
+    ------
+    SweepFolderError
+        The folder is not one, cannot be created, or another sweep holds it.
+    """
+    where = f"--output {folder}"
+    if folder.exists() and not folder.is_dir():
+        raise SweepFolderError(f"{where}: not a folder")
+    _check_sweep_folder(folder)
+    lock = folder / LOCK
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666)
+    except OSError as error:
+        raise SweepFolderError(f"{where}: cannot take its lock {LOCK} "
+                               f"({error.strerror or error})") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as error:
+            if error.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise SweepFolderError(f"{where}: another sweep is writing in this folder "
+                                       "(it holds the folder's lock); wait for it to end or "
+                                       "give another folder") from None
+            raise SweepFolderError(f"{where}: cannot take its lock {LOCK} "
+                                   f"({error.strerror or error})") from None
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _check_sweep_folder(folder: FilePath) -> None:
+    """Refuse a folder with files of something other than a sweep (nothing written)."""
+    if folder.is_dir() and not (folder / MANIFEST).exists() \
+            and any(p.name != LOCK for p in folder.iterdir()):
+        raise SweepFolderError(f"--output {folder}: the folder has files but no {MANIFEST} (not "
+                               "a sweep's folder); give a new or empty folder")
 
 
 def prepare_folder(folder: FilePath, manifest: Mapping[str, Any]) -> bool:
@@ -92,9 +153,7 @@ def prepare_folder(folder: FilePath, manifest: Mapping[str, Any]) -> bool:
                     f"{_short(manifest.get(key))} here); give a new folder")
         _check_layout(folder)
         return True
-    if folder.is_dir() and any(folder.iterdir()):
-        raise SweepFolderError(f"{where}: the folder has files but no {MANIFEST} (not a "
-                               "sweep's folder); give a new or empty folder")
+    _check_sweep_folder(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
         _write_text(path, json.dumps(dict(manifest), indent=2) + "\n")
@@ -357,11 +416,10 @@ def plot_metric(rows: Sequence[Mapping[str, Any]], parameter: str, metrics: Sequ
     axes[-1, 0].set_xlabel(parameter)
     fig.suptitle(title or f"metrics against {parameter}")
     fig.tight_layout()
-    output = FilePath(output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(output, dpi=100)
-    plt.close(fig)
-    return output
+    try:
+        return write_figure(fig, output, dpi=100)
+    finally:
+        plt.close(fig)
 
 
 def _group_order(group: tuple) -> tuple:
@@ -425,11 +483,10 @@ def plot_map(rows: Sequence[Mapping[str, Any]], x: str, y: str, metric: str,
     ax.set_ylabel(y)
     ax.set_title(title or f"{metric} over {x} x {y}")
     fig.tight_layout()
-    output = FilePath(output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(output, dpi=100)
-    plt.close(fig)
-    return output
+    try:
+        return write_figure(fig, output, dpi=100)
+    finally:
+        plt.close(fig)
 
 
 def _edges(centres: Sequence[float]):

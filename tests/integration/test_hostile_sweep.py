@@ -7,8 +7,10 @@ stderr naming the file or parameter, the rows kept and the files left.
 Before this work a ``--seed`` of 2**63 or more ran every run and then failed
 writing the table (on every resume too), a manifest or row holding JSON
 that is not an object raised ``AttributeError``, a row file that is a folder
-lost its run's result after running it, and the manifest, rows and table
-were created 0600 whatever the umask.
+lost its run's result after running it, the manifest, rows and table
+were created 0600 whatever the umask, and a second sweep into the folder of
+one still running resumed it alongside, each writing rows and table over
+the other's.
 """
 from __future__ import annotations
 
@@ -16,7 +18,11 @@ import csv
 import json
 import os
 import shutil
+import signal
 import stat
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -154,3 +160,35 @@ def test_a_row_that_is_not_a_row_is_run_again(finished, tmp_path, fmu_dir, capsy
     with open(folder / "sweep.csv", newline="") as handle:
         assert [r["run"] for r in csv.DictReader(handle)] == ["0", "1"]
     assert read_table(folder).column("run").to_pylist() == [0, 1]
+
+
+# -- one sweep at a time in a folder ---------------------------------------------------
+def test_a_second_sweep_into_a_running_sweeps_folder_is_refused(tmp_path, fmu_dir, capsys):
+    """The first sweep is stopped (SIGSTOP) once its first row is written, so the second
+    certainly starts while the first holds the folder; nothing depends on timing."""
+    folder = tmp_path / "shared"
+    runs = ["--vary", "plant.y0=lin:0.2:1.8:8", "--stop-time", "1", "--workers", "1",
+            "--no-progress"]
+    first = subprocess.Popen([sys.executable, "-m", "pathfollow.cli", "sweep",
+                              "unicycle_tfl_circle", *runs, "--output", str(folder),
+                              "--build-dir", str(fmu_dir)],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not list((folder / "rows").glob("run-*.json")):
+            assert first.poll() is None and time.monotonic() < deadline, first.communicate()
+            time.sleep(0.05)
+        first.send_signal(signal.SIGSTOP)
+        before = snapshot(folder)
+        status = main(["sweep", "unicycle_tfl_circle", *runs, "--output", str(folder),
+                       "--build-dir", str(fmu_dir)])
+        line = refused_line(status, capsys.readouterr().err, folder)
+        assert "DIR" in line
+        assert snapshot(folder) == before                 # the refused sweep wrote nothing
+    finally:
+        first.send_signal(signal.SIGCONT)
+    out, err = first.communicate(timeout=240)
+    assert first.returncode == 0, err
+    assert len(list((folder / "rows").glob("run-*.json"))) == 8
+    table = read_table(folder)
+    assert sorted(table.column("run").to_pylist()) == list(range(8))
