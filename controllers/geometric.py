@@ -20,7 +20,7 @@ from typing import Any, ClassVar, Mapping, NamedTuple, Sequence
 from ..plants.model import PlantModel
 from .errors import PathError
 from .law import ControlLaw
-from .path_setup import path_only
+from .path_setup import check_turning, path_messages, path_only, turning_radius
 from .policy import CommandLimits
 
 __all__ = ["PathFrame", "GeometricPathLaw", "wrap_angle"]
@@ -94,6 +94,8 @@ class GeometricPathLaw(ControlLaw):
                              if q.name in p}
         self.omega_max = float(p["omega_max"])
         phi_max = float(p["phi_max"]) if self.plant.steering is not None else None
+        check_turning(self.path, turning_radius(self.model_params, phi_max), self.model_name)
+        self.setup_messages += path_messages(self.path)
         self.limits = CommandLimits(self.omega_max, (), phi_max, self.plant.steering)
         """The shared command and steering limits (:class:`~controllers.policy.CommandLimits`)."""
         self._guesses: dict[str, float] = {}  # warm starts, one per projected point

@@ -69,7 +69,8 @@ from .law import (POSITIVE, ControlLaw, Evaluation, Interval, LawOutput, LawPara
                   symbolic_work)
 from .lie import (Linearization, closest_point_rate, compile_with_jet, lie_derivative,
                   opaque_curve, opaque_output)
-from .path_setup import form_messages, path_from_params
+from .path_setup import (check_turning, form_messages, path_from_params, path_messages,
+                         turning_radius)
 from .policy import Alarm, CommandLimits
 
 __all__ = ["SymbolicModel", "symbolic_model", "Command", "PathFollowingLaw",
@@ -290,6 +291,9 @@ class PathFollowingLaw(ControlLaw):
         self.margin_warn = float(p["margin_warn"])
         self.tube_min = float(p["tube_min"])
         self.phi_max = float(p["phi_max"]) if self.plant.steering is not None else None
+        check_turning(self.path, turning_radius(self.model_params, self.phi_max),
+                      self.model_name)
+        self.setup_messages += path_messages(self.path)
         self.rate_limits: tuple[float, ...] = ()
         """Limits of :attr:`Command.rates`, set by laws that hold rates."""
         hold = str(p.get("hold", "zoh")).strip()

@@ -10,14 +10,16 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-from .errors import ParameterError
+import numpy as np
+
+from .errors import ParameterError, PathError
 from .implicit_forms import ExpressionForm, ImplicitForm, distance_form
 from .implicitization import piecewise_implicit
 from .law import LawParameter, symbolic_work
 from .paths import Path, PathSpec
 
-__all__ = ["PATH_PARAMETERS", "CURVE_PARAMETERS", "IMPLICIT_METHODS", "implicit_form", "path_from_params",
-           "path_only", "form_messages"]
+__all__ = ["PATH_PARAMETERS", "CURVE_PARAMETERS", "IMPLICIT_METHODS", "implicit_form",
+           "path_from_params", "path_only", "form_messages", "path_messages", "turning_radius", "check_turning"]
 
 IMPLICIT_METHODS = ("distance", "chebyshev", "bernstein-lsq", "bernstein")
 """Values of ``path_implicit_method``: how an empty ``path_implicit`` is derived."""
@@ -34,6 +36,12 @@ PATH_PARAMETERS = (
     LawParameter("path_l1", "Real", 2 * math.pi, "End of the parameter interval"),
     LawParameter("path_closed", "Boolean", True,
                  "The path is closed with period path_l1 - path_l0"),
+    LawParameter("path_points", "String", "",
+                 "Waypoints 'x1 y1; x2 y2; ...' instead of path_x, path_y (which must then "
+                 "be empty): the path is their spline of degree 7, l its chord length"),
+    LawParameter("path_smoothing", "Real", 0.0,
+                 "For path_points: 0 passes through every point, else the largest distance "
+                 "the smoothed path keeps from them [m]"),
     LawParameter("path_implicit_method", "String", "distance",
                  "How an empty path_implicit is derived: distance (signed distance through "
                  "the closest point, exact), chebyshev, bernstein-lsq or bernstein "
@@ -48,7 +56,8 @@ PATH_PARAMETERS = (
 """Path parameters shared by every path-following law (contract)."""
 
 CURVE_PARAMETERS = tuple(p for p in PATH_PARAMETERS
-                         if p.name in ("path_x", "path_y", "path_l0", "path_l1", "path_closed"))
+                         if p.name in ("path_x", "path_y", "path_l0", "path_l1", "path_closed",
+                                       "path_points", "path_smoothing"))
 """The path parameters of a law that needs only the curve, not its implicit form
 (the geometric comparison laws: sliding mode, pure pursuit, Stanley)."""
 
@@ -118,9 +127,62 @@ def path_only(p: Mapping[str, Any], name: str) -> Path:
     take seconds.
     """
     with symbolic_work(name):
-        return Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p.get("path_implicit", ""),
+        path = Path(PathSpec(x=p["path_x"], y=p["path_y"], implicit=p.get("path_implicit", ""),
                              l0=float(p["path_l0"]), l1=float(p["path_l1"]),
-                             closed=bool(p["path_closed"])))
+                             closed=bool(p["path_closed"]), points=p.get("path_points", ""),
+                             smoothing=float(p.get("path_smoothing", 0.0))))
+    return path
+
+
+def turning_radius(model_params: Mapping[str, float], phi_max: float | None) -> float | None:
+    """The smallest radius the output point can turn on at the steering limit, if known.
+
+    The car's rear axle turns on ``wheelbase / tan(phi_max)``; a trailer
+    hitched ``hitch_length`` behind it on ``sqrt(R**2 - hitch_length**2)``
+    in the steady turn. None for a plant without steering.
+    """
+    if phi_max is None or "wheelbase" not in model_params:
+        return None
+    radius = model_params["wheelbase"] / math.tan(min(abs(phi_max), 0.5 * math.pi))
+    hitch = model_params.get("hitch_length")
+    if hitch is not None:
+        radius = math.sqrt(max(radius * radius - hitch * hitch, 0.0))
+    return radius
+
+
+def check_turning(path: Path, radius: float | None, name: str) -> None:
+    """Refuse waypoints whose curve turns tighter than ``radius`` (naming the point).
+
+    Only for paths from points: an expression is the user's curve, points
+    are data that a planner may have made too tight for this robot.
+    """
+    spline = path.spline
+    if spline is None or radius is None or radius <= 0.0:
+        return
+    ls = np.linspace(0.0, spline.length, 8 * spline.pieces + 1)
+    dx, dy = spline.values(0, 1, ls), spline.values(1, 1, ls)
+    ddx, ddy = spline.values(0, 2, ls), spline.values(1, 2, ls)
+    kappa = np.abs(dx * ddy - dy * ddx) / np.hypot(dx, dy) ** 3
+    worst = int(np.argmax(kappa))
+    if kappa[worst] * radius > 1.0:
+        at = spline.nearest_point(float(ls[worst]))
+        raise PathError(f"{name}: path_points turns on a radius of {1.0 / kappa[worst]:.3g} m "
+                        f"near point {at}, tighter than the {radius:.3g} m this robot turns on "
+                        "at phi_max")
+
+
+def path_messages(path: Path) -> list[tuple[bool, str]]:
+    """Log lines about a path from points: its pieces, length and smoothing."""
+    spline = path.spline
+    if spline is None:
+        return []
+    kind = "closed" if spline.closed else "open"
+    line = (f"path_points: {len(spline.nodes) - int(spline.closed)} points, {kind} spline of "
+            f"degree {spline.degree} in {spline.pieces} pieces, l in [0, {spline.length:.6g}]")
+    if path.spec.smoothing > 0.0:
+        line += (f"; smoothed: at most {spline.deviation:.3g} m from the points "
+                 f"(path_smoothing {path.spec.smoothing:g})")
+    return [(False, line)]
 
 
 def form_messages(form: ImplicitForm) -> list[tuple[bool, str]]:

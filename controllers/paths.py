@@ -34,6 +34,8 @@ import sympy
 from .compiled import lambdify_math
 from .errors import PathError, error_text
 from .expressions import DerivativeBudget, differentiate, parse_expression
+from .waypoints import Spline, fit_spline, parse_points
+from .waypoints import curve as waypoint_curve
 
 __all__ = ["PathSpec", "Projection", "Path", "MAX_PARAMETER"]
 
@@ -73,6 +75,14 @@ class PathSpec:
         Parameter interval [l0, l1].
     closed : bool
         Whether the curve is closed with period ``l1 - l0``.
+    points : str
+        Waypoints ``"x1 y1; x2 y2; ..."`` instead of expressions: the curve
+        is their spline (:mod:`controllers.waypoints`), ``l`` its chord
+        length from the first point, and ``x``, ``y``, ``implicit``, ``l0``
+        and ``l1`` are not used (the expressions must be empty).
+    smoothing : float
+        For points: 0 interpolates them, else the largest distance [m] the
+        curve may keep from them.
     """
 
     x: str
@@ -81,6 +91,8 @@ class PathSpec:
     l0: float = 0.0
     l1: float = 1.0
     closed: bool = False
+    points: str = ""
+    smoothing: float = 0.0
 
 
 # eq=False: the ndarray field makes the generated __eq__ ambiguous.
@@ -165,15 +177,27 @@ class Path:
 
     def __init__(self, spec: PathSpec) -> None:
         self.spec = spec
-        self.l0, self.l1 = self._check_interval(spec.l0, spec.l1)
         self.closed = bool(spec.closed)
-        self.period: float | None = self.l1 - self.l0 if self.closed else None
-
         l = self.l_symbol = sympy.Symbol("l", real=True)
         x = self.x_symbol = sympy.Symbol("x", real=True)
         y = self.y_symbol = sympy.Symbol("y", real=True)
-        sx = parse_expression(spec.x, ["l"], what="path_x")
-        sy = parse_expression(spec.y, ["l"], what="path_y")
+        self.spline: Spline | None = None
+        """The waypoints' spline (:mod:`controllers.waypoints`), or None for expressions."""
+        if spec.points.strip():
+            given = [name for name, text in (("path_x", spec.x), ("path_y", spec.y),
+                                             ("path_implicit", spec.implicit)) if text.strip()]
+            if given:
+                raise PathError(f"path_points and {', '.join(given)} together: a path is "
+                                "points or expressions; set the expressions to ''")
+            self.spline = fit_spline(parse_points(spec.points), self.closed,
+                                     float(spec.smoothing))
+            self.l0, self.l1 = 0.0, self.spline.length
+            sx, sy = waypoint_curve(self.spline, l)
+        else:
+            self.l0, self.l1 = self._check_interval(spec.l0, spec.l1)
+            sx = parse_expression(spec.x, ["l"], what="path_x")
+            sy = parse_expression(spec.y, ["l"], what="path_y")
+        self.period: float | None = self.l1 - self.l0 if self.closed else None
         self.sigma_expr: tuple[sympy.Expr, sympy.Expr] = (sx, sy)
         # One budget per expression for all its derivatives (curve_jet's too).
         self._budgets = {name: DerivativeBudget(name)
@@ -211,6 +235,8 @@ class Path:
         self._check_regular()
         if self.closed:
             self._check_closed()
+        if self.spline is not None:
+            self._check_simple()
         if self._g is not None:
             self._check_implicit()
         self._build_arc_table()
@@ -276,6 +302,38 @@ class Path:
             if not v > _REGULAR_TOL * float(local[i]):
                 raise PathError(f"path is not regular: |sigma'(l)| = {v:.3g} at l = {at:.6g} "
                                 f"(the tangent sigma' must not vanish on [path_l0, path_l1])")
+
+    def _check_simple(self) -> None:
+        # The method assumes a curve that does not cross itself (the closest
+        # point is unique near the path). Expressions are the user's to
+        # check; points are data, so the polygon of the sample grid is tested
+        # for crossings between cells that are not neighbours.
+        from scipy.spatial import cKDTree
+
+        a, b = self._grid_xy[:-1], self._grid_xy[1:]
+        n = len(a)
+        reach = float(np.max(np.hypot(*(b - a).T)))
+        pairs = cKDTree(0.5 * (a + b)).query_pairs(reach, output_type="ndarray")
+        if pairs.size == 0:
+            return
+        i, j = pairs.min(axis=1), pairs.max(axis=1)
+        apart = (j - i > 1) & ~(self.closed & (i == 0) & (j == n - 1))
+        i, j = i[apart], j[apart]
+
+        def side(p, q, r):
+            return np.sign((q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1])
+                           - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0]))
+
+        crossing = ((side(a[i], b[i], a[j]) * side(a[i], b[i], b[j]) < 0)
+                    & (side(a[j], b[j], a[i]) * side(a[j], b[j], b[i]) < 0))
+        if np.any(crossing):
+            first = int(np.flatnonzero(crossing)[0])
+            l1, l2 = float(self._nodes[i[first]]), float(self._nodes[j[first]])
+            p = self._grid_xy[i[first]]
+            raise PathError(f"path_points: the curve crosses itself near ({p[0]:.6g}, "
+                            f"{p[1]:.6g}), between points {self.spline.nearest_point(l1)} and "
+                            f"{self.spline.nearest_point(l2)} (the method needs a path that "
+                            "does not cross itself)")
 
     def _speed_slope(self, l: float) -> tuple[float, float]:
         _, _, dx, dy, ddx, ddy, dddx, dddy = self._eval(l, wrap=False)

@@ -7,6 +7,7 @@ traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
@@ -43,6 +44,25 @@ def _parse_set(items: Sequence[str]) -> dict[tuple[str, str], str]:
     return overrides
 
 
+def _overrides(args: argparse.Namespace, targets: Sequence[str]) -> dict[tuple[str, str], str]:
+    """``--set``'s start values, after ``--path``'s (which need the targets' components)."""
+    overrides = _parse_set(args.set or [])
+    if getattr(args, "path", None) is None:
+        if getattr(args, "path_closed", False):
+            raise UsageError("--path-closed: only with --path FILE")
+        return overrides
+    from .path_files import merged, path_overrides, read_path_file
+    from .scenarios import open_target
+    points = read_path_file(args.path)
+    with contextlib.ExitStack() as stack:
+        opened = [stack.enter_context(open_target(name, args.build_dir)) for name in targets]
+        found = path_overrides(opened, points, args.path_closed)
+    if not found:
+        raise UsageError(f"--path {args.path}: no component of {', '.join(targets)} follows a "
+                         "path (none has a path_points parameter)")
+    return merged(found, overrides)
+
+
 def _echo(record) -> None:
     if record.status != "ok":
         print(f"[{record.status}] {record.message}", file=sys.stderr)
@@ -70,7 +90,7 @@ def _run(target_name: str, args: argparse.Namespace, csv_path: Path | None,
     from .results import plot_result, write_csv
     from .scenarios import controller_speed_ref, open_target, preflight
 
-    overrides = _parse_set(args.set or [])
+    overrides = _overrides(args, [target_name])
     options = RunOptions(step_size=args.step_size, stop_time=args.stop_time,
                          mode=args.master, overrides=overrides,
                          stop_requested=interrupts.stop_reason)
@@ -151,7 +171,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             print(f"[{record.status}] {label}: {record.message}", file=sys.stderr)
 
     settings = CompareSettings(step_size=args.step_size, stop_time=args.stop_time,
-                               mode=args.master, overrides=_parse_set(args.set or []),
+                               mode=args.master, overrides=_overrides(args, args.targets),
                                settle_time=args.settle_time, build_dir=args.build_dir)
     try:
         comparison = run_comparison(args.targets, settings, args.output_dir, echo=echo)
@@ -175,7 +195,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     try:
         settings = SweepSettings(
             parse_vary(args.vary or []), samples=args.samples, sampling=args.sampling,
-            seed=args.seed, overrides=_parse_set(args.set or []), stop_time=args.stop_time,
+            seed=args.seed, overrides=_overrides(args, [args.target]), stop_time=args.stop_time,
             step_size=args.step_size, mode=args.master, settle_time=args.settle_time,
             keep_series=args.keep_series, timeout=args.timeout, metric=args.metric,
             build_dir=args.build_dir)
@@ -231,7 +251,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     if args.step_size is not None and not args.container:
         raise UsageError("export --step-size: only the container (--container) has an internal "
                          "step; an .ssp is stepped by whatever runs it")
-    overrides = _parse_set(args.set or [])
+    overrides = _overrides(args, [args.target])
     try:
         if not args.container:
             check_output(output)
@@ -379,6 +399,13 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("list", help="list the scenarios").set_defaults(func=_cmd_list)
 
+    def path_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--path", type=Path, default=None, metavar="FILE",
+                       help="follow these waypoints (CSV: x,y per line) instead of the "
+                            "system's path expressions")
+        p.add_argument("--path-closed", action="store_true",
+                       help="with --path: the points are a closed loop")
+
     def run_options(p: argparse.ArgumentParser) -> None:
         p.add_argument("--stop-time", type=float, default=None,
                        help="stop time (default: the SSD's DefaultExperiment)")
@@ -388,6 +415,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="override a start value, e.g. controller.v_nominal=0.8")
         p.add_argument("--master", choices=("gauss-seidel", "jacobi"),
                        default="gauss-seidel", help="stepping order (default gauss-seidel)")
+        path_options(p)
         p.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
                        help=argparse.SUPPRESS)
 
@@ -473,6 +501,7 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("target", help="scenario name, .ssd or .ssp file")
     export.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
                         help="parameter value to export with (repeatable)")
+    path_options(export)
     export.add_argument("--container", action="store_true",
                         help="write the closed loop as one container FMU (.fmu) instead of "
                              "an .ssp, for tools that cannot read SSP")
