@@ -5,27 +5,30 @@ Usage::
     python benchmarks/bench_waypoints.py [--quick] [--build-dir DIR] [--no-native]
 
 Convergence
-    A known smooth curve sampled at N = 20, 40, 80, 160 points (the
-    ellipse x = 2 cos t, y = sin t, closed, sampled evenly in t and so
-    unevenly in arc length; and the open y = sin x on [0, 10], sampled
-    evenly in x), its spline followed by UnicycleTFL (hold average, h =
-    0.01, from 0.2 m off). Two figures per N: the spline's own largest
-    distance from the true curve (the fit), and the closed loop's tail
-    distance to the true curve (last 25 % of the run), with the slope of
-    log(figure) against log(N) fitted by least squares (the order).
+    A known smooth curve sampled at N points (the ellipse x = 2 cos t,
+    y = sin t, closed, sampled evenly in t and so unevenly in arc length,
+    N = 20 to 160; and the open y = sin x on [0, 30], sampled evenly in x,
+    N = 40 to 320), its spline followed by UnicycleTFL (hold average, h =
+    0.01, from 0.2 m off, 20 s). Two figures per N: the spline's own
+    largest distance from the true curve (the fit, with the slope of
+    log(fit) against log(N) fitted by least squares: the order), and the
+    closed loop's tail distance to the true curve (last 25 % of the run),
+    beside the same law's on the true curve given as expressions: the
+    floor that the sampled loop itself leaves.
 Invariance
     Started on the spline of ``ssp/waypoints/track.csv`` (heading along it),
     the tail distance to the spline under each hold, beside the same figure
     on the expression ellipse; and the same on points of a straight line,
     where the spline is the line.
 Cost per step
-    ``pathfollow run unicycle_tfl_circle`` on its expression circle and on
-    circles of 100, 1,000 and 10,000 points, Python FMUs and, unless
-    ``--no-native``, the native export of each: the marginal cost of a
-    step, (whole process of 20 s - whole process of 2 s) / 1,800 steps
-    (median of 3 each), so that start-up (imports, building the law,
-    fitting the spline) is not counted per step; the start-up is the 2 s
-    run's time.
+    UnicycleTFL on the unit circle as expressions and as 100, 1,000 and
+    10,000 points. Python: the in-process sampled loop of 2,000 steps (the
+    controller's evaluation, warm-started projection included, and the
+    plant's closed-form step), per step, median of 3; and the law's set-up
+    (parsing, the fit, the tables). Native, unless ``--no-native``: the
+    exported ``.ssp`` under ``pathfollow run``, the marginal cost of a step,
+    (whole process of 200 s - whole process of 20 s) / 18,000 steps
+    (median of 3 each), so that start-up is not counted per step.
 
 The convergence and invariance figures come from the in-process sampled
 loop (:func:`pathfollow.closed_loop.sampled_loop`), which the FMUs under our
@@ -57,10 +60,10 @@ ROOT = FilePath(__file__).resolve().parents[1]
 TRUE = {
     "ellipse (closed)": (PathSpec("2*cos(l)", "sin(l)", l0=0.0, l1=2 * math.pi, closed=True),
                          lambda n: np.linspace(0.0, 2 * math.pi, n + 1)[:-1]),
-    "y = sin x (open)": (PathSpec("l", "sin(l)", l0=0.0, l1=10.0, closed=False),
-                         lambda n: np.linspace(0.0, 10.0, n)),
+    "y = sin x (open)": (PathSpec("l", "sin(l)", l0=0.0, l1=30.0, closed=False),
+                         lambda n: np.linspace(0.0, 30.0, n)),
 }
-COUNTS = (20, 40, 80, 160)
+COUNTS = {"ellipse (closed)": (20, 40, 80, 160), "y = sin x (open)": (40, 80, 160, 320)}
 
 
 def law_on(spec: PathSpec, hold: str = "average", **extra) -> UnicycleTFL:
@@ -88,29 +91,29 @@ def fitted_order(counts, values) -> float:
     return -float(np.polyfit(np.log(counts), np.log(values), 1)[0])
 
 
-def convergence(counts, stop: float) -> None:
+def convergence(quick: bool, stop: float) -> None:
     print("## Convergence to the true curve (UnicycleTFL, hold average, h = 0.01)\n")
     print("| curve | N | spline - true curve, max [m] | closed loop tail - true curve [m] |")
     print("|---|---:|---:|---:|")
     for name, (spec, sample) in TRUE.items():
         true = Path(spec)
-        fits, tails = [], []
+        counts = COUNTS[name][:2] if quick else COUNTS[name]
+        fits = []
         for n in counts:
-            t = sample(n)
-            points = true.points(t).T
-            spline_spec = PathSpec("", "", closed=spec.closed, points=format_points(points))
-            law = law_on(spline_spec)
+            points = true.points(sample(n)).T
+            law = law_on(PathSpec("", "", closed=spec.closed, points=format_points(points)))
             dense = law.path.sample(40 * n)
-            fit = float(path_error(true, dense[:, 0], dense[:, 1]).max())
-            result = follow(law, 0.05 * law.path.l1, 0.2, stop)
-            tail = result.points[int(0.75 * len(result.points)):]
-            gap = float(path_error(true, tail[:, 0], tail[:, 1]).max())
-            fits.append(fit)
-            tails.append(gap)
-            print(f"| {name} | {n} | {fit:.2e} | {gap:.2e} |")
-        print(f"| {name} | order | {fitted_order(counts, fits):.1f} | "
-              f"{fitted_order(counts, tails):.1f} |")
+            fits.append(float(path_error(true, dense[:, 0], dense[:, 1]).max()))
+            print(f"| {name} | {n} | {fits[-1]:.2e} | {_tail(law, true, stop):.2e} |")
+        print(f"| {name} | expressions | - | {_tail(law_on(spec), true, stop):.2e} |")
+        print(f"| {name} | order | {fitted_order(counts, fits):.1f} | |")
     print()
+
+
+def _tail(law: UnicycleTFL, true: Path, stop: float) -> float:
+    result = follow(law, 0.05 * law.path.l1, 0.2, stop)
+    tail = result.points[int(0.75 * len(result.points)):]
+    return float(path_error(true, tail[:, 0], tail[:, 1]).max())
 
 
 def invariance(stop: float) -> None:
@@ -149,37 +152,42 @@ def _timed(command: list[str], repeat: int) -> float:
 
 
 def cost(build_dir: FilePath, native: bool, repeat: int, counts) -> None:
-    print(f"## Cost per step: pathfollow run unicycle_tfl_circle (median of {repeat})\n")
-    print("| path | Python: 2 s run [s] | per step [us] |"
-          + (" native: 2 s run [s] | per step [us] |" if native else ""))
-    print("|---|---:|---:|" + ("---:|---:|" if native else ""))
+    print(f"## Cost per step: UnicycleTFL on the unit circle (median of {repeat})\n")
+    print("| path | set-up [s] | Python, per step [us] |"
+          + (" native, per step [us] |" if native else ""))
+    print("|---|---:|---:|" + ("---:|" if native else ""))
     cli = [sys.executable, "-m", "pathfollow.cli"]
-
-    def marginal(target: str, extra: list[str], build: list[str]) -> tuple[float, float]:
-        short, long = (_timed([*cli, "run", target, *extra, "--stop-time", str(stop),
-                               "--output", str(folder / "r.csv"), *build], repeat)
-                       for stop in (2, 20))
-        return short, (long - short) / 1800
-
+    circle = PathSpec("cos(l)", "sin(l)", l0=0.0, l1=2 * math.pi, closed=True)
     with tempfile.TemporaryDirectory() as tmp:
         folder = FilePath(tmp)
-        paths: dict[str, list[str]] = {"unit circle (expression)": []}
+        cases: dict[str, tuple[PathSpec, list[str]]] = {"expressions": (circle, [])}
         for n in counts:
             theta = np.linspace(0.0, 2 * math.pi, n + 1)[:-1]
+            points = np.c_[np.cos(theta), np.sin(theta)]
             file = folder / f"circle{n}.csv"
-            file.write_text("x,y\n" + "".join(f"{math.cos(t)!r},{math.sin(t)!r}\n"
-                                              for t in theta))
-            paths[f"unit circle, {n} points"] = ["--path", str(file), "--path-closed"]
-        build = ["--build-dir", str(build_dir)]
-        for name, extra in paths.items():
-            start, step = marginal("unicycle_tfl_circle", extra, build)
-            row = f"| {name} | {start:.2f} | {step * 1e6:.0f} |"
+            file.write_text("x,y\n" + "".join(f"{x!r},{y!r}\n" for x, y in points))
+            cases[f"{n} points"] = (PathSpec("", "", closed=True, points=format_points(points)),
+                                    ["--path", str(file), "--path-closed"])
+        for name, (spec, extra) in cases.items():
+            setups, steps = [], []
+            for _ in range(repeat):
+                started = time.perf_counter()
+                law = law_on(spec)
+                setups.append(time.perf_counter() - started)
+                started = time.perf_counter()
+                follow(law, 0.0, 0.2, 20.0)
+                steps.append((time.perf_counter() - started) / 2000)
+            row = (f"| {name} | {statistics.median(setups):.2f} | "
+                   f"{statistics.median(steps) * 1e6:.0f} |")
             if native:
                 ssp = folder / "native.ssp"
                 subprocess.run([*cli, "export", "unicycle_tfl_circle", *extra, "--output",
-                                str(ssp), *build], check=True, capture_output=True)
-                start, step = marginal(str(ssp), [], [])
-                row += f" {start:.2f} | {step * 1e6:.1f} |"
+                                str(ssp), "--build-dir", str(build_dir)], check=True,
+                               capture_output=True)
+                short, long = (_timed([*cli, "run", str(ssp), "--stop-time", str(stop),
+                                       "--output", str(folder / "n.csv")], repeat)
+                               for stop in (20, 200))
+                row += f" {(long - short) / 18000 * 1e6:.1f} |"
             print(row)
     print()
 
@@ -190,9 +198,8 @@ def main() -> int:
     parser.add_argument("--build-dir", type=FilePath, default=ROOT / "fmus" / "build")
     parser.add_argument("--no-native", action="store_true", help="skip the native exports")
     args = parser.parse_args()
-    counts = COUNTS[:2] if args.quick else COUNTS
     stop = 5.0 if args.quick else 20.0
-    convergence(counts, stop)
+    convergence(args.quick, stop)
     invariance(stop)
     cost(args.build_dir, not args.no_native, 1 if args.quick else 3,
          (100,) if args.quick else (100, 1000, 10000))

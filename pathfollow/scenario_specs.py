@@ -8,7 +8,9 @@ experiment. Connectors and connections are derived from the models'
 interfaces by :mod:`pathfollow.ssd_writer`.
 
 Adding a scenario: append a :class:`Scenario` to :data:`SCENARIOS`, then run
-``python -m pathfollow.ssd_writer`` and commit the new ``.ssd``.
+``python -m pathfollow.ssd_writer`` and commit the new ``.ssd``. A scenario on
+waypoints reads them from ``ssp/waypoints/`` (:func:`waypoints`) and carries
+them inline, as ``path_points``, so that its ``.ssd`` is self-contained.
 """
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Union
 
-__all__ = ["Value", "Scenario", "ScenarioSpecError", "SCENARIOS", "scenario_spec"]
+__all__ = ["Value", "Scenario", "ScenarioSpecError", "SCENARIOS", "scenario_spec", "waypoints"]
 
 Value = Union[float, int, bool, str]
 """A parameter value; its SSV type is the one the FMU declares for the name."""
@@ -60,6 +62,15 @@ class Scenario:
     start_time: float = field(default=0.0)
 
 
+def waypoints(name: str) -> str:
+    """``path_points`` of the file ``ssp/waypoints/<name>`` (every double exact)."""
+    from pathlib import Path
+
+    from .controllers.waypoints import format_points, parse_points_csv
+    file = Path(__file__).resolve().parents[1] / "ssp" / "waypoints" / name
+    return format_points(parse_points_csv(file.read_text(), name))
+
+
 def scenario_spec(name: str) -> Scenario:
     """Return the spec of a scenario by name.
 
@@ -100,6 +111,26 @@ SCENARIOS: tuple[Scenario, ...] = (
             transversal_poles="-3, -3, -3",
             hold="average"),
         stop_time=30,
+    ),
+    Scenario(
+        name="car_dtfl_lane_change",
+        description=(
+            "Beyond the thesis: car-like robot, dynamic TFL on a planner's lane change "
+            "(ssp/waypoints/lane_change.csv, open, a point every 2.5 m) at 2 m/s"),
+        comment=(
+            "A path from data: 35 waypoints of a 3.5 m lane change over 25 m between two "
+            "straights, interpolated by the spline of degree 7 in chord length (path_points; "
+            "path_x and path_y empty, the implicit form the exact signed distance). Start 0.3 m "
+            "left of the first point, heading +x, wheels straight; speed ref 2 m/s, transversal "
+            "poles as car_dtfl_sine. hold = average: the controller holds the mean of its law "
+            "over each step, predicted with its model, second order in h."),
+        plant="Car",
+        plant_parameters=dict(x0=0.0, y0=0.3, theta0=0.0, phi0=0.0, wheelbase=1.0),
+        controller="CarDTFL",
+        controller_parameters=dict(path_x="", path_y="", path_implicit="",
+            path_points=waypoints("lane_change.csv"), path_closed=False, v_nominal=1.0,
+            speed_ref="2", wheelbase=1.0, zeta1_0=0.0, zeta2_0=0.0, hold="average"),
+        stop_time=35,
     ),
     Scenario(
         name="car_dtfl_poly",
@@ -186,6 +217,26 @@ SCENARIOS: tuple[Scenario, ...] = (
             transversal_poles="-4, -4, -4",
             hold="average"),
         stop_time=20,
+    ),
+    Scenario(
+        name="car_dtfl_track",
+        description=(
+            "Beyond the thesis: car-like robot, dynamic TFL around a closed track of unevenly "
+            "spaced waypoints (ssp/waypoints/track.csv) at 1 m/s"),
+        comment=(
+            "A path from data: 41 waypoints 0.5 to 2.5 m apart on a track of two 16 m straights "
+            "and half circles of radius 5 m, interpolated by the periodic spline of degree 7 in "
+            "chord length (its curvature rises smoothly where the drawn track's jumps). Start "
+            "0.3 m outside the lower straight, heading +x, wheels straight; speed ref 1 m/s, one "
+            "lap in about 63 s. hold = average: the controller holds the mean of its law over "
+            "each step, predicted with its model, second order in h."),
+        plant="Car",
+        plant_parameters=dict(x0=-8.0, y0=-5.3, theta0=0.0, phi0=0.0, wheelbase=1.0),
+        controller="CarDTFL",
+        controller_parameters=dict(path_x="", path_y="", path_implicit="",
+            path_points=waypoints("track.csv"), path_closed=True, v_nominal=1.0,
+            speed_ref="1", wheelbase=1.0, zeta1_0=0.0, zeta2_0=0.0, hold="average"),
+        stop_time=70,
     ),
     Scenario(
         name="car_purepursuit_sine",
@@ -416,6 +467,26 @@ SCENARIOS: tuple[Scenario, ...] = (
         controller_parameters=dict(path_x="l", path_y="l", path_implicit="y - x", path_l0=-10.0,
             path_l1=40.0, path_closed=False, v_nominal=1.0),
         stop_time=20,
+    ),
+    Scenario(
+        name="unicycle_tfl_recorded_loop",
+        description=(
+            "Beyond the thesis: unicycle, TFL on a noisy recorded loop (ssp/waypoints/"
+            "recorded_loop.csv, 180 fixes, 3 cm noise) smoothed to within 0.1 m"),
+        comment=(
+            "A path from data: 180 position fixes of an ellipse of semi-axes 12 and 7 m with "
+            "3 cm of noise. Interpolating them would make the robot follow the noise; "
+            "path_smoothing = 0.1 fits the smoothing spline of degree 7 that stays within "
+            "0.1 m of every fix (the controller logs the distance reached). Start 0.5 m outside "
+            "the loop at (12.5, 0), heading +y, v = 1. hold = average: the controller holds "
+            "the mean of its law over each step, predicted with its model, second order in h."),
+        plant="Unicycle",
+        plant_parameters=dict(x0=12.5, y0=0.0, theta0=math.pi / 2),
+        controller="UnicycleTFL",
+        controller_parameters=dict(path_x="", path_y="", path_implicit="",
+            path_points=waypoints("recorded_loop.csv"), path_smoothing=0.1, path_closed=True,
+            v_nominal=1.0, hold="average"),
+        stop_time=60,
     ),
     Scenario(
         name="unicycle_tfl_sine",
