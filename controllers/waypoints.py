@@ -95,41 +95,45 @@ class Spline:
     def pieces(self) -> int:
         return len(self.breaks) - 1
 
+    def __post_init__(self) -> None:
+        # The last piece found: a jet asks for every derivative at one l in turn.
+        object.__setattr__(self, "_last", [math.nan, 0, 0.0])
+        # Per order d, the factors j! / (j - d)! of the coefficients it uses, highest first.
+        object.__setattr__(self, "_factors", tuple(
+            tuple(_FACTORS[self.degree][d][j] for j in range(self.degree, d - 1, -1))
+            for d in range(self.degree + 1)))
+
     def piece(self, l: float) -> tuple[int, float]:
         """The piece that holds ``l`` (the first or last beyond the ends) and ``l - break``."""
         last = self._last
-        if l == last[0]:  # a jet asks for every derivative at one l in turn
-            return last[1]
+        if l == last[0]:
+            return last[1], last[2]
         at = l % self.breaks[-1] if self.closed else l
         i = bisect.bisect_right(self.breaks, at, 0, len(self.breaks) - 1) - 1
         if i < 0:
             i = 0
-        found = (i, at - self.breaks[i])
-        last[0], last[1] = l, found
-        return found
-
-    @property
-    def _last(self) -> list:
-        cache = self.__dict__.get("_last_piece")
-        if cache is None:
-            cache = [math.nan, (0, 0.0)]
-            object.__setattr__(self, "_last_piece", cache)
-        return cache
+        dl = at - self.breaks[i]
+        last[0], last[1], last[2] = l, i, dl
+        return i, dl
 
     def value(self, axis: int, order: int, l: float) -> float:
         """The ``order``-th derivative of coordinate ``axis`` at ``l`` (a float).
 
         An open curve continues beyond its ends as its end pieces do.
+        Horner's rule from the highest power, each coefficient times its
+        factor ``j! / (j - order)!`` as it is added.
         """
         k = self.degree
         if order > k:
             return 0.0
-        i, dl = self.piece(float(l))
+        i, dl = self.piece(l)
         a = self.coefficients[axis][i]
-        factors = _FACTORS[k][order]
-        acc = a[k] * factors[k]
-        for j in range(k - 1, order - 1, -1):
-            acc = acc * dl + a[j] * factors[j]
+        factors = self._factors[order]
+        acc = a[k] * factors[0]
+        j = k
+        for factor in factors[1:]:
+            j -= 1
+            acc = acc * dl + a[j] * factor
         return acc
 
     def values(self, axis: int, order: int, ls: np.ndarray) -> np.ndarray:
