@@ -16,10 +16,11 @@ The spline enters the symbolic machinery as two opaque functions of ``l``
 (:func:`curve`): SymPy differentiates them into the next derivative's
 function, :func:`sympy.lambdify` calls their numeric evaluation
 (:meth:`Spline.value`), and the native export prints them as calls of its
-own evaluation over the same tables. Both evaluate the same piecewise
-polynomial in the same order of operations: Taylor coefficients per piece,
-found by bisection, Horner's rule, a closed path's parameter wrapped by
-the remainder of the period.
+own evaluation over the same tables (``spline_value`` of
+``fmus/native/runtime/spline.c``, the C twin of :meth:`Spline.value`). Both
+evaluate the same piecewise polynomial in the same order of operations:
+Taylor coefficients per piece, found by bisection, Horner's rule, a closed
+path's parameter wrapped by the remainder of the period.
 """
 from __future__ import annotations
 
@@ -95,10 +96,17 @@ class Spline:
     def pieces(self) -> int:
         return len(self.breaks) - 1
 
+    @property
+    def factors(self) -> tuple[tuple[float, ...], ...]:
+        """``factors[order][j] = j! / (j - order)!``: what :meth:`value` multiplies ``a[j]`` by."""
+        return _FACTORS[self.degree]
+
     def piece(self, l: float) -> tuple[int, float]:
         """The piece that holds ``l`` (the first or last beyond the ends) and ``l - break``."""
         last = self._last
-        if l == last[0]:  # a jet asks for every derivative at one l in turn
+        # A jet asks for every derivative at one l in turn. Not for l = 0: -0.0 == 0.0, but an
+        # open curve's offset keeps the sign (what the C twin, which keeps no cache, computes).
+        if l == last[0] and l != 0.0:
             return last[1]
         at = l % self.breaks[-1] if self.closed else l
         i = bisect.bisect_right(self.breaks, at, 0, len(self.breaks) - 1) - 1
@@ -126,7 +134,7 @@ class Spline:
             return 0.0
         i, dl = self.piece(float(l))
         a = self.coefficients[axis][i]
-        factors = _FACTORS[k][order]
+        factors = _FACTORS[k][order]  # the C twin: spline_value, fmus/native/runtime/spline.c
         acc = a[k] * factors[k]
         for j in range(k - 1, order - 1, -1):
             acc = acc * dl + a[j] * factors[j]

@@ -13,12 +13,14 @@ lambdified function, with the arguments in the same order.
 """
 from __future__ import annotations
 
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 import sympy
 from sympy.printing.c import C99CodePrinter
 
-__all__ = ["ExportError", "c_function", "c_array", "c_string"]
+from ...controllers.waypoints import spline_of
+
+__all__ = ["ExportError", "c_function", "c_array", "c_string", "spline_table_name"]
 
 
 class ExportError(ValueError):
@@ -33,6 +35,21 @@ class _Printer(C99CodePrinter):
 
     def _print_Rational(self, expr: sympy.Rational) -> str:
         return f"{int(expr.p)}.0/{int(expr.q)}.0"
+
+    def _print_Function(self, expr: sympy.Function) -> str:
+        # A waypoint path's coordinate or derivative: the runtime's evaluation over the
+        # tables model.c holds for it (runtime/spline.c), where lambdify calls Spline.value.
+        found = spline_of(expr.func)
+        if found is None:
+            return super()._print_Function(expr)
+        spline, axis, order = found
+        return (f"spline_value(&{spline_table_name(spline)}, {axis}, {order}, "
+                f"{self._print(expr.args[0])})")
+
+
+def spline_table_name(spline: Any) -> str:
+    """The C name of a :class:`~controllers.waypoints.Spline`'s ``SplineTable`` in model.c."""
+    return f"SPLINE_{spline.digest}"
 
 
 def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Expr],

@@ -27,10 +27,11 @@ from ...controllers.compiled import symbolic_source
 from ...controllers.gains import MAX_POLE
 from ...controllers.errors import ExpressionError, ParameterError, PathError
 from ...plants.model import PlantModel
-from .codegen import ExportError, c_array, c_function
+from .codegen import ExportError, c_array, c_function, spline_table_name
 
 __all__ = ["Source", "plant_source", "plant_model_source", "law_source", "path_law_source",
-           "path_tables", "build_law", "LAW_MODULES", "define", "int_array", "double_array"]
+           "path_tables", "spline_tables", "build_law", "LAW_MODULES", "define", "int_array",
+           "double_array"]
 
 
 @dataclass
@@ -210,10 +211,35 @@ def build_law(law_class: type, params: Mapping[str, Any]) -> Any:
         raise ExportError(str(error)) from None
 
 
+def spline_tables(spline: Any) -> str:
+    """A waypoint path's spline as runtime/spline.c evaluates it: its tables and SplineTable.
+
+    The breaks and the Taylor coefficients of both coordinates (piece by
+    piece, ascending powers) and the derivative factors, every double
+    exactly, so that ``spline_value`` computes what ``Spline.value`` does.
+    """
+    name = spline_table_name(spline)
+    flat = [[c for piece in spline.coefficients[axis] for c in piece] for axis in range(2)]
+    return "".join([
+        '#include "spline.c"\n',
+        double_array(f"{name}_BREAKS", spline.breaks),
+        double_array(f"{name}_X", flat[0]), double_array(f"{name}_Y", flat[1]),
+        double_array(f"{name}_FACTORS", [f for row in spline.factors for f in row]),
+        f"static const SplineTable {name} MAYBE_UNUSED = {{{spline.pieces}, {spline.degree}, "
+        f"{int(spline.closed)}, {spline.length:.17g}, {name}_BREAKS, {{{name}_X, {name}_Y}}, "
+        f"{name}_FACTORS}};\n",
+    ])
+
+
 def path_tables(path: Any) -> str:
-    """The run-time tables of controllers.paths.Path (see runtime/path.c)."""
+    """The run-time tables of controllers.paths.Path (see runtime/path.c).
+
+    A path from waypoints adds its spline's (:func:`spline_tables`): the
+    printed curve calls ``spline_value`` over them.
+    """
     rules = path._rules["g8"]
-    code = [
+    code = [spline_tables(path.spline)] if path.spline is not None else []
+    code += [
         define("PATH_L0", float(path.l0)), define("PATH_L1", float(path.l1)),
         define("PATH_CLOSED", int(path.closed)), define("PATH_CELLS", int(path._n)),
         define("PATH_H", float(path._h)), define("PATH_LENGTH", float(path._length)),

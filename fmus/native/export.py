@@ -300,7 +300,8 @@ def export_fmu(model: str, values: Mapping[str, Any], output: Path | str,
         sources = stage / "sources"
         sources.mkdir()
         (sources / "model.c").write_text(code)
-        for name in ("base.h", *source.runtime, "slave.c", *_shared_runtime(source.runtime)):
+        for name in ("base.h", *source.runtime, "slave.c",
+                     *_shared_runtime(source.runtime, source.code)):
             shutil.copy(RUNTIME_DIR / name, sources / name)
         binary = stage / "binaries" / fmpy.platform / f"{model}{fmpy.sharedLibraryExtension}"
         binary.parent.mkdir(parents=True)
@@ -339,11 +340,14 @@ def _write_entry(archive: zipfile.ZipFile, entry: str, data: bytes, executable: 
     archive.writestr(info, data)
 
 
-def _shared_runtime(runtime: list[str]) -> list[str]:
-    """Runtime files included by other runtime files (law_tfl.c includes path_law.c)."""
+def _shared_runtime(runtime: list[str], code: str = "") -> list[str]:
+    """Runtime files included by the generated ``code`` or by other runtime files.
+
+    (law_tfl.c includes path_law.c; a waypoint path's tables include spline.c,
+    whose type they fill in.)
+    """
     extra = []
-    for name in runtime:
-        text = (RUNTIME_DIR / name).read_text()
+    for text in (code, *((RUNTIME_DIR / name).read_text() for name in runtime)):
         for line in text.splitlines():
             if line.startswith('#include "') and line.endswith('"'):
                 included = line[len('#include "'):-1]

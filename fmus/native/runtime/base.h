@@ -107,6 +107,20 @@ static MAYBE_UNUSED int all_finite(const double *values, int n)
     return 1;
 }
 
+/* Python's float modulo a % b (CPython's float_rem): the sign of b, and a zero remainder is
+ * +0.0 for b > 0 (fmod gives -0.0 for a negative a; a spline's piece offset keeps that sign). */
+static MAYBE_UNUSED double py_mod(double a, double b)
+{
+    double r = fmod(a, b);
+    if (r != 0.0) {
+        if ((b < 0.0) != (r < 0.0))
+            r += b;
+    } else {
+        r = copysign(0.0, b);
+    }
+    return r;
+}
+
 /* Python's math.hypot(x, y) (CPython's vector_norm for two coordinates), bit for bit: scaled
  * by a power of two, squared exactly (Veltkamp-Dekker), summed with compensation, the square
  * root corrected once; subnormal inputs as CPython 3.11 does them. The C library's hypot

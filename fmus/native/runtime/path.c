@@ -22,15 +22,6 @@ typedef struct {
     int converged;
 } Projection;
 
-/* Python's float modulo: the result has the sign of b. */
-static MAYBE_UNUSED double py_mod(double a, double b)
-{
-    double r = fmod(a, b);
-    if (r != 0.0 && ((r < 0.0) != (b < 0.0)))
-        r += b;
-    return r;
-}
-
 static MAYBE_UNUSED double path_wrap(double l)
 {
 #if PATH_CLOSED
