@@ -72,9 +72,17 @@ def int_array(name: str, values: list[int]) -> str:
 
 
 def double_array(name: str, values) -> str:
-    """``static const double name[] = {...};`` (17 significant digits)."""
-    values = list(values)
-    return f"static const double {name}[] MAYBE_UNUSED = {c_array(values if values else [0.0])};\n"
+    """``static const double name[] = {...};`` (17 significant digits), 8 values a line.
+
+    Short lines: C99 compilers need take no longer logical line than 4095
+    characters, and a waypoint path's tables hold hundreds of thousands.
+    """
+    values = list(values) or [0.0]
+    if len(values) <= 8:
+        return f"static const double {name}[] MAYBE_UNUSED = {c_array(values)};\n"
+    lines = (c_array(values[k:k + 8])[1:-1] for k in range(0, len(values), 8))
+    return (f"static const double {name}[] MAYBE_UNUSED = {{\n    "
+            + ",\n    ".join(lines) + "\n};\n")
 
 
 def _wrapper(name: str, raw: str, n_args: int, params: list[int], n_out: int,

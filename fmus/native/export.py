@@ -159,10 +159,24 @@ def _declared_checks(law: type[ControlLaw], vr: Mapping[str, int]) -> str:
     return "\n".join(lines) + "\n"
 
 
+_LITERAL_BYTES = 4095
+"""Longest string literal every C99 compiler takes (5.2.4.1); MSVC refuses beyond 65535."""
+_DESCRIBED_CHARACTERS = 200
+"""Longest value the description lists whole (waypoints run to megabytes: the start has them)."""
+
+
+def _long_string(name: str, text: str) -> str:
+    """``static const char name[]`` holding ``text`` as bytes: no literal's length limit."""
+    data = [*text.encode("utf-8"), 0]
+    lines = (", ".join(str(b) for b in data[k:k + 24]) for k in range(0, len(data), 24))
+    return f"static const char {name}[] = {{\n    " + ",\n    ".join(lines) + "\n};\n"
+
+
 def _variable_table(variables: list[dict[str, Any]], values: Mapping[str, Any]) -> str:
     causality = {"input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT",
                  "parameter": "CAUSALITY_PARAMETER"}
     rows = []
+    strings = []
     for v in variables:
         kind = causality[v["causality"]]
         if v["causality"] == "parameter" and fixed_at_export(v["name"], v["type"]):
@@ -171,12 +185,18 @@ def _variable_table(variables: list[dict[str, Any]], values: Mapping[str, Any]) 
         text = "NULL"
         number = 0.0
         if v["type"] == "String":
-            text = c_string(str(value if value is not None else ""))
+            text = str(value if value is not None else "")
+            if len(text.encode("utf-8")) > _LITERAL_BYTES:
+                strings.append(_long_string(f"STRING_{v['vr']}", text))
+                text = f"STRING_{v['vr']}"
+            else:
+                text = c_string(text)
         elif value is not None:
             number = float(_typed(v["type"], value))
         rows.append(f"    {{{c_string(v['name'])}, TYPE_{v['type'].upper()}, {kind}, "
                     f"{number:.17g}, {text}}}")
-    return "static const VariableInfo VARIABLES[N_VARIABLES] = {\n" + ",\n".join(rows) + "\n};\n"
+    return ("".join(strings) + "static const VariableInfo VARIABLES[N_VARIABLES] = {\n"
+            + ",\n".join(rows) + "\n};\n")
 
 
 def _native_description(root: ET.Element, variables: list[dict[str, Any]],
@@ -193,7 +213,9 @@ def _native_description(root: ET.Element, variables: list[dict[str, Any]],
         if fixed_at_export(v["name"], v["type"]):
             v["element"].set("causality", "local")
             v["element"].set("variability", "constant")
-            fixed.append(f"{v['name']} = {v['value'].get('start')!r}")
+            start = v["value"].get("start")
+            fixed.append(f"{v['name']} = {start!r}" if len(str(start)) <= _DESCRIBED_CHARACTERS
+                         else f"{v['name']} = its start value ({len(start)} characters)")
     description = root.get("description", "")
     if fixed:
         description += (" [native FMU; fixed at export, the law is derived for them: "

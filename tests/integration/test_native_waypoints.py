@@ -20,13 +20,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmpy import read_model_description
 
 import native_fmus
 from pathfollow.cli import main
-from pathfollow.controllers.waypoints import DEGREE, fit_spline
+from pathfollow.controllers.waypoints import DEGREE, fit_spline, format_points
 from pathfollow.fmus.native.codegen import spline_table_name
 from pathfollow.fmus.native.components import spline_tables
-from pathfollow.fmus.native.export import _CFLAGS, RUNTIME_DIR
+from pathfollow.fmus.native.export import _CFLAGS, RUNTIME_DIR, export_fmu
 from test_native_export import TOLERANCE
 
 pytestmark = pytest.mark.integration
@@ -202,3 +203,44 @@ def test_native_waypoint_run_matches_python(case, fmu_dir, tmp_path, capsys):
     difference = np.abs(native - python).max(axis=0)
     worst = int(np.argmax(difference))
     assert difference[worst] <= TOLERANCE, (columns[worst], difference[worst])
+
+
+def test_ten_thousand_points_export_build_and_run_as_the_python_fmu(fmu_dir, tmp_path):
+    """The largest path a planner is likely to hand over: its FMU builds from its sources,
+    gives its points back whole, and computes what the Python FMU does."""
+    from fmpy import simulate_fmu
+
+    points = _circle(10_000, radius=80.0, centre=(0.3, 78.5), start=-0.5 * np.pi)
+    text = format_points(points)
+    values = {"path_points": text, "path_x": "", "path_y": "", "path_implicit": "",
+              "path_closed": True}
+    native = export_fmu("UnicycleTFL", values, tmp_path / "UnicycleTFL.fmu", build_dir=fmu_dir)
+    assert _string_after_initialization(native, "path_points", tmp_path / "unzipped") == text
+    inputs = {"x": 0.3, "y": -1.4, "theta": 0.1}
+    runs = [simulate_fmu(str(fmu), start_values={**given, **inputs}, stop_time=0.5,
+                         output_interval=0.01)
+            for fmu, given in ((native, {}), (fmu_dir / "UnicycleTFL.fmu", values))]
+    names = [n for n in runs[0].dtype.names if n != "time"]
+    assert names and len(runs[0]) == len(runs[1]) > 40
+    for name in names:
+        assert np.abs(runs[0][name] - runs[1][name]).max() <= TOLERANCE, name
+
+
+def _string_after_initialization(fmu: Path, name: str, folder: Path) -> str:
+    """fmi2GetString of ``name`` once the FMU is initialized (fmpy's slave)."""
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), str(folder)),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="c")
+    slave.instantiate()
+    try:
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        vr = next(v.valueReference for v in md.modelVariables if v.name == name)
+        return slave.getString([vr])[0].decode("utf-8")
+    finally:
+        slave.terminate()
+        slave.freeInstance()
