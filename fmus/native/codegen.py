@@ -109,7 +109,10 @@ def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Ex
 
 
 def _print(printer: _Printer, expr: sympy.Expr, what: str) -> str:
-    text = printer.doprint(expr)
+    try:
+        text = printer.doprint(expr)
+    except NotImplementedError:  # SymPy >= 1.13 raises (strict) where older ones comment
+        text = "Not supported"
     if "Not supported" in text or "\n" in text.strip() and "//" in text:
         raise ExportError(f"{what}: {expr} has a function the C printer cannot print")
     return " ".join(text.split())

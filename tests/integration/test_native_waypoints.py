@@ -216,6 +216,13 @@ def test_ten_thousand_points_export_build_and_run_as_the_python_fmu(fmu_dir, tmp
               "path_closed": True}
     native = export_fmu("UnicycleTFL", values, tmp_path / "UnicycleTFL.fmu", build_dir=fmu_dir)
     assert _string_after_initialization(native, "path_points", tmp_path / "unzipped") == text
+    # A source FMU: its sources build alone, -pedantic clean (no literal or line beyond C99's).
+    sources = tmp_path / "unzipped" / "sources"
+    built = subprocess.run(
+        [native_fmus.require_compiler(), "-c", "-std=c99", "-O0", "-Wall", "-Wextra",
+         "-pedantic", "-Werror", "-I", str(native_fmus.HEADERS), str(sources / "model.c"),
+         "-o", str(tmp_path / "model.o")], capture_output=True, text=True)
+    assert built.returncode == 0, built.stderr[-2000:]
     inputs = {"x": 0.3, "y": -1.4, "theta": 0.1}
     runs = [simulate_fmu(str(fmu), start_values={**given, **inputs}, stop_time=0.5,
                          output_interval=0.01)
