@@ -16,10 +16,11 @@ The spline enters the symbolic machinery as two opaque functions of ``l``
 (:func:`curve`): SymPy differentiates them into the next derivative's
 function, :func:`sympy.lambdify` calls their numeric evaluation
 (:meth:`Spline.value`), and the native export prints them as calls of its
-own evaluation over the same tables. Both evaluate the same piecewise
-polynomial in the same order of operations: Taylor coefficients per piece,
-found by bisection, Horner's rule, a closed path's parameter wrapped by
-the remainder of the period.
+own evaluation over the same tables (``spline_value`` of
+``fmus/native/runtime/spline.c``, the C twin of :meth:`Spline.value`). Both
+evaluate the same piecewise polynomial in the same order of operations:
+Taylor coefficients per piece, found by bisection, Horner's rule, a closed
+path's parameter wrapped by the remainder of the period.
 """
 from __future__ import annotations
 
@@ -103,10 +104,17 @@ class Spline:
             tuple(_FACTORS[self.degree][d][j] for j in range(self.degree, d - 1, -1))
             for d in range(self.degree + 1)))
 
+    @property
+    def factors(self) -> tuple[tuple[float, ...], ...]:
+        """``factors[order][j] = j! / (j - order)!``: what :meth:`value` multiplies ``a[j]`` by."""
+        return _FACTORS[self.degree]
+
     def piece(self, l: float) -> tuple[int, float]:
         """The piece that holds ``l`` (the first or last beyond the ends) and ``l - break``."""
         last = self._last
-        if l == last[0]:
+        # Not for l = 0: -0.0 == 0.0, but an open curve's offset keeps the sign (what the C
+        # twin, which keeps no cache, computes).
+        if l == last[0] and l != 0.0:
             return last[1], last[2]
         at = l % self.breaks[-1] if self.closed else l
         i = bisect.bisect_right(self.breaks, at, 0, len(self.breaks) - 1) - 1
@@ -128,7 +136,7 @@ class Spline:
             return 0.0
         i, dl = self.piece(l)
         a = self.coefficients[axis][i]
-        factors = self._factors[order]
+        factors = self._factors[order]  # the C twin: spline_value, fmus/native/runtime/spline.c
         acc = a[k] * factors[0]
         j = k
         for factor in factors[1:]:
