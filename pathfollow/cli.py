@@ -197,6 +197,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         print(f"pathfollow: {interrupts.describe(report.signum)}: {len(report.rows)} of "
               f"{len(report.plan)} runs kept; the same command resumes", file=sys.stderr)
         return 128 + report.signum
+    if report.lost is not None:
+        print(f"pathfollow: {report.missing} of {len(report.plan)} runs missing: {report.lost}; "
+              "the same command runs them", file=sys.stderr)
+        return 1
     return 0
 
 

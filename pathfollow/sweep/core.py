@@ -97,6 +97,10 @@ class SweepReport:
     signum : int or None
         The SIGINT or SIGTERM that stopped the sweep (the rows finished
         before it are kept and in the table), else None.
+    lost : str or None
+        Why runs are missing though no signal stopped the sweep (a cluster
+        that lost its workers or its scheduler), else None. The rows
+        finished are kept; the same sweep again runs the others.
     """
 
     folder: FilePath
@@ -107,11 +111,16 @@ class SweepReport:
     files: list[FilePath] = field(default_factory=list)
     workers: int = 0
     signum: int | None = None
+    lost: str | None = None
 
     @property
     def complete(self) -> bool:
         return len(self.rows) == len(self.plan)
 
+    @property
+    def missing(self) -> int:
+        """Runs of the plan without a row."""
+        return len(self.plan) - len(self.rows)
 
     def counts(self) -> dict[str, int]:
         """Status -> number of rows."""
@@ -336,8 +345,9 @@ def run_sweep(target: str, settings: SweepSettings, output_dir: FilePath | str, 
     Returns
     -------
     SweepReport
-        Also after an interrupt (``report.signum``): the rows finished so
-        far are in the folder and the table.
+        Also after an interrupt (``report.signum``) or when a cluster lost
+        runs (``report.lost``): the rows finished so far are in the folder
+        and the table.
 
     Raises
     ------
@@ -396,6 +406,8 @@ def run_sweep(target: str, settings: SweepSettings, output_dir: FilePath | str, 
             report.files = write_table(folder, ordered, plan.names, numeric)
             report.files += write_plots(folder, ordered, plan.names, numeric, settings.metric)
         report.signum = interrupts.pending()
+        if report.outcome is not None and not report.complete and report.signum is None:
+            report.lost = report.outcome.lost or "runs ended without a row"
     return report
 
 

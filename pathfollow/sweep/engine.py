@@ -14,17 +14,34 @@ Two backends behind one small interface (``submit``, ``wait``, ``close``):
     is found and recorded as ``crashed`` without blaming the runs beside it.
 :class:`DaskBackend`
     An existing ``dask.distributed`` scheduler (``Client(address)``). The job
-    is scattered once to every worker (``broadcast``); each worker process
-    opens it once. Dask itself replaces a worker that dies and re-runs its
-    tasks; a task that keeps killing workers ends as ``KilledWorker``,
-    recorded as ``crashed``.
+    is sent once, as a task of its own that returns it: the scheduler keeps
+    it, the worker that computes it holds it and it is copied to every
+    other worker (dask runs a task only where its data is, so a job on one
+    worker would keep the others idle; copied again when workers join),
+    and each worker process opens it once. Dask
+    itself replaces a worker that dies and re-runs its tasks; a task that
+    keeps killing workers ends as ``KilledWorker``, recorded as ``crashed``.
+    The job is computed, not scattered, so that it survives its holders:
+    scattered data that every holder lost cannot be recovered, and dask
+    cancels every run that needs it; a computed job is computed again on
+    the next worker to come (a worker that a nanny restarts, or a new one)
+    and the runs wait for it. Two things still end such a sweep before its
+    end: a cluster that has had no worker for ``timeout`` seconds (the
+    runs would wait forever), and a run cancelled by anything but the
+    sweep itself (the client lost the scheduler, which cancels every
+    future). Then no new run starts, the rows that arrived are kept, the
+    others are missing, and :attr:`Outcome.lost` says why; the same sweep
+    run again runs the missing ones.
 
 :func:`execute` keeps a few runs per worker in flight, hands every finished
 row to a callback as it arrives (the sweep writes it to disk at once), and
 draws a progress bar on standard error (tqdm: runs done, failures, rate,
 ETA). A pending SIGINT or SIGTERM (:mod:`pathfollow.interrupts`) stops it:
 no new run starts, local runs in flight stop at their next step (not
-recorded: the next sweep reruns them), and it returns.
+recorded: the next sweep reruns them), and it returns. So does a backend
+that can no longer run anything (``gone``: a cluster without workers or
+without its scheduler), or a run lost without being asked to stop: the
+runs not finished are missing and :attr:`Outcome.lost` says why.
 """
 from __future__ import annotations
 
@@ -37,6 +54,7 @@ import shutil
 import sys
 import tempfile
 import time
+import warnings
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Sequence
@@ -58,6 +76,12 @@ PRELOAD = ["pathfollow.sweep.worker", "pathfollow.scenarios", "pathfollow.metric
 _DIED = "its worker process died during the run (a crash in an FMU's native code?)"
 _POLL = 0.2  # s: how often the loop looks at signals and notes
 _STOP_GRACE = 15.0  # s to let runs in flight stop after an interrupt
+_LOOK = 1.0  # s between two looks at a cluster's workers
+
+
+def _the_job(job: Job) -> Job:
+    """The task that holds the job on the cluster (see :class:`DaskBackend`)."""
+    return job
 
 
 class SchedulerError(SpecError):
@@ -116,6 +140,9 @@ class LocalBackend:
     def is_broken(error: BaseException) -> bool:
         return isinstance(error, cf.process.BrokenProcessPool)
 
+    def gone(self) -> str | None:
+        return None  # a worker that dies is replaced (restart)
+
     def notes(self) -> list[tuple[int, str, str]]:
         """What dying workers said: ``(run index, status, message)``."""
         found = []
@@ -167,22 +194,67 @@ class LocalBackend:
 
 
 def connect(address: str, timeout: float = CONNECT_TIMEOUT):
-    """A ``distributed.Client`` of the scheduler at ``address``, or :class:`SchedulerError`."""
+    """A ``distributed.Client`` of the scheduler at ``address``, or :class:`SchedulerError`.
+
+    Before the client, one connection asks the address for its identity, the
+    connection, dask's handshake and the answer all within ``timeout``
+    seconds. The client alone would wait for a handshake forever from a
+    server that accepts and stays silent, and read another protocol's bytes
+    as the length of a frame (an allocation of exabytes): whatever fails
+    there is a scheduler that cannot be used, said in one line.
+    """
     import logging
 
     from distributed import Client
-    for name in ("distributed", "distributed.client", "distributed.comm"):
+    from distributed.comm import parse_address
+    from distributed.comm.registry import get_backend
+    for name in ("distributed", "distributed.client", "distributed.comm", "distributed.core"):
         logging.getLogger(name).setLevel(logging.CRITICAL)  # one line of ours, not theirs
     try:
-        return Client(address, timeout=timeout, set_as_default=False)
+        scheme, location = parse_address(address)
+        get_backend(scheme).get_address_host_port(location)
     except (ValueError, TypeError) as error:
-        detail = " ".join(str(error).split()) or type(error).__name__
-        raise SchedulerError(f"--scheduler {address}: not a scheduler address ({detail})") \
-            from None
-    except (OSError, TimeoutError) as error:
-        detail = " ".join(str(error).split()) or type(error).__name__
+        raise SchedulerError(f"--scheduler {address}: not a scheduler address "
+                             f"({_describe(error)})") from None
+    try:
+        identity = _identity(address, timeout)
+    except (OSError, TimeoutError) as error:  # nobody listens, or no answer in time
         raise SchedulerError(f"--scheduler {address}: no scheduler answered within "
-                             f"{timeout:g} s ({detail})") from None
+                             f"{timeout:g} s ({_describe(error)})") from None
+    except Exception as error:  # noqa: BLE001 - any other protocol's bytes, read as dask's
+        raise SchedulerError(f"--scheduler {address}: what answers there does not speak "
+                             f"dask's protocol ({_describe(error)})") from None
+    kind = identity.get("type") if isinstance(identity, dict) else None
+    if kind != "Scheduler":
+        raise SchedulerError(f"--scheduler {address}: a dask {kind or 'server'} answers there, "
+                             "not a scheduler")
+    try:
+        return Client(address, timeout=timeout, set_as_default=False)
+    except Exception as error:  # noqa: BLE001 - it answered, then failed the client
+        raise SchedulerError(f"--scheduler {address}: the scheduler refused the client "
+                             f"({_describe(error)})") from None
+
+
+def _identity(address: str, timeout: float) -> Any:
+    """What the dask server at ``address`` says it is, within ``timeout`` seconds."""
+    import asyncio
+
+    from distributed.comm import connect as open_comm
+    from distributed.core import send_recv
+
+    async def ask() -> Any:
+        comm = await open_comm(address, timeout=timeout)
+        try:
+            return await send_recv(comm, op="identity")
+        finally:
+            comm.abort()
+
+    async def bounded() -> Any:
+        return await asyncio.wait_for(ask(), timeout)
+
+    # A loop of its own in a thread of its own: the caller may be inside an event loop.
+    with cf.ThreadPoolExecutor(1, thread_name_prefix="pathfollow-scheduler") as pool:
+        return pool.submit(asyncio.run, bounded()).result()
 
 
 class DaskBackend:
@@ -202,9 +274,24 @@ class DaskBackend:
         except TypeError:  # older distributed: no n_workers argument
             workers = self.client.scheduler_info().get("workers", {})
         self.workers = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
-        self._job = self.client.scatter(job, broadcast=True, hash=False)
-        self._submitted: list[Any] = []
+        self.timeout = timeout
         self._prefix = f"pathfollow-sweep-{job.digest[:12]}-{os.getpid()}-{time.time_ns()}"
+        self._submitted: list[Any] = []
+        with warnings.catch_warnings():
+            # Dask warns of a graph over 10 MB: a large system is sent once all the same.
+            warnings.simplefilter("ignore", UserWarning)
+            self._job = self.client.submit(_the_job, job, pure=False, key=f"{self._prefix}-job")
+        self._look_at = 0.0             # monotonic time of the next look at the cluster
+        self._alone_since: float | None = None  # since when no worker or no answer
+        self._spread_to = len(workers)  # workers when the job was last copied to all
+        self._spread()
+
+    def _spread(self) -> None:
+        """Copy the job to every worker, within ``timeout`` seconds."""
+        try:
+            self.client.replicate([self._job], callback_timeout=self.timeout)
+        except Exception:  # noqa: BLE001 - the runs then go where the job is; gone() says more
+            pass
 
     @property
     def capacity(self) -> int:
@@ -229,6 +316,43 @@ class DaskBackend:
     @staticmethod
     def is_broken(error: BaseException) -> bool:
         return False
+
+    def gone(self) -> str | None:
+        """Why the cluster can no longer run the sweep, or None while it can.
+
+        The client lost the scheduler (which cancels every future), or the
+        scheduler has had no worker, or has not answered, for ``timeout``
+        seconds: dask would keep the runs waiting for a worker forever.
+        """
+        if self.client.status != "running":
+            return f"--scheduler {self.address}: the connection to the scheduler was lost"
+        if self._job.status == "error":  # e.g. a scheduler of another pathfollow version
+            return (f"--scheduler {self.address}: the cluster could not take the sweep's "
+                    f"system ({_describe(_exception(self._job))})")
+        now = time.monotonic()
+        if now < self._look_at:
+            return None
+        self._look_at = now + _LOOK
+        try:
+            # The scheduler's identity with no per-worker detail: its worker count.
+            info = self.client.sync(self.client.scheduler.identity, n_workers=0,
+                                    callback_timeout=self.timeout)
+            workers = int(info.get("n_workers", 0))
+        except Exception:  # noqa: BLE001 - no answer, in whatever way it fails
+            workers = None
+        if workers:
+            self._alone_since = None
+            if workers > self._spread_to:  # workers joined: they need the job too
+                self._spread()
+            self._spread_to = workers
+            return None
+        self._spread_to = 0
+        if self._alone_since is None:
+            self._alone_since = now
+        if now - self._alone_since < self.timeout:
+            return None
+        what = "had no worker" if workers == 0 else "not answered"
+        return f"--scheduler {self.address}: the scheduler has {what} for {self.timeout:g} s"
 
     def notes(self) -> list[tuple[int, str, str]]:
         return []
@@ -267,6 +391,11 @@ class Outcome:
     first_row : float or None
         Seconds from the start to the first finished row (worker start-up
         and the first run).
+    statuses : dict of str to int
+        Status -> rows handed to the callback.
+    lost : str or None
+        Why it ended with runs neither finished nor stopped by a signal
+        (the backend is gone, or lost a run), else None.
     """
 
     finished: int = 0
@@ -275,6 +404,7 @@ class Outcome:
     elapsed: float = 0.0
     first_row: float | None = None
     statuses: dict[str, int] = field(default_factory=dict)
+    lost: str | None = None
 
 
 def _progress(total: int, initial: int, enabled: bool):
@@ -333,7 +463,11 @@ def execute(backend, tasks: Sequence[Task], on_row: Callable[[dict[str, Any]], N
     def collect(future, task: Task, lost: list[Task]) -> None:
         try:
             row = future.result()
-        except cf.CancelledError:
+        except cf.CancelledError as error:
+            if not stopping and outcome.lost is None:  # not by us: the backend lost it
+                why = getattr(error, "reason", None)  # dask's FutureCancelledError says why
+                outcome.lost = backend.gone() or (f"run {task.index} was cancelled"
+                                                  + (f" ({why})" if why else ""))
             return
         except BaseException as error:  # noqa: BLE001 - a run's end, recorded
             if backend.is_broken(error):
@@ -348,6 +482,15 @@ def execute(backend, tasks: Sequence[Task], on_row: Callable[[dict[str, Any]], N
     try:
         with interrupts.deferred():
             while todo or suspects or inflight:
+                if outcome.lost is None and not stopping:
+                    outcome.lost = backend.gone()
+                if outcome.lost is not None:
+                    # Nothing more will run: keep the rows that arrived, the rest is missing.
+                    for future, task in list(inflight.items()):
+                        if future.done():
+                            del inflight[future]
+                            collect(future, task, [])
+                    break
                 signum = interrupts.pending()
                 if signum is not None and not stopping:
                     stopping, outcome.signum = True, signum
