@@ -298,8 +298,16 @@ class DaskBackend:
         return self.workers * IN_FLIGHT_PER_WORKER
 
     def submit(self, task: Task):
-        future = self.client.submit(dask_call, self._job, task, pure=False,
-                                    key=f"{self._prefix}-{task.index}")
+        try:
+            future = self.client.submit(dask_call, self._job, task, pure=False,
+                                        key=f"{self._prefix}-{task.index}")
+        except Exception:  # noqa: BLE001 - dask's ClosedClientError
+            if self.client.status == "running":
+                raise
+            # The scheduler was lost since the last look: a run cancelled, as dask's are.
+            future = cf.Future()
+            future.cancel()
+            return future
         self._submitted.append(future)
         return future
 
