@@ -41,6 +41,10 @@ SWEEP = ["unicycle_tfl_circle", "--vary", f"plant.y0=lin:0.2:1.8:{RUNS}", "--sto
 MISSING = re.compile(r"(\d+) of (\d+) runs missing")
 
 
+FAULTHANDLER = {**os.environ, "PYTHONFAULTHANDLER": "1"}
+"""The sweep's environment: a hang ended with SIGABRT prints every thread's stack."""
+
+
 def command(address: str, folder: Path, fmu_dir: Path) -> list[str]:
     return [sys.executable, "-m", "pathfollow.cli", "sweep", *SWEEP, "--scheduler", address,
             "--output", str(folder), "--build-dir", str(fmu_dir)]
@@ -113,7 +117,12 @@ def cluster(tmp_path):
 
 def ends_with_runs_missing(process: subprocess.Popen, folder: Path, killed_at: float):
     """The sweep's exit: status 1 within a bound, its last line naming the runs missing."""
-    out, err = process.communicate(timeout=120)
+    try:
+        out, err = process.communicate(timeout=120)
+    except subprocess.TimeoutExpired:  # a hang: SIGABRT makes faulthandler show where
+        process.send_signal(signal.SIGABRT)
+        out, err = process.communicate(timeout=60)
+        pytest.fail(f"no exit within 120 s of the kill:\n{err}")
     took = time.monotonic() - killed_at
     assert process.returncode == 1, (process.returncode, out, err)
     assert "Traceback" not in err, err
@@ -143,7 +152,8 @@ def test_a_cluster_that_loses_every_worker_ends_with_the_runs_missing(cluster, t
     cluster.add_workers(2)
     folder = tmp_path / "sweep"
     process = subprocess.Popen(command(cluster.address, folder, fmu_dir),
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env=FAULTHANDLER)
     until_first_row(process, folder)
     cluster.kill_workers()                  # SIGKILL: the job's every copy is gone with them
     kept = ends_with_runs_missing(process, folder, time.monotonic())
@@ -157,7 +167,8 @@ def test_a_cluster_that_loses_its_scheduler_ends_with_the_runs_missing(cluster, 
     cluster.add_workers(2)
     folder = tmp_path / "sweep"
     process = subprocess.Popen(command(cluster.address, folder, fmu_dir),
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env=FAULTHANDLER)
     until_first_row(process, folder)
     kill([cluster.scheduler])
     ends_with_runs_missing(process, folder, time.monotonic())
@@ -173,7 +184,8 @@ def test_workers_that_their_nannies_restart_finish_the_sweep(tmp_path, fmu_dir):
             Client(local, set_as_default=False) as client:
         pids = list(client.run(os.getpid).values())
         process = subprocess.Popen(command(local.scheduler_address, folder, fmu_dir),
-                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env=FAULTHANDLER)
         until_first_row(process, folder)
         for pid in pids:
             os.kill(pid, signal.SIGKILL)
