@@ -123,6 +123,8 @@ def ends_with_runs_missing(process: subprocess.Popen, folder: Path, killed_at: f
         process.send_signal(signal.SIGABRT)
         out, err = process.communicate(timeout=60)
         pytest.fail(f"no exit within 120 s of the kill:\n{err}")
+    finally:
+        kill([process])  # not left running if it hangs
     took = time.monotonic() - killed_at
     assert process.returncode == 1, (process.returncode, out, err)
     assert "Traceback" not in err, err
@@ -189,7 +191,10 @@ def test_workers_that_their_nannies_restart_finish_the_sweep(tmp_path, fmu_dir):
         until_first_row(process, folder)
         for pid in pids:
             os.kill(pid, signal.SIGKILL)
-        out, err = process.communicate(timeout=300)
+        try:
+            out, err = process.communicate(timeout=300)
+        finally:
+            kill([process])  # not left running if it hangs
         assert set(client.run(os.getpid).values()).isdisjoint(pids)  # they were replaced
     assert process.returncode == 0, err
     assert read_table(folder).column("run").to_pylist() == list(range(RUNS))
