@@ -592,7 +592,16 @@ def end_process(status: int) -> None:
     turning a clean exit status into SIGABRT after the results were
     written. ``tests/integration/test_pythonfmu_teardown.py`` shows it.
     Everything must be written before this is called.
+
+    multiprocessing's exit function, one of the exit handlers skipped, is
+    run first: its finalizers remove its temporary folder (``pymp-*``, the
+    fork server's socket) and the folder of the local sweeps' files
+    (:mod:`pathfollow.sweep.lifetime`); it runs Python code only, none of
+    the library's teardown.
     """
+    util = sys.modules.get("multiprocessing.util")
+    if util is not None:
+        util._exit_function()
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()

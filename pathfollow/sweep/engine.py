@@ -6,7 +6,9 @@ Two backends behind one small interface (``submit``, ``wait``, ``close``):
     A :class:`concurrent.futures.ProcessPoolExecutor` of ``workers``
     processes (``forkserver``: clean processes, and a worker that ends skips
     the interpreter's teardown). Each process receives the job once, in its
-    initializer. A worker process that dies breaks the executor (that is
+    initializer. The workers and the fork server die with the sweep's
+    process, however it ends, and their temporary files are in a folder of
+    that process (:mod:`.lifetime`). A worker process that dies breaks the executor (that is
     how ``concurrent.futures`` reports it); the backend then starts a new
     one and :func:`execute` sends the runs that were in flight again: a
     run whose watchdog said it timed out is recorded as ``timeout``; the
@@ -42,6 +44,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Sequence
 
 from .. import interrupts
+from . import lifetime
 from .specs import SpecError
 from .worker import FINISHED, INTERRUPTED, Job, Task, dask_call, init_local, local_call
 
@@ -52,9 +55,10 @@ CONNECT_TIMEOUT = 5.0
 """Seconds to wait for a scheduler's answer before giving up."""
 IN_FLIGHT_PER_WORKER = 2
 """Runs queued per worker: the next is there when one ends."""
-PRELOAD = ["pathfollow.sweep.worker", "pathfollow.scenarios", "pathfollow.metrics",
+PRELOAD = ["pathfollow.sweep._forkserver", "pathfollow.sweep.worker", "pathfollow.scenarios", "pathfollow.metrics",
            "pathfollow.ssp.master"]
-"""Imported once in the fork server, so that every worker starts with them loaded."""
+"""Imported once in the fork server, so that every worker starts with them loaded; the
+first ties the fork server's life to this process's (:mod:`.lifetime`)."""
 _DIED = "its worker process died during the run (a crash in an FMU's native code?)"
 _POLL = 0.2  # s: how often the loop looks at signals and notes
 _STOP_GRACE = 15.0  # s to let runs in flight stop after an interrupt
@@ -86,7 +90,9 @@ class LocalBackend:
         self._context = multiprocessing.get_context("forkserver")
         # Loaded once in the fork server, inherited by every worker it forks.
         self._context.set_forkserver_preload(PRELOAD)
-        self._root = tempfile.mkdtemp(prefix="pathfollow-sweep-")
+        self._root = tempfile.mkdtemp(prefix="local-", dir=lifetime.process_folder())
+        # Only this process holds the write end: the workers read end-of-file when it ends.
+        self._lifeline, self._alive = self._context.Pipe(duplex=False)
         self.stop = self._context.Event()
         self._executor: cf.ProcessPoolExecutor | None = None
         self._notes: Any = None
@@ -98,7 +104,7 @@ class LocalBackend:
         self._notes = self._context.Queue()
         self._executor = cf.ProcessPoolExecutor(
             max_workers=self.workers, mp_context=self._context, initializer=init_local,
-            initargs=(self._job, self.stop, self._notes, self._root))
+            initargs=(self._job, self.stop, self._notes, self._root, self._lifeline))
 
     @property
     def capacity(self) -> int:
@@ -158,6 +164,9 @@ class LocalBackend:
         try:
             self._shutdown(kill)
         finally:
+            # After the shutdown: a worker still there then ends on its lifeline.
+            self._alive.close()
+            self._lifeline.close()
             shutil.rmtree(self._root, ignore_errors=True)
             # Release the event's semaphores now: the command ends with os._exit,
             # which would leave them to the resource tracker's warning.

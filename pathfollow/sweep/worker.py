@@ -413,16 +413,24 @@ def measure(result, path, speed_ref, settle_time: float) -> dict[str, Any]:
 _JOB: dict[str, Job] = {}
 
 
-def init_local(job: Job, stop, notes, root: str) -> None:
+def init_local(job: Job, stop, notes, root: str, lifeline=None) -> None:
     """Initializer of a local worker process: the job, the stop event, the notes queue.
 
     SIGINT is ignored (the parent decides: it sets the stop event); every
     temporary file goes under a folder of ``root`` that the worker removes
-    when it ends (and the parent removes ``root``, whatever happened).
+    when it ends (and the parent removes ``root``, whatever happened). The
+    worker dies with the sweep's process (:mod:`.lifetime`): with its
+    parent, the fork server, and when ``lifeline`` (the read end of a pipe
+    only the sweep's process writes to) reads end-of-file.
     """
     import signal
     from multiprocessing import util
 
+    from .lifetime import die_with_parent, watch_parent
+
+    die_with_parent()
+    if lifeline is not None:
+        watch_parent(lifeline)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     tempfile.tempdir = tempfile.mkdtemp(prefix="worker-", dir=root)
     _JOB["job"] = job
