@@ -28,13 +28,14 @@ end-of-file on their pipes and end by themselves.
 
 The temporary folders of a process's local sweeps are all in one folder
 of the system's temporary directory, ``pathfollow-sweep-<pid>-*``
-(:func:`process_folder`), multiprocessing's own (``pymp-*``, which holds
-the fork server's socket) included. It lives as long as the process (the
-fork server does), and is removed at its exit by multiprocessing's exit
-function, after multiprocessing's own folder
-(:func:`pathfollow.cli.end_process` runs that function before it ends the
-process). What a ``kill -9`` left is removed by the next local sweep
-(:func:`remove_stale`): a folder whose process is dead.
+(:func:`process_folder`), which lives as long as the process (the fork
+server does) and names multiprocessing's own folder (``pymp-*``, beside
+it: inside, the fork server's socket path could pass the 107 bytes a Unix
+socket's may have). Both are removed at the process's exit by
+multiprocessing's exit function (:func:`pathfollow.cli.end_process` runs
+it before it ends the process). What a ``kill -9`` left is removed by the
+next local sweep (:func:`remove_stale`): a folder whose process is dead,
+and the ``pymp-*`` folder it names.
 """
 from __future__ import annotations
 
@@ -59,6 +60,7 @@ ORPHANED = 70
 
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 _NAME = re.compile(re.escape(PREFIX) + r"(\d+)-[A-Za-z0-9_]+")
+_MULTIPROCESSING = "multiprocessing-folder"  # in a process folder: the name of its pymp-*
 _CLOCK_SLACK = 2.0  # s: process start times are known to about a second (boot time, jiffies)
 _folder: dict[str, Any] = {"path": None, "pid": None}
 
@@ -112,10 +114,10 @@ def process_folder() -> FilePath:
     """This process's folder for its local sweeps' temporary files, made once.
 
     Made in the system's temporary directory as ``pathfollow-sweep-<pid>-*``
-    after :func:`remove_stale` there. multiprocessing's own temporary
-    folder is made inside it, if multiprocessing has none yet, so that what
-    a ``kill -9`` leaves of it is found as ours. The folder is removed at
-    the process's exit by multiprocessing's exit function, after
+    after :func:`remove_stale` there. It names multiprocessing's own
+    temporary folder (made now if there is none yet), so that what a
+    ``kill -9`` leaves of that is known to be ours. It is removed at the
+    process's exit by multiprocessing's exit function, after
     multiprocessing's folder (``exitpriority`` below its ``-100``).
     """
     from multiprocessing import util
@@ -125,14 +127,9 @@ def process_folder() -> FilePath:
         return path
     remove_stale()
     path = FilePath(tempfile.mkdtemp(prefix=f"{PREFIX}{os.getpid()}-"))
-    saved = tempfile.tempdir
-    tempfile.tempdir = str(path)  # where get_temp_dir() makes pymp-*, if it has to
-    try:
-        util.get_temp_dir()
-    finally:
-        tempfile.tempdir = saved
     util.Finalize(None, shutil.rmtree, args=(str(path),), kwargs={"ignore_errors": True},
                   exitpriority=-101)
+    (path / _MULTIPROCESSING).write_text(util.get_temp_dir())
     _folder["path"], _folder["pid"] = path, os.getpid()
     return path
 
@@ -173,10 +170,22 @@ def remove_stale(directory: str | os.PathLike | None = None) -> list[FilePath]:
             continue
         if _alive(int(match.group(1)), info.st_mtime, FilePath(entry.path)):
             continue
+        _remove_multiprocessing_folder(FilePath(entry.path))
         shutil.rmtree(entry.path, ignore_errors=True)
         if not os.path.lexists(entry.path):
             removed.append(FilePath(entry.path))
     return removed
+
+
+def _remove_multiprocessing_folder(folder: FilePath) -> None:
+    """Remove the ``pymp-*`` folder a dead process's folder names, if it is beside it."""
+    try:
+        named = FilePath((folder / _MULTIPROCESSING).read_text())
+    except (OSError, ValueError):
+        return
+    if named.parent == folder.parent and named.name.startswith("pymp-") \
+            and named.is_dir() and not named.is_symlink():
+        shutil.rmtree(named, ignore_errors=True)
 
 
 def _alive(pid: int, changed: float, path: FilePath) -> bool:
