@@ -3,7 +3,9 @@
 Each sweep runs as ``python -m pathfollow.cli sweep`` in a subprocess whose
 ``TMPDIR`` is a fresh scratch folder (the ``place`` fixture, which also
 checks that it is empty at the end), so that whatever the command leaves
-there is seen; its processes (the resource tracker, the fork server, the
+there is seen. The scratch folder is made in the system's temporary
+directory, not under pytest's: the fork server's socket is made in it,
+and a Unix socket's path may have at most 107 bytes; its processes (the resource tracker, the fork server, the
 workers) are found with psutil while it runs.
 
 Before this work every local sweep left multiprocessing's ``pymp-*``
@@ -28,7 +30,6 @@ import psutil
 import pytest
 
 from pathfollow.sweep import lifetime
-from support import place  # noqa: F401 - a fixture
 
 pytestmark = pytest.mark.integration
 
@@ -98,6 +99,19 @@ def wait_gone(processes: list[psutil.Process], bound: float) -> float:
     for p in left:
         p.kill()
     raise AssertionError(f"{len(left)} processes alive {bound} s after: {[p.pid for p in left]}")
+
+
+@pytest.fixture
+def place(tmp_path):
+    """``(work folder, scratch TMPDIR)``; the scratch must be empty at the end."""
+    import tempfile
+    work, scratch = tmp_path / "work", Path(tempfile.mkdtemp(prefix="procs-"))
+    work.mkdir()
+    try:
+        yield work, scratch
+        assert list(scratch.iterdir()) == []
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 def folders(scratch: Path) -> list[str]:
