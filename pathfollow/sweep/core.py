@@ -16,6 +16,7 @@ from ..plants import PlantParameterError
 from ..ssp.errors import ArchiveError, SystemDescriptionError
 from .engine import (CONNECT_TIMEOUT, DaskBackend, LocalBackend, Outcome, default_workers,
                      execute)
+from .lifetime import check_temporary_directory
 from .output import (FORMAT, locked_folder, prepare_folder, read_rows, series_path,
                      write_plots, write_row, write_table)
 from .specs import MASTER, Dimension, Plan, SpecError, format_value, make_plan
@@ -361,6 +362,8 @@ def run_sweep(target: str, settings: SweepSettings, output_dir: FilePath | str, 
     if workers is not None and (isinstance(workers, bool) or workers < 1):
         raise SpecError(f"--workers {workers}: needs at least 1")
     folder = FilePath(output_dir)
+    if scheduler is None:
+        check_temporary_directory()  # before anything is written
     prepared = prepare(target, settings)
     plan = prepared.plan
     numeric = {d.name: d.numeric for d in plan.dimensions}

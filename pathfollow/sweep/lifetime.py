@@ -40,6 +40,7 @@ and the ``pymp-*`` folder it names.
 from __future__ import annotations
 
 import ctypes
+import errno
 import os
 import re
 import shutil
@@ -51,12 +52,32 @@ from pathlib import Path as FilePath
 from typing import Any
 
 __all__ = ["die_with_parent", "watch_parent", "process_folder", "remove_stale", "PREFIX",
-           "ORPHANED"]
+           "ORPHANED", "MAX_TEMPORARY_DIRECTORY", "check_temporary_directory"]
 
 PREFIX = "pathfollow-sweep-"
 """Start of the name of a process's folder: ``pathfollow-sweep-<pid>-<random>``."""
 ORPHANED = 70
 """Exit status of a worker that ended because the sweep's process was gone."""
+MAX_TEMPORARY_DIRECTORY = 107 - len("/pymp-xxxxxxxx/listener-xxxxxxxx")
+"""Longest temporary directory [bytes] a local sweep can work in: the fork server's socket,
+``<TMPDIR>/pymp-*/listener-*``, must fit the 107 bytes of a Unix socket's path."""
+
+
+def check_temporary_directory() -> None:
+    """Refuse a temporary directory too long for the fork server's socket.
+
+    Raises
+    ------
+    OSError
+        ``ENAMETOOLONG``, naming the directory and the limit.
+    """
+    directory = tempfile.gettempdir()
+    size = len(os.fsencode(directory))
+    if size > MAX_TEMPORARY_DIRECTORY:
+        raise OSError(errno.ENAMETOOLONG,
+                      f"is {size} bytes; a local sweep needs a temporary directory (TMPDIR) of "
+                      f"at most {MAX_TEMPORARY_DIRECTORY}, for its fork server's socket: set "
+                      "TMPDIR to a shorter folder", directory)
 
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 _NAME = re.compile(re.escape(PREFIX) + r"(\d+)-[A-Za-z0-9_]+")

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -30,6 +31,7 @@ import psutil
 import pytest
 
 from pathfollow.sweep import lifetime
+from support import one_line
 
 pytestmark = pytest.mark.integration
 
@@ -298,3 +300,19 @@ def test_a_leftover_folder_is_removed_only_when_its_process_is_gone(tmp_path):
     removed = lifetime.remove_stale(tmp_path)
     assert sorted(removed) == sorted(gone)
     assert sorted(tmp_path.iterdir()) == sorted(kept)
+
+
+def test_a_temporary_directory_too_long_for_the_socket_is_refused_naming_it(tmp_path,
+                                                                            fmu_dir):
+    """The fork server's socket, ``<TMPDIR>/pymp-*/listener-*``, must fit 107 bytes: a
+    longer TMPDIR is exit 2 naming it, before anything is written (it was ``pathfollow: :
+    AF_UNIX path too long``, after the sweep's folder and manifest were written)."""
+    long = tmp_path / ("t" * max(1, lifetime.MAX_TEMPORARY_DIRECTORY - len(str(tmp_path))))
+    long.mkdir()
+    assert len(str(long)) > lifetime.MAX_TEMPORARY_DIRECTORY
+    output = tmp_path / "out"
+    done = subprocess.run(command(output, fmu_dir, SHORT), capture_output=True, text=True,
+                          timeout=300, env={**os.environ, "TMPDIR": str(long)})
+    line = one_line(done, 2, re.escape(str(long)))
+    assert str(lifetime.MAX_TEMPORARY_DIRECTORY) in line
+    assert not output.exists() and list(long.iterdir()) == []
