@@ -217,6 +217,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         print(f"pathfollow: {interrupts.describe(report.signum)}: {len(report.rows)} of "
               f"{len(report.plan)} runs kept; the same command resumes", file=sys.stderr)
         return 128 + report.signum
+    if report.lost is not None:
+        print(f"pathfollow: {report.missing} of {len(report.plan)} runs missing: {report.lost}; "
+              "the same command runs them", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -622,7 +626,16 @@ def end_process(status: int) -> None:
     turning a clean exit status into SIGABRT after the results were
     written. ``tests/integration/test_pythonfmu_teardown.py`` shows it.
     Everything must be written before this is called.
+
+    multiprocessing's exit function, one of the exit handlers skipped, is
+    run first: its finalizers remove its temporary folder (``pymp-*``, the
+    fork server's socket) and the folder of the local sweeps' files
+    (:mod:`pathfollow.sweep.lifetime`); it runs Python code only, none of
+    the library's teardown.
     """
+    util = sys.modules.get("multiprocessing.util")
+    if util is not None:
+        util._exit_function()
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
