@@ -282,17 +282,25 @@ def test_the_curve_of_a_smoothed_path_keeps_within_its_bound(fmu_dir):
     assert path.spline.pieces < 0.75 * len(points)     # the noise is smoothed, not followed
 
 
-def test_a_sweep_follows_the_waypoints_in_every_run(place, fmu_dir):
-    work, scratch = place
-    done = subprocess.run(
-        [sys.executable, "-m", "pathfollow.cli", "sweep", "unicycle_tfl_circle", "--path",
-         str(TRACK), "--path-closed", "--vary", "plant.y0=-5.5,-5.2", "--set", "plant.x0=-8",
-         "--set", "plant.theta0=0", "--stop-time", "6", "--workers", "1", "--no-progress",
-         "--output", "sweep", "--build-dir", str(fmu_dir)],
-        cwd=work, capture_output=True, text=True, timeout=300,
-        env=dict(os.environ, TMPDIR=str(scratch)))
-    assert done.returncode == 0, done.stderr
-    rows = (work / "sweep" / "sweep.csv").read_text().splitlines()
+def test_a_sweep_follows_the_waypoints_in_every_run(tmp_path, fmu_dir):
+    # TMPDIR in the system's temporary directory: a local sweep's fork server puts its
+    # socket there, whose path may have at most 107 bytes (pytest's tmp_path can be longer).
+    import shutil
+    import tempfile
+    scratch = Path(tempfile.mkdtemp(prefix="wp-"))
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "pathfollow.cli", "sweep", "unicycle_tfl_circle", "--path",
+             str(TRACK), "--path-closed", "--vary", "plant.y0=-5.5,-5.2", "--set",
+             "plant.x0=-8", "--set", "plant.theta0=0", "--stop-time", "6", "--workers", "1",
+             "--no-progress", "--output", "sweep", "--build-dir", str(fmu_dir)],
+            cwd=tmp_path, capture_output=True, text=True, timeout=300,
+            env=dict(os.environ, TMPDIR=str(scratch)))
+        assert done.returncode == 0, done.stderr
+        assert list(scratch.iterdir()) == []                  # nothing left behind
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    rows = (tmp_path / "sweep" / "sweep.csv").read_text().splitlines()
     header = rows[0].split(",")
     errors = [float(r.split(",")[header.index("path_error_max")]) for r in rows[1:]]
     assert len(errors) == 2 and max(errors) < 1e-3         # converged onto the track
