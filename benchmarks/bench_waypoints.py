@@ -33,7 +33,8 @@ Cost per step
 The convergence and invariance figures come from the in-process sampled
 loop (:func:`pathfollow.closed_loop.sampled_loop`), which the FMUs under our
 master reproduce to rounding (``tests/integration/test_fmus.py``). This is a
-script, not a test: it prints figures.
+script, not a test: it prints figures; ``--quick`` is a smoke run (the
+ellipse at two N, the line, 3 s runs, 100 points, one repeat).
 """
 from __future__ import annotations
 
@@ -95,7 +96,7 @@ def convergence(quick: bool, stop: float) -> None:
     print("## Convergence to the true curve (UnicycleTFL, hold average, h = 0.01)\n")
     print("| curve | N | spline - true curve, max [m] | closed loop tail - true curve [m] |")
     print("|---|---:|---:|---:|")
-    for name, (spec, sample) in TRUE.items():
+    for name, (spec, sample) in list(TRUE.items())[:1 if quick else None]:
         true = Path(spec)
         counts = COUNTS[name][:2] if quick else COUNTS[name]
         fits = []
@@ -116,7 +117,7 @@ def _tail(law: UnicycleTFL, true: Path, stop: float) -> float:
     return float(path_error(true, tail[:, 0], tail[:, 1]).max())
 
 
-def invariance(stop: float) -> None:
+def invariance(quick: bool, stop: float) -> None:
     print("## Invariance: started on the path, tail distance to it (UnicycleTFL, h = 0.01)\n")
     track = parse_points_csv((ROOT / "ssp/waypoints/track.csv").read_text(), "track.csv")
     rng = np.random.default_rng(7)
@@ -131,7 +132,7 @@ def invariance(stop: float) -> None:
     }
     print("| path | zoh | midpoint | average |")
     print("|---|---:|---:|---:|")
-    for name, spec in cases.items():
+    for name, spec in list(cases.items())[-1 if quick else 0:]:
         cells = []
         for hold in ("zoh", "midpoint", "average"):
             law = law_on(spec, hold)
@@ -165,7 +166,8 @@ def cost(build_dir: FilePath, native: bool, repeat: int, counts) -> None:
             theta = np.linspace(0.0, 2 * math.pi, n + 1)[:-1]
             points = np.c_[np.cos(theta), np.sin(theta)]
             file = folder / f"circle{n}.csv"
-            file.write_text("x,y\n" + "".join(f"{x!r},{y!r}\n" for x, y in points))
+            file.write_text("x,y\n" + "".join(f"{float(x)!r},{float(y)!r}\n"
+                                              for x, y in points))
             cases[f"{n} points"] = (PathSpec("", "", closed=True, points=format_points(points)),
                                     ["--path", str(file), "--path-closed"])
         for name, (spec, extra) in cases.items():
@@ -198,9 +200,9 @@ def main() -> int:
     parser.add_argument("--build-dir", type=FilePath, default=ROOT / "fmus" / "build")
     parser.add_argument("--no-native", action="store_true", help="skip the native exports")
     args = parser.parse_args()
-    stop = 5.0 if args.quick else 20.0
+    stop = 3.0 if args.quick else 20.0
     convergence(args.quick, stop)
-    invariance(stop)
+    invariance(args.quick, stop)
     cost(args.build_dir, not args.no_native, 1 if args.quick else 3,
          (100,) if args.quick else (100, 1000, 10000))
     return 0

@@ -43,6 +43,7 @@ RUNS = {
     "robustness_study": ["--quick", "--build-dir", "{fmus}", "--out", "{work}/robustness"],
     "trailer_neglected_term": ["--quick", "--out", "{work}"],
     "trailer_runs": ["--quick", "--build-dir", "{fmus}"],
+    "bench_waypoints": ["--quick", "--build-dir", "{fmus}"],
 }
 
 
@@ -222,3 +223,17 @@ def test_robustness_study(runs):
     for scenario in ("car_tfl_circle", "car_tfl_sine", "car_dtfl_sine"):
         assert (work / f"figure_3_9_{scenario}.png").stat().st_size > 10_000
     assert "Thesis's qualitative result" in (work / "robustness.md").read_text()
+
+
+def test_bench_waypoints(runs):
+    """The spline's error falls as points are added; on a line's points the robot stays on
+    the line to rounding (the spline is the line)."""
+    out = finished(runs, "bench_waypoints")
+    fits = [float(v) for v in re.findall(r"^\| ellipse \(closed\) \| \d+ \| ([\d.e+-]+) \|",
+                                         out, re.M)]
+    assert len(fits) == 2 and fits[1] < fits[0] / 10
+    line = re.search(r"^\| a line of .* \| ([\d.e+-]+) \| ([\d.e+-]+) \| ([\d.e+-]+) \|$",
+                     out, re.M)
+    assert line and max(float(v) for v in line.groups()) < 1e-12
+    native = re.search(r"^\| 100 points \| [\d.]+ \| \d+ \| ([\d.]+) \|$", out, re.M)
+    assert native and float(native.group(1)) > 0

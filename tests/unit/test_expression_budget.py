@@ -165,7 +165,7 @@ CURVES = {
     "(5.22)": ("2*cos(l) + cos(8*l)", "2*sin(l) + sin(8*l)"),
     "Example 3.4.1": ("l**4 - l + 1", "l**3 + l + 1"),
     **{spec.name: (spec.controller_parameters["path_x"], spec.controller_parameters["path_y"])
-       for spec in SCENARIOS if "path_x" in spec.controller_parameters},
+       for spec in SCENARIOS if spec.controller_parameters.get("path_x")},  # not waypoints
 }
 
 
