@@ -107,6 +107,20 @@ static MAYBE_UNUSED int all_finite(const double *values, int n)
     return 1;
 }
 
+/* Python's bisect.bisect_right(a, x, 0, n): the first index whose element is > x. */
+static MAYBE_UNUSED int bisect_right(const double *a, int n, double x)
+{
+    int lo = 0, hi = n;
+    while (lo < hi) {
+        int mid = (lo + hi) / 2;
+        if (x < a[mid])
+            hi = mid;
+        else
+            lo = mid + 1;
+    }
+    return lo;
+}
+
 /* Python's float modulo a % b (CPython's float_rem): the sign of b, and a zero remainder is
  * +0.0 for b > 0 (fmod gives -0.0 for a negative a; a spline's piece offset keeps that sign). */
 static MAYBE_UNUSED double py_mod(double a, double b)

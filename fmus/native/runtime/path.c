@@ -94,16 +94,8 @@ static MAYBE_UNUSED int path_quad(double a, double b, double *value, Message *er
 static MAYBE_UNUSED int path_table_integral(double l, double *value, Message *error)
 {
     /* bisect_right(tab, l) - 1, clamped to a piece */
-    int lo = 0, hi = PATH_TAB_N, j;
+    int j = bisect_right(PATH_TAB_L, PATH_TAB_N, l) - 1;
     double a, b, part;
-    while (lo < hi) {
-        int mid = (lo + hi) / 2;
-        if (l < PATH_TAB_L[mid])
-            hi = mid;
-        else
-            lo = mid + 1;
-    }
-    j = lo - 1;
     if (j < 0)
         j = 0;
     if (j > PATH_TAB_N - 2)

@@ -30,18 +30,11 @@ static MAYBE_UNUSED double spline_value(const SplineTable *s, int axis, int orde
     const int k = s->degree;
     const double *a, *f;
     double at, dl, acc;
-    int lo = 0, hi = s->pieces, mid, i, j;
+    int i, j;
     if (order > k)
         return 0.0;
     at = s->closed ? py_mod(l, s->length) : l;
-    while (lo < hi) {
-        mid = (lo + hi) / 2;
-        if (at < s->breaks[mid])
-            hi = mid;
-        else
-            lo = mid + 1;
-    }
-    i = lo - 1;
+    i = bisect_right(s->breaks, s->pieces, at) - 1;
     if (i < 0)
         i = 0;
     dl = at - s->breaks[i];
