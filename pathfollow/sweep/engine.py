@@ -33,7 +33,12 @@ Two backends behind one small interface (``submit``, ``wait``, ``close``):
     sweep itself (the client lost the scheduler, which cancels every
     future). Then no new run starts, the rows that arrived are kept, the
     others are missing, and :attr:`Outcome.lost` says why; the same sweep
-    run again runs the missing ones.
+    run again runs the missing ones. Each run's row is fetched from the
+    cluster on the client's event loop, never by the loop of
+    :func:`execute`, which only waits for rows that have arrived: a row lost
+    with its worker after its run finished is computed again, or the
+    cluster without workers ends the sweep, but the sweep never waits for
+    it unseen.
 
 :func:`execute` keeps a few runs per worker in flight, hands every finished
 row to a callback as it arrives (the sweep writes it to disk at once), and
@@ -47,6 +52,7 @@ runs not finished are missing and :attr:`Outcome.lost` says why.
 """
 from __future__ import annotations
 
+import asyncio
 import concurrent.futures as cf
 import math
 import multiprocessing
@@ -86,6 +92,14 @@ _LOOK = 1.0  # s between two looks at a cluster's workers
 def _the_job(job: Job) -> Job:
     """The task that holds the job on the cluster (see :class:`DaskBackend`)."""
     return job
+
+
+class _RowLost(cf.CancelledError):
+    """A run's row that could not be fetched from the cluster: the run is missing."""
+
+    def __init__(self, lost: str) -> None:
+        super().__init__(lost)
+        self.lost = lost
 
 
 class SchedulerError(SpecError):
@@ -138,7 +152,9 @@ class LocalBackend:
         assert self._executor is not None
         return self._executor.submit(local_call, task)
 
-    def wait(self, futures: Iterable[cf.Future], timeout: float) -> set:
+    @staticmethod
+    def wait(futures: Iterable[cf.Future], timeout: float) -> set:
+        """The futures done within ``timeout`` seconds (at least one, unless none is)."""
         done, _ = cf.wait(list(futures), timeout=timeout, return_when=cf.FIRST_COMPLETED)
         return done
 
@@ -306,7 +322,18 @@ class DaskBackend:
     def capacity(self) -> int:
         return self.workers * IN_FLIGHT_PER_WORKER
 
-    def submit(self, task: Task):
+    def submit(self, task: Task) -> cf.Future:
+        """The run's row: a future done once the row is in this process.
+
+        Not dask's future: a dask future is done when the run has finished
+        on a worker, and its ``result()`` then fetches the row with no time
+        limit. A worker that dies between the two (every worker killed just
+        as a run finished) loses the row; dask then resets the future and
+        waits, without end, for a worker to compute it again, and the
+        caller, blocked in ``result()``, never looks at the cluster again.
+        So the row is fetched on the client's event loop, and the caller
+        only waits, with a timeout, for this future.
+        """
         try:
             future = self.client.submit(dask_call, self._job, task, pure=False,
                                         key=f"{self._prefix}-{task.index}")
@@ -314,21 +341,29 @@ class DaskBackend:
             if self.client.status == "running":
                 raise
             # The scheduler was lost since the last look: a run cancelled, as dask's are.
-            future = cf.Future()
-            future.cancel()
-            return future
+            row = cf.Future()
+            row.cancel()
+            return row
         self._submitted.append(future)
-        return future
+        return asyncio.run_coroutine_threadsafe(self._fetch(future, task),
+                                                self.client.loop.asyncio_loop)
 
-    def wait(self, futures: Iterable[Any], timeout: float) -> set:
-        # distributed.wait() needs a default client; ours is not one (set_as_default=False).
-        futures = list(futures)
-        until = time.monotonic() + timeout
-        while True:
-            done = {f for f in futures if f.done()}
-            if done or time.monotonic() >= until:
-                return done
-            time.sleep(0.01)
+    async def _fetch(self, future: Any, task: Task) -> dict[str, Any]:
+        """The row of ``future``, when dask has it (computed again if its worker died)."""
+        try:
+            # Shielded: a row given up (an interrupt) leaves dask's gather, which other
+            # rows' gathers may be sharing, to end on its own.
+            return await asyncio.shield(self.client.gather(future, asynchronous=True))
+        except cf.CancelledError:
+            raise  # the sweep cancelled it, or the client lost the scheduler
+        except Exception as error:  # noqa: BLE001 - the run's end, or the row's way here
+            if future.status == "error":
+                raise  # the run's own end (e.g. KilledWorker): a row says so
+            # The run may have finished; its row did not arrive: not a row, a run lost.
+            raise _RowLost(f"run {task.index}: its row could not be fetched "
+                           f"({_describe(error)})") from None
+
+    wait = staticmethod(LocalBackend.wait)
 
     @staticmethod
     def is_broken(error: BaseException) -> bool:
@@ -483,8 +518,8 @@ def execute(backend, tasks: Sequence[Task], on_row: Callable[[dict[str, Any]], N
         except cf.CancelledError as error:
             if not stopping and outcome.lost is None:  # not by us: the backend lost it
                 why = getattr(error, "reason", None)  # dask's FutureCancelledError says why
-                outcome.lost = backend.gone() or (f"run {task.index} was cancelled"
-                                                  + (f" ({why})" if why else ""))
+                outcome.lost = backend.gone() or getattr(error, "lost", None) or (
+                    f"run {task.index} was cancelled" + (f" ({why})" if why else ""))
             return
         except BaseException as error:  # noqa: BLE001 - a run's end, recorded
             if backend.is_broken(error):
