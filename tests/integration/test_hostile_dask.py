@@ -30,6 +30,7 @@ import pytest
 
 from pathfollow.sweep import read_table
 from pathfollow.sweep.engine import CONNECT_TIMEOUT
+from pathfollow.sweep.output import TABLE_PARQUET
 from support import one_line
 
 pytestmark = pytest.mark.integration
@@ -89,13 +90,14 @@ class Cluster:
         time.sleep(0.1)  # written at once, but read whole
         self.address = json.loads(info.read_text())["address"]
 
-    def add_workers(self, n: int) -> None:
+    def add_workers(self, n: int, preload: Path | None = None) -> None:
         from distributed import Client
+        extra = ["--preload", str(preload)] if preload is not None else []
         for _ in range(n):
             self.workers.append(subprocess.Popen(
                 [sys.executable, "-m", "distributed.cli.dask_worker", self.address,
                  "--no-nanny", "--nthreads", "1", "--no-dashboard",
-                 "--local-directory", str(self.folder)],
+                 "--local-directory", str(self.folder), *extra],
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         with Client(self.address, set_as_default=False, timeout=30) as client:
             client.wait_for_workers(len([w for w in self.workers if w.poll() is None]),
@@ -115,8 +117,12 @@ def cluster(tmp_path):
     c.close()
 
 
-def ends_with_runs_missing(process: subprocess.Popen, folder: Path, killed_at: float):
-    """The sweep's exit: status 1 within a bound, its last line naming the runs missing."""
+def ends_with_runs_missing(process: subprocess.Popen, folder: Path, killed_at: float,
+                           some_kept: bool = True):
+    """The sweep's exit: status 1 within a bound, its last line naming the runs missing.
+
+    ``some_kept``: rows finished before the kill are on disk (else none is).
+    """
     try:
         out, err = process.communicate(timeout=120)
     except subprocess.TimeoutExpired:  # a hang: SIGABRT makes faulthandler show where
@@ -132,9 +138,12 @@ def ends_with_runs_missing(process: subprocess.Popen, folder: Path, killed_at: f
     assert "--scheduler" in last, last
     missing, total = map(int, MISSING.search(last).groups())
     kept = rows_on_disk(folder)
-    assert total == RUNS and 0 < len(kept) < RUNS
+    assert total == RUNS and (0 < len(kept) < RUNS if some_kept else not kept)
     assert len(kept) + missing == RUNS
-    assert read_table(folder).num_rows == len(kept)          # the table of the rows kept
+    if kept:
+        assert read_table(folder).num_rows == len(kept)      # the table of the rows kept
+    else:
+        assert not (folder / TABLE_PARQUET).exists()
     print(f"exit {process.returncode} {took:.2f} s after the kill; {len(kept)} kept")
     assert took < CONNECT_TIMEOUT + 25, took                 # bounded, not a hang
     return kept
@@ -162,6 +171,37 @@ def test_a_cluster_that_loses_every_worker_ends_with_the_runs_missing(cluster, t
     cluster.workers.clear()
     cluster.add_workers(1)
     resumes(cluster, folder, kept, fmu_dir)
+
+
+DIES_WHEN_ASKED = Path(__file__).with_name("dask_dies_when_asked.py")
+
+
+def test_a_worker_that_dies_before_its_finished_row_is_fetched_ends_the_sweep(cluster,
+                                                                            tmp_path, fmu_dir):
+    """The run finished, the client was told, the worker died with the row: no hang.
+
+    The lone worker kills itself when the first row is asked of it, so that
+    row is gone and no worker is left to compute it again. The sweep must
+    see the cluster without workers and end with every run missing; it used
+    to wait for that row forever. The same command on a sound worker then
+    runs them all.
+    """
+    cluster.add_workers(1, preload=DIES_WHEN_ASKED)
+    folder = tmp_path / "sweep"
+    process = subprocess.Popen(command(cluster.address, folder, fmu_dir),
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env=FAULTHANDLER)
+    worker = cluster.workers[0]
+    deadline = time.monotonic() + 120
+    while worker.poll() is None:
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, "the worker was never asked for a row"
+        time.sleep(0.02)
+    assert worker.returncode == -signal.SIGKILL      # it died as a row was asked of it
+    ends_with_runs_missing(process, folder, time.monotonic(), some_kept=False)
+    cluster.workers.clear()
+    cluster.add_workers(1)
+    resumes(cluster, folder, {}, fmu_dir)
 
 
 def test_a_cluster_that_loses_its_scheduler_ends_with_the_runs_missing(cluster, tmp_path,
