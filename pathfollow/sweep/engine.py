@@ -287,19 +287,28 @@ class DaskBackend:
 
     def __init__(self, job: Job, address: str, timeout: float = CONNECT_TIMEOUT) -> None:
         self.address = address
-        self.client = connect(address, timeout)
-        try:
-            self.client.wait_for_workers(1, timeout=timeout)
-        except (TimeoutError, OSError):
-            self.client.close()
-            raise SchedulerError(f"--scheduler {address}: the scheduler has no workers "
-                                 f"(none joined within {timeout:g} s)") from None
-        try:
-            workers = self.client.scheduler_info(n_workers=-1).get("workers", {})
-        except TypeError:  # older distributed: no n_workers argument
-            workers = self.client.scheduler_info().get("workers", {})
-        self.workers = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
         self.timeout = timeout
+        self.client = connect(address, timeout)
+        # Client.wait_for_workers and scheduler_info ask the scheduler with no time
+        # limit: a scheduler that stops answering after the handshake would hold the
+        # sweep here for ever. Each question below is bounded by ``timeout``.
+        until = time.monotonic() + timeout
+        while True:
+            try:
+                workers = {name: w for name, w in self._ask(-1).get("workers", {}).items()
+                           if w.get("status", "running") == "running"}
+            except Exception:  # noqa: BLE001 - no answer, in whatever way it fails
+                self.client.close()
+                raise SchedulerError(f"--scheduler {address}: the scheduler did not answer "
+                                     f"within {timeout:g} s") from None
+            if workers:
+                break
+            if time.monotonic() > until:
+                self.client.close()
+                raise SchedulerError(f"--scheduler {address}: the scheduler has no workers "
+                                     f"(none joined within {timeout:g} s)")
+            time.sleep(0.1)
+        self.workers = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
         self._prefix = f"pathfollow-sweep-{job.digest[:12]}-{os.getpid()}-{time.time_ns()}"
         self._submitted: list[Any] = []
         with warnings.catch_warnings():
@@ -310,6 +319,11 @@ class DaskBackend:
         self._alone_since: float | None = None  # since when no worker or no answer
         self._spread_to = len(workers)  # workers when the job was last copied to all
         self._spread()
+
+    def _ask(self, n_workers: int) -> dict[str, Any]:
+        """The scheduler's identity (with ``n_workers`` workers' detail), within ``timeout`` s."""
+        return self.client.sync(self.client.scheduler.identity, n_workers=n_workers,
+                                callback_timeout=self.timeout)
 
     def _spread(self) -> None:
         """Copy the job to every worker, within ``timeout`` seconds."""
@@ -387,9 +401,7 @@ class DaskBackend:
         self._look_at = now + _LOOK
         try:
             # The scheduler's identity with no per-worker detail: its worker count.
-            info = self.client.sync(self.client.scheduler.identity, n_workers=0,
-                                    callback_timeout=self.timeout)
-            workers = int(info.get("n_workers", 0))
+            workers = int(self._ask(0).get("n_workers", 0))
         except Exception:  # noqa: BLE001 - no answer, in whatever way it fails
             workers = None
         if workers:

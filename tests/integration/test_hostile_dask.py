@@ -306,6 +306,18 @@ def test_a_server_that_is_not_a_scheduler_is_refused_in_one_line(kind, tmp_path,
     assert not folder.exists()                                   # nothing written
 
 
+def test_a_scheduler_without_workers_is_refused_in_one_line(cluster, tmp_path, fmu_dir):
+    """No worker joins within the connect timeout: refused (exit 2), nothing written."""
+    folder = tmp_path / "sweep"
+    started = time.monotonic()
+    done = subprocess.run(command(cluster.address, folder, fmu_dir), capture_output=True,
+                          text=True, timeout=120)
+    took = time.monotonic() - started
+    one_line(done, 2, rf"--scheduler {re.escape(cluster.address)}\b")
+    assert CONNECT_TIMEOUT <= took < CONNECT_TIMEOUT + 25, took  # it waited, and no longer
+    assert not folder.exists()
+
+
 def test_a_dask_worker_is_not_a_scheduler(cluster, tmp_path, fmu_dir):
     from distributed import Client
     cluster.add_workers(1)
