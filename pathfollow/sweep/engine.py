@@ -359,15 +359,31 @@ class DaskBackend:
             row.cancel()
             return row
         self._submitted.append(future)
-        return asyncio.run_coroutine_threadsafe(self._fetch(future, task),
-                                                self.client.loop.asyncio_loop)
+        row: cf.Future = cf.Future()
+
+        def settle(fetched: asyncio.Future) -> None:
+            # Every outcome is read, so that asyncio has no "exception never retrieved".
+            error = None if fetched.cancelled() else fetched.exception()
+            if fetched.cancelled():
+                row.cancel()
+            elif row.set_running_or_notify_cancel():  # False: the sweep gave the row up
+                if error is None:
+                    row.set_result(fetched.result())
+                else:
+                    row.set_exception(error)
+
+        def start() -> None:
+            asyncio.ensure_future(self._fetch(future, task)).add_done_callback(settle)
+
+        # Not run_coroutine_threadsafe: a row given up (an interrupt) would cancel
+        # dask's gather, which other rows' gathers may be sharing.
+        self.client.loop.add_callback(start)
+        return row
 
     async def _fetch(self, future: Any, task: Task) -> dict[str, Any]:
         """The row of ``future``, when dask has it (computed again if its worker died)."""
         try:
-            # Shielded: a row given up (an interrupt) leaves dask's gather, which other
-            # rows' gathers may be sharing, to end on its own.
-            return await asyncio.shield(self.client.gather(future, asynchronous=True))
+            return await self.client.gather(future, asynchronous=True)
         except cf.CancelledError:
             raise  # the sweep cancelled it, or the client lost the scheduler
         except Exception as error:  # noqa: BLE001 - the run's end, or the row's way here

@@ -117,20 +117,25 @@ def cluster(tmp_path):
     c.close()
 
 
+def ended(process: subprocess.Popen) -> tuple[str, str]:
+    """The sweep's output once it has exited; a failure with every thread's stack if it hangs."""
+    try:
+        return process.communicate(timeout=120)
+    except subprocess.TimeoutExpired:  # a hang: SIGABRT makes faulthandler show where
+        process.send_signal(signal.SIGABRT)
+        out, err = process.communicate(timeout=60)
+        pytest.fail(f"no exit within 120 s:\n{err}")
+    finally:
+        kill([process])  # not left running if it hangs
+
+
 def ends_with_runs_missing(process: subprocess.Popen, folder: Path, killed_at: float,
                            some_kept: bool = True):
     """The sweep's exit: status 1 within a bound, its last line naming the runs missing.
 
     ``some_kept``: rows finished before the kill are on disk (else none is).
     """
-    try:
-        out, err = process.communicate(timeout=120)
-    except subprocess.TimeoutExpired:  # a hang: SIGABRT makes faulthandler show where
-        process.send_signal(signal.SIGABRT)
-        out, err = process.communicate(timeout=60)
-        pytest.fail(f"no exit within 120 s of the kill:\n{err}")
-    finally:
-        kill([process])  # not left running if it hangs
+    out, err = ended(process)
     took = time.monotonic() - killed_at
     assert process.returncode == 1, (process.returncode, out, err)
     assert "Traceback" not in err, err
@@ -170,6 +175,29 @@ def test_a_cluster_that_loses_every_worker_ends_with_the_runs_missing(cluster, t
     kept = ends_with_runs_missing(process, folder, time.monotonic())
     cluster.workers.clear()
     cluster.add_workers(1)
+    resumes(cluster, folder, kept, fmu_dir)
+
+
+def test_an_interrupted_sweep_on_a_cluster_keeps_its_rows_and_resumes(cluster, tmp_path,
+                                                                       fmu_dir):
+    """SIGINT mid-sweep: exit 130 at once, the rows that arrived kept, the rerun runs the rest."""
+    cluster.add_workers(2)
+    folder = tmp_path / "sweep"
+    process = subprocess.Popen(command(cluster.address, folder, fmu_dir),
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env=FAULTHANDLER)
+    until_first_row(process, folder)
+    process.send_signal(signal.SIGINT)
+    signalled = time.monotonic()
+    out, err = ended(process)
+    took = time.monotonic() - signalled
+    assert process.returncode == 128 + signal.SIGINT, (process.returncode, err)
+    assert "Traceback" not in err, err
+    kept = rows_on_disk(folder)
+    assert 0 < len(kept) < RUNS
+    assert read_table(folder).num_rows == len(kept)
+    print(f"exit {process.returncode} {took:.2f} s after SIGINT; {len(kept)} kept")
+    assert took < CONNECT_TIMEOUT + 25, took
     resumes(cluster, folder, kept, fmu_dir)
 
 
