@@ -1,6 +1,6 @@
 """The path of a path-following law, from its ``path_*`` parameters.
 
-Every path-following law takes the contract's path parameters
+Every path-following law takes the same path parameters
 (:data:`PATH_PARAMETERS`); :func:`path_from_params` turns them into the
 :class:`~controllers.paths.Path` and the implicit form the law uses, given
 (``path_implicit``) or derived (:func:`implicit_form`, chapter 5).
