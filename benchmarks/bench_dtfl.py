@@ -10,7 +10,7 @@ sigma = (l, cos l); ``car_dtfl_poly``: the quartic of Example 3.4.1;
 ``trailer_adtfl_circle`` and ``trailer_atfl_circle``: the trailer's laws,
 chapter 4). Only
 public interfaces are used (the law's ``evaluate``, the closed loop of
-:mod:`pathfollow.closed_loop`, the built FMU through fmpy); where the time
+:mod:`pathfollow.studies.closed_loop`, the built FMU through fmpy); where the time
 goes inside is read from cProfile, by function name, so renaming a private
 piece of the law changes a row label, not whether the script runs.
 
@@ -19,7 +19,7 @@ piece of the law changes a row label, not whether the script runs.
    construction's phases from a cProfile of one more cold construction; the
    import split (``python -X importtime``); the built FMU's cold set-up
    through fmpy in a fresh process (load, instantiate, exitInitialization).
-2. Per step, warm: the closed loop (:func:`~pathfollow.closed_loop.sampled_loop`,
+2. Per step, warm: the closed loop (:func:`~pathfollow.studies.closed_loop.sampled_loop`,
    Gauss-Seidel, from the scenario's start, re-run until ``--steps`` rows)
    is recorded, then replayed row by row: ``evaluate`` on the recorded
    ``(t, x, zeta)`` (warm-started as in the run) and the built FMU through
@@ -214,7 +214,7 @@ class Scenario:
 
     def record(self, steps: int, h: float) -> list:
         """Closed-loop runs from the start until ``steps`` rows: [(LoopResult, rows)]."""
-        from pathfollow.closed_loop import sampled_loop
+        from pathfollow.studies.closed_loop import sampled_loop
 
         runs, left = [], steps
         while left > 0:

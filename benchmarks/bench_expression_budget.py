@@ -1,4 +1,4 @@
-"""How fast hostile expressions are refused (issue 11), and what legit ones cost.
+"""How fast hostile expressions are refused, and what legit ones cost.
 
 Usage::
 
@@ -93,7 +93,7 @@ class Case:
 CASES: tuple[Case, ...] = (
     Case("wide_min", "path_x", "CarDTFL",
          _join((f"l**{k % 7 + 2}+{k}" for k in _count()), ", ", "min(", ")"),
-         "min of ~200 polynomials (issue 11: > 400 s)"),
+         "min of ~200 polynomials (before the budget: > 400 s)"),
     Case("wide_max", "path_y", "CarDTFL",
          _join((f"sin({k}*l)" for k in _count()), ",", "max(", ")"),
          "max of ~180 sines"),
@@ -102,7 +102,7 @@ CASES: tuple[Case, ...] = (
          "max of mins: the arguments of nested calls add up"),
     Case("sin_product_100", "path_x", "CarDTFL",
          "*".join(f"sin(l+{k})" for k in range(1, 101)),
-         "100-factor product of sines (issue 11: 87 s)"),
+         "100-factor product of sines (before the budget: 87 s)"),
     Case("sin_product", "path_y", "TrailerADTFL",
          _join((f"sin(l+{k}.2345678901)" for k in _count()), "*"),
          "2 KB product of ~90 sines, under 300 operations"),
@@ -141,7 +141,7 @@ CASES: tuple[Case, ...] = (
     Case("too_long", "path_y", "CarDTFL", "+".join(["sin(l)"] * 400), "2.8 KB"),
     Case("speed_ref_product", "speed_ref", "CarDTFL",
          _join((f"cos(0.0{k:02d}3456789012*t+eta1/{k}.23456789012)" for k in _count()), "*"),
-         "2 KB speed_ref product (issue 11: 45 s)"),
+         "2 KB speed_ref product (before the budget: 45 s)"),
     Case("speed_ref_operations", "speed_ref", "CarDTFL",
          _join((f"cos(0.{k:02d}*t+eta1/{k}+{k})" for k in _count()), "*"),
          "2 KB speed_ref product, more than 300 operations"),

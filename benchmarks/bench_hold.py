@@ -1,4 +1,4 @@
-"""Order of accuracy and cost of the controllers' ``hold`` schemes (issue 14).
+"""Order of accuracy and cost of the controllers' ``hold`` schemes.
 
 Usage::
 
@@ -10,7 +10,7 @@ Usage::
 For each case (a scenario, or a scenario's set-up with another law) and
 each ``hold`` (:data:`pathfollow.controllers.path_law.HOLDS`), in both master
 modes, the sampled closed loop is run in-process
-(:func:`pathfollow.closed_loop.sampled_loop`, which the FMUs under our master
+(:func:`pathfollow.studies.closed_loop.sampled_loop`, which the FMUs under our master
 reproduce to rounding) at every step ``h``; the figure is the tail path
 error, the largest point-to-set distance of the output point to the path
 (:func:`pathfollow.metrics.path_error`) over the last 20 % of the run. The
@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from pathfollow.cli import end_process
-from pathfollow.closed_loop import sampled_loop
+from pathfollow.studies.closed_loop import sampled_loop
 from pathfollow.fmus import registry
 from pathfollow.metrics import path_error
 from pathfollow.scenario_specs import scenario_spec

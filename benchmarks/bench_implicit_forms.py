@@ -51,7 +51,7 @@ Columns:
   order <= 3 (all ``(i, j, k)`` with ``i + j + k <= 3``) at points near the
   path;
 * the closed loop: the law and the plant
-  (:func:`pathfollow.closed_loop.sampled_loop`, Gauss-Seidel), h = 0.01,
+  (:func:`pathfollow.studies.closed_loop.sampled_loop`, Gauss-Seidel), h = 0.01,
   from ``--offset`` m to the right of sigma(l_start) (0.3 on the sine, 0
   on the closed curves: their outermost point) heading along the path, at
   rest (zeta = 0, phi = 0), for ``--stop-time`` s; t(d<1e-2): from when on
@@ -83,7 +83,7 @@ from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL  # noqa: E402
 from pathfollow.controllers.errors import ParameterError, PathError  # noqa: E402
 from pathfollow.controllers.implicitization import PiecewiseImplicit  # noqa: E402
 from pathfollow.controllers.paths import Path, PathSpec  # noqa: E402
-from pathfollow.closed_loop import sampled_loop  # noqa: E402
+from pathfollow.studies.closed_loop import sampled_loop  # noqa: E402
 from pathfollow.controllers.errors import one_line  # noqa: E402
 
 CASSINI_A, CASSINI_B = 1.0, 1.25

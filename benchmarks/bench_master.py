@@ -21,12 +21,12 @@ stop time of 100 s) of:
   observer of every output, and one without recording (a last-value
   observer read at the end);
 * the same sampled closed loop in-process without FMUs
-  (:func:`pathfollow.closed_loop.sampled_loop`: the plant's ``step_held``
+  (:func:`pathfollow.studies.closed_loop.sampled_loop`: the plant's ``step_held``
   and the law's ``evaluate`` with the Gauss-Seidel sampling
   ``u_k = law(x_k)``, every output recorded). This is the floor: the FMU
   and master overhead is the difference to it;
 * optionally the continuous closed loop
-  (:func:`pathfollow.closed_loop.continuous_loop`, DOP853, rtol 1e-11), the
+  (:func:`pathfollow.studies.closed_loop.continuous_loop`, DOP853, rtol 1e-11), the
   law applied continuously.
 
 Every engine runs once for warm-up (a short run: imports, shared libraries,
@@ -58,7 +58,7 @@ sys.path.insert(0, str(ROOT / "tests" / "integration"))  # the interop runners o
 from pathfollow.controllers.tfl import UnicycleTFL  # noqa: E402
 from pathfollow.fmus.build import ensure_built  # noqa: E402
 from pathfollow.fmus.registry import plants
-from pathfollow.closed_loop import continuous_loop, sampled_loop  # noqa: E402
+from pathfollow.studies.closed_loop import continuous_loop, sampled_loop  # noqa: E402
 from pathfollow.ssp.packing import pack  # noqa: E402
 from interop import run_ecos, run_libcosim, run_simulate_ssp  # noqa: E402
 from pathfollow.ssp.master import RunOptions, simulate  # noqa: E402
@@ -116,7 +116,7 @@ class Bench:
         return run
 
     def floor(self, steps: int) -> np.ndarray:
-        """The sampled closed loop in-process (pathfollow.closed_loop): u_k = law(x_k)."""
+        """The sampled closed loop in-process (pathfollow.studies.closed_loop): u_k = law(x_k)."""
         plant = self.plant
         physical = {p.name: self.plant_params[p.name] for p in plant.parameters}
         x0 = [float(self.plant_params[f"{s}0"]) for s in plant.states]

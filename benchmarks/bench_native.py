@@ -5,7 +5,7 @@ Usage::
     python benchmarks/bench_native.py [--scenarios car_dtfl_sine unicycle_tfl_circle]
                                       [--stop-time 20] [--repeat 3] [--quick]
 
-For each scenario (default: the two of issue 12's targets):
+For each scenario (default: car_dtfl_sine and unicycle_tfl_circle):
 
 * ``pathfollow export`` time (:func:`pathfollow.export.export_system`);
 * our master (``gauss-seidel``, every output recorded) on the scenario with

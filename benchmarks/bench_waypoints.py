@@ -31,7 +31,7 @@ Cost per step
     (median of 3 each), so that start-up is not counted per step.
 
 The convergence and invariance figures come from the in-process sampled
-loop (:func:`pathfollow.closed_loop.sampled_loop`), which the FMUs under our
+loop (:func:`pathfollow.studies.closed_loop.sampled_loop`), which the FMUs under our
 master reproduce to rounding (``tests/integration/test_fmus.py``). This is a
 script, not a test: it prints figures; ``--quick`` is a smoke run (the
 ellipse at two N, the line, 3 s runs, 100 points, one repeat).
@@ -50,7 +50,7 @@ from pathlib import Path as FilePath
 import numpy as np
 
 from pathfollow.cli import end_process
-from pathfollow.closed_loop import sampled_loop
+from pathfollow.studies.closed_loop import sampled_loop
 from pathfollow.controllers.paths import Path, PathSpec
 from pathfollow.controllers.tfl import UnicycleTFL
 from pathfollow.controllers.waypoints import format_points, parse_points_csv

@@ -35,8 +35,8 @@ import numpy as np
 
 
 from pathfollow.controllers.approximation import (METHODS, Approximation, Piece,  # noqa: E402
-                                       approximate_curve, curve_from_expressions,
-                                       plot_approximation)
+                                                  approximate_curve, curve_from_expressions)
+from pathfollow.plots import plot_approximation  # noqa: E402
 from pathfollow.controllers.errors import ParameterError  # noqa: E402
 
 PI = math.pi

@@ -33,7 +33,7 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from pathfollow import robustness as rb
+from pathfollow.studies import robustness as rb
 from pathfollow.cli import end_process
 from pathfollow.controllers.gains import chain_gains
 from pathfollow.fmus.build import DEFAULT_BUILD_DIR

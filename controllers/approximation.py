@@ -34,7 +34,7 @@ Methods
 
 References
 ----------
-.. [1] Thesis, ../shared/reference/thesis.md, chapter 5: (5.4)-(5.7),
+.. [1] The thesis, chapter 5: (5.4)-(5.7),
    Lemma 5.3.1, Algorithm 2, Tables 5.1-5.9; (A.10)-(A.11) the Bernstein
    polynomials. Errata in docs/errata.md ("Chapter 5").
 """
@@ -42,7 +42,6 @@ References
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -61,8 +60,6 @@ __all__ = [
     "approximate",
     "approximate_curve",
     "curve_from_expressions",
-    "draw_approximation",
-    "plot_approximation",
 ]
 
 METHODS = ("bernstein", "bernstein-lsq", "chebyshev")
@@ -326,7 +323,7 @@ class Approximation:
         return out
 
     def to_json(self) -> dict:
-        """The contract's JSON form of the result.
+        """The result as JSON, the form ``pathfollow implicitize --json`` prints.
 
         Returns
         -------
@@ -564,8 +561,8 @@ def approximate(x: str, y: str, l0: float, l1: float, *, pieces: int = 1, tol: f
     Parameters
     ----------
     x, y : str
-        sigma1(l) and sigma2(l), expressions in ``l`` (the contract's
-        grammar, parsed without eval).
+        sigma1(l) and sigma2(l), expressions in ``l`` (the grammar of
+        :mod:`controllers.expressions`, parsed without eval).
     l0, l1, pieces, tol, method, max_degree, samples
         As in :func:`approximate_curve`.
 
@@ -592,75 +589,3 @@ def approximate(x: str, y: str, l0: float, l1: float, *, pieces: int = 1, tol: f
                              method=method, max_degree=max_degree, samples=samples)
 
 
-# -- figures ------------------------------------------------------------
-
-CurveLike = Curve | tuple[str, str]
-
-
-def draw_approximation(approximation: Approximation, curve: CurveLike, *,
-                       title: str | None = None, points: int = 400):
-    """Draw an approximation like thesis Figures 5.1-5.6, as a figure.
-
-    The curve is dashed, the approximation solid (one colour per piece),
-    the partition points sigma(k_i) are solid dots; the axes are equal.
-
-    Parameters
-    ----------
-    approximation : Approximation
-        What to draw.
-    curve : callable or (str, str)
-        The approximated curve: the vectorized function or the two
-        expressions given to :func:`approximate`.
-    title : str, optional
-        Figure title; by default the method, tolerance and degrees.
-    points : int, optional
-        Plot points per piece.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        Not attached to pyplot (no GUI backend, no global state).
-    """
-    # Lazy and without pyplot: no GUI backend, no global figure state.
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    if isinstance(curve, tuple):
-        curve = curve_from_expressions(*curve)
-    figure = Figure(figsize=(6.0, 6.0))
-    FigureCanvasAgg(figure)
-    axes = figure.add_subplot()
-    l0, l1 = approximation.interval
-    dense = np.linspace(l0, l1, points * len(approximation.pieces))
-    exact = np.asarray(curve(dense), dtype=float)
-    axes.plot(exact[0], exact[1], "k--", linewidth=1.0, label="curve", zorder=3)
-    for i, piece in enumerate(approximation.pieces):
-        p = piece.evaluate(np.linspace(piece.l0, piece.l1, points))
-        axes.plot(p[0], p[1], "-", linewidth=1.8, color=f"C{i % 10}",
-                  label="approximation" if i == 0 else None)
-    knots = np.asarray(curve(approximation.breakpoints), dtype=float)
-    axes.plot(knots[0], knots[1], "ko", markersize=5, label="partition points", zorder=4)
-    axes.set_aspect("equal", adjustable="datalim")
-    axes.set_xlabel("x")
-    axes.set_ylabel("y")
-    axes.grid(True, linewidth=0.3)
-    axes.legend(loc="best", fontsize="small")
-    if title is None:
-        title = (f"{approximation.method}, eps = {approximation.tol:g}, "
-                 f"N = {', '.join(map(str, approximation.degrees))}")
-    axes.set_title(title, fontsize="medium")
-    return figure
-
-
-def plot_approximation(approximation: Approximation, curve: CurveLike,
-                       path: str | os.PathLike[str], *, title: str | None = None,
-                       points: int = 400) -> os.PathLike[str] | str:
-    """Write :func:`draw_approximation`'s figure to ``path`` (format from the suffix).
-
-    Returns
-    -------
-    path-like
-        ``path``.
-    """
-    draw_approximation(approximation, curve, title=title, points=points).savefig(path, dpi=120)
-    return path

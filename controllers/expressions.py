@@ -6,7 +6,7 @@ Nothing in the input is ever executed: the text is never handed to
 ``eval``, ``exec``, ``compile``, :mod:`ast`, ``sympify`` or
 ``parse_expr`` (none of those is a sandbox).
 
-Grammar (the public contract)::
+Grammar (the public interface of every expression parameter)::
 
     expr  := term (('+' | '-') term)*
     term  := unary (('*' | '/') unary)*

@@ -3,7 +3,7 @@
 A path-following law is built from three things: a plant description
 (:class:`~plants.model.PlantModel`: its states, vector fields, output point,
 which state is the heading and which the steering angle), a path (the
-contract's ``path_*`` parameters, :mod:`controllers.path_setup`) and its
+``path_*`` parameters, :mod:`controllers.path_setup`) and its
 parameters. What every such law does is written here once:
 
 * **set-up**: parameter checks (from the declarations), the path and its

@@ -53,7 +53,7 @@ PATH_PARAMETERS = (
                  "Tolerance of the polynomial approximation: sup of |sigma - p| per "
                  "piece [m]"),
 )
-"""Path parameters shared by every path-following law (contract)."""
+"""Path parameters shared by every path-following law (the FMUs' public variables)."""
 
 CURVE_PARAMETERS = tuple(p for p in PATH_PARAMETERS
                          if p.name in ("path_x", "path_y", "path_l0", "path_l1", "path_closed",

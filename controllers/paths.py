@@ -14,7 +14,7 @@ caches, so several FMU instances can share one interpreter.
 
 References
 ----------
-.. [1] Thesis, ../shared/reference/thesis.md: eq. (3.7) projection
+.. [1] The thesis: eq. (3.7) projection
    operator, eq. (3.19) projection for non unit-speed curves, eq. (3.20)
    arc length eta1 = g(lambda*), Example 3.4.1 (quartic with implicit
    form).

@@ -8,7 +8,7 @@ log lines, and write a model description that tells the truth:
   ``InitialUnknowns`` (pythonfmu omits both, which validators flag);
 * ``ModelStructure/Outputs`` declares the real ``dependencies`` on inputs
   (plants: none; the static laws: their inputs), so masters see no false
-  algebraic loop (pythonfmu issue 258).
+  algebraic loop (https://github.com/NTNU-IHB/PythonFMU/issues/258).
 
 How pythonfmu 0.7 turns Python into FMI status, and what follows for us:
 

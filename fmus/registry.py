@@ -30,7 +30,7 @@ class FmuEntry:
     Attributes
     ----------
     model : str
-        FMU model name (the contract's ``Unicycle``, ``CarDTFL``, ...).
+        FMU model name (``Unicycle``, ``CarDTFL``, ...: the public names).
     kind : {"plant", "controller"}
         A :class:`~pathfollow.plants.model.PlantModel` or a
         :class:`~pathfollow.controllers.law.ControlLaw` subclass.

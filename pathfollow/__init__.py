@@ -13,8 +13,16 @@ The import names of the project, in layers (each imports only those below it):
     master (``ssp/``, which also holds the scenario ``.ssd`` files). It
     imports nothing of the others.
 ``pathfollow`` itself
-    The application: the command line (:mod:`pathfollow.cli`), scenarios,
-    result files and plots, the in-process closed loop.
+    The application: scenarios, runs and their result files, figures,
+    compare, validate and export.
+``pathfollow.sweep``, ``pathfollow.check``
+    The commands ``sweep`` and ``check`` (parameter sweeps; the component
+    test kit), on the application.
+``pathfollow.cli``
+    The command line, over all of them.
+``pathfollow.studies``
+    Research beside the application (the in-process closed loop, the
+    robustness study): benchmarks and tests import it, no command does.
 
 Importing this package does no work; import the layer you need.
 """

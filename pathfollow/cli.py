@@ -1,4 +1,4 @@
-"""The ``pathfollow`` command line (see the contract for every subcommand).
+"""The ``pathfollow`` command line (``pathfollow --help`` lists every subcommand).
 
 Exit status: 0 success; 1 a run or a check failed; 2 bad usage or bad
 input, with one line naming the file, element and reason, never a
@@ -27,7 +27,7 @@ class UsageError(Exception):
 
 
 class _OneLineParser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line (the contract's exit 2)."""
+    """argparse, but a usage error is one line and exit status 2 (bad input)."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
@@ -87,7 +87,8 @@ def _cmd_list(args: argparse.Namespace) -> int:
 def _run(target_name: str, args: argparse.Namespace, csv_path: Path | None,
          png_path: Path | None) -> int:
     from .ssp.master import RunOptions, simulate
-    from .results import plot_result, write_csv
+    from .plots import plot_result
+    from .results import write_csv
     from .scenarios import controller_speed_ref, open_target, preflight
 
     overrides = _overrides(args, [target_name])
@@ -276,7 +277,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from .checks import validate_paths
+    from .validate import validate_paths
     notes: list[str] = []
     problems = validate_paths(args.paths, args.build_dir, notes)
     for line in problems + notes:
@@ -287,7 +288,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from .crosscheck import (CASES, FMUS_CASES, CaseFileError, CheckInputError,
+    from .check import (CASES, FMUS_CASES, CaseFileError, CheckInputError,
                              GenerationError, check_fmu, regenerate)
     cases = args.cases or FMUS_CASES
     try:
@@ -346,8 +347,8 @@ def _number(text: str, what: str) -> float:
 def _cmd_implicitize(args: argparse.Namespace) -> int:
     import json
 
-    from .controllers.approximation import approximate, draw_approximation
-    from .ssp.output_files import write_figure
+    from .controllers.approximation import approximate
+    from .plots import plot_approximation
     l0 = _number(args.interval[0], "interval L0")
     l1 = _number(args.interval[1], "interval L1")
     approx = approximate(args.x, args.y, l0, l1, pieces=args.pieces, tol=args.tol,
@@ -364,7 +365,7 @@ def _cmd_implicitize(args: argparse.Namespace) -> int:
                     f"{IMPLICIT_MAX_DEGREE} (try --method chebyshev or more --pieces)")
             implicit.append(implicit_polynomial(piece).text())
     if args.plot is not None:  # before any output: a failure leaves none behind
-        write_figure(draw_approximation(approx, (args.x, args.y)), args.plot, dpi=120)
+        plot_approximation(approx, (args.x, args.y), args.plot)
     if args.json:
         document = approx.to_json()
         for entry, text in zip(document["pieces"], implicit):

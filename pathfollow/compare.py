@@ -39,18 +39,18 @@ from fmpy import read_model_description
 from . import interrupts
 from .controllers.errors import ExpressionError, ParameterError, PathError, one_line
 from .controllers.paths import Path
-from .metrics import (THRESHOLDS, ClosestPoints, Metrics, closest_points, compute_metrics,
-                      first_time_below)
+from .metrics import THRESHOLDS, ClosestPoints, Metrics, closest_points, compute_metrics
 from .plants import PlantParameterError
+from .plots import plot_comparison
 from .results import write_csv
 from .scenarios import (Target, component_parameters, controller_path, controller_speed_ref,
                         open_target, preflight)
 from .ssp.errors import SystemDescriptionError
-from .ssp.output_files import check_output, open_output, write_figure
+from .ssp.output_files import check_output, open_output
 from .ssp.master import LogRecord, RunOptions, SimulationResult, simulate, time_grid
 
 __all__ = ["ComparisonError", "CompareSettings", "Run", "Comparison", "DEFAULT_OUTPUT_DIR",
-           "run_comparison", "markdown_table", "write_table_csv", "plot_comparison"]
+           "run_comparison", "markdown_table", "write_table_csv"]
 
 DEFAULT_OUTPUT_DIR = FilePath("results") / "compare"
 """Where ``pathfollow compare`` writes when no ``--output-dir`` is given."""
@@ -508,153 +508,3 @@ def write_table_csv(comparison: Comparison, output: FilePath | str) -> FilePath:
     return output
 
 
-# ---------------------------------------------------------------------- figure
-
-Box = tuple[float, float, float, float]
-"""``(x_min, x_max, y_min, y_max)`` of a panel."""
-
-
-def _frame(runs: Sequence[Run]) -> Box:
-    px = np.concatenate([[]] + [r.result.column("plant.px") for r in runs])
-    py = np.concatenate([[]] + [r.result.column("plant.py") for r in runs])
-    px, py = px[np.isfinite(px)], py[np.isfinite(py)]
-    if px.size == 0:
-        return (-1.0, 1.0, -1.0, 1.0)
-    pad = 0.15 * max(np.ptp(px), np.ptp(py), 1.0)
-    return (px.min() - pad, px.max() + pad, py.min() - pad, py.max() + pad)
-
-
-def _zoom(runs: Sequence[Run], size: float) -> tuple[Box, str] | None:
-    """The part of the plane the zoomed panel shows, and why.
-
-    Where the runs differ at a glance: if some run's largest error after
-    settling is visible at a tenfold zoom (above 0.2 % of the frame, as a
-    chattering law's is), a window of ten times that error around where it
-    occurs; otherwise the approach, the window around the points where each
-    run first comes within 5 % of the frame of the path, at least 20 % of
-    the frame wide.
-    """
-    measured = [r for r in runs if r.metrics is not None and len(r.result.rows)]
-    worst = max(measured, key=lambda r: np.nan_to_num(r.metrics.path_error_max, nan=-1.0),
-                default=None)
-    if worst is not None and worst.metrics.path_error_max > 2e-3 * size:
-        t = worst.result.column("time")
-        window = t >= worst.metrics.settle_time - 1e-9 * max(1.0, abs(worst.metrics.settle_time))
-        k = int(np.flatnonzero(window)[np.nanargmax(worst.closest.distance[window])])
-        half = min(max(10 * worst.metrics.path_error_max, 0.02 * size), 0.25 * size)
-        x, y = worst.result.column("plant.px")[k], worst.result.column("plant.py")[k]
-        return (x - half, x + half, y - half, y + half), \
-            f"zoom: largest error after settling ({worst.label})"
-    near = 0.05 * size
-    joins = []
-    for r in measured:
-        t = r.result.column("time")
-        when = first_time_below(t, r.closest.distance, near)
-        if math.isfinite(when):
-            k = int(np.searchsorted(t, when))
-            joins.append((r.result.column("plant.px")[k], r.result.column("plant.py")[k]))
-    if not joins:
-        return None
-    xs, ys = zip(*joins)
-    cx, cy = 0.5 * (min(xs) + max(xs)), 0.5 * (min(ys) + max(ys))
-    half = max(0.5 * (max(xs) - min(xs)) + near, 0.5 * (max(ys) - min(ys)) + near, 2 * near)
-    return (cx - half, cx + half, cy - half, cy + half), "zoom: where the runs reach the path"
-
-
-def _draw_path(ax, path: Path, box: Box, n: int) -> None:
-    curve = path.sample(n)
-    inside = ((curve[:, 0] >= box[0]) & (curve[:, 0] <= box[1])
-              & (curve[:, 1] >= box[2]) & (curve[:, 1] <= box[3]))
-    curve = np.where(inside[:, None], curve, np.nan)  # gaps outside the frame
-    # dashed, over the trajectories: a run on the path must not hide it
-    ax.plot(curve[:, 0], curve[:, 1], "k--", lw=0.9, label="path", zorder=3)
-
-
-def plot_comparison(comparison: Comparison, output: FilePath | str) -> FilePath:
-    """Draw the comparison and save it as PNG.
-
-    Panels: the output trajectories over the path with the zoom window
-    marked, the zoomed window (:func:`_zoom`), the path error against time
-    on a log axis (with the thresholds and the settle time), and the
-    commands omega and v against time.
-    """
-    import matplotlib
-    matplotlib.use("Agg")  # files only: the machines have no screen
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
-
-    runs = [r for r in comparison.runs if len(r.result.rows)]
-    path = comparison.path
-    colours = {r.label: f"C{k % 10}" for k, r in enumerate(comparison.runs)}
-    fig = plt.figure(figsize=(13, 13))
-    grid = fig.add_gridspec(3, 2, height_ratios=(1.3, 1.0, 1.0))
-    box = _frame(runs)
-    size = max(box[1] - box[0], box[3] - box[2])
-    samples = int(min(max(4000, 200 * path.length / max(size, 1e-9)), 200_000))
-
-    ax = fig.add_subplot(grid[0, 0])
-    for r in runs:
-        px, py = r.result.column("plant.px"), r.result.column("plant.py")
-        ax.plot(px, py, "-", color=colours[r.label], lw=1.6, label=r.name)
-        ax.plot(px[0], py[0], "o", color=colours[r.label])
-    _draw_path(ax, path, box, samples)
-    ax.set_xlim(box[0], box[1])
-    ax.set_ylim(box[2], box[3])
-    ax.set_aspect("equal", adjustable="box")
-    ax.set_xlabel("px [m]")
-    ax.set_ylabel("py [m]")
-    ax.set_title("output point (solid) and path (dashed)")  # the legend is the error panel's
-
-    zoom = _zoom(runs, size)
-    zax = fig.add_subplot(grid[0, 1])
-    if zoom is None:
-        zax.text(0.5, 0.5, "no run comes near the path", ha="center", va="center",
-                 transform=zax.transAxes)
-        zax.set_axis_off()
-    else:
-        zbox, why = zoom
-        ax.add_patch(Rectangle((zbox[0], zbox[2]), zbox[1] - zbox[0], zbox[3] - zbox[2],
-                               fill=False, ec="0.4", ls="--", lw=0.8))
-        for r in runs:
-            px, py = r.result.column("plant.px"), r.result.column("plant.py")
-            zax.plot(px, py, "-", color=colours[r.label], lw=1.6, label=r.name)
-            zax.plot(px[0], py[0], "o", color=colours[r.label])
-        magnified = size / (zbox[1] - zbox[0])
-        _draw_path(zax, path, zbox, int(min(samples * max(magnified, 1.0), 400_000)))
-        zax.set_xlim(zbox[0], zbox[1])
-        zax.set_ylim(zbox[2], zbox[3])
-        zax.set_aspect("equal", adjustable="box")
-        zax.set_xlabel("px [m]")
-        zax.set_ylabel("py [m]")
-        zax.set_title(why)
-
-    eax = fig.add_subplot(grid[1, :])
-    for r in runs:
-        d = r.closest.distance
-        eax.semilogy(r.result.column("time"), np.maximum(d, 1e-16), color=colours[r.label],
-                     label=r.name)
-    for threshold in THRESHOLDS:
-        eax.axhline(threshold, color="0.5", ls=":", lw=0.8)
-    eax.axvline(comparison.settle_time, color="0.3", ls="--", lw=0.8, label="settle time")
-    eax.set_xlabel("t [s]")
-    eax.set_ylabel("distance to the path [m]")
-    eax.set_title("path error (point-to-set)")
-    eax.legend(loc="best", fontsize="small")
-
-    for column, (name, unit) in enumerate((("omega", "controller.omega"),
-                                           ("v", "controller.v"))):
-        cax = fig.add_subplot(grid[2, column])
-        for r in runs:
-            cax.plot(r.result.column("time"), r.result.column(unit), color=colours[r.label],
-                     lw=1.0, label=r.name)
-        cax.set_xlabel("t [s]")
-        cax.set_title(f"command {name}")
-        if runs:
-            cax.legend(loc="best", fontsize="small")
-    fig.suptitle(f"comparison on plant {comparison.plant}: "
-                 + ", ".join(r.label for r in comparison.runs))
-    fig.tight_layout()
-    try:
-        return write_figure(fig, output, dpi=100)
-    finally:
-        plt.close(fig)

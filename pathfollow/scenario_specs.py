@@ -98,7 +98,7 @@ SCENARIOS: tuple[Scenario, ...] = (
             "controller derives it (path_implicit_method: distance by default; chebyshev, "
             "bernstein-lsq, bernstein with --set). Start 0.3 m outside the oval at (1.9, 0), "
             "heading pi/2, speed ref 0.5."
-            " hold = average (issue 14): the controller holds the mean of its law over each "
+            " hold = average: the controller holds the mean of its law over each "
             "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Car",
         plant_parameters=dict(x0=1.9, y0=0.0, theta0=math.pi / 2, phi0=0.0, wheelbase=0.5),
@@ -141,7 +141,7 @@ SCENARIOS: tuple[Scenario, ...] = (
             "Thesis Fig. 3.8: x(0) = (6, -3, 3pi/4, 0, 0, 0), eta2_ref = 0.5. The start lies on "
             "the curve (lambda = -1.38) about 15 degrees off its tangent; v_nominal = 0.5; "
             "transversal poles -3."
-            " hold = average (issue 14): the controller holds the mean of its law over each "
+            " hold = average: the controller holds the mean of its law over each "
             "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Car",
         plant_parameters=dict(x0=6.0, y0=-3.0, theta0=3 * math.pi / 4, phi0=0.0, wheelbase=1.0),
@@ -163,7 +163,7 @@ SCENARIOS: tuple[Scenario, ...] = (
             "Thesis Fig. 3.5, speed reference (3.26). The thesis gives no start: with a negative"
             " reference the robot must move along -sigma', so it starts heading -x (theta = pi) "
             "with v = v_nominal = 0.5 forward, 0.7 m below the crest at x = 0."
-            " hold = average (issue 14): the controller holds the mean of its law over each "
+            " hold = average: the controller holds the mean of its law over each "
             "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Car",
         plant_parameters=dict(x0=0.0, y0=0.3, theta0=math.pi, phi0=0.0, wheelbase=1.0),
@@ -182,7 +182,7 @@ SCENARIOS: tuple[Scenario, ...] = (
         comment=(
             "Thesis Fig. 3.6, speed reference (3.27), a function of time. Start as car_dtfl_sine"
             " (heading -x, the reference being negative), v_nominal = 0.4, the reference's mean."
-            " hold = average (issue 14): the controller holds the mean of its law over each "
+            " hold = average: the controller holds the mean of its law over each "
             "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Car",
         plant_parameters=dict(x0=0.0, y0=0.3, theta0=math.pi, phi0=0.0, wheelbase=1.0),
@@ -206,7 +206,7 @@ SCENARIOS: tuple[Scenario, ...] = (
             " closest point moves 3.3 times faster than the robot and the tangential loop brakes"
             " it to a stop). At 2 m/s the zero-order hold costs more, so the transversal poles "
             "are -4 (the thesis: transversal gains much larger than tangential ones)."
-            " hold = average (issue 14): the controller holds the mean of its law over each "
+            " hold = average: the controller holds the mean of its law over each "
             "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Car",
         plant_parameters=dict(x0=0.0, y0=1.3, theta0=0.0, phi0=0.0, wheelbase=1.0),
@@ -309,7 +309,7 @@ SCENARIOS: tuple[Scenario, ...] = (
             "delta (delta = 0.1, 0.5, 1, 50 in the thesis) for the robustness study. Start 0.7 m"
             " below the crest at x = 0 (inside the radius of curvature 1, so the closest point "
             "is unique), heading +x, wheels straight."
-            " hold = average (issue 14): the controller holds the mean of its law over each "
+            " hold = average: the controller holds the mean of its law over each "
             "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Car",
         plant_parameters=dict(x0=0.0, y0=0.3, theta0=0.0, phi0=0.0, wheelbase=1.0),
@@ -354,7 +354,7 @@ SCENARIOS: tuple[Scenario, ...] = (
             "curvature 1 at the crests, ten times d1 = l = 0.1). Start with the trailer axle "
             "0.1 m below the crest at x = 0, car and trailer heading +x, driving forward at "
             "the reference 0.3 m/s."
-            " hold = average (issue 14): the controller holds the mean of its law over each "
+            " hold = average: the controller holds the mean of its law over each "
             "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Trailer",
         plant_parameters=dict(x0=0.1, y0=0.9, theta0=0.0, phi0=0.0, theta_trailer0=0.0,
@@ -494,7 +494,7 @@ SCENARIOS: tuple[Scenario, ...] = (
         comment=(
             "Thesis Fig. 2.5(b): the starts are not stated; this one is 1 m above the curve at x"
             " = 0, heading +x."
-            " hold = average (issue 14): the controller holds the mean of its law over each "
+            " hold = average: the controller holds the mean of its law over each "
             "step, predicted with its model, second order in h (zoh: --set controller.hold=zoh)."),
         plant="Unicycle",
         plant_parameters=dict(x0=0.0, y0=1.0, theta0=0.0),

@@ -20,8 +20,7 @@ from __future__ import annotations
 
 from .core import SweepReport, SweepSettings, prepare, run_sweep
 from .engine import SchedulerError, default_workers
-from .output import (SweepFolderError, plot_map, plot_metric, read_table, table_columns,
-                     write_plots)
+from .output import SweepFolderError, read_table, table_columns
 from .specs import (Dimension, Plan, SpecError, grid_plan, make_plan, parse_spec, parse_vary,
                     sample_plan)
 from .worker import METRIC_COLUMNS, STATUSES, measure
@@ -29,5 +28,5 @@ from .worker import METRIC_COLUMNS, STATUSES, measure
 __all__ = ["SweepSettings", "SweepReport", "run_sweep", "prepare", "SpecError",
            "SweepFolderError", "SchedulerError", "Dimension", "Plan", "parse_vary",
            "parse_spec", "grid_plan", "sample_plan", "make_plan", "read_table",
-           "table_columns", "plot_metric", "plot_map", "write_plots", "METRIC_COLUMNS",
+           "table_columns", "METRIC_COLUMNS",
            "STATUSES", "measure", "default_workers"]

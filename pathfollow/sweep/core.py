@@ -17,8 +17,9 @@ from ..ssp.errors import ArchiveError, SystemDescriptionError
 from .engine import (CONNECT_TIMEOUT, DaskBackend, LocalBackend, Outcome, default_workers,
                      execute)
 from .lifetime import check_temporary_directory
-from .output import (FORMAT, locked_folder, prepare_folder, read_rows, series_path,
-                     write_plots, write_row, write_table)
+from ..plots import write_plots
+from .output import (FORMAT, PLOTS, locked_folder, prepare_folder, read_rows, series_path,
+                     write_row, write_table)
 from .specs import MASTER, Dimension, Plan, SpecError, format_value, make_plan
 from .worker import METRIC_COLUMNS, Job, RunSettings, Task
 
@@ -410,7 +411,8 @@ def run_sweep(target: str, settings: SweepSettings, output_dir: FilePath | str, 
         ordered = [rows[i] for i in sorted(rows)]
         if ordered:
             report.files = write_table(folder, ordered, plan.names, numeric)
-            report.files += write_plots(folder, ordered, plan.names, numeric, settings.metric)
+            report.files += write_plots(folder / PLOTS, ordered, plan.names, numeric,
+                                        settings.metric)
         report.signum = interrupts.pending()
         if report.outcome is not None and not report.complete and report.signum is None:
             report.lost = report.outcome.lost or "runs ended without a row"

@@ -34,12 +34,11 @@ import csv
 import errno
 import fcntl
 import json
-import math
 import os
 from pathlib import Path as FilePath
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 
-from ..ssp.output_files import check_output, open_output, write_figure
+from ..ssp.output_files import check_output, open_output
 from .specs import SpecError
 from .worker import METRIC_COLUMNS
 
@@ -47,20 +46,18 @@ __all__ = ["MANIFEST", "TABLE_PARQUET", "TABLE_CSV", "ROWS", "RUNS", "PLOTS", "L
            "FORMAT", "IDENTITY", "SweepFolderError", "locked_folder", "prepare_folder",
            "read_rows",
            "write_row", "row_path", "series_path", "table_columns", "write_table",
-           "read_table", "plot_metric", "plot_map", "write_plots", "PLOT_METRICS", "MAX_LINES"]
+           "read_table"]
 
 MANIFEST, TABLE_PARQUET, TABLE_CSV = "manifest.json", "sweep.parquet", "sweep.csv"
 LOCK = "sweep.lock"
 ROWS, RUNS, PLOTS = "rows", "runs", "plots"
+DIAGNOSTICS = ("warnings", "elapsed_s", "sim_s", "metrics_s", "worker", "worker_maxrss_mb")
 FORMAT = 1
 """Version of the folder's layout and row format."""
 IDENTITY = ("format", "target", "system_sha256", "fmus_sha256", "vary", "samples",
             "sampling", "seed", "set", "stop_time", "step_size", "master", "settle_time",
             "timeout", "keep_series", "runs")
 """The manifest's fields that must match for a folder to be resumed."""
-PLOT_METRICS = ("settling_time", "path_error_max", "max_abs_xi", "max_abs_omega")
-"""What the metric-against-parameter figure shows, one panel each (those the runs have)."""
-DIAGNOSTICS = ("warnings", "elapsed_s", "sim_s", "metrics_s", "worker", "worker_maxrss_mb")
 
 
 class SweepFolderError(SpecError):
@@ -332,195 +329,3 @@ def read_table(folder: FilePath):
     return pq.read_table(FilePath(folder) / TABLE_PARQUET)
 
 
-# ---------------------------------------------------------------------- plots
-
-def _finite(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) \
-        and math.isfinite(value)
-
-
-def _label(metric: str) -> str:
-    units = {"settling_time": "settling time (stays < 1e-3 m after) [s]",
-             "time_below_0.01": "stays < 1e-2 m after [s]",
-             "time_below_0.001": "stays < 1e-3 m after [s]",
-             "path_error_max": "path error max after settling [m]",
-             "path_error_rms": "path error RMS after settling [m]",
-             "max_abs_xi": "max |xi| [-]", "max_abs_xi_settled": "max |xi| after settling",
-             "max_abs_omega": "max |omega|", "max_abs_v": "max |v|",
-             "speed_error_rms": "speed error RMS [m/s]", "omega_variation": "TV(omega) per s"}
-    return units.get(metric, metric)
-
-
-def _log_scale(values: Sequence[float]) -> bool:
-    positive = [v for v in values if _finite(v) and v > 0]
-    return bool(positive) and len(positive) == len([v for v in values if _finite(v)]) \
-        and max(positive) / min(positive) > 100
-
-
-MAX_LINES = 8
-"""Most lines in one panel of :func:`plot_metric` (one per value of the other parameters)."""
-
-
-def plot_metric(rows: Sequence[Mapping[str, Any]], parameter: str, metrics: Sequence[str],
-                output: FilePath, others: Sequence[str] = (), title: str = "") -> FilePath:
-    """Each metric against one varied parameter, one panel per metric.
-
-    With other varied parameters (``others``), the runs that share their
-    values are one line each, labelled with them, when there are at most
-    :data:`MAX_LINES` such groups; otherwise every run is a dot. Runs that
-    did not end ``ok`` are red crosses at the bottom of their panel; an
-    ``ok`` run whose metric is NaN (never settled) a grey triangle at the top.
-    """
-    import matplotlib
-    matplotlib.use("Agg")  # files only: the machines have no screen
-    import matplotlib.pyplot as plt
-
-    metrics = list(metrics)
-    fig, axes = plt.subplots(len(metrics), 1, figsize=(8, 2.8 * len(metrics)), squeeze=False,
-                             sharex=True)
-    placed = [r for r in rows if _finite(r.get(parameter))]
-    groups: dict[tuple, list[Mapping[str, Any]]] = {}
-    for r in placed:
-        groups.setdefault(tuple(r.get(o) for o in others), []).append(r)
-    lines = len(groups) <= MAX_LINES
-    if not lines:
-        groups = {(): placed}
-    for ax, metric in zip(axes[:, 0], metrics):
-        values = []
-        for k, (key, members) in enumerate(sorted(groups.items(), key=_group_order)):
-            good = sorted((r[parameter], r[metric]) for r in members
-                          if r.get("status") == "ok" and _finite(r.get(metric)))
-            values += [g[1] for g in good]
-            label = ", ".join(f"{o}={v:g}" if _finite(v) else f"{o}={v}"
-                              for o, v in zip(others, key)) if lines and others else None
-            if good:
-                ax.plot([g[0] for g in good], [g[1] for g in good], "o-" if lines else "o",
-                        ms=3, lw=1, color=f"C{k % 10}", label=label)
-        never = [r[parameter] for r in placed if r.get("status") == "ok"
-                 and not _finite(r.get(metric))]
-        bad = [r[parameter] for r in placed if r.get("status") != "ok"]
-        if _log_scale(values):
-            ax.set_yscale("log")
-        if never:
-            ax.plot(never, [0.98] * len(never), "v", color="0.5", ms=6,
-                    transform=ax.get_xaxis_transform(), label="never / n.a.")
-        if bad:
-            ax.plot(bad, [0.02] * len(bad), "x", color="tab:red", ms=7,
-                    transform=ax.get_xaxis_transform(), label="stopped early")
-        ax.set_ylabel(_label(metric), fontsize="small")
-        ax.grid(True, alpha=0.3)
-        if never or bad or (lines and others):
-            ax.legend(loc="best", fontsize="x-small")
-    if _log_scale([r[parameter] for r in placed]):
-        axes[-1, 0].set_xscale("log")
-    axes[-1, 0].set_xlabel(parameter)
-    fig.suptitle(title or f"metrics against {parameter}")
-    fig.tight_layout()
-    try:
-        return write_figure(fig, output, dpi=100)
-    finally:
-        plt.close(fig)
-
-
-def _group_order(group: tuple) -> tuple:
-    return tuple((0, v, "") if _finite(v) else (1, 0.0, str(v)) for v in group[0])
-
-
-def plot_map(rows: Sequence[Mapping[str, Any]], x: str, y: str, metric: str,
-             output: FilePath, title: str = "") -> FilePath:
-    """A map over two varied parameters, each run a point coloured by ``metric``.
-
-    On a full grid of the two (every combination once) the map is a
-    ``pcolormesh`` of cells; otherwise a scatter. Runs that did not end
-    ``ok`` are red crosses; ``ok`` runs whose metric is NaN (never settled)
-    grey.
-    """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    fig, ax = plt.subplots(figsize=(8, 6.5))
-    points = [r for r in rows if _finite(r.get(x)) and _finite(r.get(y))]
-    ok = [r for r in points if r.get("status") == "ok" and _finite(r.get(metric))]
-    never = [r for r in points if r.get("status") == "ok" and not _finite(r.get(metric))]
-    bad = [r for r in points if r.get("status") != "ok"]
-    values = [r[metric] for r in ok]
-    norm = None
-    if _log_scale(values):
-        from matplotlib.colors import LogNorm
-        norm = LogNorm(min(values), max(values))
-    xs = sorted({r[x] for r in points})
-    ys = sorted({r[y] for r in points})
-    cells = {(r[x], r[y]): r for r in points}
-    grid = len(cells) == len(points) == len(xs) * len(ys) and len(xs) > 1 and len(ys) > 1
-    mappable = None
-    if grid:
-        z = np.full((len(ys), len(xs)), np.nan)
-        for r in ok:
-            z[ys.index(r[y]), xs.index(r[x])] = r[metric]
-        mappable = ax.pcolormesh(_edges(xs), _edges(ys), np.ma.masked_invalid(z),
-                                 shading="flat", cmap="viridis", norm=norm)
-        for r in never:
-            ax.plot(r[x], r[y], "s", color="0.6", ms=5)
-    else:
-        if ok:
-            mappable = ax.scatter([r[x] for r in ok], [r[y] for r in ok], c=values, s=36,
-                                  cmap="viridis", norm=norm, edgecolors="none")
-        if never:
-            ax.scatter([r[x] for r in never], [r[y] for r in never], color="0.6", s=20,
-                       label="never / n.a.")
-    if bad:
-        ax.scatter([r[x] for r in bad], [r[y] for r in bad], marker="x", color="tab:red",
-                   s=36, label="stopped early")
-    if mappable is not None:
-        fig.colorbar(mappable, ax=ax, label=_label(metric))
-    if never and grid:
-        ax.plot([], [], "s", color="0.6", label="never / n.a.")
-    if never or bad:
-        ax.legend(loc="upper right", fontsize="small")
-    ax.set_xlabel(x)
-    ax.set_ylabel(y)
-    ax.set_title(title or f"{metric} over {x} x {y}")
-    fig.tight_layout()
-    try:
-        return write_figure(fig, output, dpi=100)
-    finally:
-        plt.close(fig)
-
-
-def _edges(centres: Sequence[float]):
-    """Cell edges around sorted centres (midpoints; the ends mirrored)."""
-    import numpy as np
-    c = np.asarray(centres, dtype=float)
-    mid = 0.5 * (c[1:] + c[:-1])
-    return np.concatenate(([c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]))
-
-
-def _file_part(name: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
-
-
-def write_plots(folder: FilePath, rows: Sequence[Mapping[str, Any]], names: Sequence[str],
-                numeric: Mapping[str, bool], metric: str = "settling_time") -> list[FilePath]:
-    """The sweep's figures in ``plots/``: the metrics against each varied number,
-    and a map of ``metric`` over the first two varied numbers.
-
-    Returns the files written (none without a numeric varied parameter).
-    """
-    numbers = [n for n in names if numeric.get(n)]
-    if not rows or not numbers:
-        return []
-    present = [m for m in dict.fromkeys([metric, *PLOT_METRICS])
-               if any(_finite(r.get(m)) for r in rows)] or [metric]
-    files = []
-    for name in numbers:
-        others = [n for n in names if n != name]
-        files.append(plot_metric(rows, name, present,
-                                 folder / PLOTS / f"metrics_vs_{_file_part(name)}.png",
-                                 others=others))
-    if len(numbers) >= 2:
-        x, y = numbers[0], numbers[1]
-        files.append(plot_map(rows, x, y, metric, folder / PLOTS /
-                              f"map_{_file_part(x)}_{_file_part(y)}_{_file_part(metric)}.png"))
-    return files

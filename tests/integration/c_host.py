@@ -1,7 +1,7 @@
 """Drive FMUs from the minimal C host of ``tests/data/c_host/host.c``.
 
 The host is an FMI 2.0 co-simulation master in C: it ``dlopen``\\ s the FMUs'
-shared libraries and runs them with no Python in its process (issue 12). This
+shared libraries and runs them with no Python in its process. This
 module compiles it with the system's C compiler (:mod:`native_fmus`), unzips
 FMUs for it, resolves variable *names* to value references with fmpy and
 parses what it prints, so that a test only speaks of names:

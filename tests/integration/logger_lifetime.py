@@ -69,7 +69,7 @@ def main(case: str, *paths: str) -> None:
         gc.collect()
         _default_callbacks_fmu(paths[1])
     elif case == "check":
-        from pathfollow.crosscheck.verify import check_fmu
+        from pathfollow.check.verify import check_fmu
 
         check_fmu(Path(paths[0]))
         gc.collect()

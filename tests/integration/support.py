@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from pathfollow.closed_loop import continuous_loop
+from pathfollow.studies.closed_loop import continuous_loop
 from pathfollow.controllers.law import ControlLaw
 from pathfollow.controllers.paths import Path, PathSpec
 import interop
@@ -61,7 +61,7 @@ def closed_loop_reference(plant: PlantModel, law_class: type[ControlLaw], plant_
 
     The law is applied continuously (no sampling), so this is the limit the
     co-simulation must approach as the communication step shrinks
-    (:func:`pathfollow.closed_loop.continuous_loop`, DOP853 at rtol 1e-11).
+    (:func:`pathfollow.studies.closed_loop.continuous_loop`, DOP853 at rtol 1e-11).
 
     Returns
     -------

@@ -28,7 +28,7 @@ import pytest
 from fmpy.validation import validate_fmu
 
 import native_fmus
-from pathfollow.checks import check_fmu
+from pathfollow.validate import check_fmu
 from pathfollow.results import read_csv, read_csv_strings
 from pathfollow.scenarios import open_target
 from pathfollow.ssp.master import RunOptions, simulate

@@ -1,4 +1,4 @@
-"""FMUs in a process without Python: the minimal C host (issue 12).
+"""FMUs in a process without Python: the minimal C host.
 
 ``tests/data/c_host/host.c`` is compiled with the system's C compiler and
 runs the hand-written C test FMUs of ``tests/data/fmus`` (``native_fmus``) in

@@ -1,4 +1,4 @@
-"""The component test kit (issue 15): reference cases per FMU and ``pathfollow check``.
+"""The component test kit: reference cases per FMU and ``pathfollow check``.
 
 Every FMU of the registry has cases in ``fmus/cases`` (the FMI Cross-Check
 layout), every built FMU passes them through fmpy, the cases are what
@@ -18,10 +18,10 @@ from fmpy.util import read_csv
 
 import native_fmus
 from pathfollow.cli import main
-from pathfollow.crosscheck import (CASES, FMUS_CASES, CheckInputError, ControllerCase, PlantCase,
+from pathfollow.check import (CASES, FMUS_CASES, CheckInputError, ControllerCase, PlantCase,
                                    check_fmu, read_case, read_cases, regenerate)
-from pathfollow.crosscheck.cases import uncovered_models
-from pathfollow.crosscheck.generate import plant_reference
+from pathfollow.check.cases import uncovered_models
+from pathfollow.check.generate import plant_reference
 from pathfollow.fmus.registry import model_names
 
 pytestmark = pytest.mark.integration
@@ -208,7 +208,7 @@ def test_check_refusals_are_one_line_and_exit_2(problem, tmp_path, fmu_dir, caps
 
 def test_a_singular_case_must_show_its_policy(fmu_dir, tmp_path):
     """Generation refuses a case whose run never reaches what it is for."""
-    from pathfollow.crosscheck.generate import GenerationError, controller_reference
+    from pathfollow.check.generate import GenerationError, controller_reference
     case = next(c for c in CASES if c.name == "saturation" and c.model == "UnicycleTFL")
     calm = ControllerCase(**{**case.__dict__, "overrides": {}})
     with pytest.raises(GenerationError):

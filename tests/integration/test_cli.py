@@ -30,7 +30,7 @@ def pathfollow(*args: str, cwd: Path, fmu_dir: Path,
                           env=env)
 
 
-def test_run_writes_the_contract_csv_and_plot(tmp_path, fmu_dir):
+def test_run_writes_the_csv_and_plot(tmp_path, fmu_dir):
     done = pathfollow("run", "unicycle_tfl_circle", "--stop-time", "2", "--output", "r.csv",
                       "--plot", "r.png", cwd=tmp_path, fmu_dir=fmu_dir)
     assert done.returncode == 0, done.stderr
@@ -83,7 +83,7 @@ BAD_INPUTS = {
     "hostile expression": (lambda d: ["run", "unicycle_tfl_circle", "--set",
                                       "controller.path_x=__import__('os').system('touch pwned')"],
                            r"path_x: .*column 1"),
-    # issue 11: refused in the preflight, in one line naming the parameter
+    # refused in the preflight, in one line naming the parameter
     "speed_ref not real": (lambda d: ["run", "car_dtfl_sine", "--set",
                                       "controller.speed_ref=sqrt(-1)"], r"speed_ref"),
     "over-complex speed_ref": (lambda d: ["run", "car_dtfl_sine", "--set", "controller.speed_ref="
@@ -98,7 +98,7 @@ BAD_INPUTS = {
                   r"COMPONENT\.VARIABLE=VALUE"),
     "unknown variable": (lambda d: ["run", "unicycle_tfl_circle", "--set", "plant.nope=1"],
                          r"'nope' is not a variable of component 'plant'"),
-    # Law parameters outside their domain (issue 11): these ran to exit 0 with
+    # Law parameters outside their domain: these once ran to exit 0 with
     # "u1 = -inf, omega = nan" in the log, or ended in a traceback.
     "extreme poles": (lambda d: ["run", "car_dtfl_sine", "--set",
                                  "controller.transversal_poles=-1e200, -1, -1"],

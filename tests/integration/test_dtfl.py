@@ -36,7 +36,7 @@ import numpy as np
 import pytest
 import sympy
 
-from pathfollow.closed_loop import continuous_loop
+from pathfollow.studies.closed_loop import continuous_loop
 from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
 from pathfollow.controllers.expressions import parse_expression
 from pathfollow.plants import CAR, UNICYCLE
@@ -104,7 +104,7 @@ def dtfl_closed_loop(plant: PlantModel, law_class, plant_params: dict, law_param
                      times: np.ndarray, breaks: tuple[float, ...] = ()) -> np.ndarray:
     """Integrate plant and DTFL as one continuous system with ``solve_ivp``.
 
-    :func:`pathfollow.closed_loop.continuous_loop` (DOP853, rtol 1e-10):
+    :func:`pathfollow.studies.closed_loop.continuous_loop` (DOP853, rtol 1e-10):
     the state is the plant state and the extension states ``zeta``, the
     law applied continuously (``v = v_nominal + zeta1`` and ``omega`` drive
     the plant, ``u1 = hold[0]`` the last extension state); ``breaks`` are
@@ -198,7 +198,7 @@ def test_eta2_error_after_a_reference_step_follows_the_tangential_poles(default_
 
 
 @pytest.mark.parametrize("name, bound", [
-    # the scenarios hold the average (issue 14); zoh's figures in parentheses
+    # the scenarios hold the average; zoh's figures in parentheses
     ("car_dtfl_sine_decay", 1e-4),      # (3.27), time varying: measured 1.8e-7 (1.13e-5)
     ("car_dtfl_sine_pathspeed", 2.5e-3),  # (3.28), of eta1: 1.7e-4, O(h^2) (2.0e-3, O(h))
     ("car_dtfl_poly", 1e-6),            # constant 0.5 from t = 0: 4.2e-10 (7.3e-10)

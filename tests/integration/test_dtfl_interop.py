@@ -51,7 +51,7 @@ import pytest
 
 from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
 from pathfollow.fmus.registry import laws
-from pathfollow.closed_loop import sampled_loop
+from pathfollow.studies.closed_loop import sampled_loop
 from pathfollow.results import path_distance
 from support import UNIT_CIRCLE, ecos_class
 from interop import fmpy_parameter_set
@@ -117,7 +117,7 @@ def engine_loop(s: Scenario, *, refresh: bool, accumulate: bool, zero_start: boo
                 string_defaults: bool = False) -> Loop:
     """Reproduce an engine's Jacobi loop in-process, without FMUs.
 
-    :func:`pathfollow.closed_loop.sampled_loop` in ``jacobi`` order: the
+    :func:`pathfollow.studies.closed_loop.sampled_loop` in ``jacobi`` order: the
     plant holds over ``[t_k, t_k+1]`` the controller outputs of the end of
     the previous step; the controller's ``doStep`` advances ``zeta`` with
     the rate of that same evaluation, then evaluates at the new time with

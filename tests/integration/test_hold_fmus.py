@@ -1,4 +1,4 @@
-"""The sampling-aware hold through the FMUs (issue 14), Python and native.
+"""The sampling-aware hold through the FMUs, Python and native.
 
 The scenarios on curved paths hold ``average`` (the mean of the law over
 each step along its own prediction, ``controllers/path_law.py``); circles,
@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pathfollow.closed_loop import continuous_loop
+from pathfollow.studies.closed_loop import continuous_loop
 from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
 from pathfollow.export import export_system
 from pathfollow.plants import CAR, UNICYCLE

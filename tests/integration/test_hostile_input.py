@@ -1,4 +1,4 @@
-"""Issue 11's catalogue: what a hostile user tried, and the one line each now gets.
+"""A catalogue of hostile input: what a hostile user tried, and the one line each now gets.
 
 Every case runs the command as a subprocess, as a user would (a traceback
 would show), with its own TMPDIR, and checks the structured outcome: the

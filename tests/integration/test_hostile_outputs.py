@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pytest
 
-from pathfollow.crosscheck import FMUS_CASES
+from pathfollow.check import FMUS_CASES
 from pathfollow.results import read_csv
 from support import one_line, place  # noqa: F401 - place is a fixture
 

@@ -1,4 +1,4 @@
-"""``pathfollow implicitize``: the contract's JSON, the table, plots and bad input.
+"""``pathfollow implicitize``: its JSON, the table, plots and bad input.
 
 Run in-process through ``ssp.cli.main`` (no FMUs involved).
 """
@@ -22,7 +22,7 @@ TABLE_5_1 = ["implicitize", "--x", "sin(l)", "--y", "l", "--interval", "0", "4*p
              "--pieces", "2", "--tol", "0.25"]
 
 
-def test_json_is_the_contract_form_with_table_5_1(capsys):
+def test_json_is_the_documented_form_with_table_5_1(capsys):
     assert main(TABLE_5_1 + ["--json"]) == 0
     out = capsys.readouterr().out
     document = json.loads(out)  # one JSON object and nothing else

@@ -52,7 +52,7 @@ import numpy as np
 import pytest
 
 from pathfollow.fmus.registry import laws
-from pathfollow.closed_loop import sampled_loop
+from pathfollow.studies.closed_loop import sampled_loop
 from pathfollow.results import path_distance
 from support import UNIT_CIRCLE, ecos_class, run_ecos
 from interop import fmpy_parameter_set
@@ -235,7 +235,7 @@ def test_libcosim_controller_rows_are_the_commands_held(scenarios, name):
 def fmpy_scheme_in_process(s: PackedScenario) -> np.ndarray:
     """Reproduce ``simulate_ssp``'s loop in-process, without FMUs.
 
-    :func:`pathfollow.closed_loop.sampled_loop` in ``jacobi`` order without
+    :func:`pathfollow.studies.closed_loop.sampled_loop` in ``jacobi`` order without
     the initial exchange: connectors start at 0.0, so the plant's first step
     holds v = omega = 0 and the controller's first evaluation sees the plant
     state (0, 0, 0, ...); afterwards every step copies the outputs of the

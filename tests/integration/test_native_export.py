@@ -1,4 +1,4 @@
-"""The native FMUs (issue 12): every scenario exports, validates and runs as the Python one.
+"""The native FMUs: every scenario exports, validates and runs as the Python one.
 
 ``pathfollow export`` writes each component as C generated from the law's
 SymPy derivation, built with the system compiler. Here, for every scenario:
@@ -24,7 +24,7 @@ from fmpy.validation import validate_fmu
 import c_host
 import native_fmus
 from pathfollow.cli import main
-from pathfollow.crosscheck import CASES, FMUS_CASES, ControllerCase, check_fmu, read_case
+from pathfollow.check import CASES, FMUS_CASES, ControllerCase, check_fmu, read_case
 from pathfollow.export import export_system
 from pathfollow.fmus.native.export import export_fmu
 from pathfollow.scenarios import controller_path, open_target, scenario_names
@@ -256,7 +256,7 @@ def _unpack_fmus(ssp: Path, folder: Path) -> list[Path]:
 
 
 def test_native_fmus_pass_the_reference_cases(exported, tmp_path):
-    """Issue 15: each case passes on a native FMU (the scenarios' exports, else one
+    """Each reference case passes on a native FMU (the scenarios' exports, else one
     exported with the case's own start values); none fails where it applies."""
     passed: set[str] = set()
     scenarios = sorted({c.scenario for c in CASES if isinstance(c, ControllerCase)})

@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from pathfollow import robustness as rb
+from pathfollow.studies import robustness as rb
 
 pytestmark = pytest.mark.integration
 

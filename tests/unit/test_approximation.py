@@ -14,8 +14,8 @@ import pytest
 from numpy.polynomial import polynomial as P
 
 from pathfollow.controllers.approximation import (METHODS, Approximation, Piece, approximate,
-                                       approximate_curve, curve_from_expressions,
-                                       plot_approximation)
+                                                  approximate_curve, curve_from_expressions)
+from pathfollow.plots import plot_approximation
 from pathfollow.controllers.errors import ExpressionError, ParameterError
 
 PI = math.pi
@@ -192,7 +192,7 @@ def test_power_coefficients_reproduce_evaluate_at_moderate_degree(method):
     assert np.max(np.abs(power - values)) < 1e-12 * np.max(np.abs(values))
 
 
-def test_to_json_is_the_contract_form():
+def test_to_json_is_the_documented_form():
     approx = approximate("sin(l)", "l", 0, 4 * PI, pieces=2, tol=0.25)
     document = json.loads(json.dumps(approx.to_json()))
     assert document["method"] == "bernstein" and document["tol"] == 0.25

@@ -2,6 +2,8 @@
 
 Read from the sources with ``ast`` (nothing is imported), so a new module
 that breaks a layer or closes a cycle fails here, not in a user's process.
+Imports under ``if TYPE_CHECKING:`` are annotations, never executed, and
+are not edges (as import-linter's ``exclude_type_checking_imports``).
 """
 from __future__ import annotations
 
@@ -14,13 +16,17 @@ ROOT = Path(__file__).resolve().parents[2]
 FOLDERS = {"pathfollow": "pathfollow", "plants": "pathfollow.plants",
            "controllers": "pathfollow.controllers", "fmus": "pathfollow.fmus",
            "ssp": "pathfollow.ssp"}
+_LIBRARY = {"pathfollow.plants", "pathfollow.controllers", "pathfollow.fmus", "pathfollow.ssp"}
 ALLOWED = {  # layer -> the layers it may import
     "pathfollow.plants": set(),
     "pathfollow.controllers": {"pathfollow.plants"},
     "pathfollow.fmus": {"pathfollow.plants", "pathfollow.controllers"},
     "pathfollow.ssp": set(),
-    "pathfollow": {"pathfollow.plants", "pathfollow.controllers", "pathfollow.fmus",
-                   "pathfollow.ssp"},
+    "pathfollow": _LIBRARY,  # the application's modules: scenarios, runs, results, exports
+    "pathfollow.sweep": {"pathfollow", *_LIBRARY},
+    "pathfollow.check": {"pathfollow", *_LIBRARY},
+    "pathfollow.studies": {"pathfollow", *_LIBRARY},  # research: no command imports it
+    "pathfollow.cli": {"pathfollow", "pathfollow.sweep", "pathfollow.check", *_LIBRARY},
 }
 
 
@@ -29,7 +35,7 @@ def _modules() -> dict[str, Path]:
     for folder, package in FOLDERS.items():
         for path in (ROOT / folder).rglob("*.py"):
             rel = path.relative_to(ROOT / folder)
-            if rel.parts[0] == "build" or (folder == "pathfollow" and len(rel.parts) > 1):
+            if rel.parts[0] == "build":
                 continue
             name = ".".join((package, *rel.with_suffix("").parts))
             modules[name.removesuffix(".__init__")] = path
@@ -39,11 +45,30 @@ def _modules() -> dict[str, Path]:
 MODULES = _modules()
 
 
+def _type_checking(node: ast.AST) -> bool:
+    """``if TYPE_CHECKING:`` or ``if typing.TYPE_CHECKING:``."""
+    test = node.test if isinstance(node, ast.If) else None
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or \
+        (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def _runtime_nodes(tree: ast.AST):
+    """Every node of ``tree`` except the bodies of ``if TYPE_CHECKING:`` (their ``else`` runs)."""
+    pending = [tree]
+    while pending:
+        node = pending.pop()
+        yield node
+        if _type_checking(node):
+            pending.extend(node.orelse)
+        else:
+            pending.extend(ast.iter_child_nodes(node))
+
+
 def _imports(name: str, path: Path) -> set[str]:
     """Our modules that ``name`` imports (resolved to the longest known module)."""
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in _runtime_nodes(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             targets = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -110,6 +135,18 @@ def test_the_graph_is_read():
     assert "pathfollow.controllers.path_law" in GRAPH["pathfollow.controllers.tfl"]
     assert "pathfollow.plants.model" in GRAPH["pathfollow.controllers.path_law"]
     assert "pathfollow.ssp.reader" in GRAPH["pathfollow.ssp.packing"]
+    assert "pathfollow.sweep" in GRAPH["pathfollow.cli"]
+    assert "pathfollow.plots" in GRAPH["pathfollow.compare"]
+    assert "pathfollow.compare" not in GRAPH["pathfollow.plots"]  # an annotation only
+
+
+def test_every_package_of_the_application_is_a_layer():
+    """A new package under ``pathfollow/`` gets its place in ``ALLOWED`` on purpose
+    (otherwise it would inherit the application's rules unseen)."""
+    packages = {name for name, path in MODULES.items()
+                if path.name == "__init__.py" and path.parent.parent == ROOT / "pathfollow"}
+    assert packages == {"pathfollow.sweep", "pathfollow.check", "pathfollow.studies"}
+    assert packages <= set(ALLOWED)
 
 
 def test_every_package_is_installed():

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from pathfollow.closed_loop import sampled_loop
+from pathfollow.studies.closed_loop import sampled_loop
 from pathfollow.controllers.errors import ExpressionError, ParameterError
 from pathfollow.controllers.pursuit import CarPurePursuit, CarStanley
 from pathfollow.controllers.sliding_mode import UnicycleSlidingMode

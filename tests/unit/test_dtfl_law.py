@@ -15,7 +15,7 @@ What is checked, and how:
 * the thesis's hand-derived forms on the path (2.16, 2.17, 2.20, 3.10, 3.11,
   3.21-3.25) against the law's symbolic model (``law.symbols``), each
   thesis typo pinned by a test that shows the printed form failing and the
-  corrected one agreeing (``docs/errata.md``, "Dynamic TFL (issue 3)");
+  corrected one agreeing (``docs/errata.md``, "Dynamic TFL");
 * the thesis's own derivation (3.21)-(3.25), independently of the code, by
   differentiating its formulas numerically in its own model;
 * gains, singularity policy, warnings and speed references.
@@ -30,7 +30,7 @@ import pytest
 import scipy.integrate
 import sympy
 
-from pathfollow.closed_loop import sampled_loop
+from pathfollow.studies.closed_loop import sampled_loop
 from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
 from pathfollow.controllers.errors import ExpressionError, ParameterError
 from pathfollow.controllers.lie import lie_derivative

@@ -1,4 +1,4 @@
-"""The expression budget (issue 11): hostile expressions refused early and clearly.
+"""The expression budget: hostile expressions refused early and clearly.
 
 The catalogue of hostile expressions is the benchmark's
 (``benchmarks/bench_expression_budget.py``, which prints how fast each is
@@ -8,7 +8,7 @@ work the limit bounds was not done (SymPy never built a tree the parse tree
 had already refused, differentiation never started on an expression refused
 before it, and stopped within one node of its budget). Legit expressions (the
 scenarios', chapter 5's) stay well inside the budget. Also the DTFL's and the
-tracking law's references that are not real (issue 11, item 7).
+tracking law's references that are not real.
 """
 from __future__ import annotations
 
@@ -219,7 +219,7 @@ def test_a_budget_is_shared_and_remembers():
     assert spent < budget.used < 4 * spent
 
 
-# -- issue 11, item 7: a speed_ref that is not real ------------------------------
+# -- a speed_ref that is not real ------------------------------
 
 @pytest.mark.parametrize("law", [UnicycleDTFL, CarDTFL, TrailerADTFL])
 @pytest.mark.parametrize("text", ["sqrt(-1)", "2 + sqrt(-1)*0.1", "sqrt(eta1 - 1)",

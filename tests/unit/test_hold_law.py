@@ -1,4 +1,4 @@
-"""The sampling-aware hold of the path-following laws (issue 14), in-process.
+"""The sampling-aware hold of the path-following laws, in-process.
 
 ``hold`` (controllers/path_law.py, *The hold*): ``zoh`` holds the law at the
 sample; ``midpoint`` and ``average`` the weighted mean of the law at the
@@ -18,7 +18,7 @@ import math
 import numpy as np
 import pytest
 
-from pathfollow.closed_loop import sampled_loop
+from pathfollow.studies.closed_loop import sampled_loop
 from pathfollow.controllers.atfl import TrailerATFL
 from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
 from pathfollow.controllers.errors import ParameterError

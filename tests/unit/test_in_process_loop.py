@@ -1,4 +1,4 @@
-"""The in-process closed loops of :mod:`pathfollow.closed_loop`.
+"""The in-process closed loops of :mod:`pathfollow.studies.closed_loop`.
 
 The sampled loop is checked against the adapters themselves: the plant and
 controller slave objects of the generated FMU scripts stepped by a minimal
@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from pathfollow.closed_loop import (continuous_loop, integrator_chain_rate, sampled_loop,
+from pathfollow.studies.closed_loop import (continuous_loop, integrator_chain_rate, sampled_loop,
                                     time_grid)
 from pathfollow.controllers.dtfl import CarDTFL, UnicycleDTFL
 from pathfollow.controllers.tfl import UnicycleTFL

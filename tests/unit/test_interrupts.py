@@ -1,4 +1,4 @@
-"""SIGINT/SIGTERM handling: raised outside a run, recorded during one (issue 11)."""
+"""SIGINT/SIGTERM handling: raised outside a run, recorded during one."""
 from __future__ import annotations
 
 import os

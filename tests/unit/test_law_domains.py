@@ -1,4 +1,4 @@
-"""Every law parameter is checked at build (item 6 of issue 11).
+"""Every law parameter is checked at build.
 
 A value outside a parameter's domain, or one whose derived quantities (the
 gains a pole placement or an LQR design gives) cannot be used, is refused

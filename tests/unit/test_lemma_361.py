@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import sympy
 
-from pathfollow import robustness as rb
+from pathfollow.studies import robustness as rb
 from pathfollow.controllers.tfl import CarTFL
 
 GAINS = (8.0, 12.0, 6.0)  # CarTFL's defaults: poles -2, -2, -2

@@ -429,7 +429,7 @@ def test_convert_value(text, type_name, value):
 @pytest.mark.parametrize("text, type_name", [
     ("inf", "Real"), ("-inf", "Real"), ("nan", "Real"), ("abc", "Real"), ("", "Real"),
     ("1.5", "Integer"), ("one", "Integer"), ("yes", "Boolean"), ("2", "Boolean"),
-    # float() and int() take these; a user means neither (issue 11)
+    # float() and int() take these; a user means neither
     ("1_0", "Real"), ("1_0", "Integer"), ("\u0661", "Real"), ("\u0661", "Integer"),
     ("\uff11.5", "Real"), ("0x10", "Integer"), ("1e400", "Real"),
 ])

@@ -1,4 +1,4 @@
-"""Writing outputs: renamed into place, never replacing a device, FIFO or link (issue 11)."""
+"""Writing outputs: renamed into place, never replacing a device, FIFO or link."""
 from __future__ import annotations
 
 import errno

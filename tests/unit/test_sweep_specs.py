@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from pathfollow import plots
 from pathfollow.sweep import output
 from pathfollow.sweep.specs import (MAX_RUNS, SpecError, format_value, grid_plan, make_plan,
                                     parse_spec, parse_vary, sample_plan)
@@ -268,9 +269,9 @@ def test_plots_of_one_and_two_numeric_parameters(tmp_path):
                                           "settling_time": 1.0 + i + j})
             for i in range(3) for j in range(3)]
     rows[4]["status"] = "failed"
-    files = output.write_plots(tmp_path, rows, ["plant.y0", "plant.theta0"],
+    files = plots.write_plots(tmp_path, rows, ["plant.y0", "plant.theta0"],
                                {"plant.y0": True, "plant.theta0": True})
     assert [f.name for f in files] == ["metrics_vs_plant_y0.png", "metrics_vs_plant_theta0.png",
                                        "map_plant_y0_plant_theta0_settling_time.png"]
     assert all(f.stat().st_size > 5_000 for f in files)
-    assert output.write_plots(tmp_path, rows, ["plant.y0"], {"plant.y0": False}) == []
+    assert plots.write_plots(tmp_path, rows, ["plant.y0"], {"plant.y0": False}) == []

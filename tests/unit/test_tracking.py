@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from pathfollow.closed_loop import sampled_loop
+from pathfollow.studies.closed_loop import sampled_loop
 from pathfollow.controllers.errors import ExpressionError, ParameterError, PathError
 from pathfollow.controllers.tracking import UnicycleTracking
 from pathfollow.plants import UNICYCLE

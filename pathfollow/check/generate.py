@@ -190,7 +190,7 @@ def _readme(case: PlantCase | ControllerCase) -> list[str]:
                      "controller are the inputs, the controller's outputs the reference.")
     lines += [f"Band: RelTol = {case.rel_tol:g} of each output's range either side, and at "
               f"least AbsTol = {case.abs_tol:g}.",
-              f"Made by: {COMMAND} (pathfollow/crosscheck/cases.py).",
+              f"Made by: {COMMAND} (pathfollow/check/cases.py).",
               "Check an FMU: pathfollow check MODEL.fmu [--cases DIR]."]
     return lines
 

@@ -9,7 +9,7 @@ it with fmpy's cross-check band.
 
 Python use::
 
-    from pathfollow.crosscheck import check_fmu
+    from pathfollow.check import check_fmu
     for outcome in check_fmu("fmus/build/CarDTFL.fmu"):
         print(outcome.line())
 """

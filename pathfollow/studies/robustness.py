@@ -84,12 +84,12 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import sympy
 
-from .controllers.errors import one_line
-from .controllers.expressions import parse_expression
-from .controllers.lie import lie_chain, lie_derivative
-from .controllers.paths import Path
-from .metrics import Metrics, closest_points, compute_metrics, path_speed, settled
-from .plants.car import columns as car_columns
+from ..controllers.errors import one_line
+from ..controllers.expressions import parse_expression
+from ..controllers.lie import lie_chain, lie_derivative
+from ..controllers.paths import Path
+from ..metrics import Metrics, closest_points, compute_metrics, path_speed, settled
+from ..plants.car import columns as car_columns
 
 __all__ = [
     "THESIS_DELTAS", "STUDY_DELTAS", "DEFAULT_THETA", "transversal_matrix", "LemmaConstants",
@@ -1179,9 +1179,9 @@ def run_deltas(scenario: str, deltas: Sequence[float], *, step_size: float = 0.0
     path : controllers.paths.Path
         The controller's path.
     """
-    from .scenarios import (component_parameters, controller_path, controller_speed_ref,
+    from ..scenarios import (component_parameters, controller_path, controller_speed_ref,
                             open_target)
-    from .ssp.master import RunOptions, simulate
+    from ..ssp.master import RunOptions, simulate
 
     extra = dict(overrides or {})
     opened = open_target(scenario) if build_dir is None else open_target(scenario, build_dir)

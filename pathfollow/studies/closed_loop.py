@@ -34,9 +34,9 @@ from typing import Callable, Literal, Mapping, Sequence
 
 import numpy as np
 
-from .controllers.law import ControlLaw, Evaluation
-from .plants.integrate import step_held
-from .plants.model import PlantModel
+from ..controllers.law import ControlLaw, Evaluation
+from ..plants.integrate import step_held
+from ..plants.model import PlantModel
 
 __all__ = ["LoopResult", "Order", "sampled_loop", "continuous_loop", "integrator_chain_rate",
            "time_grid"]
