@@ -249,8 +249,8 @@ SCENARIOS: tuple[Scenario, ...] = (
             "Tuned on a grid (lookahead 0.3, 0.5, 1 m x lookahead_gain 0, 0.1, 0.25 s; this "
             "reference and -2 m/s from plant.y0 = 1.3; h = 0.01 and 0.05): 0.3 m + 0.1 s |v| "
             "is the smallest tail error that stays stable in all four (0.3 m alone diverges at "
-            "2 m/s, h = 0.05). Steering servo gain 10 1/s. The 2 m/s comparison: README, "
-            "pathfollow compare."),
+            "2 m/s, h = 0.05). Steering servo gain 10 1/s. The 2 m/s comparison: "
+            "docs/comparison.md, pathfollow compare."),
         plant="Car",
         plant_parameters=dict(x0=0.0, y0=0.3, theta0=math.pi, phi0=0.0, wheelbase=1.0),
         controller="CarPurePursuit",

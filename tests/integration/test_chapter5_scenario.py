@@ -77,7 +77,7 @@ def test_converges_and_stays_on_the_oval(runs, method):
 
 
 def test_exact_forms_beat_the_approximations(runs):
-    """distance < the better approximants < TOL < Algorithm 2, as the README's table says
+    """distance < the better approximants < TOL < Algorithm 2, as the table of docs/implicit-forms.md says
     (Algorithm 2's tail: 0.020 or more in every draw, 20 TOL)."""
     tails = {m: distances(r, p)[r.column("time") >= 15.0].max() for m, (r, p) in runs.items()}
     better = (tails["chebyshev"], tails["bernstein-lsq"])
