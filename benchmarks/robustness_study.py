@@ -36,7 +36,6 @@ import numpy as np
 from pathfollow import robustness as rb
 from pathfollow.cli import end_process
 from pathfollow.controllers.gains import chain_gains
-from pathfollow.fmus.build import DEFAULT_BUILD_DIR
 from pathfollow.metrics import closest_points
 from pathfollow.scenarios import component_parameters, controller_path, open_target
 
@@ -96,7 +95,7 @@ class Analysis:
         return sup, on
 
 
-def analyse(case: Case, build_dir: FilePath, quick: bool) -> Analysis:
+def analyse(case: Case, build_dir: FilePath | None, quick: bool) -> Analysis:
     """Build the lemma's quantities for a case from the scenario's parameters."""
     with open_target(case.scenario, build_dir) as target:
         law = component_parameters(target, "controller")
@@ -187,7 +186,7 @@ def lemma_cell(c: rb.LemmaConstants, verdict: rb.LemmaVerdict, run: rb.DeltaRun)
 NOTE_KEYS = ("decoupling matrix nearly singular", "non-finite", "tubular", "Discard")
 
 
-def study(case: Case, deltas, build_dir: FilePath, quick: bool, theta: float, out: FilePath
+def study(case: Case, deltas, build_dir: FilePath | None, quick: bool, theta: float, out: FilePath
           ) -> tuple[str, list[rb.DeltaRun]]:
     started = time.perf_counter()
     analysis = analyse(case, build_dir, quick)
@@ -357,7 +356,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smoke run: fewer, shorter runs")
     parser.add_argument("--out", type=FilePath, default=FilePath("results") / "robustness")
-    parser.add_argument("--build-dir", type=FilePath, default=DEFAULT_BUILD_DIR)
+    parser.add_argument("--build-dir", type=FilePath, default=None)
     parser.add_argument("--theta", type=float, default=rb.DEFAULT_THETA)
     args = parser.parse_args()
     if not 0.0 < args.theta < 1.0:

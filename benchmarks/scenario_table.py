@@ -23,7 +23,6 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from pathfollow.fmus.build import DEFAULT_BUILD_DIR
 from pathfollow.metrics import first_time_below, path_error, peak, settled
 from pathfollow.ssp.master import RunOptions, simulate
 from pathfollow.scenarios import (component_parameters, controller_path, open_target,
@@ -32,7 +31,7 @@ from pathfollow.cli import end_process
 
 
 def figures(name: str, h: float, stop_time: float | None = None,
-            build_dir: FilePath = DEFAULT_BUILD_DIR) -> dict[str, float]:
+            build_dir: FilePath | None = None) -> dict[str, float]:
     """Run one scenario in both modes; return its figures."""
     out: dict[str, float] = {}
     for mode in ("gauss-seidel", "jacobi"):
@@ -71,7 +70,7 @@ def main() -> None:
     parser.add_argument("--step-size", type=float, default=0.01)
     parser.add_argument("--stop-time", type=float, default=None,
                         help="stop every run here (default: each scenario's own)")
-    parser.add_argument("--build-dir", type=FilePath, default=DEFAULT_BUILD_DIR,
+    parser.add_argument("--build-dir", type=FilePath, default=None,
                         help="where the FMUs are built on demand")
     args = parser.parse_args()
     print(f"step size {args.step_size}; distances in m, speed errors in m/s, margins in [0, 1]")

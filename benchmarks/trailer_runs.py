@@ -19,7 +19,6 @@ from pathlib import Path as FilePath
 import numpy as np
 
 from pathfollow.cli import end_process
-from pathfollow.fmus.build import DEFAULT_BUILD_DIR
 from pathfollow.results import path_distance
 from pathfollow.scenarios import controller_path, open_target
 from pathfollow.ssp.master import RunOptions, simulate
@@ -58,7 +57,7 @@ RUNS = [  # label, scenario, overrides, transient [s], speed reference
 
 
 def row(label: str, scenario: str, overrides: dict, transient: float, reference,
-        build_dir: FilePath, stop_time: float | None) -> str:
+        build_dir: FilePath | None, stop_time: float | None) -> str:
     with open_target(scenario, build_dir) as target:
         result = simulate(target.system, target.fmus,
                           RunOptions(overrides=overrides, stop_time=stop_time))
@@ -82,7 +81,7 @@ def row(label: str, scenario: str, overrides: dict, transient: float, reference,
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--build-dir", type=FilePath, default=DEFAULT_BUILD_DIR)
+    parser.add_argument("--build-dir", type=FilePath, default=None)
     parser.add_argument("--quick", action="store_true",
                         help="two runs of 2 s (a smoke test)")
     args = parser.parse_args(argv)

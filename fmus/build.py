@@ -6,7 +6,8 @@ sources' version (:func:`runtime_package`), so it runs in any FMI host
 whose Python has numpy, scipy and sympy, beside other versions of itself
 and beside the host's own packages. A fingerprint of those sources is
 stored in every FMU; :func:`ensure_built` rebuilds an FMU only when its
-fingerprint differs (the FMU is stale) or it is missing.
+fingerprint differs (the FMU is stale) or it is missing. :func:`build_dir`
+says where the FMUs are built.
 """
 from __future__ import annotations
 
@@ -26,16 +27,16 @@ from pythonfmu.builder import FmuBuilder
 
 from .registry import entry, model_names
 
-__all__ = ["DEFAULT_BUILD_DIR", "BuildError", "build_fmu", "build_all", "ensure_built",
-           "fingerprint", "runtime_package", "fmu_script"]
+__all__ = ["CACHE_ENV", "BuildError", "BuildDirError", "build_dir", "build_fmu", "build_all",
+           "ensure_built", "fingerprint", "runtime_package", "fmu_script"]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 _ROOT = _PACKAGE_DIR.parent
 _SOURCES = ("plants", "controllers", "fmus")
 _FINGERPRINT_ENTRY = "resources/pathfollow_fingerprint.txt"
 
-DEFAULT_BUILD_DIR = _PACKAGE_DIR / "build"
-"""Where ``pathfollow build`` writes the FMUs."""
+CACHE_ENV = "PATHFOLLOW_CACHE"
+"""The environment variable naming the cache folder that replaces the user's."""
 
 _SCRIPT = '''"""{model} as an FMI 2.0 co-simulation FMU (written by pathfollow.fmus.build)."""
 from {package}.fmus.adapter import {adapter}
@@ -57,6 +58,10 @@ class BuildError(RuntimeError):
     """An FMU could not be built."""
 
 
+class BuildDirError(OSError):
+    """The build folder cannot be created or written: bad input, not a failed build."""
+
+
 def _source_files() -> list[Path]:
     files = []
     for package in _SOURCES:
@@ -73,6 +78,73 @@ def fingerprint() -> str:
         digest.update(str(path.relative_to(_ROOT)).encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()
+
+
+def _checkout_build_dir() -> Path | None:
+    """``fmus/build`` if this is a writable source checkout, else None.
+
+    A checkout has the project's ``pyproject.toml`` beside the package
+    folders; an installed package has not, and is often read-only.
+    """
+    if not (_ROOT / "pyproject.toml").is_file():
+        return None
+    folder = _PACKAGE_DIR / "build"
+    where = folder if folder.is_dir() else _PACKAGE_DIR
+    return folder if os.access(where, os.W_OK | os.X_OK) else None
+
+
+def build_dir(explicit: Path | str | None = None) -> Path:
+    """Return the folder the FMUs are built into and taken from.
+
+    The first that applies: ``explicit`` (the command line's
+    ``--build-dir``); ``fmus/<key>`` under the folder named by the
+    environment variable ``PATHFOLLOW_CACHE``; ``fmus/build`` in a writable
+    source checkout (an editable install); ``fmus/<key>`` under the user's
+    cache folder (``platformdirs.user_cache_dir("pathfollow")``, e.g.
+    ``~/.cache/pathfollow``). ``<key>`` is the start of :func:`fingerprint`,
+    so two versions installed side by side never share FMUs.
+
+    Parameters
+    ----------
+    explicit : path, optional
+        A folder chosen by the caller.
+
+    Returns
+    -------
+    Path
+        The folder; it is created only when an FMU is written into it.
+    """
+    if explicit is not None:
+        return Path(explicit)
+    cache = os.environ.get(CACHE_ENV)
+    if not cache:
+        checkout = _checkout_build_dir()
+        if checkout is not None:
+            return checkout
+        import platformdirs  # only here: an editable install never needs it
+        cache = platformdirs.user_cache_dir("pathfollow")
+    return Path(cache).expanduser() / "fmus" / fingerprint()[:16]
+
+
+def _writable(folder: Path, model: str) -> str:
+    """Create ``folder`` and a partial file in it for ``model``; return the file's name.
+
+    Done before the build, so that a folder the user cannot write is
+    refused at once, in one line naming it.
+    """
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, partial = tempfile.mkstemp(prefix=f".{model}.", suffix=".partial", dir=folder)
+    except OSError as error:
+        reason = error.strerror or str(error)
+        if error.filename is not None and folder not in Path(error.filename).parents \
+                and Path(error.filename) != folder:  # a parent folder could not be made
+            reason += f" ({error.filename})"
+        raise BuildDirError(f"cannot write the FMU build folder {folder}: {reason}; choose "
+                            f"another with --build-dir DIR or the environment variable "
+                            f"{CACHE_ENV}") from None
+    os.close(fd)
+    return partial
 
 
 def runtime_package(stamp: str) -> str:
@@ -132,61 +204,69 @@ def _forget(package: str, script: str) -> None:
         del sys.modules[name]
 
 
-def build_fmu(model: str, out_dir: Path | str = DEFAULT_BUILD_DIR) -> Path:
+def build_fmu(model: str, out_dir: Path | str | None = None) -> Path:
     """Build one FMU.
 
     Parameters
     ----------
     model : str
         Model name (:data:`pathfollow.fmus.registry.FMUS`).
-    out_dir : path
-        Destination folder (created if missing).
+    out_dir : path, optional
+        Destination folder (created if missing); :func:`build_dir` by default.
 
     Returns
     -------
     Path
         The written ``<model>.fmu``.
+
+    Raises
+    ------
+    BuildDirError
+        If ``out_dir`` cannot be created or written.
+    BuildError
+        If pythonfmu fails.
     """
     if model not in model_names():
         raise BuildError(f"unknown FMU model '{model}' (known: {', '.join(model_names())})")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = build_dir(out_dir)
     target = out_dir / f"{model}.fmu"
     stamp = fingerprint()
-    with tempfile.TemporaryDirectory(prefix="pathfollow-build-") as tmp:
-        tmp = Path(tmp)
-        package = runtime_package(stamp)
-        staged = _stage(tmp / "stage", package)
-        # The script's module name is unique per version too: pythonfmu
-        # imports it by name, and a cached module of another version would win.
-        script = tmp / "stage" / f"pathfollow_{model.lower()}_{stamp[:12]}.py"
-        script.write_text(fmu_script(model, package))
-        built = tmp / "out"
-        built.mkdir()
-        # pythonfmu logs and prints while building; keep the user's console clean.
-        with contextlib.redirect_stdout(io.StringIO()):
-            try:
-                path = FmuBuilder.build_FMU(script, dest=built, project_files=[staged],
-                                            needsExecutionTool="false")
-            except Exception as error:  # pythonfmu raises bare Exceptions
-                raise BuildError(f"{model}: pythonfmu build failed: {error}") from error
-            finally:
-                _forget(package, script.stem)
-        with zipfile.ZipFile(path, "a") as archive:
-            archive.writestr(_FINGERPRINT_ENTRY, stamp)
-        fd, partial = tempfile.mkstemp(prefix=f".{model}.", suffix=".partial", dir=out_dir)
-        os.close(fd)
-        try:
+    partial = _writable(out_dir, model)
+    try:
+        with tempfile.TemporaryDirectory(prefix="pathfollow-build-") as tmp:
+            tmp = Path(tmp)
+            package = runtime_package(stamp)
+            staged = _stage(tmp / "stage", package)
+            # The script's module name is unique per version too: pythonfmu
+            # imports it by name, and a cached module of another version would win.
+            script = tmp / "stage" / f"pathfollow_{model.lower()}_{stamp[:12]}.py"
+            script.write_text(fmu_script(model, package))
+            built = tmp / "out"
+            built.mkdir()
+            # pythonfmu logs and prints while building; keep the user's console clean.
+            with contextlib.redirect_stdout(io.StringIO()):
+                try:
+                    path = FmuBuilder.build_FMU(script, dest=built, project_files=[staged],
+                                                needsExecutionTool="false")
+                except Exception as error:  # pythonfmu raises bare Exceptions
+                    raise BuildError(f"{model}: pythonfmu build failed: {error}") from error
+                finally:
+                    _forget(package, script.stem)
+            with zipfile.ZipFile(path, "a") as archive:
+                archive.writestr(_FINGERPRINT_ENTRY, stamp)
             shutil.copy2(path, partial)
-            os.replace(partial, target)  # atomic: a failed build never leaves half an FMU
-        except BaseException:
-            Path(partial).unlink(missing_ok=True)
-            raise
+        # Atomic: a failed build never leaves half an FMU, and builders in
+        # other processes each replace it whole with the same content.
+        os.replace(partial, target)
+    except BaseException:
+        Path(partial).unlink(missing_ok=True)
+        raise
     return target
 
 
-def build_all(out_dir: Path | str = DEFAULT_BUILD_DIR) -> list[Path]:
-    """Build every FMU of the registry into ``out_dir``."""
+def build_all(out_dir: Path | str | None = None) -> list[Path]:
+    """Build every FMU of the registry into ``out_dir`` (:func:`build_dir` by default)."""
+    out_dir = build_dir(out_dir)
     return [build_fmu(model, out_dir) for model in model_names()]
 
 
@@ -199,15 +279,15 @@ def _is_current(path: Path, stamp: str) -> bool:
 
 
 def ensure_built(models: list[str] | None = None,
-                 out_dir: Path | str = DEFAULT_BUILD_DIR) -> dict[str, Path]:
+                 out_dir: Path | str | None = None) -> dict[str, Path]:
     """Return the FMUs, building those missing or stale.
 
     Parameters
     ----------
     models : list of str, optional
         Model names; every FMU of the registry by default.
-    out_dir : path
-        Build folder.
+    out_dir : path, optional
+        Build folder; :func:`build_dir` by default.
 
     Returns
     -------
@@ -215,9 +295,10 @@ def ensure_built(models: list[str] | None = None,
         Model name -> FMU path.
     """
     stamp = fingerprint()
+    out_dir = build_dir(out_dir)
     result = {}
     for model in models or model_names():
-        path = Path(out_dir) / f"{model}.fmu"
+        path = out_dir / f"{model}.fmu"
         if not _is_current(path, stamp):
             logging.getLogger(__name__).info("building %s", path)
             build_fmu(model, out_dir)

@@ -18,7 +18,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from .controllers.errors import one_line
-from .fmus.build import BuildError, ensure_built
+from .fmus.build import BuildDirError, BuildError, ensure_built
 
 from .ssp.archive import extracted
 from .ssp.errors import ArchiveError, SystemDescriptionError
@@ -66,7 +66,7 @@ def check_fmu(path: Path, notes: list[str] | None = None) -> list[str]:
     return problems
 
 
-def check_system(path: Path, build_dir: Path) -> list[str]:
+def check_system(path: Path, build_dir: Path | None = None) -> list[str]:
     """Return the problems of one ``.ssd`` or ``.ssp``."""
     try:
         with open_target(str(path), build_dir) as target:
@@ -74,13 +74,15 @@ def check_system(path: Path, build_dir: Path) -> list[str]:
             # run accept and refuse the same files.
             interfaces = read_interfaces(target.system, target.fmus)
             return validate_system(target.system, interfaces, for_master=True)
+    except BuildDirError:
+        raise  # the build folder is the user's setting, not this file's problem: exit 2
     except (SystemDescriptionError, ArchiveError, BuildError) as error:
         return [str(error)]
     except Exception as error:  # noqa: BLE001 - a broken FMU inside: report, go on
         return [f"{path.name}: {one_line(str(error)) or type(error).__name__}"]
 
 
-def validate_paths(paths: Sequence[Path], build_dir: Path,
+def validate_paths(paths: Sequence[Path], build_dir: Path | None,
                    notes: list[str] | None = None) -> list[str]:
     """Validate the given files, or every scenario and FMU when none is given.
 

@@ -70,7 +70,7 @@ def _echo(record) -> None:
 
 def _cmd_build(args: argparse.Namespace) -> int:
     from .fmus.build import build_all
-    for path in build_all(args.out):
+    for path in build_all(args.build_dir):
         print(path)
     return 0
 
@@ -387,7 +387,11 @@ def _cmd_implicitize(args: argparse.Namespace) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from .fmus.build import DEFAULT_BUILD_DIR
+    def build_dir_option(p: argparse.ArgumentParser, *aliases: str) -> None:
+        p.add_argument("--build-dir", *aliases, type=Path, default=None, metavar="DIR",
+                       help="where the FMUs are built and looked for (default: under "
+                            "$PATHFOLLOW_CACHE if set, else fmus/build/ in a source "
+                            "checkout, else the user's cache folder)")
 
     parser = _OneLineParser(
         prog="pathfollow",
@@ -397,8 +401,7 @@ def _parser() -> argparse.ArgumentParser:
                                 parser_class=_OneLineParser)
 
     build = sub.add_parser("build", help="build every FMU")
-    build.add_argument("--out", type=Path, default=DEFAULT_BUILD_DIR,
-                       help="destination folder (default fmus/build/)")
+    build_dir_option(build, "--out")
     build.set_defaults(func=_cmd_build)
 
     sub.add_parser("list", help="list the scenarios").set_defaults(func=_cmd_list)
@@ -420,8 +423,7 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--master", choices=("gauss-seidel", "jacobi"),
                        default="gauss-seidel", help="stepping order (default gauss-seidel)")
         path_options(p)
-        p.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
-                       help=argparse.SUPPRESS)
+        build_dir_option(p)
 
     run = sub.add_parser("run", help="run a scenario, .ssd or .ssp")
     run.add_argument("target", help="scenario name, .ssd file or .ssp archive")
@@ -493,8 +495,7 @@ def _parser() -> argparse.ArgumentParser:
     pack = sub.add_parser("pack", help="write an SSP 1.0 archive")
     pack.add_argument("target", help="scenario name or .ssd file")
     pack.add_argument("--output", type=Path, required=True, help="the .ssp to write")
-    pack.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
-                      help=argparse.SUPPRESS)
+    build_dir_option(pack)
     pack.set_defaults(func=_cmd_pack)
 
     export = sub.add_parser(
@@ -514,15 +515,13 @@ def _parser() -> argparse.ArgumentParser:
                              "DefaultExperiment (default 0.01 s)")
     export.add_argument("--output", type=Path, required=True,
                         help="the .ssp (or, with --container, the .fmu) to write")
-    export.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
-                        help=argparse.SUPPRESS)
+    build_dir_option(export)
     export.set_defaults(func=_cmd_export)
 
     validate = sub.add_parser("validate", help="check FMUs and SSD/SSP files")
     validate.add_argument("paths", nargs="*", type=Path,
                           help="files to check (default: every scenario and built FMU)")
-    validate.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
-                          help=argparse.SUPPRESS)
+    build_dir_option(validate)
     validate.set_defaults(func=_cmd_validate)
 
     check = sub.add_parser(
@@ -539,8 +538,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="write the cases anew from the references and our built FMUs")
     check.add_argument("--model", action="append", metavar="NAME",
                        help="with --regenerate: only this model's cases (repeatable)")
-    check.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD_DIR,
-                       help=argparse.SUPPRESS)
+    build_dir_option(check)
     check.set_defaults(func=_cmd_check)
 
     demo = sub.add_parser("demo", help=f"run the headline scenario ({DEMO_SCENARIO})")
@@ -585,7 +583,7 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status."""
     from .controllers.errors import ExpressionError, ParameterError, PathError
-    from .fmus.build import BuildError
+    from .fmus.build import BuildDirError, BuildError
     from .plants import PlantParameterError
     from .ssp.errors import ArchiveError, SimulationError, SystemDescriptionError
 
@@ -594,7 +592,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.func(args)
     except (UsageError, SystemDescriptionError, ArchiveError, ExpressionError, PathError,
-            ParameterError, PlantParameterError) as error:
+            ParameterError, PlantParameterError, BuildDirError) as error:
         print(f"pathfollow: {error}", file=sys.stderr)
         return 2
     except (SimulationError, BuildError) as error:

@@ -87,7 +87,6 @@ from fmpy import read_model_description
 from lxml import etree
 
 from . import __version__
-from .fmus.build import DEFAULT_BUILD_DIR
 from .scenarios import Target, component_parameters, open_target, preflight
 from .ssp.archive import plain_names, safe_extract, write_entry
 from .ssp.description import DefaultExperiment
@@ -386,7 +385,7 @@ def check_step_size(step_size: Any, experiment: DefaultExperiment | None = None,
 def export_container(target: str | os.PathLike[str], output: str | os.PathLike[str], *,
                      step_size: float = 0.01,
                      overrides: Mapping[tuple[str, str], Any] | None = None,
-                     build_dir: str | os.PathLike[str] = DEFAULT_BUILD_DIR,
+                     build_dir: str | os.PathLike[str] | None = None,
                      what: str = "step size") -> Any:
     """``pathfollow export --container``: the native FMUs of ``target`` as one FMU.
 
@@ -425,7 +424,7 @@ def export_container(target: str | os.PathLike[str], output: str | os.PathLike[s
 def build_container(target: str | os.PathLike[str], output: str | os.PathLike[str], *,
                     step_size: float = 0.01, parameter_set: str | None = None,
                     overrides: Mapping[tuple[str, str], Any] | None = None,
-                    build_dir: str | os.PathLike[str] = DEFAULT_BUILD_DIR) -> Path:
+                    build_dir: str | os.PathLike[str] | None = None) -> Path:
     """Write the system ``target`` as one FMI 2.0 co-simulation container FMU.
 
     Parameters
@@ -447,8 +446,9 @@ def build_container(target: str | os.PathLike[str], output: str | os.PathLike[st
     overrides : mapping, optional
         ``(component, variable) -> value`` as ``--set`` gives them: they become
         the start values of the container's parameters (and free inputs).
-    build_dir : path-like
-        Where our FMUs are built on demand for a scenario name or ``.ssd``.
+    build_dir : path-like, optional
+        Where our FMUs are built on demand for a scenario name or ``.ssd``
+        (:func:`pathfollow.fmus.build.build_dir` by default).
 
     Returns
     -------

@@ -25,7 +25,7 @@ from .controllers.law import ControlLaw
 from .controllers.path_setup import path_only
 from .controllers.paths import Path
 from .fmus import registry
-from .fmus.build import DEFAULT_BUILD_DIR, ensure_built
+from .fmus.build import ensure_built
 from .ssp.description import SystemDescription
 from .ssp.errors import SystemDescriptionError
 from .ssp.reader import open_system
@@ -101,7 +101,8 @@ def _check_readable(path: FilePath, component: str, source: str,
                                  f"{reason}", file=system.file)
 
 
-def _resolve_fmus(system: SystemDescription, build_dir: FilePath, archive: bool) -> Target:
+def _resolve_fmus(system: SystemDescription, build_dir: FilePath | str | None,
+                  archive: bool) -> Target:
     fmus: dict[str, FilePath] = {}
     resources: dict[str, FilePath] = {}
     for component in system.components:
@@ -125,15 +126,16 @@ def _resolve_fmus(system: SystemDescription, build_dir: FilePath, archive: bool)
 
 
 @contextlib.contextmanager
-def open_target(target: str, build_dir: FilePath | str = DEFAULT_BUILD_DIR) -> Iterator[Target]:
+def open_target(target: str, build_dir: FilePath | str | None = None) -> Iterator[Target]:
     """Open a scenario name, an ``.ssd`` file or an ``.ssp`` archive.
 
     Parameters
     ----------
     target : str
         Scenario name (stem of an ``.ssd`` in :data:`SCENARIO_DIR`) or file.
-    build_dir : path
-        Where our FMUs are built on demand.
+    build_dir : path, optional
+        Where our FMUs are built on demand
+        (:func:`pathfollow.fmus.build.build_dir` by default).
 
     Yields
     ------
@@ -148,7 +150,7 @@ def open_target(target: str, build_dir: FilePath | str = DEFAULT_BUILD_DIR) -> I
     elif not path.is_file():
         raise SystemDescriptionError("file not found", file=path)
     with open_system(path) as system:
-        yield _resolve_fmus(system, FilePath(build_dir), path.suffix.lower() == ".ssp")
+        yield _resolve_fmus(system, build_dir, path.suffix.lower() == ".ssp")
 
 
 def component_parameters(target: Target, component: str,

@@ -78,9 +78,9 @@ def fixed_at_export(name: str, type_name: str) -> bool:
 
 
 def _python_description(model: str, build_dir: Path | str | None = None) -> ET.Element:
-    from ..build import DEFAULT_BUILD_DIR, ensure_built
+    from ..build import ensure_built
 
-    fmu = ensure_built([model], DEFAULT_BUILD_DIR if build_dir is None else build_dir)[model]
+    fmu = ensure_built([model], build_dir)[model]
     with zipfile.ZipFile(fmu) as archive:
         return ET.fromstring(archive.read("modelDescription.xml"))
 

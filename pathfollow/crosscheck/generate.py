@@ -142,7 +142,7 @@ def _overrides(case: ControllerCase) -> dict[tuple[str, str], str]:
     return {tuple(name.split(".", 1)): value for name, value in case.overrides.items()}
 
 
-def controller_reference(case: ControllerCase, build_dir: Path
+def controller_reference(case: ControllerCase, build_dir: Path | None = None
                          ) -> tuple[np.ndarray, dict, dict, dict]:
     """Return time, inputs, reference outputs and start values of a controller case."""
     overrides = _overrides(case)
@@ -195,7 +195,7 @@ def _readme(case: PlantCase | ControllerCase) -> list[str]:
     return lines
 
 
-def _make(case: PlantCase | ControllerCase, stage: Path, build_dir: Path) -> Path:
+def _make(case: PlantCase | ControllerCase, stage: Path, build_dir: Path | None) -> Path:
     if isinstance(case, PlantCase):
         t, inputs, outputs = plant_reference(case)
         start = dict(case.start_values)
@@ -207,7 +207,7 @@ def _make(case: PlantCase | ControllerCase, stage: Path, build_dir: Path) -> Pat
 
 
 def regenerate(root: Path = FMUS_CASES, models: Sequence[str] | None = None,
-               build_dir: Path = Path("fmus/build"),
+               build_dir: Path | None = None,
                progress: Callable[[Generated], None] | None = None) -> list[Generated]:
     """Write every case of the given models (all when None) under ``root``.
 

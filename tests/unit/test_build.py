@@ -101,3 +101,59 @@ def test_fingerprint_follows_the_sources(tmp_path, monkeypatch, builds):
     assert build.fingerprint() not in (first, second, third)
     build.ensure_built(["Unicycle"], out)
     assert len(builds) == 2  # the source changed: rebuilt
+
+
+@pytest.fixture
+def layout(tmp_path, monkeypatch):
+    """The package's sources in ``tmp_path/site/pathfollow``, as a wheel installs them."""
+    root = tmp_path / "site" / "pathfollow"
+    for package in ("plants", "controllers", "fmus"):
+        (root / package).mkdir(parents=True)
+        (root / package / "__init__.py").write_text(f"# {package}\n")
+    monkeypatch.setattr(build, "_ROOT", root)
+    monkeypatch.setattr(build, "_PACKAGE_DIR", root / "fmus")
+    monkeypatch.delenv(build.CACHE_ENV, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))  # platformdirs' on Linux
+    return root
+
+
+def test_an_installed_package_builds_into_the_users_cache_by_version(tmp_path, layout):
+    folder = build.build_dir()
+    assert folder == tmp_path / "cache" / "pathfollow" / "fmus" / build.fingerprint()[:16]
+    (layout / "controllers" / "law.py").write_text("GAIN = 1\n")  # another version
+    other = build.build_dir()
+    assert other != folder and other.parent == folder.parent
+
+
+def test_a_source_checkout_builds_into_fmus_build(layout):
+    (layout / "pyproject.toml").write_text("[project]\nname = 'pathfollow-fmu'\n")
+    assert build.build_dir() == layout / "fmus" / "build"
+
+
+def test_the_environment_overrides_the_checkout_and_an_explicit_folder_everything(
+        tmp_path, layout, monkeypatch):
+    (layout / "pyproject.toml").write_text("[project]\nname = 'pathfollow-fmu'\n")
+    monkeypatch.setenv(build.CACHE_ENV, str(tmp_path / "shared"))
+    assert build.build_dir() == tmp_path / "shared" / "fmus" / build.fingerprint()[:16]
+    assert build.build_dir(tmp_path / "mine") == tmp_path / "mine"
+    assert build.build_dir(str(tmp_path / "mine")) == tmp_path / "mine"
+
+
+def test_ensure_built_builds_into_build_dir_by_default(tmp_path, layout, builds):
+    build.build_dir().mkdir(parents=True)  # the recorder does not make it
+    paths = build.ensure_built(["Unicycle"])
+    assert builds == [("Unicycle", build.build_dir())]
+    assert paths == {"Unicycle": build.build_dir() / "Unicycle.fmu"}
+
+
+def test_a_folder_that_cannot_be_made_is_refused_before_building(tmp_path, monkeypatch):
+    def no_build(*args, **kwargs):
+        raise AssertionError("pythonfmu was called")
+
+    monkeypatch.setattr(build.FmuBuilder, "build_FMU", no_build)
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    with pytest.raises(build.BuildDirError) as raised:
+        build.build_fmu("Unicycle", blocker / "fmus")
+    assert str(blocker / "fmus") in str(raised.value)
+    assert list(tmp_path.iterdir()) == [blocker]
