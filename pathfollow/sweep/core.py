@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import importlib
 import math
 import tempfile
 import time
@@ -22,10 +23,42 @@ from .output import (FORMAT, locked_folder, prepare_folder, read_rows, series_pa
 from .specs import MASTER, Dimension, Plan, SpecError, format_value, make_plan
 from .worker import METRIC_COLUMNS, Job, RunSettings, Task
 
-__all__ = ["SweepSettings", "SweepReport", "run_sweep", "prepare"]
+__all__ = ["SweepSettings", "SweepReport", "run_sweep", "prepare", "require_packages",
+           "INSTALL_EXTRA"]
 
 _BAD_INPUT = (SystemDescriptionError, ArchiveError, ExpressionError, PathError, ParameterError,
               PlantParameterError)
+
+INSTALL_EXTRA = 'pip install "pathfollow-fmu[sweep]"'
+"""How to install what a sweep needs beyond the other commands."""
+
+
+def require_packages(scheduler: str | None = None) -> None:
+    """Import the packages of the ``sweep`` extra this sweep uses, or refuse in one line.
+
+    The sweep's modules import them only where used, so that no other
+    command needs them; :func:`run_sweep` checks them first, before it
+    opens the target or writes anything.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        A cluster's address: the sweep then needs dask.distributed, not psutil.
+
+    Raises
+    ------
+    SpecError
+        Naming the missing package and :data:`INSTALL_EXTRA`.
+    """
+    needed = {"pyarrow.parquet": "pyarrow", "tqdm": "tqdm"}
+    needed.update({"psutil": "psutil"} if scheduler is None
+                  else {"distributed": "dask[distributed]"})
+    for module, package in needed.items():
+        try:
+            importlib.import_module(module)
+        except ImportError as error:
+            raise SpecError(f"sweep needs the package {package} ({one_line(str(error))}); "
+                            f"install the sweep extra: {INSTALL_EXTRA}") from None
 
 
 @dataclass(frozen=True)
@@ -355,12 +388,14 @@ def run_sweep(target: str, settings: SweepSettings, output_dir: FilePath | str, 
     ------
     SpecError
         Bad input, before anything runs or is written (the scheduler's
-        :class:`~pathfollow.sweep.engine.SchedulerError` included).
+        :class:`~pathfollow.sweep.engine.SchedulerError` included, and a
+        missing package of the ``sweep`` extra: :func:`require_packages`).
     """
     if scheduler is not None and workers is not None:
         raise SpecError("--workers and --scheduler: give one (the cluster has its own workers)")
     if workers is not None and (isinstance(workers, bool) or workers < 1):
         raise SpecError(f"--workers {workers}: needs at least 1")
+    require_packages(scheduler)
     folder = FilePath(output_dir)
     if scheduler is None:
         check_temporary_directory()  # before anything is written
