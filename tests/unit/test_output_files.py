@@ -1,14 +1,18 @@
-"""Writing outputs: renamed into place, never replacing a device, FIFO or link."""
+"""Writing outputs: renamed into place, never replacing a device, FIFO or link; figures too."""
 from __future__ import annotations
 
 import errno
+import json
 import os
 import stat
+import subprocess
+import sys
+import textwrap
 import threading
 
 import pytest
 
-from pathfollow.ssp.output_files import check_output, open_output
+from pathfollow.ssp.output_files import check_output, open_output, write_figure
 
 
 def test_a_new_file_appears_whole_with_the_usual_mode(tmp_path):
@@ -90,3 +94,68 @@ def test_a_directory_is_refused_up_front(tmp_path):
         check_output(tmp_path)
     assert caught.value.filename == str(tmp_path)
     assert check_output(tmp_path / "new.csv") == (tmp_path / "new.csv", None)
+
+
+# -- figures: rendered in memory, then renamed into place like any other output ----------
+def _figure():
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+    figure = Figure(figsize=(4, 3))
+    axes = figure.add_subplot()
+    axes.plot(range(100), [k * k % 37 for k in range(100)])
+    return figure
+
+
+def test_a_figure_appears_whole_and_alone_with_the_usual_mode(tmp_path):
+    path = tmp_path / "sub" / "f.png"
+    assert write_figure(_figure(), path, dpi=50) == path
+    assert list(path.parent.iterdir()) == [path]
+    assert path.read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
+
+
+def test_a_figure_matplotlib_cannot_render_leaves_nothing(tmp_path):
+    with pytest.raises(ValueError):
+        write_figure(_figure(), tmp_path / "f.nosuchformat", dpi=50)
+    assert list(tmp_path.iterdir()) == []
+
+
+# The child renders the figure first, then limits the size of any file it writes to
+# fewer bytes than the PNG has: the write itself fails, mid-file, with EFBIG (Python
+# ignores SIGXFSZ), as a full disk would fail it with ENOSPC.
+_LIMITED_WRITE = textwrap.dedent("""
+    import io, json, resource, sys
+    sys.path[:0] = [sys.argv[3]]
+    from test_output_files import _figure
+    from pathfollow.ssp.output_files import write_figure
+    figure = _figure()
+    size = io.BytesIO()
+    figure.savefig(size, format="png", dpi=50)
+    limit = size.tell() // 2
+    resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+    try:
+        write_figure(figure, sys.argv[1], dpi=50)
+    except OSError as error:
+        print(json.dumps({"errno": error.errno, "filename": error.filename, "limit": limit,
+                          "size": size.tell()}))
+""")
+
+
+@pytest.mark.parametrize("old", [None, b"the figure of the last run"])
+def test_a_figure_write_that_fails_leaves_no_partial_png_and_no_temporary(tmp_path, old):
+    path = tmp_path / "f.png"
+    if old is not None:
+        path.write_bytes(old)
+    done = subprocess.run([sys.executable, "-c", _LIMITED_WRITE, str(path), "-",
+                           str(os.path.dirname(__file__))],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    failure = json.loads(done.stdout)
+    assert 0 < failure["limit"] < failure["size"]
+    assert failure["errno"] == errno.EFBIG and failure["filename"] == str(path)
+    assert list(tmp_path.iterdir()) == ([] if old is None else [path])
+    if old is not None:
+        assert path.read_bytes() == old
