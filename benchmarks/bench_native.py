@@ -41,7 +41,7 @@ from pathfollow.ssp.master import RunOptions, Simulation, simulate
 
 
 BUILD_DIR: Path | None = None
-"""Where the Python FMUs are (``--build-dir``); None: the package's build folder."""
+"""Where the Python FMUs are (``--build-dir``); None: :func:`pathfollow.fmus.build.build_dir`."""
 
 
 def _open(target: str):
@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="smoke run: 2 s, one repeat")
     parser.add_argument("--build-dir", type=Path, default=None,
-                        help="where the Python FMUs are built (default: fmus/build)")
+                        help="where the Python FMUs are built (default: fmus.build.build_dir())")
     args = parser.parse_args(argv)
     if args.quick:
         args.stop_time, args.repeat = 2.0, 1

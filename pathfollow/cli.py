@@ -191,9 +191,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .sweep import SpecError, SweepSettings, parse_vary, run_sweep
+    from .sweep import SpecError, SweepSettings, parse_vary, require_packages, run_sweep
 
     try:
+        require_packages(args.scheduler)  # before --path reads a file or FMUs are built
         settings = SweepSettings(
             parse_vary(args.vary or []), samples=args.samples, sampling=args.sampling,
             seed=args.seed, overrides=_overrides(args, [args.target]), stop_time=args.stop_time,

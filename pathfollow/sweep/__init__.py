@@ -18,14 +18,14 @@ Python use::
 """
 from __future__ import annotations
 
-from .core import SweepReport, SweepSettings, prepare, run_sweep
+from .core import SweepReport, SweepSettings, prepare, require_packages, run_sweep
 from .engine import SchedulerError, default_workers
 from .output import SweepFolderError, read_table, table_columns
 from .specs import (Dimension, Plan, SpecError, grid_plan, make_plan, parse_spec, parse_vary,
                     sample_plan)
 from .worker import METRIC_COLUMNS, STATUSES, measure
 
-__all__ = ["SweepSettings", "SweepReport", "run_sweep", "prepare", "SpecError",
+__all__ = ["SweepSettings", "SweepReport", "run_sweep", "prepare", "require_packages", "SpecError",
            "SweepFolderError", "SchedulerError", "Dimension", "Plan", "parse_vary",
            "parse_spec", "grid_plan", "sample_plan", "make_plan", "read_table",
            "table_columns", "METRIC_COLUMNS",
