@@ -46,12 +46,12 @@ def _sources(destination: Path) -> Path:
     this copy, not into the checkout.
     """
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())
-    folders = {"pathfollow", *project["tool"]["setuptools"]["package-dir"].values()}
+    linked = {link.resolve().name for link in (ROOT / "pathfollow").iterdir() if link.is_symlink()}
     destination.mkdir()
     for name in ("pyproject.toml", project["project"]["readme"]):
         shutil.copy2(ROOT / name, destination / name)
-    for folder in sorted(folders):
-        shutil.copytree(ROOT / folder, destination / folder,
+    for folder in sorted({"pathfollow", *linked}):  # the links stay links, as in a clone
+        shutil.copytree(ROOT / folder, destination / folder, symlinks=True,
                         ignore=shutil.ignore_patterns("__pycache__", "build", "*.fmu"))
     return destination
 
