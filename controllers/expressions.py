@@ -85,6 +85,7 @@ __all__ = [
     "FUNCTIONS",
     "CONSTANTS",
     "DerivativeBudget",
+    "Derivatives",
     "expression_size",
     "parse_expression",
     "differentiate",
@@ -897,6 +898,101 @@ class _Differentiator:
         return result
 
 
+class Derivatives:
+    """SymPy's ``diff``, each distinct subexpression differentiated once.
+
+    For expressions built by the program (the laws' chains), not by the
+    user: no budget. ``sympy.diff`` differentiates a subexpression again
+    wherever it occurs and walks every partial result once more (to put its
+    ``Derivative`` objects in canonical order), so the Lie derivatives of a
+    chain, whose trees repeat the same subexpressions thousands of times,
+    cost time in the size of the tree. Here the nodes SymPy differentiates
+    by a rule of its own (``Add``, ``Mul``, ``Pow``, and functions by the
+    chain rule: ``sin``, the opaque ``s`` and ``sigma``) are built by that
+    rule with the same operations, bottom-up over the distinct nodes, and
+    remembered per symbol for every later call; every other node (a
+    ``Derivative``, ``Abs``, ``Piecewise``, ...) is SymPy's ``diff`` of that
+    node. The result is ``sympy.diff(expr, symbol)`` itself (equal as an
+    expression) without its ``DiracDelta`` terms (see :func:`differentiate`),
+    for an ``expr`` that has none: the derivatives of ``Heaviside``, ``sign``
+    and ``DiracDelta`` are 0 at once.
+    """
+
+    def __init__(self) -> None:
+        self._memo: dict[sympy.Symbol, dict[sympy.Basic, sympy.Expr]] = {}
+
+    def __call__(self, expr: sympy.Basic, symbol: sympy.Symbol) -> sympy.Expr:
+        """``d expr / d symbol``."""
+        memo = self._memo.setdefault(symbol, {})
+        stack: list[tuple[sympy.Basic, bool]] = [(sympy.sympify(expr), False)]
+        while stack:
+            node, ready = stack.pop()
+            if node in memo:
+                continue
+            kind = self._kind(node)
+            pending = [a for a in node.args if a not in memo] if kind else []
+            if ready or not pending:
+                memo[node] = self._rule(node, kind, symbol, memo)
+            else:
+                stack.append((node, True))
+                stack.extend((a, False) for a in pending)
+        return memo[sympy.sympify(expr)]
+
+    @staticmethod
+    def _kind(node: sympy.Basic) -> str:
+        """Which of SymPy's rules differentiates ``node`` ('': its own diff)."""
+        kind = type(node)
+        if kind is sympy.Add:
+            return "add"
+        if kind is sympy.Mul:
+            return "mul"
+        if kind is sympy.Pow:
+            return "pow"
+        if isinstance(node, _DISTRIBUTIONAL):
+            return "distribution"
+        if isinstance(node, Function) and kind._eval_derivative is Function._eval_derivative:
+            return "chain"
+        return ""
+
+    @staticmethod
+    def _rule(e: sympy.Basic, kind: str, s: sympy.Symbol,
+              d: dict[sympy.Basic, sympy.Expr]) -> sympy.Expr:
+        zero = sympy.S.Zero
+        if not e.args:
+            return sympy.S.One if e == s else zero
+        if kind == "add":  # Add._eval_derivative
+            return sympy.Add(*[d[a] for a in e.args])
+        if kind == "mul":  # Mul._eval_derivative_n_times, n = 1: one Mul per factor
+            args = list(e.args)
+            return sympy.Add(*[sympy.Mul(*args[:i], d[a], *args[i + 1:])
+                               for i, a in enumerate(args) if d[a] is not zero])
+        if kind == "pow":  # Pow._eval_derivative
+            base, exponent = e.args
+            dbase, dexp = d[base], d[exponent]
+            if dbase is zero and dexp is zero:
+                return zero
+            log_term = zero if dexp is zero else dexp * sympy.log(base)
+            return e * (log_term + dbase * exponent / base)
+        if kind == "distribution":  # a DiracDelta term, dropped
+            return zero
+        if kind == "chain":  # Function._eval_derivative
+            terms = []
+            for i, a in enumerate(e.args, 1):
+                da = d[a]
+                if da.is_zero:
+                    continue
+                try:
+                    df = e.fdiff(i)
+                except ArgumentIndexError:
+                    df = Function.fdiff(e, i)
+                terms.append(df * da)
+            return sympy.Add(*terms)
+        result = sympy.diff(e, s)
+        if result.has(sympy.DiracDelta):
+            result = result.replace(sympy.DiracDelta, lambda *args: zero)
+        return result
+
+
 def differentiate(expr: sympy.Expr, symbol: sympy.Symbol, order: int = 1,
                   what: str = "expression",
                   budget: DerivativeBudget | int | None = MAX_DERIVATIVE_WORK) -> sympy.Expr:
@@ -921,8 +1017,8 @@ def differentiate(expr: sympy.Expr, symbol: sympy.Symbol, order: int = 1,
     budget : DerivativeBudget, int or None, optional
         The parameter's budget, shared by all the calls that differentiate
         it; an int is the work of a fresh one; None: no budget and SymPy's
-        ``diff``, for expressions built by the program (the laws' chains),
-        not by the user.
+        ``diff`` (by :class:`Derivatives`), for expressions built by the
+        program (the laws' chains), not by the user.
 
     Returns
     -------
@@ -936,10 +1032,9 @@ def differentiate(expr: sympy.Expr, symbol: sympy.Symbol, order: int = 1,
         or a derivative is larger than its size limit.
     """
     if budget is None:
+        derivatives = Derivatives()
         for _ in range(order):
-            expr = sympy.diff(expr, symbol)
-            if expr.has(sympy.DiracDelta):
-                expr = expr.replace(sympy.DiracDelta, lambda *args: sympy.S.Zero)
+            expr = derivatives(expr, symbol)
         return expr
     if not isinstance(budget, DerivativeBudget):
         budget = DerivativeBudget(what, budget)

@@ -17,7 +17,7 @@ import sympy
 from sympy.core.function import AppliedUndef
 
 from .compiled import lambdify_math
-from .expressions import differentiate
+from .expressions import Derivatives, differentiate
 
 __all__ = ["lie_derivative", "lie_chain", "Linearization", "linearize", "TransversalChain",
            "transversal_chain", "OpaqueOutput", "opaque_output", "opaque_curve",
@@ -32,7 +32,8 @@ Index = tuple[int, int, int]
 
 
 def lie_derivative(expr: sympy.Expr, field: Sequence[sympy.Expr],
-                   states: Sequence[sympy.Symbol]) -> sympy.Expr:
+                   states: Sequence[sympy.Symbol],
+                   derivatives: Derivatives | None = None) -> sympy.Expr:
     """Return the Lie derivative ``L_field expr = d(expr)/dx . field``.
 
     Parameters
@@ -43,26 +44,33 @@ def lie_derivative(expr: sympy.Expr, field: Sequence[sympy.Expr],
         Vector field.
     states : sequence of sympy.Symbol, shape (n,)
         State symbols, in the order of ``field``.
+    derivatives : Derivatives, optional
+        The partial derivatives already taken (a chain's next term
+        differentiates its last one's subexpressions again); default: none.
 
     Returns
     -------
     sympy.Expr
     """
-    # differentiate() drops the DiracDelta terms of abs/min/max/step, which
-    # vanish wherever the derivative exists and which lambdify cannot print.
-    # The path's expressions were size-checked when the Path was built; the
-    # chains grow from them polynomially, so no budget here (it would cost
-    # as much as the derivatives).
-    return sympy.Add(*(differentiate(expr, x, budget=None) * fx
-                       for x, fx in zip(states, field) if fx != 0))
+    # Derivatives is SymPy's diff without the DiracDelta terms of
+    # abs/min/max/step, which vanish wherever the derivative exists and which
+    # lambdify cannot print. The path's expressions were size-checked when
+    # the Path was built; the chains grow from them polynomially, so no
+    # budget here (it would cost as much as the derivatives).
+    if derivatives is None:
+        derivatives = Derivatives()
+    return sympy.Add(*(derivatives(expr, x) * fx for x, fx in zip(states, field) if fx != 0))
 
 
 def lie_chain(expr: sympy.Expr, field: Sequence[sympy.Expr], states: Sequence[sympy.Symbol],
-              length: int) -> list[sympy.Expr]:
-    """Return ``expr, L_f expr, ..., L_f^{length-1} expr``."""
+              length: int, derivatives: Derivatives | None = None) -> list[sympy.Expr]:
+    """Return ``expr, L_f expr, ..., L_f^{length-1} expr`` (``derivatives``: as
+    :func:`lie_derivative`'s)."""
+    if derivatives is None:
+        derivatives = Derivatives()
     chain = [expr]
     for _ in range(length - 1):
-        chain.append(lie_derivative(chain[-1], field, states))
+        chain.append(lie_derivative(chain[-1], field, states, derivatives))
     return chain
 
 
@@ -113,12 +121,14 @@ def linearize(outputs: Sequence[sympy.Expr], degrees: Sequence[int],
     ----------
     Thesis eqs. (2.8)-(2.10), (2.16)-(2.22), (3.9)-(3.15), (3.29)-(3.32).
     """
-    chains = [lie_chain(y, drift, states, r) for y, r in zip(outputs, degrees)]
+    derivatives = Derivatives()  # one for all: the terms share their subexpressions
+    chains = [lie_chain(y, drift, states, r, derivatives) for y, r in zip(outputs, degrees)]
     tops = [chain[-1] for chain in chains]
     return Linearization(
         tuple(tuple(chain) for chain in chains),
-        tuple(lie_derivative(top, drift, states) for top in tops),
-        tuple(tuple(lie_derivative(top, g, states) for g in inputs) for top in tops))
+        tuple(lie_derivative(top, drift, states, derivatives) for top in tops),
+        tuple(tuple(lie_derivative(top, g, states, derivatives) for g in inputs)
+              for top in tops))
 
 
 @dataclass(frozen=True)
@@ -238,11 +248,12 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
     mapping: dict[sympy.Expr, sympy.Symbol] = {}
     indices: tuple[Index, ...] = ()
     jet: list[sympy.Symbol] = []
+    exprs = [sympy.sympify(e) for e in exprs]
+    # The trees repeat their subexpressions thousands of times: walk each distinct one once.
+    derivatives = [node for node in _distinct_nodes(exprs) if isinstance(node, sympy.Derivative)]
     if isinstance(alpha, AppliedUndef):  # else a concrete s: nothing to supply
         variables = alpha.args
-        found = {alpha}
-        for e in exprs:
-            found |= {d for d in e.atoms(sympy.Derivative) if d.expr == alpha}
+        found = {alpha} | {d for d in derivatives if d.expr == alpha}
 
         def orders(term: sympy.Expr) -> Index:
             if term == alpha:
@@ -257,8 +268,8 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
         mapping.update(zip(terms, jet))
     # The whole of Path.curve_jet(l, order) is taken (unused values ignored):
     # passing the tuple on costs less than picking from it at every step.
-    curve_terms = [{function} | {d for e in exprs for d in e.atoms(sympy.Derivative)
-                                 if d.expr == function} for function in curve]
+    curve_terms = [{function} | {d for d in derivatives if d.expr == function}
+                   for function in curve]
     needed = max((0 if term in curve else term.derivative_count
                   for terms in curve_terms for term in terms), default=0)
     order = max(CURVE_ORDER, needed) if curve else -1
@@ -268,10 +279,43 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
         for term in terms:
             k = 0 if term == curve[component] else term.derivative_count
             mapping[term] = curve_symbols[2 * k + component]
-    replaced = [sympy.sympify(e).xreplace(mapping) for e in exprs]
+    replaced = _replaced(exprs, mapping)
     # cse shares the many common subterms of the nested derivatives.
     function = lambdify_math([*args, *jet, *curve_symbols], replaced)
     return function, indices, order
+
+
+def _distinct_nodes(exprs: Sequence[sympy.Basic]) -> list[sympy.Basic]:
+    """Every distinct subexpression of ``exprs`` (``Basic.atoms`` walks the whole tree)."""
+    seen: set[sympy.Basic] = set()
+    stack = list(exprs)
+    while stack:
+        node = stack.pop()
+        if node not in seen:
+            seen.add(node)
+            stack.extend(node.args)
+    return list(seen)
+
+
+def _replaced(exprs: Sequence[sympy.Basic],
+              mapping: dict[sympy.Basic, sympy.Basic]) -> list[sympy.Basic]:
+    """``[e.xreplace(mapping) for e in exprs]``, each distinct subexpression rebuilt once."""
+    done: dict[sympy.Basic, sympy.Basic] = dict(mapping)
+    stack: list[tuple[sympy.Basic, bool]] = [(e, False) for e in exprs]
+    while stack:
+        node, ready = stack.pop()
+        if node in done:
+            continue
+        if not node.args:
+            done[node] = node
+        elif ready:
+            args = [done[a] for a in node.args]
+            changed = any(new is not old for new, old in zip(args, node.args))
+            done[node] = node.func(*args) if changed else node
+        else:
+            stack.append((node, True))
+            stack.extend((a, False) for a in node.args if a not in done)
+    return [done[e] for e in exprs]
 
 
 @dataclass(frozen=True)

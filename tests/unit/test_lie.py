@@ -171,3 +171,73 @@ def test_car_chain_lf3_by_finite_differences():
         down = chain.function(*(point - eps * direction))[2]
         lf3 = chain.function(*point)[3]
         assert (up - down) / (2 * eps) == pytest.approx(lf3, rel=1e-6, abs=1e-6)
+
+
+# ---------------------------------------------------------------------------
+# the derivatives are SymPy's, each distinct subexpression differentiated once
+# ---------------------------------------------------------------------------
+def sympy_lie_derivative(expr, field, states):
+    """The Lie derivative by ``sympy.diff`` itself, DiracDelta terms dropped."""
+    terms = []
+    for x, fx in zip(states, field):
+        if fx != 0:
+            d = sympy.diff(expr, x)
+            terms.append(d.replace(sympy.DiracDelta, lambda *args: 0) * fx)
+    return sympy.Add(*terms)
+
+
+@pytest.mark.parametrize("plant, degrees, extension", [
+    ("car", [3], 0), ("trailer", [3], 0), ("car", [2, 3], 1)])
+def test_the_chains_of_the_laws_models_are_sympys_diff_term_for_term(plant, degrees, extension):
+    """The trailer's and the car's models with the signed distance's s(X, Y, lambda) and
+    sigma(lambda) opaque (what the laws derive), fixed speed and dynamically extended: the
+    chain, the drift terms and the decoupling matrix equal sympy.diff's as expressions, so
+    the compiled laws compute what they computed with it."""
+    from pathfollow.controllers.lie import linearize
+    from pathfollow.controllers.path_law import symbolic_model
+    from pathfollow.plants import TRAILER
+
+    model_plant = {"car": CAR, "trailer": TRAILER}[plant]
+    lengths = {q.name: q.default for q in model_plant.parameters}
+    zeta = sympy.symbols(f"zeta1:{extension + 1}", real=True) if extension else ()
+    speed = 0.7 + (zeta[0] if zeta else 0)
+    model = symbolic_model(model_plant, lengths, speed, zeta, sympy.Symbol("l", real=True), True)
+    outputs = [model.alpha] if len(degrees) == 1 else [
+        model.sigma[0] * model.states[0] + model.sigma[1] * model.states[1], model.alpha]
+    got = linearize(outputs, degrees, model.drift, model.inputs, model.states)
+    for k, (y, r) in enumerate(zip(outputs, degrees)):
+        chain = [y]
+        for _ in range(r - 1):
+            chain.append(sympy_lie_derivative(chain[-1], model.drift, model.states))
+        assert got.chains[k] == tuple(chain)
+        assert got.drift[k] == sympy_lie_derivative(chain[-1], model.drift, model.states)
+        assert got.decoupling[k] == tuple(sympy_lie_derivative(chain[-1], g, model.states)
+                                          for g in model.inputs)
+
+
+def test_functions_without_a_chain_rule_are_sympys_own_and_lose_their_dirac_deltas():
+    f = sympy.Function("f")
+    expr = (sympy.Abs(x1 - x2) * sympy.sin(x3) + sympy.Heaviside(x2) * x1 ** 2
+            + sympy.Max(x1, x3) / (1 + f(x1, x2) ** 2) + sympy.atan2(x2, x1 * x3))
+    states, field = (x1, x2, x3), [x2, -x1 ** 2, sympy.cos(x1)]
+    got = lie_derivative(expr, field, states)
+    assert got == sympy_lie_derivative(expr, field, states)
+    assert not got.has(sympy.DiracDelta)
+
+
+def test_each_distinct_subexpression_is_differentiated_once_along_a_chain(monkeypatch):
+    from pathfollow.controllers import expressions
+    from pathfollow.controllers.lie import linearize
+    from pathfollow.controllers.path_law import symbolic_model
+
+    ruled: list[tuple] = []
+    rule = expressions.Derivatives._rule
+
+    def counted(e, kind, s, d):
+        ruled.append((e, s))
+        return rule(e, kind, s, d)
+
+    model = symbolic_model(CAR, {"wheelbase": 0.5}, 0.7, (), sympy.Symbol("l", real=True), True)
+    monkeypatch.setattr(expressions.Derivatives, "_rule", staticmethod(counted))
+    linearize([model.alpha], [3], model.drift, model.inputs, model.states)
+    assert ruled and len(ruled) == len(set(ruled))
