@@ -14,6 +14,13 @@ Two backends behind one small interface (``submit``, ``wait``, ``close``):
     run whose watchdog said it timed out is recorded as ``timeout``; the
     others are re-run one at a time first, so a run that kills its worker
     is found and recorded as ``crashed`` without blaming the runs beside it.
+    Each worker tells the backend when its start-up (:mod:`.worker`) begins
+    and ends, and the backend ends a worker whose start-up passes its bound
+    and the sweep with it (:meth:`LocalBackend.gone`): no run is to blame,
+    and no worker would run one. The bound is kept here, not by the
+    worker's own watchdog thread, because a start-up can hang where no
+    other thread of its process runs: in loading a library, which holds
+    Python's global lock.
 :class:`DaskBackend`
     An existing ``dask.distributed`` scheduler (``Client(address)``). The job
     is sent once, as a task of its own that returns it: the scheduler keeps
@@ -140,9 +147,14 @@ class LocalBackend:
 
     def _start(self) -> None:
         self._notes = self._context.Queue()
+        # Written by the worker itself, not by a feeder thread: the report that a start-up
+        # begins is in the pipe before the start-up can hang.
+        self._startups = self._context.SimpleQueue()
+        self._starting: dict[int, tuple[int, float, float]] = {}  # pid: run, deadline, bound
         self._executor = cf.ProcessPoolExecutor(
             max_workers=self.workers, mp_context=self._context, initializer=init_local,
-            initargs=(self._job, self.stop, self._notes, self._root, self._lifeline))
+            initargs=(self._job, self.stop, self._notes, self._root, self._lifeline,
+                      self._startups))
 
     @property
     def capacity(self) -> int:
@@ -163,7 +175,26 @@ class LocalBackend:
         return isinstance(error, cf.process.BrokenProcessPool)
 
     def gone(self) -> str | None:
-        return None  # a worker that dies is replaced (restart)
+        """Why the sweep cannot go on: a worker's start-up passed its bound (it is ended).
+
+        A worker that dies otherwise is replaced (:meth:`restart`).
+        """
+        while not self._startups.empty():
+            pid, index, bound = self._startups.get()
+            if bound is None:
+                self._starting.pop(pid, None)
+            else:
+                self._starting[pid] = (index, time.monotonic() + bound, bound)
+        now = time.monotonic()
+        for pid, (index, deadline, bound) in self._starting.items():
+            if now > deadline:
+                # Killed, the worker breaks the executor, which terminates the others.
+                process = getattr(self._executor, "_processes", {}).get(pid)
+                if process is not None:
+                    process.kill()
+                return (f"a worker's start-up (opening the system, loading its FMUs, one step "
+                        f"of run {index}) took longer than {bound:g} s; it was ended")
+        return None
 
     def notes(self) -> list[tuple[int, str, str]]:
         """What dying workers said: ``(run index, status, message)``."""
@@ -198,6 +229,7 @@ class LocalBackend:
             self._notes.close()
             self._notes.join_thread()
             self._notes = None
+        self._startups.close()
 
     def interrupt(self) -> None:
         """Tell the runs in flight to stop at their next step."""

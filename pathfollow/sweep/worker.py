@@ -16,6 +16,22 @@ against the controller's path (as ``pathfollow compare`` measures), plus the
 largest ``|xi_i|`` of the controller's transversal outputs ``xi1..`` when it
 has them (over the whole run, and after the settle time).
 
+Start-up: the first run a process is given for a job first starts the
+worker up (:func:`_start_up`): the system is opened (its archive unpacked,
+its FMUs' libraries loaded) and run for one step with that run's values
+(every FMU instantiated once: a Python FMU imports its sources, a law is set
+up once), and that step is dropped. None of it counts against the run's
+``timeout``, whose clock starts after it: on a loaded machine the start-up
+of a process can take longer than a short run, and a run that finishes in
+time would otherwise be recorded as a timeout. The start-up has a bound of
+its own, :attr:`RunSettings.startup_timeout`. A local worker tells its
+parent when its start-up begins and ends, and the parent ends it past the
+bound, and the sweep with it (:meth:`pathfollow.sweep.engine.LocalBackend.gone`):
+a worker that cannot start runs nothing. A dask worker's watchdog thread ends
+it (and dask runs its tasks elsewhere), but not in a start-up that hangs
+holding Python's global lock (loading a library), where no other thread of
+the process runs.
+
 Timeouts: the master asks before each step whether to stop, and a run past
 its ``timeout`` stops there (status ``timeout``). A run stuck inside one FMU
 call cannot be stopped so; a watchdog thread ends the worker process when a
@@ -25,6 +41,7 @@ run exceeds :func:`hard_deadline`, after telling the parent which run it was
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import os
 import resource
@@ -39,7 +56,7 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ["RunSettings", "Task", "Job", "STATUSES", "FINISHED", "METRIC_COLUMNS",
-           "hard_deadline", "measure", "classify"]
+           "STARTUP_TIMEOUT", "hard_deadline", "measure", "classify"]
 
 STATUSES = ("ok", "failed", "discarded", "timeout", "crashed")
 """A finished run's status: it ran to the stop time; it stopped early on a
@@ -50,6 +67,10 @@ died (a crash in an FMU's native code)."""
 FINISHED = frozenset(STATUSES)
 INTERRUPTED = "interrupted"
 """The status of a run stopped by the sweep's own interrupt: not finished, not recorded."""
+STARTUP_TIMEOUT = 300.0
+"""Default bound of a worker's start-up [s]: minutes beyond any system this package
+builds (seconds for Python FMUs that derive their laws), so only a start-up that hangs
+meets it."""
 
 METRIC_COLUMNS = ("settle_time", "end_time", "path_error_rms", "path_error_max",
                   "time_below_0.01", "time_below_0.001", "settling_time",
@@ -79,9 +100,13 @@ class RunSettings:
         ``((component, variable), text)`` of ``--set``, applied to every run
         before the run's own values.
     timeout : float or None
-        Longest a run may take [s] (wall time); None: no limit.
+        Longest a run may take [s] (wall time, from the end of its worker's
+        start-up); None: no limit.
     keep_series : bool
         Return each run's recorded outputs with its row.
+    startup_timeout : float or None
+        Longest a worker's start-up may take [s] (see the module docstring);
+        None: no limit.
     """
 
     step_size: float
@@ -91,6 +116,7 @@ class RunSettings:
     overrides: tuple[tuple[tuple[str, str], str], ...] = ()
     timeout: float | None = None
     keep_series: bool = False
+    startup_timeout: float | None = STARTUP_TIMEOUT
 
 
 @dataclass(frozen=True)
@@ -128,9 +154,10 @@ class _Loaded:
 
 _LOADED: dict[str, _Loaded] = {}
 _LOCK = threading.Lock()  # one run at a time per process (dask runs tasks in threads)
-_CONTEXT: dict[str, Any] = {"stop": None, "notes": None}
-"""Set by the local executor's initializer: the stop event, the queue of notes."""
-_WATCH: dict[str, Any] = {"deadline": None, "index": None, "thread": None}
+_CONTEXT: dict[str, Any] = {"stop": None, "notes": None, "startups": None}
+"""Set by the local executor's initializer: the stop event, the queue of notes, the queue
+of start-up reports."""
+_WATCH: dict[str, Any] = {"deadline": None, "index": None, "note": None, "thread": None}
 
 
 @dataclass(frozen=True, eq=False)
@@ -216,24 +243,29 @@ def _watchdog() -> None:
             notes = _CONTEXT["notes"]
             if notes is not None:
                 with contextlib.suppress(Exception):
-                    notes.put((_WATCH["index"], "timeout",
-                               f"{_TIMEOUT}: the run took longer than its timeout and did not "
-                               "return from an FMU call; its worker process was ended"))
+                    notes.put((_WATCH["index"], *_WATCH["note"]))
                     notes.close()
                     notes.join_thread()
             os._exit(75)
 
 
 def _arm(index: int, timeout: float | None, started: float) -> None:
-    if timeout is None:
-        return
+    """Have the watchdog end the process if run ``index`` passes :func:`hard_deadline`."""
+    if timeout is not None:
+        _arm_at(index, started + hard_deadline(timeout), (
+            "timeout", f"{_TIMEOUT}: the run took longer than its timeout and did not return "
+            "from an FMU call; its worker process was ended"))
+
+
+def _arm_at(index: int, deadline: float, note: tuple[str, str]) -> None:
+    """End the process at ``deadline`` (monotonic), telling the parent ``(status, message)``."""
     if _WATCH["thread"] is None:
         thread = threading.Thread(target=_watchdog, name="pathfollow-sweep-watchdog",
                                   daemon=True)
         thread.start()
         _WATCH["thread"] = thread
-    _WATCH["index"] = index
-    _WATCH["deadline"] = started + hard_deadline(timeout)
+    _WATCH["index"], _WATCH["note"] = index, note
+    _WATCH["deadline"] = deadline
 
 
 def _disarm() -> None:
@@ -295,25 +327,55 @@ def _path_and_speed(target, overrides) -> tuple[Any, Any]:
     return path, speed_ref
 
 
+def _start_up(job: Job, index: int, options: Any) -> None:
+    """Open ``job`` in this process and run one step of run ``index`` (``options``), dropped.
+
+    What only the first run in a process would do (see the module docstring),
+    within :attr:`RunSettings.startup_timeout`: a local worker reports its
+    start-up to the parent, which ends it past the bound; a dask worker's
+    watchdog does. Raises what opening the system raises; a failing step is
+    left to the run itself, which meets the same failure and records it.
+    """
+    bound = job.settings.startup_timeout
+    reports = _CONTEXT["startups"]
+    if bound is not None and reports is not None:
+        reports.put((os.getpid(), index, bound))  # the parent ends this process past it
+    elif bound is not None:
+        _arm_at(index, time.monotonic() + bound, (
+            "failed", f"a worker's start-up took longer than {bound:g} s; it was ended"))
+    try:
+        loaded = _open(job)
+        steps = iter((None,))  # asked before each step: one step, then stop
+        with contextlib.suppress(Exception):
+            loaded.simulation.run(dataclasses.replace(
+                options, stop_requested=lambda: next(steps, "start-up done")))
+    finally:
+        _disarm()
+        if bound is not None and reports is not None:
+            reports.put((os.getpid(), index, None))
+
+
 def _run(job: Job, task: Task) -> dict[str, Any]:
     from ..controllers.errors import one_line
     from ..ssp.master import RunOptions
 
     settings = job.settings
-    started = time.monotonic()
     row: dict[str, Any] = {"run": task.index}
     overrides = dict(settings.overrides)
     overrides.update(dict(task.overrides))
+    step = settings.step_size if task.step_size is None else task.step_size
+    options = RunOptions(step_size=step, stop_time=settings.stop_time,
+                         mode=settings.mode, overrides=overrides)  # type: ignore[arg-type]
     result = None
-    _arm(task.index, settings.timeout, started)
+    started = time.monotonic()
     try:
+        if job.digest not in _LOADED:
+            _start_up(job, task.index, options)
+        started = time.monotonic()  # the run's clock: its worker has started up
+        _arm(task.index, settings.timeout, started)
         loaded = _open(job)
-        step = settings.step_size if task.step_size is None else task.step_size
-        options = RunOptions(step_size=step,
-                             stop_time=settings.stop_time, mode=settings.mode,  # type: ignore
-                             overrides=overrides,
-                             stop_requested=_stopper(settings.timeout, started))
-        result = loaded.simulation.run(options)
+        result = loaded.simulation.run(dataclasses.replace(
+            options, stop_requested=_stopper(settings.timeout, started)))
         status, message = classify(result.error), result.error or ""
     except Exception as error:  # noqa: BLE001 - recorded in the row, never fatal
         status, message = "failed", one_line(str(error)) or type(error).__name__
@@ -413,8 +475,11 @@ def measure(result, path, speed_ref, settle_time: float) -> dict[str, Any]:
 _JOB: dict[str, Job] = {}
 
 
-def init_local(job: Job, stop, notes, root: str, lifeline=None) -> None:
+def init_local(job: Job, stop, notes, root: str, lifeline=None, startups=None) -> None:
     """Initializer of a local worker process: the job, the stop event, the notes queue.
+
+    ``startups`` (a ``SimpleQueue``) takes ``(pid, run, bound)`` when the
+    worker's start-up begins and ``(pid, run, None)`` when it ends.
 
     SIGINT is ignored (the parent decides: it sets the stop event); every
     temporary file goes under a folder of ``root`` that the worker removes
@@ -434,7 +499,7 @@ def init_local(job: Job, stop, notes, root: str, lifeline=None) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     tempfile.tempdir = tempfile.mkdtemp(prefix="worker-", dir=root)
     _JOB["job"] = job
-    _CONTEXT["stop"], _CONTEXT["notes"] = stop, notes
+    _CONTEXT["stop"], _CONTEXT["notes"], _CONTEXT["startups"] = stop, notes, startups
     util.Finalize(None, _end_local, exitpriority=10)
 
 

@@ -45,17 +45,23 @@ def require_compiler() -> str:
     return cc
 
 
-def build_fmu(model: str, out_dir: Path, cc: str) -> Path:
-    """Compile one model of :data:`MODELS` and return its ``.fmu`` in ``out_dir``."""
+def build_fmu(model: str, out_dir: Path, cc: str, load_seconds: int = 0) -> Path:
+    """Compile one model of :data:`MODELS` and return its ``.fmu`` in ``out_dir``.
+
+    ``load_seconds > 0``: its library sleeps that long when a process loads it
+    (``common/slow_load.c``), once per process.
+    """
     folder = SOURCES / model
     stage = out_dir / f".{model}-build"
     binary_dir = stage / "binaries" / fmpy.platform
     binary_dir.mkdir(parents=True, exist_ok=True)
     library = binary_dir / f"{model}{fmpy.sharedLibraryExtension}"
+    slow = [f"-DSLOW_LOAD_SECONDS={int(load_seconds)}",
+            str(SOURCES / "common" / "slow_load.c")] if load_seconds > 0 else []
     command = [cc, "-shared", "-fPIC", "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror",
                "-I", str(HEADERS), "-I", str(SOURCES / "common"),
                str(SOURCES / "common" / "slave.c"), *map(str, sorted(folder.glob("*.c"))),
-               "-o", str(library)]
+               *slow, "-o", str(library)]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"building {model} failed ({' '.join(command)}):\n{done.stderr}")

@@ -9,6 +9,7 @@ well under a minute.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import os
 import shutil
@@ -27,9 +28,10 @@ from pathfollow.metrics import compute_metrics
 from pathfollow.results import read_csv
 from pathfollow.scenarios import controller_path, open_target
 from pathfollow.ssp.master import ReusableSimulation, RunOptions, simulate
-from pathfollow.sweep import read_table
+import native_fmus
+from pathfollow.sweep import SweepSettings, parse_vary, prepare, read_table
 from pathfollow.sweep.engine import LocalBackend, execute
-from pathfollow.sweep.worker import Task, _arm
+from pathfollow.sweep.worker import Job, Task, _arm
 
 pytestmark = pytest.mark.integration
 
@@ -285,6 +287,57 @@ def test_a_sampled_sweep_of_an_exported_native_ssp(fmu_dir, tmp_path, capsys):
     assert [r["status"] for r in rows] == ["ok"] * 4 and {r["seed"] for r in rows} == {"7"}
     assert sorted(float(r["plant.y0"]) // 0.25 for r in rows) == [2.0, 3.0, 4.0, 5.0]  # LHS
     assert all(float(r["path_error_rms"]) > 0 for r in rows)
+
+
+# -- a worker's start-up: not the run's, bounded all the same -----------------------------
+
+def _slowly_loading_system(folder: Path, load_seconds: int) -> Path:
+    """``counter_gain.ssd`` of the C test FMUs, Counter's library ``load_seconds`` to load."""
+    cc = native_fmus.require_compiler()
+    resources = folder / "resources"
+    resources.mkdir(parents=True)
+    native_fmus.build_fmu("Counter", resources, cc, load_seconds=load_seconds)
+    native_fmus.build_fmu("Gain", resources, cc)
+    ssd = folder / "counter_gain.ssd"
+    shutil.copy(Path(__file__).resolve().parents[1] / "data" / "ssd" / ssd.name, ssd)
+    return ssd
+
+
+def test_a_workers_start_up_does_not_count_against_the_runs_timeout(fmu_dir, tmp_path, capsys):
+    """Counter's library sleeps 2 s while a process loads it (once per worker); a run takes
+    milliseconds. Under --timeout 1, shorter than the start-up and a run together, every
+    run finishes: the first one too, whose worker started up before its clock started."""
+    ssd = _slowly_loading_system(tmp_path / "system", load_seconds=2)
+    status, out, err = sweep(str(ssd), "--vary", "gain.k=1,2,3", "--timeout", "1",
+                             "--workers", "1", "--no-progress", "--output", str(tmp_path / "s"),
+                             fmu_dir=fmu_dir, capsys=capsys)
+    assert status == 0, err
+    rows = rows_of(tmp_path / "s")
+    assert [r["status"] for r in rows] == ["ok"] * 3
+    assert all(float(r["end_time"]) == 0.5 for r in rows)
+    assert len({r["worker"] for r in rows}) == 1  # one worker: one start-up, before run 0
+
+
+def test_a_start_up_that_hangs_is_ended_at_its_bound_and_ends_the_sweep(tmp_path):
+    """Counter's library takes 600 s to load: with a start-up bound of 2 s the worker is
+    ended and the sweep stops with every run missing (none is to blame, none is re-run
+    alone), long before the library would have loaded; no --timeout is needed for it."""
+    ssd = _slowly_loading_system(tmp_path / "system", load_seconds=600)
+    prepared = prepare(str(ssd), SweepSettings(dimensions=parse_vary(["gain.k=1,2,3,4"])))
+    assert prepared.job.settings.timeout is None
+    job = Job.of(prepared.job.payload,
+                 dataclasses.replace(prepared.job.settings, startup_timeout=2.0))
+    rows: list[dict] = []
+    backend = LocalBackend(job, 2)
+    began = time.monotonic()
+    try:
+        outcome = execute(backend, [Task(i, ((("gain", "k"), str(i)),)) for i in range(4)],
+                          rows.append, progress=False)
+    finally:
+        backend.close()
+    assert time.monotonic() - began < 120  # the bound's 2 s and the workers' own start
+    assert rows == [] and outcome.finished == 0 and outcome.signum is None
+    assert outcome.lost is not None and backend.restarts == 0
 
 
 # -- the execution engine, with jobs that misbehave -------------------------------------
