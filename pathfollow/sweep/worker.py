@@ -62,7 +62,7 @@ STATUSES = ("ok", "failed", "discarded", "timeout", "crashed")
 """A finished run's status: it ran to the stop time; it stopped early on a
 failure (an FMU error, a non-finite output, a bad value for this run); an FMU
 refused a step (fmi2Discard: the laws refuse parameters they cannot use that
-way, see the README); it took longer than ``--timeout``; its worker process
+way, see docs/sweeps.md); it took longer than ``--timeout``; its worker process
 died (a crash in an FMU's native code)."""
 FINISHED = frozenset(STATUSES)
 INTERRUPTED = "interrupted"
