@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .controllers.paths import Path
 
@@ -88,7 +89,7 @@ def _unwrap_near(path: Path, l: float, near: float | None) -> float:
     return l + path.period * round((near - l) / path.period)
 
 
-def closest_points(path: Path, px: Sequence[float], py: Sequence[float], *,
+def closest_points(path: Path, px: ArrayLike, py: ArrayLike, *,
                    exact: bool = True) -> ClosestPoints:
     """Project every point of a trajectory on the path.
 
@@ -96,7 +97,7 @@ def closest_points(path: Path, px: Sequence[float], py: Sequence[float], *,
     ----------
     path : controllers.paths.Path
         The path.
-    px, py : sequence of float, shape (n,)
+    px, py : array_like, shape (n,)
         Output-point trajectory.
     exact : bool
         True (default): the distance is the point-to-set distance, the
@@ -118,6 +119,8 @@ def closest_points(path: Path, px: Sequence[float], py: Sequence[float], *,
     closed path is shifted by whole periods next to the previous parameter,
     so ``eta1`` counts laps.
     """
+    px = np.asarray(px, dtype=float)
+    py = np.asarray(py, dtype=float)
     n = len(px)
     distance = np.full(n, np.nan)
     ls = np.full(n, np.nan)
@@ -139,7 +142,7 @@ def closest_points(path: Path, px: Sequence[float], py: Sequence[float], *,
     return ClosestPoints(distance, ls, eta1)
 
 
-def path_error(path: Path, px: Sequence[float], py: Sequence[float]) -> np.ndarray:
+def path_error(path: Path, px: ArrayLike, py: ArrayLike) -> np.ndarray:
     """Return the point-to-set distance of each output point to the path.
 
     ``closest_points(path, px, py).distance``; see :func:`closest_points`.
@@ -147,7 +150,7 @@ def path_error(path: Path, px: Sequence[float], py: Sequence[float]) -> np.ndarr
     return closest_points(path, px, py).distance
 
 
-def path_speed(time: Sequence[float], eta1: Sequence[float]) -> np.ndarray:
+def path_speed(time: ArrayLike, eta1: ArrayLike) -> np.ndarray:
     """Return the speed along the path ``eta2 = d eta1 / dt``.
 
     Second-order central differences inside, one-sided at the ends
@@ -160,7 +163,7 @@ def path_speed(time: Sequence[float], eta1: Sequence[float]) -> np.ndarray:
     return np.gradient(eta1, time)
 
 
-def default_settle_time(time: Sequence[float]) -> float:
+def default_settle_time(time: ArrayLike) -> float:
     """Return the default settling time: the middle of the run.
 
     The thesis's runs converge within their first quarter (the scenario
@@ -175,7 +178,7 @@ def default_settle_time(time: Sequence[float]) -> float:
     return float(time[0] + 0.5 * (time[-1] - time[0]))
 
 
-def settled(time: Sequence[float], settle_time: float) -> np.ndarray:
+def settled(time: ArrayLike, settle_time: float) -> np.ndarray:
     """Return the mask of the settled window, ``t_k >= settle_time``.
 
     A sample within 1e-9 relative of the settling time belongs to the
@@ -185,7 +188,7 @@ def settled(time: Sequence[float], settle_time: float) -> np.ndarray:
     return time >= settle_time - 1e-9 * max(1.0, abs(settle_time))
 
 
-def rms(time: Sequence[float], values: Sequence[float]) -> float:
+def rms(time: ArrayLike, values: ArrayLike) -> float:
     """Return the RMS of a sampled signal, time-weighted (trapezoidal).
 
     ``sqrt(trapz(x^2, t) / (t_b - t_a))``; ``|x|`` for one sample (or a
@@ -203,18 +206,18 @@ def rms(time: Sequence[float], values: Sequence[float]) -> float:
     return math.sqrt(area / duration)
 
 
-def peak(values: Sequence[float]) -> float:
+def peak(values: ArrayLike) -> float:
     """Return ``max |x_k|`` (NaN for no samples or a NaN among them)."""
     values = np.asarray(values, dtype=float)
     return float(np.max(np.abs(values))) if len(values) else math.nan
 
 
-def time_to_stay_below(time: Sequence[float], error: Sequence[float], threshold: float) -> float:
+def time_to_stay_below(time: ArrayLike, error: ArrayLike, threshold: float) -> float:
     """Return the first time after which the error stays below a threshold.
 
     Parameters
     ----------
-    time, error : sequence of float, shape (n,)
+    time, error : array_like, shape (n,)
         Sampled error (non-negative).
     threshold : float
         The level ``c > 0``.
@@ -249,7 +252,7 @@ def time_to_stay_below(time: Sequence[float], error: Sequence[float], threshold:
     return t0 + min(max(fraction, 0.0), 1.0) * (t1 - t0)
 
 
-def first_time_below(time: Sequence[float], error: Sequence[float], threshold: float) -> float:
+def first_time_below(time: ArrayLike, error: ArrayLike, threshold: float) -> float:
     """Return the first sample time at which the error is below a threshold.
 
     The *reaching* time (the error may leave again); NaN if it never is.
@@ -260,7 +263,7 @@ def first_time_below(time: Sequence[float], error: Sequence[float], threshold: f
     return float(time[below[0]]) if below.size else math.nan
 
 
-def total_variation_rate(time: Sequence[float], values: Sequence[float]) -> float:
+def total_variation_rate(time: ArrayLike, values: ArrayLike) -> float:
     """Return the total variation of a sampled signal per unit time.
 
     ``sum |x_{k+1} - x_k| / (t_b - t_a)``; NaN for fewer than two samples.
@@ -315,8 +318,8 @@ class Metrics:
         return self.times_below[self.thresholds.index(threshold)]
 
 
-def compute_metrics(time: Sequence[float], px: Sequence[float], py: Sequence[float],
-                    v: Sequence[float], omega: Sequence[float], path: Path,
+def compute_metrics(time: ArrayLike, px: ArrayLike, py: ArrayLike,
+                    v: ArrayLike, omega: ArrayLike, path: Path,
                     speed_ref: SpeedReference | None = None,
                     settle_time: float | None = None,
                     thresholds: Sequence[float] = THRESHOLDS,
@@ -325,11 +328,11 @@ def compute_metrics(time: Sequence[float], px: Sequence[float], py: Sequence[flo
 
     Parameters
     ----------
-    time : sequence of float, shape (n,)
+    time : array_like, shape (n,)
         Recorded times, increasing.
-    px, py : sequence of float, shape (n,)
+    px, py : array_like, shape (n,)
         The plant's output point.
-    v, omega : sequence of float, shape (n,)
+    v, omega : array_like, shape (n,)
         The controller's commands.
     path : controllers.paths.Path
         The path the error is measured to.

@@ -5,9 +5,10 @@ import csv
 import os
 import sys
 from pathlib import Path as FilePath
-from typing import Sequence
+from typing import cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .controllers.paths import Path
 from .metrics import closest_points, path_speed
@@ -73,8 +74,10 @@ def _write_rows(result: SimulationResult, handle) -> None:
 def _read_fields(path: str | os.PathLike) -> tuple[list[str], list[list[float | str]]]:
     with open(path, newline="") as handle:
         columns = next(csv.reader(handle))
-        # Unquoted fields are numbers, quoted ones (String outputs) text.
-        rows = list(csv.reader(handle, quoting=csv.QUOTE_NONNUMERIC))
+        # Unquoted fields are numbers, quoted ones (String outputs) text. typeshed types
+        # every csv.reader row as list[str], whatever the quoting.
+        rows = cast(list[list[float | str]],
+                    list(csv.reader(handle, quoting=csv.QUOTE_NONNUMERIC)))
     return columns, rows
 
 
@@ -96,11 +99,12 @@ def read_csv_strings(path: str | os.PathLike) -> dict[str, list[str]]:
     columns, rows = _read_fields(path)
     if not rows:
         return {}
-    return {name: [row[k] for row in rows] for k, name in enumerate(columns)
+    # write_csv quotes a String column's every value: each row reads back as text.
+    return {name: [str(row[k]) for row in rows] for k, name in enumerate(columns)
             if isinstance(rows[0][k], str)}
 
 
-def path_distance(path: Path, px: Sequence[float], py: Sequence[float]) -> np.ndarray:
+def path_distance(path: Path, px: ArrayLike, py: ArrayLike) -> np.ndarray:
     """Return the distance of each output point to the closest point it follows.
 
     The projection is warm-started from the previous point, as a robot's
@@ -114,7 +118,7 @@ def path_distance(path: Path, px: Sequence[float], py: Sequence[float]) -> np.nd
     ----------
     path : controllers.paths.Path
         The path.
-    px, py : sequence of float, shape (n,)
+    px, py : array_like, shape (n,)
         Output-point trajectory.
 
     Returns
@@ -124,15 +128,15 @@ def path_distance(path: Path, px: Sequence[float], py: Sequence[float]) -> np.nd
     return closest_points(path, px, py, exact=False).distance
 
 
-def tangential_speed(path: Path, time: Sequence[float], px: Sequence[float],
-                     py: Sequence[float]) -> np.ndarray:
+def tangential_speed(path: Path, time: ArrayLike, px: ArrayLike, py: ArrayLike
+                     ) -> np.ndarray:
     """Return the speed along the path, d(arc length of projection)/dt.
 
     Parameters
     ----------
     path : controllers.paths.Path
         The path.
-    time, px, py : sequence of float, shape (n,)
+    time, px, py : array_like, shape (n,)
         Time and output-point trajectory.
 
     Returns

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from typing import Callable, Literal, Mapping, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..controllers.law import ControlLaw, Evaluation
 from ..plants.integrate import step_held
@@ -343,7 +344,7 @@ def integrator_chain_rate(z: Sequence[float], hold: Sequence[float]) -> list[flo
 
 
 def continuous_loop(plant: PlantModel, plant_params: Mapping[str, float],
-                    x0: Sequence[float], law: ControlLaw, times: Sequence[float], *,
+                    x0: Sequence[float], law: ControlLaw, times: ArrayLike, *,
                     breaks: Sequence[float] = (), rtol: float = 1e-10, atol: float = 1e-12,
                     state_rate: StateRate = integrator_chain_rate) -> np.ndarray:
     """Integrate plant and law as one continuous system with ``solve_ivp``.
@@ -364,7 +365,7 @@ def continuous_loop(plant: PlantModel, plant_params: Mapping[str, float],
         Plant state at ``times[0]``.
     law : ControlLaw
         The built law.
-    times : sequence of float, shape (m,)
+    times : array_like, shape (m,)
         Increasing times at which the state is returned.
     breaks : sequence of float, optional
         Times where the law jumps (a step of the speed reference): the
