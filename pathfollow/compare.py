@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import math
 import re
 import sys
@@ -47,10 +48,10 @@ from .scenarios import (Target, component_parameters, controller_path, controlle
                         open_target, preflight)
 from .ssp.errors import SystemDescriptionError
 from .ssp.output_files import check_output, open_output
-from .ssp.master import LogRecord, RunOptions, SimulationResult, simulate, time_grid
+from .ssp.master import LogRecord, Mode, RunOptions, SimulationResult, simulate, time_grid
 
-__all__ = ["ComparisonError", "CompareSettings", "Run", "Comparison", "DEFAULT_OUTPUT_DIR",
-           "run_comparison", "markdown_table", "write_table_csv"]
+__all__ = ["ComparisonError", "CompareSettings", "RunPlan", "Run", "Comparison",
+           "DEFAULT_OUTPUT_DIR", "run_comparison", "markdown_table", "write_table_csv"]
 
 DEFAULT_OUTPUT_DIR = FilePath("results") / "compare"
 """Where ``pathfollow compare`` writes when no ``--output-dir`` is given."""
@@ -92,15 +93,15 @@ class CompareSettings:
 
     step_size: float = 0.01
     stop_time: float | None = None
-    mode: str = "gauss-seidel"
+    mode: Mode = "gauss-seidel"
     overrides: Mapping[tuple[str, str], Any] = field(default_factory=dict)
     settle_time: float | None = None
     build_dir: FilePath | None = None
 
 
 @dataclass(eq=False)
-class Run:
-    """One target of a comparison, before and after its run.
+class RunPlan:
+    """One target of a comparison as checked, before it runs.
 
     Attributes
     ----------
@@ -118,12 +119,6 @@ class Run:
         ``speed_ref(t, eta1)`` of the controller, if it has one.
     start_time : float
         Start time of the run [s].
-    result : SimulationResult or None
-        The recorded run (None before it ran).
-    closest : ClosestPoints or None
-        The closest points of the output trajectory on the common path.
-    metrics : Metrics or None
-        Its figures.
     notes : list of str
         What the table's note column says.
     """
@@ -136,20 +131,39 @@ class Run:
     own_path: Path | None
     speed_ref: Callable[[np.ndarray, np.ndarray], np.ndarray] | None
     start_time: float
-    result: SimulationResult | None = None
-    closest: ClosestPoints | None = None
-    metrics: Metrics | None = None
     notes: list[str] = field(default_factory=list)
-
-    @property
-    def failed(self) -> bool:
-        """Whether the run stopped early."""
-        return self.result is not None and self.result.error is not None
 
     @property
     def name(self) -> str:
         """``label (ControllerModel)``, for legends."""
         return f"{self.label} ({self.controller})"
+
+
+@dataclass(eq=False, kw_only=True)
+class Run(RunPlan):
+    """One target of a comparison after its run: its plan, record and figures.
+
+    Attributes
+    ----------
+    label, target, controller, plant, overrides, own_path, speed_ref, start_time, notes
+        As planned (:class:`RunPlan`); ``notes`` first says where a run that
+        stopped early stopped.
+    result : SimulationResult
+        The recorded run (also the rows of one that stopped early).
+    closest : ClosestPoints
+        The closest points of the output trajectory on the common path.
+    metrics : Metrics
+        Its figures.
+    """
+
+    result: SimulationResult
+    closest: ClosestPoints
+    metrics: Metrics
+
+    @property
+    def failed(self) -> bool:
+        """Whether the run stopped early."""
+        return self.result.error is not None
 
 
 @dataclass(eq=False)
@@ -239,7 +253,7 @@ def _same_path(a: Path, b: Path) -> bool:
 
 
 def _prepare(stack: contextlib.ExitStack, targets: Sequence[str], settings: CompareSettings
-             ) -> tuple[list[Run], dict[str, Target], Path, float, float]:
+             ) -> tuple[list[RunPlan], dict[str, Target], Path, float, float]:
     """Open and check every target; nothing runs yet."""
     if not targets:
         raise ComparisonError("no target to compare")
@@ -253,7 +267,7 @@ def _prepare(stack: contextlib.ExitStack, targets: Sequence[str], settings: Comp
             else:
                 opened[label] = stack.enter_context(open_target(name, settings.build_dir))
         except SystemDescriptionError as error:
-            raise ComparisonError(f"target '{label}': {one_line(error)}") from None
+            raise ComparisonError(f"target '{label}': {one_line(str(error))}") from None
         interfaces[label] = _interface(opened[label], label)
 
     # --set: to each target whose component has the variable, to one at least
@@ -268,7 +282,7 @@ def _prepare(stack: contextlib.ExitStack, targets: Sequence[str], settings: Comp
         for label in users:
             per_target[label][(component, variable)] = value
 
-    runs: list[Run] = []
+    runs: list[RunPlan] = []
     for label, name in zip(labels, targets):
         target, overrides = opened[label], per_target[label]
         try:
@@ -276,10 +290,11 @@ def _prepare(stack: contextlib.ExitStack, targets: Sequence[str], settings: Comp
             path = controller_path(target, overrides, laws=laws)
             speed_ref = controller_speed_ref(target, overrides, laws=laws)
         except _BAD_INPUT as error:
-            raise ComparisonError(f"target '{label}': {one_line(error)}") from None
+            raise ComparisonError(f"target '{label}': {one_line(str(error))}") from None
         models = interfaces[label]
-        runs.append(Run(label, name, models["controller"][0], models["plant"][0], overrides,
-                        path, speed_ref, target.system.default_experiment.start_time))
+        runs.append(RunPlan(label, name, models["controller"][0], models["plant"][0],
+                            overrides, path, speed_ref,
+                            target.system.default_experiment.start_time))
 
     first = runs[0]
     for run in runs[1:]:
@@ -287,17 +302,17 @@ def _prepare(stack: contextlib.ExitStack, targets: Sequence[str], settings: Comp
             raise ComparisonError(
                 f"targets '{first.label}' and '{run.label}' run different plants ("
                 f"{first.plant}, {run.plant}): compare needs one robot")
-    with_path = [run for run in runs if run.own_path is not None]
+    with_path = [(run, run.own_path) for run in runs if run.own_path is not None]
     if not with_path:
         raise ComparisonError(
             f"no target has a path ({', '.join(labels)}): compare measures the distance to "
             "the path of a path-following controller (its path_* parameters)")
-    reference = with_path[0]
-    for run in with_path[1:]:
-        if not _same_path(reference.own_path, run.own_path):
+    reference, common = with_path[0]
+    for run, own_path in with_path[1:]:
+        if not _same_path(common, own_path):
             raise ComparisonError(
                 f"targets '{reference.label}' and '{run.label}' follow different paths "
-                f"({_describe(reference.own_path)}; {_describe(run.own_path)})")
+                f"({_describe(common)}; {_describe(own_path)})")
     for run in runs:
         if run.own_path is None:
             run.notes.append("no path of its own: measured to the others' path")
@@ -305,23 +320,24 @@ def _prepare(stack: contextlib.ExitStack, targets: Sequence[str], settings: Comp
     notes: list[str] = []  # printed once every check has passed: exit 2 is one line
     stop = settings.stop_time
     if stop is None:
-        stops = {run.label: opened[run.label].system.default_experiment.stop_time
-                 for run in runs}
-        missing = [label for label, value in stops.items() if value is None]
-        if missing:
-            raise ComparisonError(f"target '{missing[0]}': no stop time (give --stop-time or a "
-                                  "DefaultExperiment stopTime)")
+        stops: dict[str, float] = {}
+        for run in runs:
+            value = opened[run.label].system.default_experiment.stop_time
+            if value is None:
+                raise ComparisonError(f"target '{run.label}': no stop time (give --stop-time "
+                                      "or a DefaultExperiment stopTime)")
+            stops[run.label] = value
         stop = max(stops.values())
         if len(set(stops.values())) > 1:
             notes.append(f"the targets' stop times differ ("
                          f"{', '.join(f'{k} {v:g} s' for k, v in stops.items())}); "
                          f"all run to {stop:g} s")
     start = min(run.start_time for run in runs)
-    try:
-        for run in runs:
+    for run in runs:
+        try:
             time_grid(run.start_time, stop, settings.step_size)  # refused as the run would
-    except SystemDescriptionError as error:
-        raise ComparisonError(f"target '{run.label}': {one_line(error)}") from None
+        except SystemDescriptionError as error:
+            raise ComparisonError(f"target '{run.label}': {one_line(str(error))}") from None
     settle = settings.settle_time
     if settle is None:
         settle = start + 0.5 * (stop - start)
@@ -331,10 +347,10 @@ def _prepare(stack: contextlib.ExitStack, targets: Sequence[str], settings: Comp
     notes += _plant_differences(runs, opened)
     for note in notes:
         print(f"pathfollow: note: {note}", file=sys.stderr)
-    return runs, opened, reference.own_path, stop, settle
+    return runs, opened, common, stop, settle
 
 
-def _plant_differences(runs: list[Run], opened: Mapping[str, Target]) -> list[str]:
+def _plant_differences(runs: Sequence[RunPlan], opened: Mapping[str, Target]) -> list[str]:
     """A note if the robots start (or are built) differently: allowed, but
     probably not meant."""
     values = {run.label: component_parameters(opened[run.label], "plant", run.overrides)
@@ -381,30 +397,20 @@ def run_comparison(targets: Sequence[str], settings: CompareSettings,
     """
     output_dir = FilePath(output_dir)
     with contextlib.ExitStack() as stack:
-        runs, opened, path, stop, settle = _prepare(stack, targets, settings)
-        for output in _outputs(output_dir, runs):
+        plans, opened, path, stop, settle = _prepare(stack, targets, settings)
+        for output in _outputs(output_dir, plans):
             check_output(output)  # before the runs: a bad destination loses no result
-        for run in runs:
-            target = opened[run.label]
+        results: list[SimulationResult] = []
+        for plan in plans:
+            target = opened[plan.label]
             options = RunOptions(step_size=settings.step_size, stop_time=stop,
-                                 mode=settings.mode, overrides=run.overrides,
+                                 mode=settings.mode, overrides=plan.overrides,
                                  stop_requested=interrupts.stop_reason)
-            report = (lambda record, label=run.label: echo(label, record)) if echo else None
+            report = (lambda record, label=plan.label: echo(label, record)) if echo else None
             with interrupts.deferred():  # an interrupt ends the runs; the tables are written
-                run.result = simulate(target.system, target.fmus, options, echo=report)
+                results.append(simulate(target.system, target.fmus, options, echo=report))
+    runs = [_measure(plan, result, path, settle) for plan, result in zip(plans, results)]
     comparison = Comparison(runs, path, runs[0].plant, settings, stop, settle)
-    for run in runs:
-        result = run.result
-        t = result.column("time")
-        run.closest = closest_points(path, result.column("plant.px"), result.column("plant.py"))
-        run.metrics = compute_metrics(t, result.column("plant.px"), result.column("plant.py"),
-                                      result.column("controller.v"),
-                                      result.column("controller.omega"), path,
-                                      speed_ref=run.speed_ref, settle_time=settle,
-                                      closest=run.closest)
-        if result.error:
-            reached = f"{t[-1]:g} s" if len(t) else "the start"
-            run.notes.insert(0, f"stopped at {reached}: {one_line(result.error)}")
 
     figure_path, markdown, table_path, *run_paths = _outputs(output_dir, runs)
     comparison.markdown = markdown_table(comparison)
@@ -418,7 +424,24 @@ def run_comparison(targets: Sequence[str], settings: CompareSettings,
     return comparison
 
 
-def _outputs(output_dir: FilePath, runs: Sequence[Run]) -> list[FilePath]:
+def _measure(plan: RunPlan, result: SimulationResult, path: Path, settle: float) -> Run:
+    """The run of ``plan``: its record, its closest points on ``path``, its metrics."""
+    t = result.column("time")
+    closest = closest_points(path, result.column("plant.px"), result.column("plant.py"))
+    metrics = compute_metrics(t, result.column("plant.px"), result.column("plant.py"),
+                              result.column("controller.v"), result.column("controller.omega"),
+                              path, speed_ref=plan.speed_ref, settle_time=settle,
+                              closest=closest)
+    planned = {f.name: getattr(plan, f.name) for f in dataclasses.fields(RunPlan)}
+    run = Run(**{**planned, "notes": list(plan.notes)}, result=result, closest=closest,
+              metrics=metrics)
+    if result.error:
+        reached = f"{t[-1]:g} s" if len(t) else "the start"
+        run.notes.insert(0, f"stopped at {reached}: {one_line(result.error)}")
+    return run
+
+
+def _outputs(output_dir: FilePath, runs: Sequence[RunPlan]) -> list[FilePath]:
     """The files :func:`run_comparison` writes: figure, Markdown, CSV, then one per run."""
     return [output_dir / FIGURE_NAME, output_dir / MARKDOWN_NAME, output_dir / CSV_NAME,
             *(output_dir / RUNS_FOLDER / f"{_file_name(run.label)}.csv" for run in runs)]

@@ -105,6 +105,9 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
     t = result.column("time")
     px, py = result.column("plant.px"), result.column("plant.py")
     dynamic = "controller.eta2" in result.columns
+    # A dynamic law's arc length of the closest point and speed along the path.
+    eta = (result.column("controller.eta1"), result.column("controller.eta2")) \
+        if dynamic else None
     exact_matrix = "controller.d11" in result.columns
     neglected = "controller.neglected" in result.columns
     rows = (3 if dynamic else 2) + (exact_matrix or neglected)
@@ -148,8 +151,8 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
     ax = fig.add_subplot(grid[1, 1])
     if "controller.v" in result.columns:
         ax.plot(t, result.column("controller.v"), label="v (command)")
-    if dynamic:
-        eta1, eta2 = result.column("controller.eta1"), result.column("controller.eta2")
+    if eta is not None:
+        eta1, eta2 = eta
         ax.plot(t, eta2, label="eta2 (speed along the path)")
         if speed_ref is not None:
             ax.plot(t, np.broadcast_to(speed_ref(t, eta1), t.shape), "k--", lw=1,
@@ -160,7 +163,8 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
     ax.set_title("speed")
     ax.legend(loc="best")
 
-    if dynamic:
+    if eta is not None:
+        eta1, eta2 = eta
         ax = fig.add_subplot(grid[2, 0])
         ax.plot(t, eta1)
         ax.set_xlabel("t [s]")
@@ -229,7 +233,7 @@ def _zoom(runs: Sequence[Run], size: float) -> tuple[Box, str] | None:
     run first comes within 5 % of the frame of the path, at least 20 % of
     the frame wide.
     """
-    measured = [r for r in runs if r.metrics is not None and len(r.result.rows)]
+    measured = [r for r in runs if len(r.result.rows)]
     worst = max(measured, key=lambda r: np.nan_to_num(r.metrics.path_error_max, nan=-1.0),
                 default=None)
     if worst is not None and worst.metrics.path_error_max > 2e-3 * size:
