@@ -14,13 +14,22 @@ from __future__ import annotations
 
 import contextlib
 import signal
+from dataclasses import dataclass
 from typing import Iterator
 
 __all__ = ["Interrupted", "install", "deferred", "pending", "describe", "stop_reason",
            "clear"]
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_state: dict[str, object] = {"deferred": 0, "pending": None}
+
+
+@dataclass
+class _State:
+    deferred: int = 0  # how many deferred() blocks are open
+    pending: int | None = None  # the first signal received while deferred
+
+
+_state = _State()
 
 
 class Interrupted(BaseException):
@@ -37,9 +46,9 @@ class Interrupted(BaseException):
 
 
 def _handler(signum: int, frame: object) -> None:
-    if _state["deferred"]:
-        if _state["pending"] is None:
-            _state["pending"] = signum
+    if _state.deferred:
+        if _state.pending is None:
+            _state.pending = signum
         return
     raise Interrupted(signum)
 
@@ -52,8 +61,7 @@ def install() -> None:
 
 def pending() -> int | None:
     """The first signal received while deferred, or None."""
-    value = _state["pending"]
-    return value if isinstance(value, int) else None
+    return _state.pending
 
 
 def stop_reason() -> str | None:
@@ -69,7 +77,7 @@ def describe(signum: int) -> str:
 
 def clear() -> None:
     """Forget a pending signal (for a caller that goes on after handling one)."""
-    _state["pending"] = None
+    _state.pending = None
 
 
 @contextlib.contextmanager
@@ -79,8 +87,8 @@ def deferred() -> Iterator[None]:
     A signal received meanwhile stays pending afterwards: the caller reads
     :func:`pending`, writes what it has, and ends with its status.
     """
-    _state["deferred"] = int(_state["deferred"]) + 1
+    _state.deferred += 1
     try:
         yield
     finally:
-        _state["deferred"] = int(_state["deferred"]) - 1
+        _state.deferred -= 1
