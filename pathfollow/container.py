@@ -81,10 +81,10 @@ import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
+import lxml.etree as etree  # pyright finds the compiled module in this form only
 from fmpy import read_model_description
-from lxml import etree
 
 from . import __version__
 from .scenarios import Target, component_parameters, open_target, preflight
@@ -94,6 +94,9 @@ from .ssp.errors import SystemDescriptionError
 from .ssp.ordering import dependency_order, has_feedthrough
 from .ssp.output_files import check_output, open_output
 from .ssp.start_values import convert_value
+
+if TYPE_CHECKING:  # the annotation only: the native export is imported when one is made
+    from .export import ExportReport
 
 __all__ = ["ContainerError", "build_container", "export_container", "check_step_size",
            "container_binaries", "MODEL_IDENTIFIER"]
@@ -386,7 +389,7 @@ def export_container(target: str | os.PathLike[str], output: str | os.PathLike[s
                      step_size: float = 0.01,
                      overrides: Mapping[tuple[str, str], Any] | None = None,
                      build_dir: str | os.PathLike[str] | None = None,
-                     what: str = "step size") -> Any:
+                     what: str = "step size") -> ExportReport:
     """``pathfollow export --container``: the native FMUs of ``target`` as one FMU.
 
     The step size and the destination are checked first, then the
@@ -410,6 +413,7 @@ def export_container(target: str | os.PathLike[str], output: str | os.PathLike[s
     from .export import export_system
 
     output = Path(output)
+    build_dir = None if build_dir is None else Path(build_dir)
     check_step_size(step_size, what=what)
     check_output(output)
     with open_target(str(target), build_dir) as opened:
@@ -470,6 +474,7 @@ def build_container(target: str | os.PathLike[str], output: str | os.PathLike[st
         When ``output`` cannot be written.
     """
     output = Path(output)
+    build_dir = None if build_dir is None else Path(build_dir)
     check_step_size(step_size)
     check_output(output)  # before any work: a bad destination costs nothing
     binaries = container_binaries()
@@ -523,8 +528,9 @@ def build_container(target: str | os.PathLike[str], output: str | os.PathLike[st
             for c in components:
                 safe_extract(c.fmu, stage / c.folder)
             with open_output(output, binary=True) as f:
-                buffer = f if f.seekable() else io.BytesIO()
-                with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as zf:
+                spool = None if f.seekable() else io.BytesIO()  # a FIFO or device: one write
+                with zipfile.ZipFile(f if spool is None else spool, "w",
+                                     zipfile.ZIP_DEFLATED) as zf:
                     write_entry(zf, "modelDescription.xml", md)
                     for platform in sorted(platforms):
                         library = binaries[platform]
@@ -537,8 +543,8 @@ def build_container(target: str | os.PathLike[str], output: str | os.PathLike[st
                             if path.is_file():
                                 rel = path.relative_to(root).as_posix()
                                 write_entry(zf, f"resources/{c.folder}/{rel}", path)
-                if buffer is not f:
-                    f.write(buffer.getvalue())
+                if spool is not None:
+                    f.write(spool.getvalue())
         finally:
             shutil.rmtree(stage, ignore_errors=True)
     return output

@@ -28,8 +28,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+import lxml.etree as etree  # pyright finds the compiled module in this form only
 from fmpy import read_model_description
-from lxml import etree
 
 from .fmus import registry
 from .fmus.native.export import ExportError, export_fmu, fixed_at_export, parameter_types
@@ -70,7 +70,7 @@ class ExportReport:
     resources: dict[str, str] = field(default_factory=dict)
 
 
-def _refuse_external(ssd: etree._Element) -> None:
+def _refuse_external(ssd: etree._ElementTree) -> None:
     """External ``.ssv`` files would be packed unchanged: refuse them."""
     for binding in ssd.xpath("//ssd:ParameterBinding[@source]", namespaces=_NS):
         raise ExportError(f"parameter binding source '{binding.get('source')}': parameter "
@@ -78,7 +78,7 @@ def _refuse_external(ssd: etree._Element) -> None:
                           "FMUs; inline them")
 
 
-def _bound(ssd: etree._Element, component: str) -> list[tuple[etree._Element, str]]:
+def _bound(ssd: etree._ElementTree, component: str) -> list[tuple[etree._Element, str]]:
     """The inline ``ssv:Parameter`` elements that bind variables of ``component``.
 
     With the variable's name: the binding's prefix and the parameter's name,
@@ -103,18 +103,19 @@ def _bound(ssd: etree._Element, component: str) -> list[tuple[etree._Element, st
     return found
 
 
-def _rewrite(ssd: etree._Element, component: str, source: str, types: Mapping[str, str],
-             starts: Mapping[str, str]) -> list[str]:
+def _rewrite(ssd: etree._ElementTree, component: str, source: str, types: Mapping[str, str],
+             starts: Mapping[str, str | None]) -> list[str]:
     """Drop the fixed parameters of ``component`` from the SSD; the others get the
     native FMU's start values (the ``--set`` values, and gains designed at export).
     Return the names dropped."""
     fixed = []
     for parameter, name in _bound(ssd, component):
+        start = starts.get(name)
         if name in types and fixed_at_export(name, types[name]):
             parameter.getparent().remove(parameter)
             fixed.append(name)
-        elif starts.get(name) is not None:
-            parameter[0].set("value", starts[name])
+        elif start is not None:
+            parameter[0].set("value", start)
     node = ssd.xpath("/ssd:SystemStructureDescription/ssd:System/ssd:Elements/"
                      "ssd:Component[@name=$name]", name=component, namespaces=_NS)[0]
     node.set("source", source)

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Any, Callable, Iterator, Mapping
 
+import lxml.etree as etree  # pyright finds the compiled module in this form only
 import numpy as np
 import sympy
 from fmpy import read_model_description
-from lxml import etree
 
 from . import ssp
 from .controllers.expressions import parse_expression

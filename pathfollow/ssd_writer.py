@@ -26,7 +26,7 @@ import sys
 from pathlib import Path as FilePath
 from typing import Any, Sequence
 
-from lxml import etree
+import lxml.etree as etree  # pyright finds the compiled module in this form only
 
 from .fmus import registry
 from .scenario_specs import SCENARIOS, Scenario, ScenarioSpecError
