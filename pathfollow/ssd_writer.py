@@ -241,8 +241,9 @@ def stale(folder: FilePath = SCENARIO_DIR,
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: write the ``.ssd`` files, or ``--check`` them; return the exit status."""
+    # python -OO strips the docstring
     parser = argparse.ArgumentParser(prog="python -m pathfollow.ssd_writer",
-                                     description=__doc__.splitlines()[0])
+                                     description=__doc__.splitlines()[0] if __doc__ else None)
     parser.add_argument("--check", action="store_true",
                         help="write nothing; exit 1 if a file differs from its spec")
     parser.add_argument("--out", type=FilePath, default=SCENARIO_DIR,

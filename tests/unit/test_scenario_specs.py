@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import subprocess
+import sys
 
 import pytest
 from lxml import etree
@@ -101,6 +103,13 @@ def test_check_names_stale_missing_and_unknown_files(tmp_path, capsys):
         "extra.ssd: no spec in pathfollow/scenario_specs.py"]
     (tmp_path / "unicycle_tfl_sine.ssd").unlink()
     assert "unicycle_tfl_sine.ssd: missing" in stale(tmp_path, specs)[1]
+
+
+def test_the_writer_runs_without_docstrings():
+    # python -OO strips the module docstring its command line describes itself with.
+    done = subprocess.run([sys.executable, "-OO", "-m", "pathfollow.ssd_writer", "--check"],
+                          capture_output=True, text=True, timeout=300)
+    assert (done.returncode, done.stderr) == (0, "")
 
 
 def test_unknown_spec_name_lists_the_known_ones():
