@@ -59,6 +59,8 @@ def check_fmu(path: Path, notes: list[str] | None = None) -> list[str]:
     has_inputs = any(v.causality == "input" for v in md.modelVariables)
     for unknown in md.outputs:
         if unknown.dependencies is None and has_inputs and notes is not None:
+            # fmpy's reader gives every Unknown it reads its variable (a bad index raises)
+            assert unknown.variable is not None
             notes.append(f"{path.name}: note: output '{unknown.variable.name}' declares no "
                          "dependencies, so it depends on every input")
     if md.coSimulation is None:

@@ -139,7 +139,11 @@ def plant_reference(case: PlantCase) -> tuple[np.ndarray, dict[str, np.ndarray],
 # -- controller references ----------------------------------------------------
 
 def _overrides(case: ControllerCase) -> dict[tuple[str, str], str]:
-    return {tuple(name.split(".", 1)): value for name, value in case.overrides.items()}
+    overrides = {}
+    for name, value in case.overrides.items():
+        component, variable = name.split(".", 1)  # "component.variable", as --set names it
+        overrides[(component, variable)] = value
+    return overrides
 
 
 def controller_reference(case: ControllerCase, build_dir: Path | None = None

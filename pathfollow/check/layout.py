@@ -82,7 +82,21 @@ class Case:
     @property
     def outputs(self) -> tuple[str, ...]:
         """The reference's output names, in file order."""
-        return tuple(self.reference.dtype.names[1:])
+        return _column_names(self.reference)[1:]
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The input table's input names, in file order (none without a table)."""
+        return _column_names(self.inputs)[1:] if self.inputs is not None else ()
+
+
+def _column_names(table: np.ndarray) -> tuple[str, ...]:
+    """The column names of a case's table (a structured array, ``time`` first)."""
+    names = table.dtype.names
+    if names is None:
+        raise TypeError(f"a case's table has named columns (a structured array), not "
+                        f"{table.dtype}")
+    return names
 
 
 MAX_ROWS = 1_000_000
@@ -277,7 +291,7 @@ def read_case(folder: Path) -> Case:
     rows = round((stop - start) / step) + 1  # the grid _check_grid demands
     ref_path = _file(folder, model, "_ref.csv")
     reference = _read_table(ref_path, rows)
-    if len(reference.dtype.names) < 2:
+    if len(_column_names(reference)) < 2:
         raise CaseFileError(f"{ref_path}: no output column after 'time'")
     _check_grid(ref_path, reference, start, stop, step, exact=True)
     in_path = _file(folder, model, "_in.csv")

@@ -214,7 +214,7 @@ def _missing(case: Case, variables: dict[str, Any]) -> str | None:
         if variables[name].type not in ("Real", "Integer", "Enumeration", "Boolean"):
             return (f"the FMU's output '{name}' is a {variables[name].type}; the reference "
                     "holds numbers")
-    given = case.inputs.dtype.names[1:] if case.inputs is not None else ()
+    given = case.input_names
     for name in given:
         if name not in variables or variables[name].causality != "input":
             return f"the FMU has no input '{name}'"
@@ -324,6 +324,8 @@ def check_fmu(fmu: Path, cases: Path = FMUS_CASES) -> list[Outcome]:
                                       f"{one_line(str(error))}") from None
             if md.fmiVersion != "2.0" or md.coSimulation is None:
                 raise CheckInputError(f"{fmu}: not an FMI 2.0 co-simulation FMU")
+            if md.modelName is None:  # required, but fmpy reads it unvalidated
+                raise CheckInputError(f"{fmu}: the model description has no modelName")
             model_cases = read_cases(cases, md.modelName)
             if not model_cases:
                 known = ", ".join(case_models(cases)) or "none"

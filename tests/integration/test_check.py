@@ -9,7 +9,9 @@ the same cases in ``test_native_export.py``.
 from __future__ import annotations
 
 import json
+import re
 import shutil
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -177,9 +179,9 @@ def test_a_case_folder_name_cannot_forge_report_lines(tmp_path, fmu_dir, capsys)
     assert capsys.readouterr().out == ""
 
 
-@pytest.mark.parametrize("problem", ["no fmu", "missing fmu", "unknown model", "no folder",
-                                     "bad opt", "regenerate with fmu", "model without regenerate",
-                                     "regenerate an unknown model"])
+@pytest.mark.parametrize("problem", ["no fmu", "missing fmu", "unknown model", "no model name",
+                                     "no folder", "bad opt", "regenerate with fmu",
+                                     "model without regenerate", "regenerate an unknown model"])
 def test_check_refusals_are_one_line_and_exit_2(problem, tmp_path, fmu_dir, capsys):
     unicycle = str(fmu_dir / "Unicycle.fmu")
     if problem == "no fmu":
@@ -189,6 +191,16 @@ def test_check_refusals_are_one_line_and_exit_2(problem, tmp_path, fmu_dir, caps
     elif problem == "unknown model":
         counter = native_fmus.build_fmu("Counter", tmp_path, native_fmus.require_compiler())
         argv = ["check", str(counter)]
+    elif problem == "no model name":  # fmpy reads it unvalidated, as None
+        nameless = tmp_path / "Nameless.fmu"
+        with zipfile.ZipFile(unicycle) as source, zipfile.ZipFile(nameless, "w") as copy:
+            for entry in source.infolist():
+                data = source.read(entry)
+                if entry.filename == "modelDescription.xml":
+                    data, count = re.subn(rb'\smodelName="[^"]*"', b"", data)
+                    assert count == 1
+                copy.writestr(entry, data)
+        argv = ["check", str(nameless)]
     elif problem == "no folder":
         argv = ["check", unicycle, "--cases", str(tmp_path / "none")]
     elif problem == "bad opt":
