@@ -79,10 +79,11 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
-from typing import Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence, cast
 
 import numpy as np
 import sympy
+from numpy.typing import NDArray
 
 from ..controllers.errors import one_line
 from ..controllers.expressions import parse_expression
@@ -90,6 +91,9 @@ from ..controllers.lie import lie_chain, lie_derivative
 from ..controllers.paths import Path
 from ..metrics import Metrics, closest_points, compute_metrics, path_speed, settled
 from ..plants.car import columns as car_columns
+
+if TYPE_CHECKING:  # annotations only: the master is imported when a run is made
+    from ..ssp.master import SimulationResult
 
 __all__ = [
     "THESIS_DELTAS", "STUDY_DELTAS", "DEFAULT_THETA", "transversal_matrix", "LemmaConstants",
@@ -292,6 +296,8 @@ def derive_perturbation(implicit: str | sympy.Expr, dynamic: bool = False) -> Pe
     s = parse_expression(implicit, ["x", "y"], what="path_implicit") \
         if isinstance(implicit, str) else sympy.sympify(implicit)
     s = s.xreplace({sympy.Symbol("x", real=True): x, sympy.Symbol("y", real=True): y})
+    if not isinstance(s, sympy.Expr):  # an equation or a tuple has no Lie derivative
+        raise TypeError(f"implicit: {implicit!r} is not an expression s(x, y)")
     states: list[sympy.Symbol] = [x, y, theta, phi]
     speed: sympy.Expr = v
     extension: list[sympy.Expr] = []
@@ -311,8 +317,9 @@ def derive_perturbation(implicit: str | sympy.Expr, dynamic: bool = False) -> Pe
     lg = lie_derivative(xi[2], g, states)
 
     def difference(expr: sympy.Expr) -> sympy.Expr:
-        return sympy.factor(sympy.expand(lie_derivative(expr, f_true, states)
-                                         - lie_derivative(expr, f, states)))
+        # sympy.factor is unannotated (pyright infers Basic): an Expr factors to an Expr
+        return cast(sympy.Expr, sympy.factor(sympy.expand(lie_derivative(expr, f_true, states)
+                                                          - lie_derivative(expr, f, states))))
 
     epsilon = speed * sympy.tan(phi) * (1 / (l + delta) - 1 / l)
     return Perturbation(tuple(states), v, l, delta, s, (xi[0], xi[1], xi[2]), lf3, lg,
@@ -726,8 +733,12 @@ def derive_circle_steady_state() -> dict[str, sympy.Expr]:
     for suffix, heading, tan_phi in (("", a + sympy.pi / 2, (pt.l + pt.delta) / radius),
                                      ("_clockwise", a - sympy.pi / 2,
                                       -(pt.l + pt.delta) / radius)):
-        at = {x: radius * sympy.cos(a), y: radius * sympy.sin(a), theta: heading}
-        values = [sympy.simplify(e.xreplace({sympy.tan(phi): tan_phi}).subs(at))
+        # sympy types subs's rule as Mapping[Basic | complex, Basic | complex] (keys
+        # invariant) and its value as Basic: substituted into an Expr, an Expr comes back.
+        at: dict[sympy.Basic | complex, sympy.Basic | complex] = {
+            x: radius * sympy.cos(a), y: radius * sympy.sin(a), theta: heading}
+        values = [cast(sympy.Expr, sympy.simplify(e.xreplace({sympy.tan(phi): tan_phi})
+                                                  .subs(at)))
                   for e in (*pt.xi, pt.lf3)]
         if not suffix:
             out.update(xi1=values[0], xi2=values[1], xi3=values[2], lf3=values[3])
@@ -742,7 +753,7 @@ def derive_circle_steady_state() -> dict[str, sympy.Expr]:
     return out
 
 
-Omega = Callable[[Sequence[float]], float]
+Omega = Callable[[Sequence[float] | np.ndarray], float]
 """A steering-rate law: ``omega(x, y, theta, phi)``."""
 
 
@@ -835,16 +846,21 @@ def circle_steady_state_numeric(omega: Omega, wheelbase: float,
 
     grid = np.geomspace(*bracket, 400)
     values = [rate(r) for r in grid]
-    roots = [brentq(rate, a, b, xtol=1e-15, rtol=1e-15)
-             for a, b, fa, fb in zip(grid[:-1], grid[1:], values[:-1], values[1:])
-             if fa == 0.0 or fa * fb < 0.0]
+    roots: list[float] = []
+    for a, b, fa, fb in zip(grid[:-1], grid[1:], values[:-1], values[1:]):
+        if fa == 0.0 or fa * fb < 0.0:
+            # scipy's brentq is unannotated: pyright infers its result from both of its
+            # returns (without full_output, the root alone), rtol's type from its default.
+            root = brentq(rate, a, b, xtol=1e-15,
+                          rtol=1e-15)  # pyright: ignore[reportArgumentType]  # float64 default
+            roots.append(cast(float, root))
     if not roots:
         raise ValueError(f"no steady circle for wheelbase {wheelbase:g} in {bracket}")
     return min(roots, key=lambda r: abs(r - 1.0))
 
 
 def circle_linearization(omega: Omega, wheelbase: float, radius: float, v: float = 1.0,
-                         step: float = 1e-6) -> np.ndarray:
+                         step: float = 1e-6) -> NDArray[np.inexact[Any]]:
     """Return the eigenvalues of the true closed loop linearized at the steady circle.
 
     Central differences of the field of :func:`_reduced_field` (continuous time, no
@@ -867,6 +883,8 @@ def circle_linearization(omega: Omega, wheelbase: float, radius: float, v: float
     Returns
     -------
     ndarray, shape (3,)
+        The eigenvalues, complex (real when every one is, as :func:`numpy.linalg.eigvals`
+        returns them).
     """
     field = _reduced_field(omega, v, wheelbase)
     z0 = np.array([radius, 0.0, math.atan(wheelbase / radius)])
@@ -956,7 +974,7 @@ def run_plain_law(omega: Omega, wheelbase: float, v: float, start: Sequence[floa
     def singular(_t: float, z: np.ndarray) -> float:
         return math.pi / 2 - phi_margin - abs(z[3])
 
-    singular.terminal = True  # type: ignore[attr-defined]
+    singular.terminal = True
     solution = solve_ivp(rhs, (0.0, t_end), list(start), method="LSODA", rtol=1e-9,
                          atol=1e-11, max_step=0.05, events=singular)
     stopped = None
@@ -1020,7 +1038,7 @@ class DeltaRun:
     delta: float
     model_wheelbase: float
     settle_time: float
-    result: Any = None
+    result: SimulationResult | None = None
     metrics: Metrics | None = None
     xi_max: float = math.nan
     xi_max_components: tuple[float, ...] = ()
@@ -1178,9 +1196,16 @@ def run_deltas(scenario: str, deltas: Sequence[float], *, step_size: float = 0.0
         In the order of ``deltas``.
     path : controllers.paths.Path
         The controller's path.
+
+    Raises
+    ------
+    SystemDescriptionError
+        Before any run, for a system without a stop time (none given, none in its
+        DefaultExperiment) or whose controller follows no path of ours.
     """
     from ..scenarios import (component_parameters, controller_path, controller_speed_ref,
                             open_target)
+    from ..ssp.errors import SystemDescriptionError
     from ..ssp.master import RunOptions, simulate
 
     extra = dict(overrides or {})
@@ -1189,9 +1214,16 @@ def run_deltas(scenario: str, deltas: Sequence[float], *, step_size: float = 0.0
     with opened as target:
         model = float(component_parameters(target, "controller", extra)["wheelbase"])
         path = controller_path(target, extra)
+        if path is None:
+            raise SystemDescriptionError("the controller follows no path of ours (the runs "
+                                         "are measured by their distance to it)",
+                                         file=target.system.file)
         speed_ref = controller_speed_ref(target, extra)
         experiment = target.system.default_experiment
         stop = stop_time if stop_time is not None else experiment.stop_time
+        if stop is None:
+            raise SystemDescriptionError("no stop time (give stop_time or a DefaultExperiment "
+                                         "stopTime)", file=target.system.file)
         start = experiment.start_time or 0.0
         settle = settle_time if settle_time is not None else start + 0.5 * (stop - start)
         for delta in deltas:
@@ -1233,17 +1265,17 @@ def plot_figure_39(runs: Sequence[DeltaRun], path: Path, output: FilePath | str,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    chosen = [next((r for r in runs if r.delta == d and r.result is not None
+    chosen = [next(((r, r.result) for r in runs if r.delta == d and r.result is not None
                     and len(r.result.rows)), None) for d in deltas]
     fig, axes = plt.subplots(3, len(deltas), figsize=(4.2 * len(deltas), 11), squeeze=False)
-    for column, (delta, run) in enumerate(zip(deltas, chosen)):
+    for column, (delta, pick) in enumerate(zip(deltas, chosen)):
         top, middle, bottom = axes[:, column]
         letter = "abcdefgh"[column] if column < 8 else str(column)
         top.set_title(f"({letter}) delta = {delta:g}")
-        if run is None:
+        if pick is None:
             top.text(0.5, 0.5, "no run", ha="center", transform=top.transAxes)
             continue
-        result = run.result
+        run, result = pick
         t = result.column("time")
         px, py = result.column("plant.px"), result.column("plant.py")
         finite = np.isfinite(px) & np.isfinite(py)

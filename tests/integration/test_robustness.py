@@ -10,6 +10,8 @@ import math
 
 import pytest
 
+from pathfollow.scenarios import SCENARIO_DIR
+from pathfollow.ssp.errors import SystemDescriptionError
 from pathfollow.studies import robustness as rb
 
 pytestmark = pytest.mark.integration
@@ -89,3 +91,17 @@ def test_diverging_failing_and_interrupted_runs_are_records(fmu_dir):
     assert cut.status == "stopped early" and cut.stopped.startswith("interrupted at t = 2")
     assert cut.end_time == pytest.approx(2.0)
     assert cut.row()["status"] == "stopped early"
+
+
+@pytest.mark.parametrize("settle_time", [None, 5.0])
+def test_a_system_without_a_stop_time_is_refused_before_any_run(settle_time, tmp_path,
+                                                                 fmu_dir):
+    """Without stop_time the DefaultExperiment's is taken: none there is bad input, named
+    with the file, whether or not the settling time is given."""
+    text = (SCENARIO_DIR / "car_tfl_circle.ssd").read_text()
+    ssd = tmp_path / "no_stop.ssd"
+    ssd.write_text(text.replace(' stopTime="30"', ""))
+    assert ssd.read_text() != text
+    with pytest.raises(SystemDescriptionError) as refused:
+        rb.run_deltas(str(ssd), [0.1], settle_time=settle_time, build_dir=fmu_dir)
+    assert refused.value.file == ssd
