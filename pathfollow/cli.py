@@ -12,7 +12,7 @@ import math
 import os
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import NoReturn, Sequence
 
 from . import interrupts
 
@@ -29,7 +29,7 @@ class UsageError(Exception):
 class _OneLineParser(argparse.ArgumentParser):
     """argparse, but a usage error is one line and exit status 2 (bad input)."""
 
-    def error(self, message: str) -> None:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
