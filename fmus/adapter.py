@@ -194,6 +194,9 @@ class FmuAdapter(Fmi2Slave):
         """Return the model description with a truthful ModelStructure."""
         root = super().to_xml(model_options or {})
         structure = root.find("ModelStructure")
+        if structure is None:  # pythonfmu 0.7's to_xml always writes one
+            raise RuntimeError(f"{type(self).__name__}: pythonfmu wrote a model description "
+                               "without ModelStructure")
         for child in list(structure):
             structure.remove(child)
         index = {v.name: str(vr + 1) for vr, v in self.vars.items()}
@@ -330,6 +333,8 @@ class PlantSlave(FmuAdapter):
             self._log(f"non-finite input {problem} at t = {current_time:.6g}",
                       Fmi2Status.error)
             return False
+        if self._x is None:  # _initialized sets it; when it fails, do_step refuses first
+            raise RuntimeError("no state: initialization did not complete")
         try:
             x = step_held(self.model, current_time, self._x, self._u, self._params, step_size)
         except (ArithmeticError, ValueError) as error:
@@ -506,10 +511,12 @@ class ControllerSlave(FmuAdapter):
                 if self._build_error is not None:  # logged once already: repeat it
                     self._log(self._build_error, Fmi2Status.error)
                 return False
+        instance = self._instance
+        assert instance is not None  # built by the successful _evaluate above, if not before
         # Internal states advance with the rates held since the last
         # communication point; the plant meanwhile held our outputs.
         saved = self._z, self._time, self._out, self._step_size, self._previous, self._issued
-        self._z = self._instance.advance(self._z, self._hold, step_size)
+        self._z = instance.advance(self._z, self._hold, step_size)
         self._time = current_time + step_size
         self._step_size, self._previous = step_size, self._issued
         self._stale = True

@@ -13,7 +13,7 @@ lambdified function, with the arguments in the same order.
 """
 from __future__ import annotations
 
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Sequence, cast
 
 import sympy
 from sympy.printing.c import C99CodePrinter
@@ -21,6 +21,10 @@ from sympy.printing.c import C99CodePrinter
 from ...controllers.waypoints import spline_of
 
 __all__ = ["ExportError", "c_function", "c_array", "c_string", "spline_table_name"]
+
+
+_Reduced = tuple[list[tuple[sympy.Symbol, sympy.Basic]], list[sympy.Basic]]
+"""What :func:`sympy.cse` returns: the temporaries and the reduced expressions."""
 
 
 class ExportError(ValueError):
@@ -79,9 +83,9 @@ def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Ex
     """
     args = list(args)
     renamed = {a: sympy.Symbol(f"a{k}", real=True) for k, a in enumerate(args)}
-    exprs = [sympy.sympify(e).xreplace(renamed) for e in exprs]
+    outputs = [sympy.sympify(e).xreplace(renamed) for e in exprs]
     allowed = set(renamed.values())
-    for e in exprs:
+    for e in outputs:
         extra = e.free_symbols - allowed
         if extra:
             names = ", ".join(sorted(str(s) for s in extra))
@@ -89,8 +93,11 @@ def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Ex
                               "does not supply")
     # No "basic" optimizations (factor_terms): on the trailer's chain they cost
     # seconds of every export for a fifth fewer operations; lambdify's cse has none.
-    temporaries, reduced = (sympy.cse(exprs, symbols=sympy.numbered_symbols("t")) if cse
-                            else ([], exprs))
+    # sympy is unannotated: pyright infers sympy.cse's result over all its options
+    # (list=False, postprocess, ...); with the defaults it is (replacements, expressions).
+    temporaries, reduced = (cast(_Reduced, sympy.cse(outputs,
+                                                     symbols=sympy.numbered_symbols("t")))
+                            if cse else ([], outputs))
     printer = _Printer()
     lines = [f"static void {name}(const double *in, double *out)", "{"]
     used = set().union(*(sympy.sympify(v).free_symbols for _, v in temporaries),
@@ -108,9 +115,11 @@ def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Ex
     return "\n".join(lines) + "\n"
 
 
-def _print(printer: _Printer, expr: sympy.Expr, what: str) -> str:
+def _print(printer: _Printer, expr: sympy.Basic, what: str) -> str:
     try:
-        text = printer.doprint(expr)
+        # A str for a printer with human=True (the default): pyright, reading
+        # unannotated sympy, also sees the tuple of human=False.
+        text = cast(str, printer.doprint(expr))
     except NotImplementedError:  # SymPy >= 1.13 raises (strict) where older ones comment
         text = "Not supported"
     if "Not supported" in text or "\n" in text.strip() and "//" in text:
