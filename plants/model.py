@@ -118,7 +118,7 @@ class PlantModel:
         """Return the parameter defaults as a dict."""
         return {p.name: p.default for p in self.parameters}
 
-    def rhs(self, t: float, x: Sequence[float], u: Sequence[float],
+    def rhs(self, t: float, x: Sequence[float] | np.ndarray, u: Sequence[float],
             params: Mapping[str, float]) -> list[float]:
         """Return ``f(t, x, u, p) = g_v(x) v + g_omega(x) omega``.
 
@@ -126,7 +126,7 @@ class PlantModel:
         ----------
         t : float
             Time (the models are time invariant).
-        x : sequence of float, shape (n,)
+        x : sequence of float or ndarray, shape (n,)
             State.
         u : sequence of float, shape (2,)
             Input ``(v, omega)``.
