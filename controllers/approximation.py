@@ -348,7 +348,7 @@ def _real_values(values: object, shape: tuple[int, ...]) -> np.ndarray:
     # becomes nan, which the finiteness check then names.
     array = np.asarray(values)
     if np.iscomplexobj(array):
-        array = np.where(array.imag == 0, array.real, np.nan)
+        array = np.where(np.imag(array) == 0, np.real(array), np.nan)
     return np.broadcast_to(np.asarray(array, dtype=float), shape)
 
 

@@ -106,7 +106,7 @@ class DynamicTransverseLaw(PathFollowingLaw):
         self._reference = self._speed_reference(str(p["speed_ref"]))
 
     @property
-    def diagnostic_count(self) -> int:  # type: ignore[override]
+    def diagnostic_count(self) -> int:
         # xi, then eta2..eta_{k+1}, then the law's diagnostics
         return self.relative_degree + self.order + len(self.diagnostic_outputs)
 

@@ -140,7 +140,7 @@ class ImplicitFormError(PathError):
                  piece: tuple[float, float] | None = None, degree: int | None = None,
                  method: str | None = None, value: float | None = None) -> None:
         super().__init__(message)
-        self.check = check
+        self.check: FormCheck = check
         self.piece = piece
         self.degree = degree
         self.method = method

@@ -12,12 +12,16 @@ import warnings
 from typing import Any, Mapping, Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .errors import ParameterError, one_line
 from .law import LawParameter
 
 __all__ = ["MAX_POLE", "integrator_chain", "gains_from_poles", "gains_from_lqr",
            "parse_numbers", "chain_poles", "chain_gains", "design_parameters"]
+
+Poles = NDArray[np.floating] | NDArray[np.complexfloating]
+"""Eigenvalues as :func:`numpy.linalg.eigvals` gives them: real dtype when all are real."""
 
 MAX_POLE = 1e6
 """The fastest closed-loop pole a chain may have, ``|p| <= MAX_POLE`` [1/s].
@@ -90,7 +94,7 @@ def gains_from_lqr(weights: Sequence[float]) -> list[float]:
     return [float(-k) for k in np.asarray(gain).ravel()]
 
 
-def chain_poles(gains: Sequence[float]) -> np.ndarray:
+def chain_poles(gains: Sequence[float]) -> Poles:
     """Return the closed-loop poles of the chain under ``w = k . z``."""
     a, b = integrator_chain(len(gains))
     return np.linalg.eigvals(a + b @ np.atleast_2d(gains))
@@ -197,7 +201,7 @@ def chain_gains(params: Mapping[str, Any], names: Sequence[str], kind: str, mode
     return gains
 
 
-def _poles_or_none(gains: Sequence[float]) -> np.ndarray | None:
+def _poles_or_none(gains: Sequence[float]) -> Poles | None:
     """The chain's closed-loop poles, or None where they cannot be computed finitely."""
     if not all(np.isfinite(gains)):
         return None

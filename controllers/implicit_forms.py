@@ -107,11 +107,12 @@ class ExpressionForm(ImplicitForm):
                 variable = (x, y, l)[k]
                 if variable is None:
                     raise ValueError(f"{self.name} does not depend on the projection")
-                lower = tuple(order - (i == k) for i, order in enumerate(index))
+                i, j, m = index
+                lower = (i - (k == 0), j - (k == 1), m - (k == 2))
                 found = partials[index] = differentiate(partial(lower), variable,
                                                         budget=budget)
             return found
-        parts = [partial(tuple(index)) for index in indices]
+        parts = [partial(index) for index in indices]
         lam = l if l is not None else sympy.Dummy("l")
         compiled = lambdify_math([x, y, lam], parts)
         name = self.name

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
@@ -153,6 +153,7 @@ class ImplicitPolynomial:
     half: tuple[float, float]
     degree: int
     rounding: float = 0.0
+    _stacks: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         # Per axis, the stacked derivative matrices D_k / h^k (k = 0..3):
@@ -162,7 +163,7 @@ class ImplicitPolynomial:
             n, h = self.coefficients.shape[axis] - 1, self.half[axis]
             stacks.append(np.array([_derivative_matrix(n, k) / h ** k if k else np.eye(n + 1)
                                     for k in range(4)]))
-        object.__setattr__(self, "_stacks", tuple(stacks))
+        object.__setattr__(self, "_stacks", (stacks[0], stacks[1]))
 
     def partials(self, x: float, y: float, order: int = 3) -> np.ndarray:
         """All ``d^(i+j) s / dx^i dy^j`` for ``i, j <= order`` at one point.
@@ -452,7 +453,7 @@ class PiecewiseImplicit(ImplicitForm):
             return [(p, one)]
         s = _smoothstep(min(max((l - start) / (2.0 * delta), 0.0), 1.0))
         scale = [1.0 / (2.0 * delta) ** k for k in range(4)]
-        rising = tuple(v * c for v, c in zip(s, scale))
+        rising = (s[0] * scale[0], s[1] * scale[1], s[2] * scale[2], s[3] * scale[3])
         falling = (1.0 - rising[0], -rising[1], -rising[2], -rising[3])
         later = q if q == (p + 1) % n and l > b[p + 1] - delta else p
         earlier = p if later == q else q
@@ -466,11 +467,11 @@ class PiecewiseImplicit(ImplicitForm):
         orders_k = np.array([k for _, _, k in indices], dtype=int)
 
         def jet(x: float, y: float, l: float) -> tuple[float, ...]:
-            total = None
-            for p, w in weights(l):
-                d = polynomials[p].partials(x, y, order)
-                term = np.asarray(w)[orders_k] * d[rows_i, rows_j]
-                total = term if total is None else total + term
+            terms = (np.asarray(w)[orders_k] * polynomials[p].partials(x, y, order)[rows_i, rows_j]
+                     for p, w in weights(l))
+            total = next(terms)  # weights() gives one piece or two, never none
+            for term in terms:
+                total = total + term
             return tuple(total.tolist())
         return jet
 

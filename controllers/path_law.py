@@ -198,10 +198,11 @@ def symbolic_model(plant: PlantModel, model_params: Mapping[str, float], speed: 
     g_v, g_omega = plant.columns(x, model_params, sympy)
     output = plant.output(x, model_params, sympy)
     drift_x = [speed * c for c in g_v]
-    drift = [*drift_x, *extension[1:], *([0] if extension else [])]
+    zero, one = sympy.S.Zero, sympy.S.One
+    drift = [*drift_x, *extension[1:], *([zero] if extension else [])]
     states = [*x, *extension]
-    inputs = [[0] * len(x) + [0] * (len(extension) - 1) + [1]] if extension else []
-    inputs.append([*g_omega, *([0] * len(extension))])
+    inputs = [[zero] * len(x) + [zero] * (len(extension) - 1) + [one]] if extension else []
+    inputs.append([*g_omega, *([zero] * len(extension))])
     lam_rate, sigma = None, ()
     if lam is not None:
         sigma = opaque_curve(lam)
@@ -209,7 +210,7 @@ def symbolic_model(plant: PlantModel, model_params: Mapping[str, float], speed: 
         lam_rate = closest_point_rate(sigma, lam, output, point_rate)[0]
         drift.append(lam_rate)
         # No input moves the output point directly: lambda's rate is drift only.
-        inputs = [[*g, 0] for g in inputs]
+        inputs = [[*g, zero] for g in inputs]
         states.append(lam)
     opaque = opaque_output(output, states, (drift, *inputs), lam if lam_in_s else None)
     return SymbolicModel(tuple(states), opaque.states, opaque.fields[0], opaque.fields[1:],
@@ -276,10 +277,13 @@ class PathFollowingLaw(ControlLaw):
     relative_degree: ClassVar[int]
     tracks_arc_length: ClassVar[bool] = False
     """Whether the law needs the closest point whatever the form (``eta1``)."""
-    diagnostic_count: ClassVar[int]
-    """How many leading compiled values are diagnostics to repeat while escaping."""
     diagnostic_outputs: ClassVar[tuple[LawOutput, ...]] = ()
     """Outputs after the law's standard ones, computed by :meth:`_diagnostic_terms`."""
+
+    @property
+    def diagnostic_count(self) -> int:
+        """How many leading compiled values are diagnostics to repeat while escaping."""
+        raise NotImplementedError
 
     def __init__(self, params: Mapping[str, Any]) -> None:
         super().__init__(params)

@@ -27,6 +27,7 @@ import math
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import sympy
@@ -119,8 +120,12 @@ class Projection:
     converged: bool
 
 
-def _real_tuple(values: Sequence[object]) -> tuple[float, ...] | None:
-    """Return floats if all values are finite reals, else None."""
+def _real_tuple(values: Sequence[Any]) -> tuple[float, ...] | None:
+    """Return floats if all values are finite reals, else None.
+
+    ``values`` are what a compiled expression returned, of any type: this is
+    where they are checked.
+    """
     try:
         out = tuple(float(v) for v in values)  # complex -> TypeError
     except TypeError:
@@ -236,7 +241,7 @@ class Path:
         if self.closed:
             self._check_closed()
         if self.spline is not None:
-            self._check_simple()
+            self._check_simple(self.spline)
         if self._g is not None:
             self._check_implicit()
         self._build_arc_table()
@@ -303,17 +308,17 @@ class Path:
                 raise PathError(f"path is not regular: |sigma'(l)| = {v:.3g} at l = {at:.6g} "
                                 f"(the tangent sigma' must not vanish on [path_l0, path_l1])")
 
-    def _check_simple(self) -> None:
+    def _check_simple(self, spline: Spline) -> None:
         # The method assumes a curve that does not cross itself (the closest
         # point is unique near the path). Expressions are the user's to
         # check; points are data, so the polygon of the sample grid is tested
         # for crossings between cells that are not neighbours.
-        from scipy.spatial import cKDTree
+        from scipy.spatial import KDTree
 
         a, b = self._grid_xy[:-1], self._grid_xy[1:]
         n = len(a)
         reach = float(np.max(np.hypot(*(b - a).T)))
-        pairs = cKDTree(0.5 * (a + b)).query_pairs(reach, output_type="ndarray")
+        pairs = KDTree(0.5 * (a + b)).query_pairs(reach, output_type="ndarray")
         if pairs.size == 0:
             return
         i, j = pairs.min(axis=1), pairs.max(axis=1)
@@ -331,8 +336,8 @@ class Path:
             l1, l2 = float(self._nodes[i[first]]), float(self._nodes[j[first]])
             p = self._grid_xy[i[first]]
             raise PathError(f"path_points: the curve crosses itself near ({p[0]:.6g}, "
-                            f"{p[1]:.6g}), between points {self.spline.nearest_point(l1)} and "
-                            f"{self.spline.nearest_point(l2)} (the method needs a path that "
+                            f"{p[1]:.6g}), between points {spline.nearest_point(l1)} and "
+                            f"{spline.nearest_point(l2)} (the method needs a path that "
                             "does not cross itself)")
 
     def _speed_slope(self, l: float) -> tuple[float, float]:
@@ -466,15 +471,15 @@ class Path:
     # ------------------------------------------------------------------
     # evaluation
     # ------------------------------------------------------------------
-    def _wrap(self, l: float) -> float:
-        return self.l0 + (l - self.l0) % self.period  # type: ignore[operator]
+    def _wrap(self, l: float, period: float) -> float:
+        return self.l0 + (l - self.l0) % period
 
     def _eval(self, l: float, wrap: bool = True) -> tuple[float, ...]:
         """All 8 numbers (sigma, sigma', sigma'', sigma''' interleaved)."""
         # Python floats: numpy scalars would give nan instead of errors.
         l = float(l)
         if wrap and self.period is not None:
-            l = self._wrap(l)
+            l = self._wrap(l, self.period)
         try:
             raw = self._f(l)
         except _EVAL_ERRORS as exc:
@@ -612,7 +617,7 @@ class Path:
         jet = self.jet_function(order)
         l = float(l)
         if self.period is not None:
-            l = self._wrap(l)
+            l = self._wrap(l, self.period)
         last = self._jet_last.get(order)
         if last is not None and l == last[0]:  # the law and its form ask for the same l
             return last[1]
@@ -864,7 +869,7 @@ class Path:
         assert best is not None
         l = best.l
         if self.period is not None:
-            l = self._wrap(l)
+            l = self._wrap(l, self.period)
             if guess is not None:  # unwrapped value nearest to the guess
                 l += self.period * round((guess - l) / self.period)
             best = Projection(l, best.point, best.distance, best.converged)

@@ -204,8 +204,9 @@ class CommandLimits:
         if saturate(omega, self.omega_max) != omega or \
                 tuple(map(saturate, rates, self.rate_limits)) != tuple(rates):
             return True
-        if self.phi_max is not None and math.isfinite(y[self.steering]):
-            return limit_steering(y[self.steering], omega, self.phi_max, steering_time(step))[1]
+        steering, phi_max = self.steering, self.phi_max
+        if steering is not None and phi_max is not None and math.isfinite(y[steering]):
+            return limit_steering(y[steering], omega, phi_max, steering_time(step))[1]
         return False
 
     def apply(self, y: Sequence[float], omega: float, rates: Sequence[float],
@@ -226,10 +227,11 @@ class CommandLimits:
             listing = ", ".join(f"{n} = {v:.3g} (|{n}| <= {m:g})"
                                 for n, v, m in zip(names, raw, limits))
             notes.append(f"command limited: {listing} ({self._episodes.totals()})")
-        if self.phi_max is not None and math.isfinite(y[self.steering]):
-            phi = y[self.steering]
-            limited, active = limit_steering(phi, limited, self.phi_max, steering_time(step))
+        steering, phi_max = self.steering, self.phi_max
+        if steering is not None and phi_max is not None and math.isfinite(y[steering]):
+            phi = y[steering]
+            limited, active = limit_steering(phi, limited, phi_max, steering_time(step))
             if self._steering_alarm.update(active, not active):
                 notes.append(f"steering rate limited at steering angle {phi:.3g} to keep "
-                             f"|phi| below phi_max = {self.phi_max:g}")
+                             f"|phi| below phi_max = {phi_max:g}")
         return limited, limited_rates

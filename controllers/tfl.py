@@ -78,7 +78,7 @@ class TransverseFeedbackLaw(PathFollowingLaw):
         self.max_approach = float(self.params["max_approach"])
 
     @property
-    def diagnostic_count(self) -> int:  # type: ignore[override]
+    def diagnostic_count(self) -> int:
         return self.relative_degree + len(self.diagnostic_outputs)
 
     def _derive(self) -> Callable[..., Sequence[float]]:

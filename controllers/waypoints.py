@@ -28,7 +28,7 @@ import bisect
 import hashlib
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
@@ -46,6 +46,15 @@ MIN_POINTS = DEGREE + 1
 MAX_POINTS = 200_000
 """Most points of a path (the tables of a native FMU grow with them)."""
 _SMOOTHING_ROUNDS = 40  # halvings of make_splprep's s before the bound is met or given up
+
+
+@dataclass(slots=True)
+class _LastPiece:
+    """The piece :meth:`Spline.piece` found last, and for which ``l``."""
+
+    l: float = math.nan
+    index: int = 0
+    offset: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +86,8 @@ class Spline:
     digest: str
     nodes: tuple[float, ...] = ()
     deviation: float = 0.0
+    _last: _LastPiece = field(init=False, repr=False)
+    _factors: tuple[tuple[float, ...], ...] = field(init=False, repr=False)
 
     def nearest_point(self, l: float) -> int:
         """The 1-based number of the fitted point whose parameter is nearest ``l``."""
@@ -98,7 +109,7 @@ class Spline:
 
     def __post_init__(self) -> None:
         # The last piece found: a jet asks for every derivative at one l in turn.
-        object.__setattr__(self, "_last", [math.nan, 0, 0.0])
+        object.__setattr__(self, "_last", _LastPiece())
         # Per order d, the factors j! / (j - d)! of the coefficients it uses, highest first.
         object.__setattr__(self, "_factors", tuple(
             tuple(_FACTORS[self.degree][d][j] for j in range(self.degree, d - 1, -1))
@@ -114,14 +125,14 @@ class Spline:
         last = self._last
         # Not for l = 0: -0.0 == 0.0, but an open curve's offset keeps the sign (what the C
         # twin, which keeps no cache, computes).
-        if l == last[0] and l != 0.0:
-            return last[1], last[2]
+        if l == last.l and l != 0.0:
+            return last.index, last.offset
         at = l % self.breaks[-1] if self.closed else l
         i = bisect.bisect_right(self.breaks, at, 0, len(self.breaks) - 1) - 1
         if i < 0:
             i = 0
         dl = at - self.breaks[i]
-        last[0], last[1], last[2] = l, i, dl
+        last.l, last.index, last.offset = l, i, dl
         return i, dl
 
     def value(self, axis: int, order: int, l: float) -> float:
@@ -175,7 +186,7 @@ class Spline:
         return np.stack([self.values(0, 0, ls), self.values(1, 0, ls)], axis=1)
 
 
-def _factor_table(k: int) -> tuple[tuple[tuple[float, ...], ...], ...]:
+def _factor_table(k: int) -> tuple[tuple[float, ...], ...]:
     """``table[d][j] = j! / (j - d)!`` (0 for ``j < d``): the d-th derivative of ``l**j``."""
     return tuple(tuple(float(math.perm(j, d)) if j >= d else 0.0 for j in range(k + 1))
                  for d in range(k + 1))
@@ -311,7 +322,9 @@ def fit_spline(points: np.ndarray, closed: bool, smoothing: float = 0.0,
     else:
         s = len(loop) * smoothing ** 2
         for _ in range(_SMOOTHING_ROUNDS):
-            spline, _u = make_splprep(loop.T, u=l, k=DEGREE, s=s, bc_type=bc)
+            spline, _u = make_splprep(
+                loop.T, u=l, k=DEGREE, bc_type=bc,
+                s=s)  # pyright: ignore[reportArgumentType]  # scipy: s=0 unannotated; a float
             spline = BSpline(spline.t, np.asarray(spline.c).reshape(len(spline.t) - DEGREE - 1,
                                                                      2), DEGREE)
             deviation = float(np.max(np.hypot(*(spline(l) - loop).T)))
@@ -330,14 +343,14 @@ def fit_spline(points: np.ndarray, closed: bool, smoothing: float = 0.0,
                 if pp.x[i + 1] > pp.x[i] and pp.x[i] >= lo and pp.x[i + 1] <= hi]
         tables.append((pp.x[keep + [keep[-1] + 1]], pp.c[::-1, keep].T))  # ascending powers
     breaks = np.asarray(tables[0][0], dtype=float) - lo
-    coefficients = tuple(tuple(tuple(float(v) for v in row) for row in table[1])
-                         for table in tables)
+    x_table, y_table = (tuple(tuple(float(v) for v in row) for row in table[1])
+                        for table in tables)
     digest = hashlib.sha256(np.ascontiguousarray(breaks).tobytes()
                             + np.ascontiguousarray(tables[0][1]).tobytes()
                             + np.ascontiguousarray(tables[1][1]).tobytes()
                             + bytes([int(closed), DEGREE])).hexdigest()[:12]
-    return Spline(tuple(float(b) for b in breaks), coefficients, DEGREE, bool(closed), digest,
-                  tuple(float(v) for v in l), deviation)  # type: ignore[arg-type]
+    return Spline(tuple(float(b) for b in breaks), (x_table, y_table), DEGREE, bool(closed),
+                  digest, tuple(float(v) for v in l), deviation)
 
 
 # ------------------------------------------------------------------ as SymPy functions
@@ -378,7 +391,7 @@ def _function(spline: Spline, axis: int, order: int) -> type:
 
     def _eval_evalf(self: sympy.Function, prec: int) -> sympy.Expr | None:
         argument = self.args[0]
-        if argument.is_number:
+        if isinstance(argument, sympy.Expr) and argument.is_number:
             return sympy.Float(spline.value(axis, order, float(argument)), prec)
         return None
 
