@@ -32,6 +32,7 @@ from typing import Any, Protocol
 
 from fmpy.fmi2 import (defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.logging import addLoggerProxy
+from fmpy.model_description import ModelDescription
 
 __all__ = ["LogSink", "callbacks", "install", "simulate_fmu"]
 
@@ -115,8 +116,8 @@ def callbacks(sink: LogSink) -> fmi2CallbackFunctions:
     return functions
 
 
-def simulate_fmu(filename: str, sink: LogSink, model_description: Any = None,
-                 **options: Any) -> Any:
+def simulate_fmu(filename: str, sink: LogSink,
+                 model_description: ModelDescription | None = None, **options: Any) -> Any:
     """:func:`fmpy.simulate_fmu` with the FMU's messages sent to ``sink``.
 
     Use it instead of ``fmpy.simulate_fmu(logger=...)``, whose callback is
@@ -140,6 +141,11 @@ def simulate_fmu(filename: str, sink: LogSink, model_description: Any = None,
     -------
     numpy structured array
         What :func:`fmpy.simulate_fmu` returns. Its exceptions pass through.
+
+    Raises
+    ------
+    ValueError
+        If the FMU has no co-simulation interface.
     """
     import os
     import shutil
@@ -151,6 +157,8 @@ def simulate_fmu(filename: str, sink: LogSink, model_description: Any = None,
     folder = filename if os.path.isdir(filename) else extract(filename)
     try:
         md = model_description or read_model_description(folder, validate=False)
+        if md.coSimulation is None:
+            raise ValueError(f"{filename}: not a co-simulation FMU (no CoSimulation element)")
         slave = FMU2Slave(guid=md.guid, unzipDirectory=folder,
                           modelIdentifier=md.coSimulation.modelIdentifier,
                           instanceName=md.modelName)

@@ -853,7 +853,7 @@ class ReusableSimulation(Simulation):
         super().__init__(system, fmus, RunOptions(), echo)
         self._opened = False  # checked, unpacked and loaded, ready to instantiate
 
-    def run(self, options: RunOptions | None = None) -> SimulationResult:  # type: ignore[override]
+    def run(self, options: RunOptions | None = None) -> SimulationResult:
         """Run the system once with ``options`` (the last run's when None).
 
         Returns and raises as :meth:`Simulation.run`; the result's ``log``

@@ -97,11 +97,11 @@ def pack(
 
     # zipfile needs a seekable file: a device or FIFO gets the archive built in memory.
     with open_output(output, binary=True) as f:
-        buffer = f if f.seekable() else io.BytesIO()
-        with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as zf:
+        memory = None if f.seekable() else io.BytesIO()
+        with zipfile.ZipFile(f if memory is None else memory, "w", zipfile.ZIP_DEFLATED) as zf:
             write_entry(zf, "SystemStructure.ssd", ssd_path)
             for entry in sorted(members):
                 write_entry(zf, entry, members[entry])
-        if buffer is not f:
-            f.write(buffer.getvalue())
+        if memory is not None:
+            f.write(memory.getvalue())
     return output

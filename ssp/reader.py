@@ -18,7 +18,7 @@ import re
 from collections.abc import Iterator
 
 import fmpy
-from lxml import etree
+import lxml.etree as etree  # the submodule form: pyright resolves the compiled module
 
 from .archive import extracted
 from .description import (
@@ -30,6 +30,7 @@ from .description import (
     ParameterBinding,
     ParameterSet,
     SystemDescription,
+    VariableType,
     resolve_source,
 )
 from .errors import SystemDescriptionError
@@ -46,7 +47,7 @@ MAX_XML_SIZE = 10 * 1024 * 1024
 
 _SSD_ROOT = f"{{{NAMESPACES['ssd']}}}SystemStructureDescription"
 _SSV_ROOT = f"{{{NAMESPACES['ssv']}}}ParameterSet"
-_TYPES = ("Real", "Integer", "Boolean", "String")
+_TYPES: tuple[VariableType, ...] = ("Real", "Integer", "Boolean", "String")
 _BOOLEANS = {"true": True, "1": True, "false": False, "0": False}
 _SET_TYPE = "application/x-ssp-parameter-set"
 
@@ -120,9 +121,10 @@ def _validate(
     # libxml2 says "Element '{uri}Name'[, attribute 'a']: reason"; the
     # element is reported separately, so keep only the rest
     match = re.match(r"Element '([^']*)'(?:, |: )", message)
-    tag = match.group(1) if match else None
+    tag = None
     node = None
-    if tag is not None:
+    if match is not None:
+        tag = match.group(1)
         message = message[match.end() :]
         with contextlib.suppress(ValueError):  # tag may not be a valid name
             node = next(
@@ -292,7 +294,7 @@ class _Builder:
             parameters.append(self.parameter(parameter.get("name"), value, type_))
         return ParameterSet(name=element.get("name"), parameters=tuple(parameters))
 
-    def parameter(self, name: str, element: etree._Element, type_: str) -> Parameter:
+    def parameter(self, name: str, element: etree._Element, type_: VariableType) -> Parameter:
         text = element.get("value")
         try:
             if type_ == "Real":

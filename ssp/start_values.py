@@ -25,11 +25,17 @@ __all__ = ["ModelVariable", "convert_value", "bound_values", "start_values",
 class ModelVariable(Protocol):
     """What is read of an FMU variable (fmpy's ``ScalarVariable`` has it)."""
 
-    name: str
-    type: str
-    causality: str
-    variability: str
-    start: Any
+    # Properties: read only, so fmpy's narrower Literal types satisfy them.
+    @property
+    def name(self) -> str: ...
+    @property
+    def type(self) -> str: ...
+    @property
+    def causality(self) -> str: ...
+    @property
+    def variability(self) -> str: ...
+    @property
+    def start(self) -> Any: ...
 
 
 _REAL = re.compile(r"[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?", re.ASCII)

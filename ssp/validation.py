@@ -78,6 +78,8 @@ class FmuInterface:
         FmuInterface
         """
         md = fmpy.read_model_description(os.fspath(path), validate=False)
+        if md.modelName is None:  # required by FMI; fmpy reads it without validation
+            raise ValueError("fmiModelDescription has no modelName")
         variables = {v.name: (v.causality, v.type) for v in md.modelVariables}
         identifier = md.coSimulation.modelIdentifier if md.coSimulation is not None else None
         binary = identifier is not None and _has_binary(Path(path), identifier)
@@ -299,8 +301,8 @@ def _check_connections(
 
     def endpoint(connection: Connection, side: str) -> tuple[str, str | None] | None:
         """Return (kind, type) of one end, or None after a problem."""
-        element = getattr(connection, f"{side}_element")
-        name = getattr(connection, f"{side}_connector")
+        element: str | None = getattr(connection, f"{side}_element")
+        name: str = getattr(connection, f"{side}_connector")
         where = f"{_where(desc, connection.line)}: connection {connection}"
         if element is None:
             connector = system.get(name)
@@ -315,7 +317,7 @@ def _check_connections(
             problems.append(f"{where}: {side}Connector {name!r} of {owner} does not exist")
             return None
         type_ = connector.type
-        if type_ is None and element in interfaces:  # type left to the FMU
+        if type_ is None and element is not None and element in interfaces:  # type left to the FMU
             type_ = interfaces[element].variables.get(name, (None, None))[1]
         return connector.kind, type_
 

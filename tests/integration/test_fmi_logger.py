@@ -101,6 +101,19 @@ def test_two_live_instances_of_one_name_keep_their_own_messages(c_fmus, tmp_path
     assert max(s for s, _ in sinks[1].records) >= 3  # its fmi2Error line, and only its
 
 
+def test_simulate_fmu_refuses_an_fmu_without_co_simulation_naming_it(tmp_path):
+    fmu = tmp_path / "OnlyME.fmu"
+    with zipfile.ZipFile(fmu, "w") as archive:
+        archive.writestr("modelDescription.xml", (
+            '<?xml version="1.0" encoding="UTF-8"?>\n'
+            '<fmiModelDescription fmiVersion="2.0" modelName="OnlyME" '
+            'guid="{00000000-0000-0000-0000-000000000000}">\n'
+            '<ModelExchange modelIdentifier="OnlyME"/>\n'
+            '<ModelVariables/>\n<ModelStructure/>\n</fmiModelDescription>\n'))
+    with pytest.raises(ValueError, match=r"OnlyME\.fmu: not a co-simulation FMU"):
+        fmi_logger.simulate_fmu(str(fmu), _Sink(), stop_time=0.1)
+
+
 class _Sink:
     def __init__(self) -> None:
         self.records: list[tuple[int, bytes | None]] = []

@@ -638,6 +638,21 @@ def test_interfaces_that_cannot_be_read_name_the_component(tmp_path):
     assert list(read_interfaces(desc, fmus)) == ["plant"]  # 'other' is no component
 
 
+def test_an_fmu_without_a_model_name_is_refused_naming_the_component(tmp_path):
+    from pathfollow.ssp.validation import read_interfaces
+    desc = read_ssd(write_scenario(tmp_path))
+    fmu = make_fmu(tmp_path / "Unicycle.fmu", "Unicycle", PLANT_VARIABLES)
+    with zipfile.ZipFile(fmu) as zf:
+        xml = zf.read("modelDescription.xml").decode()
+    nameless = tmp_path / "Nameless.fmu"
+    with zipfile.ZipFile(nameless, "w") as zf:  # modelName is required by FMI 2.0
+        zf.writestr("modelDescription.xml", xml.replace(' modelName="Unicycle"', "", 1))
+    with pytest.raises(SystemDescriptionError, match=r"^good\.ssd: component 'plant': "
+                                                     r"cannot read the model description of "
+                                                     r"Nameless\.fmu: .*modelName"):
+        read_interfaces(desc, {"plant": nameless})
+
+
 def test_the_interface_tells_co_simulation_feedthrough_and_binary(tmp_path):
     found = FmuInterface.from_fmu(make_fmu(tmp_path / "Unicycle.fmu", "Unicycle", PLANT_VARIABLES))
     assert (found.co_simulation, found.feedthrough, found.binary) == ("Unicycle", False, False)
