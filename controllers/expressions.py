@@ -176,7 +176,7 @@ _FLOAT_FUNCTIONS: dict[str, Callable[..., float]] = {
     "sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin,
     "acos": math.acos, "atan": math.atan, "atan2": math.atan2, "sinh": math.sinh,
     "cosh": math.cosh, "tanh": math.tanh, "exp": math.exp, "log": math.log,
-    "sqrt": math.sqrt, "abs": abs, "min": min, "max": max,
+    "sqrt": math.sqrt, "abs": math.fabs, "min": min, "max": max,
     "step": lambda z: 1.0 if z >= 0 else 0.0,
 }
 _FLOAT_CONSTANTS = {"pi": math.pi, "e": math.e}
@@ -199,9 +199,9 @@ class _Token(NamedTuple):
 class _Node(NamedTuple):
     """A node of the parse tree: what SymPy will be asked to build.
 
-    ``kind`` is "num" (``data`` an int or Fraction), "var", "const", "neg",
-    "add" (``data``: the sign tokens, None for the first term), "mul"
-    (``data``: the operator tokens, None for the first factor), "pow" or
+    ``kind`` is "num" (``number`` its exact value), "var", "const", "neg",
+    "add" (``ops``: the sign tokens, None for the first term), "mul"
+    (``ops``: the operator tokens, None for the first factor), "pow" or
     "call" (``token`` the function name). ``value`` is the node's value in
     double precision when it is a constant that has one, else None.
     """
@@ -209,7 +209,8 @@ class _Node(NamedTuple):
     kind: str
     token: _Token
     children: tuple["_Node", ...] = ()
-    data: object = None
+    ops: tuple[_Token | None, ...] = ()
+    number: int | Fraction = 0
     value: float | None = None
 
 
@@ -363,7 +364,8 @@ class _Parser:
 
     def expr(self) -> _Node:
         first = self.term()
-        terms, signs, value = [first], [None], first.value
+        terms, value = [first], first.value
+        signs: list[_Token | None] = [None]
         while self.at_op("+", "-"):
             op = self.advance()
             self.operation(op)
@@ -371,17 +373,18 @@ class _Parser:
             terms.append(term)
             signs.append(op)
             if value is not None and term.value is not None:
-                value = self.constant(
-                    lambda: value + (-term.value if op.text == "-" else term.value), op)
+                left, right = value, term.value
+                value = self.constant(lambda: left + (-right if op.text == "-" else right), op)
             else:
                 value = None
         if len(terms) == 1:
             return first
-        return _Node("add", first.token, tuple(terms), tuple(signs), value)
+        return _Node("add", first.token, tuple(terms), ops=tuple(signs), value=value)
 
     def term(self) -> _Node:
         first = self.unary()
-        factors, ops, value = [first], [None], first.value
+        factors, value = [first], first.value
+        ops: list[_Token | None] = [None]
         while self.at_op("*", "/"):
             op = self.advance()
             self.operation(op)
@@ -389,13 +392,13 @@ class _Parser:
             factors.append(factor)
             ops.append(op)
             if value is not None and factor.value is not None:
-                value = self.constant(
-                    lambda: value / factor.value if op.text == "/" else value * factor.value, op)
+                left, right = value, factor.value
+                value = self.constant(lambda: left / right if op.text == "/" else left * right, op)
             else:
                 value = None
         if len(factors) == 1:
             return first
-        return _Node("mul", first.token, tuple(factors), tuple(ops), value)
+        return _Node("mul", first.token, tuple(factors), ops=tuple(ops), value=value)
 
     def unary(self) -> _Node:
         if self.at_op("+", "-"):
@@ -407,7 +410,7 @@ class _Parser:
             if op.text == "+":
                 return operand
             value = None if operand.value is None else -operand.value
-            return _Node("neg", op, (operand,), None, value)
+            return _Node("neg", op, (operand,), value=value)
         return self.power()
 
     def power(self) -> _Node:
@@ -424,15 +427,15 @@ class _Parser:
                             f"(|exponent| must be <= {MAX_EXPONENT})", op, "number")
         value = None
         if base.value is not None and exponent.value is not None:
-            value = self.constant(lambda: math.pow(base.value, exponent.value), op,
-                                  "power too large")
-        return _Node("pow", op, (base, exponent), None, value)
+            x, y = base.value, exponent.value
+            value = self.constant(lambda: math.pow(x, y), op, "power too large")
+        return _Node("pow", op, (base, exponent), value=value)
 
     def atom(self) -> _Node:
         tok = self.advance()
         if tok.kind == "num":
             number = self.number(tok)
-            return _Node("num", tok, (), number, float(number))
+            return _Node("num", tok, number=number, value=float(number))
         if tok.kind == "name":
             known = tok.text in self.variables or tok.text in CONSTANTS or tok.text in FUNCTIONS
             if not known:  # report before looking ahead at the next token
@@ -492,7 +495,7 @@ class _Parser:
         if all(a.value is not None for a in args):
             function = _FLOAT_FUNCTIONS[name.text]
             value = self.constant(lambda: function(*(a.value for a in args)), name)
-        return _Node("call", name, tuple(args), None, value)
+        return _Node("call", name, tuple(args), value=value)
 
     def number(self, tok: _Token) -> int | Fraction:
         m = _NUMBER_RE.fullmatch(tok.text)
@@ -547,7 +550,7 @@ class _Builder:
     def construct(self, node: _Node) -> sympy.Expr:
         kind = node.kind
         if kind == "num":
-            number = node.data
+            number = node.number
             if isinstance(number, Fraction):
                 return sympy.Rational(number.numerator, number.denominator)
             return sympy.Integer(number)
@@ -560,12 +563,12 @@ class _Builder:
         if kind == "add":
             terms = [self.build(c) for c in node.children]
             terms = [-t if op is not None and op.text == "-" else t
-                     for t, op in zip(terms, node.data)]
+                     for t, op in zip(terms, node.ops)]
             # One Add for the whole chain: repeated a + b is quadratic in sympy.
             return sympy.Add(*terms)
         if kind == "mul":
             factors = []
-            for child, op in zip(node.children, node.data):
+            for child, op in zip(node.children, node.ops):
                 factor = self.build(child)
                 if op is not None and op.text == "/":
                     if factor == 0:
@@ -799,6 +802,18 @@ _DISTRIBUTIONAL = (sympy.Heaviside, sympy.sign, sympy.DiracDelta)
 _CHAIN_RULE = (Function._eval_derivative, MinMaxBase._eval_derivative)
 
 
+def _sympy_diff(e: sympy.Basic, s: sympy.Symbol) -> sympy.Expr:
+    """SymPy's ``diff(e, s)`` of a node with no rule here, its DiracDelta terms dropped."""
+    result = sympy.diff(e, s)
+    if result.has(sympy.DiracDelta):
+        result = result.replace(sympy.DiracDelta, lambda *args: sympy.S.Zero)
+    # Only expressions are differentiated here (the conditions of a
+    # Piecewise are not), and SymPy's derivative of one is one.
+    if not isinstance(result, sympy.Expr):
+        raise TypeError(f"the derivative of {e} in {s} is not an expression: {result!r}")
+    return result
+
+
 class _Differentiator:
     """``d/d symbol`` with SymPy's own rules, node by node, under a budget.
 
@@ -859,7 +874,7 @@ class _Differentiator:
         if isinstance(e, _DISTRIBUTIONAL):
             return zero
         if isinstance(e, sympy.Piecewise):
-            pieces = [(self(x), c) for x, c in e.args]
+            pieces = [(self(x), c) for x, c in (pair.args for pair in e.args)]
             if not any(x for x, _ in pieces):
                 return zero
             return charge(e.func(*pieces))
@@ -891,9 +906,7 @@ class _Differentiator:
             return charge(sympy.Add(*terms))
         # Anything else (Derivative of an opaque function, ...): SymPy's own
         # diff, charged the size of its result.
-        result = sympy.diff(e, s)
-        if result.has(sympy.DiracDelta):
-            result = result.replace(sympy.DiracDelta, lambda *args: sympy.S.Zero)
+        result = _sympy_diff(e, s)
         self.budget.spend(expression_size(result))
         return result
 
@@ -950,7 +963,7 @@ class Derivatives:
             return "pow"
         if isinstance(node, _DISTRIBUTIONAL):
             return "distribution"
-        if isinstance(node, Function) and kind._eval_derivative is Function._eval_derivative:
+        if isinstance(node, Function) and type(node)._eval_derivative is Function._eval_derivative:
             return "chain"
         return ""
 
@@ -963,10 +976,12 @@ class Derivatives:
         if kind == "add":  # Add._eval_derivative
             return sympy.Add(*[d[a] for a in e.args])
         if kind == "mul":  # Mul._eval_derivative_n_times, n = 1: one Mul per factor
+            assert isinstance(e, sympy.Mul)  # what _kind calls "mul"
             args = list(e.args)
             return sympy.Add(*[sympy.Mul(*args[:i], d[a], *args[i + 1:])
                                for i, a in enumerate(args) if d[a] is not zero])
         if kind == "pow":  # Pow._eval_derivative
+            assert isinstance(e, sympy.Pow)  # what _kind calls "pow"
             base, exponent = e.args
             dbase, dexp = d[base], d[exponent]
             if dbase is zero and dexp is zero:
@@ -976,6 +991,7 @@ class Derivatives:
         if kind == "distribution":  # a DiracDelta term, dropped
             return zero
         if kind == "chain":  # Function._eval_derivative
+            assert isinstance(e, Function)  # what _kind calls "chain"
             terms = []
             for i, a in enumerate(e.args, 1):
                 da = d[a]
@@ -987,10 +1003,7 @@ class Derivatives:
                     df = Function.fdiff(e, i)
                 terms.append(df * da)
             return sympy.Add(*terms)
-        result = sympy.diff(e, s)
-        if result.has(sympy.DiracDelta):
-            result = result.replace(sympy.DiracDelta, lambda *args: zero)
-        return result
+        return _sympy_diff(e, s)
 
 
 def differentiate(expr: sympy.Expr, symbol: sympy.Symbol, order: int = 1,
