@@ -245,7 +245,7 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
         The derivatives of sigma it takes (at least :data:`CURVE_ORDER`), or -1
         for none.
     """
-    mapping: dict[sympy.Expr, sympy.Symbol] = {}
+    mapping: dict[sympy.Basic, sympy.Basic] = {}
     indices: tuple[Index, ...] = ()
     jet: list[sympy.Symbol] = []
     exprs = [sympy.sympify(e) for e in exprs]
@@ -256,10 +256,10 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
         found = {alpha} | {d for d in derivatives if d.expr == alpha}
 
         def orders(term: sympy.Expr) -> Index:
-            if term == alpha:
+            if not isinstance(term, sympy.Derivative):  # alpha itself
                 return (0, 0, 0)
-            count = dict(term.variable_count)
-            padded = [count.get(v, 0) for v in variables] + [0] * (3 - len(variables))
+            # variables: each variable as many times as it is differentiated
+            padded = [term.variables.count(v) for v in variables] + [0] * (3 - len(variables))
             return (padded[0], padded[1], padded[2])
 
         terms = sorted(found, key=lambda t: (sum(orders(t)), orders(t)))
@@ -268,17 +268,15 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
         mapping.update(zip(terms, jet))
     # The whole of Path.curve_jet(l, order) is taken (unused values ignored):
     # passing the tuple on costs less than picking from it at every step.
-    curve_terms = [{function} | {d for d in derivatives if d.expr == function}
-                   for function in curve]
-    needed = max((0 if term in curve else term.derivative_count
-                  for terms in curve_terms for term in terms), default=0)
+    curve_derivatives = [[d for d in derivatives if d.expr == function] for function in curve]
+    needed = max((d.derivative_count for ds in curve_derivatives for d in ds), default=0)
     order = max(CURVE_ORDER, needed) if curve else -1
     curve_symbols = [sympy.Symbol(f"sigma{c + 1}_{k}", real=True)
                      for k in range(order + 1) for c in range(2)]
-    for component, terms in enumerate(curve_terms):
-        for term in terms:
-            k = 0 if term == curve[component] else term.derivative_count
-            mapping[term] = curve_symbols[2 * k + component]
+    for component, (function, ds) in enumerate(zip(curve, curve_derivatives)):
+        mapping[function] = curve_symbols[component]
+        for d in ds:
+            mapping[d] = curve_symbols[2 * d.derivative_count + component]
     replaced = _replaced(exprs, mapping)
     # cse shares the many common subterms of the nested derivatives.
     function = lambdify_math([*args, *jet, *curve_symbols], replaced)
