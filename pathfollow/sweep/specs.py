@@ -109,10 +109,13 @@ class Dimension:
 
     def at(self, u: float) -> Any:
         """The value at ``u`` in ``[0, 1)``: the dimension's quantile of a sample point."""
-        if self.kind == "uniform":
-            return float(self.low + u * (self.high - self.low))
-        if self.kind == "loguniform":
-            a, b = math.log(self.low), math.log(self.high)
+        if self.continuous:
+            low, high = self.low, self.high
+            if low is None or high is None:
+                raise ValueError(f"{self.name}: a {self.kind} range needs its low and high")
+            if self.kind == "uniform":
+                return float(low + u * (high - low))
+            a, b = math.log(low), math.log(high)
             return float(math.exp(a + u * (b - a)))
         k = len(self.values)
         return self.values[min(int(u * k), k - 1)]
@@ -208,14 +211,14 @@ def parse_spec(name: str, spec: str) -> Dimension:
         if count > 1 and start == stop:
             raise SpecError(f"{where}: START equals STOP, so the {count} values are one")
         if kind == "lin":
-            values = np.linspace(start, stop, count)
+            grid = np.linspace(start, stop, count)
         else:
             if start == 0.0 or stop == 0.0 or (start < 0.0) != (stop < 0.0):
                 raise SpecError(f"{where}: a log range needs START and STOP of one sign, "
                                 "neither 0")
-            values = np.geomspace(start, stop, count)
-            values[0], values[-1] = start, stop  # exactly the bounds given
-        floats = tuple(float(v) for v in values)
+            grid = np.geomspace(start, stop, count)
+            grid[0], grid[-1] = start, stop  # exactly the bounds given
+        floats = tuple(float(v) for v in grid)
         _distinct(floats, where)
         return Dimension(name, spec, kind, floats)
     if kind in ("uniform", "loguniform"):
