@@ -72,12 +72,15 @@ import time
 import warnings
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Awaitable, Callable, Iterable, Sequence, cast
 
 from .. import interrupts
 from . import lifetime
 from .specs import SpecError
 from .worker import FINISHED, INTERRUPTED, Job, Task, dask_call, init_local, local_call
+
+if TYPE_CHECKING:
+    from multiprocessing.synchronize import Event
 
 __all__ = ["LocalBackend", "DaskBackend", "SchedulerError", "Outcome", "execute",
            "default_workers", "connect", "CONNECT_TIMEOUT"]
@@ -138,7 +141,8 @@ class LocalBackend:
         self._root = tempfile.mkdtemp(prefix="local-", dir=lifetime.process_folder())
         # Only this process holds the write end: the workers read end-of-file when it ends.
         self._lifeline, self._alive = self._context.Pipe(duplex=False)
-        self.stop = self._context.Event()
+        self.stop: Event | None = self._context.Event()
+        """Set to stop the runs in flight; None once the backend is closed."""
         self._executor: cf.ProcessPoolExecutor | None = None
         self._notes: Any = None
         self.restarts = 0
@@ -171,7 +175,7 @@ class LocalBackend:
         return done
 
     @staticmethod
-    def is_broken(error: BaseException) -> bool:
+    def is_broken(error: BaseException | None) -> bool:
         return isinstance(error, cf.process.BrokenProcessPool)
 
     def gone(self) -> str | None:
@@ -233,7 +237,8 @@ class LocalBackend:
 
     def interrupt(self) -> None:
         """Tell the runs in flight to stop at their next step."""
-        self.stop.set()
+        if self.stop is not None:  # None: closed, no run left in flight
+            self.stop.set()
 
     def close(self, kill: bool = False) -> None:
         try:
@@ -245,7 +250,7 @@ class LocalBackend:
             shutil.rmtree(self._root, ignore_errors=True)
             # Release the event's semaphores now: the command ends with os._exit,
             # which would leave them to the resource tracker's warning.
-            self.stop = None  # type: ignore[assignment]
+            self.stop = None
             import gc
             gc.collect()
 
@@ -263,7 +268,7 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT):
     import logging
 
     from distributed import Client
-    from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_address
     from distributed.comm.registry import get_backend
     for name in ("distributed", "distributed.client", "distributed.comm", "distributed.core"):
         logging.getLogger(name).setLevel(logging.CRITICAL)  # one line of ours, not theirs
@@ -296,7 +301,7 @@ def _identity(address: str, timeout: float) -> Any:
     """What the dask server at ``address`` says it is, within ``timeout`` seconds."""
     import asyncio
 
-    from distributed.comm import connect as open_comm
+    from distributed.comm.core import connect as open_comm
     from distributed.core import send_recv
 
     async def ask() -> Any:
@@ -354,8 +359,15 @@ class DaskBackend:
 
     def _ask(self, n_workers: int) -> dict[str, Any]:
         """The scheduler's identity (with ``n_workers`` workers' detail), within ``timeout`` s."""
-        return self.client.sync(self.client.scheduler.identity, n_workers=n_workers,
-                                callback_timeout=self.timeout)
+        scheduler = self.client.scheduler
+        if scheduler is None:  # the client closed
+            raise ConnectionError(f"--scheduler {self.address}: the client has no scheduler")
+        identity = self.client.sync(scheduler.identity, n_workers=n_workers,
+                                    callback_timeout=self.timeout)
+        if not isinstance(identity, dict):
+            raise TypeError(f"--scheduler {self.address}: the scheduler's identity is a "
+                            f"{type(identity).__name__}, not a dict")
+        return identity
 
     def _spread(self) -> None:
         """Copy the job to every worker, within ``timeout`` seconds."""
@@ -380,18 +392,20 @@ class DaskBackend:
         So the row is fetched on the client's event loop, and the caller
         only waits, with a timeout, for this future.
         """
+        row: cf.Future = cf.Future()
+        loop = self.client.loop
         try:
+            if loop is None:  # no event loop to fetch the row on: the client is closed
+                raise ConnectionError("the client has no event loop")
             future = self.client.submit(dask_call, self._job, task, pure=False,
                                         key=f"{self._prefix}-{task.index}")
         except Exception:  # noqa: BLE001 - dask's ClosedClientError
             if self.client.status == "running":
                 raise
             # The scheduler was lost since the last look: a run cancelled, as dask's are.
-            row = cf.Future()
             row.cancel()
             return row
         self._submitted.append(future)
-        row: cf.Future = cf.Future()
 
         def settle(fetched: asyncio.Future) -> None:
             # Every outcome is read, so that asyncio has no "exception never retrieved".
@@ -409,13 +423,17 @@ class DaskBackend:
 
         # Not run_coroutine_threadsafe: a row given up (an interrupt) would cancel
         # dask's gather, which other rows' gathers may be sharing.
-        self.client.loop.add_callback(start)
+        loop.add_callback(start)
         return row
 
     async def _fetch(self, future: Any, task: Task) -> dict[str, Any]:
         """The row of ``future``, when dask has it (computed again if its worker died)."""
         try:
-            return await self.client.gather(future, asynchronous=True)
+            # distributed's gather is not annotated: with asynchronous=True it
+            # returns an awaitable, which its inferred return type does not say.
+            gathered = cast(Awaitable[dict[str, Any]],
+                            self.client.gather(future, asynchronous=True))
+            return await gathered
         except cf.CancelledError:
             raise  # the sweep cancelled it, or the client lost the scheduler
         except Exception as error:  # noqa: BLE001 - the run's end, or the row's way here
@@ -428,7 +446,7 @@ class DaskBackend:
     wait = staticmethod(LocalBackend.wait)
 
     @staticmethod
-    def is_broken(error: BaseException) -> bool:
+    def is_broken(error: BaseException | None) -> bool:
         return False
 
     def gone(self) -> str | None:
@@ -441,8 +459,10 @@ class DaskBackend:
         if self.client.status != "running":
             return f"--scheduler {self.address}: the connection to the scheduler was lost"
         if self._job.status == "error":  # e.g. a scheduler of another pathfollow version
+            error = _exception(self._job)
+            cause = "" if error is None else f" ({_describe(error)})"
             return (f"--scheduler {self.address}: the cluster could not take the sweep's "
-                    f"system ({_describe(_exception(self._job))})")
+                    f"system{cause}")
         now = time.monotonic()
         if now < self._look_at:
             return None
