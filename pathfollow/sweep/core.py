@@ -293,7 +293,7 @@ def prepare(target_name: str, settings: SweepSettings) -> _Prepared:
             steps = {settings.step_size}
             for d in settings.dimensions:
                 if d.component == MASTER:
-                    steps.update(d.values if not d.continuous else (d.low, d.high))
+                    steps.update(d.bounds if d.continuous else d.values)
             for h in sorted(steps):
                 time_grid(start, float(stop), float(h))  # refused as the run would be
             settle = settings.settle_time

@@ -107,12 +107,23 @@ class Dimension:
         """Whether the values are numbers (a table column of floats)."""
         return self.continuous or all(isinstance(v, float) for v in self.values)
 
+    @property
+    def bounds(self) -> tuple[float, float]:
+        """``(low, high)`` of a continuous range.
+
+        Raises
+        ------
+        ValueError
+            For a dimension without both bounds (a list or ``lin``/``log`` range).
+        """
+        if self.low is None or self.high is None:
+            raise ValueError(f"{self.name}: a {self.kind} range has no low and high bounds")
+        return self.low, self.high
+
     def at(self, u: float) -> Any:
         """The value at ``u`` in ``[0, 1)``: the dimension's quantile of a sample point."""
         if self.continuous:
-            low, high = self.low, self.high
-            if low is None or high is None:
-                raise ValueError(f"{self.name}: a {self.kind} range needs its low and high")
+            low, high = self.bounds
             if self.kind == "uniform":
                 return float(low + u * (high - low))
             a, b = math.log(low), math.log(high)

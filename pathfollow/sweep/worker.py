@@ -383,7 +383,7 @@ def _run(job: Job, task: Task) -> dict[str, Any]:
         _disarm()
     simulated = time.monotonic()
     row["status"], row["message"] = status, one_line(message)
-    metrics = dict.fromkeys(METRIC_COLUMNS)
+    metrics: dict[str, float | None] = dict.fromkeys(METRIC_COLUMNS)
     if result is not None and len(result.rows):
         controller = {var: text for (comp, var), text in overrides.items()
                       if comp == "controller"}
