@@ -9,7 +9,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
-from typing import Any, Callable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Mapping, get_args
 
 from .. import interrupts
 from ..controllers.errors import ExpressionError, ParameterError, PathError, one_line
@@ -23,6 +23,9 @@ from .output import (FORMAT, PLOTS, locked_folder, prepare_folder, read_rows, se
                      write_row, write_table)
 from .specs import MASTER, Dimension, Plan, SpecError, format_value, make_plan
 from .worker import METRIC_COLUMNS, Job, RunSettings, Task
+
+if TYPE_CHECKING:
+    from ..ssp.master import Mode
 
 __all__ = ["SweepSettings", "SweepReport", "run_sweep", "prepare", "require_packages",
            "INSTALL_EXTRA"]
@@ -82,8 +85,8 @@ class SweepSettings:
         None: the system's DefaultExperiment.
     step_size : float
         Communication step [s] (unless ``master.step_size`` is varied).
-    mode : str
-        ``gauss-seidel`` or ``jacobi``.
+    mode : {"gauss-seidel", "jacobi"}
+        The stepping order.
     settle_time : float or None
         Start of the metrics' settled window [s]; None: the middle of the run.
     keep_series : bool
@@ -104,7 +107,7 @@ class SweepSettings:
     overrides: Mapping[tuple[str, str], str] = field(default_factory=dict)
     stop_time: float | None = None
     step_size: float = 0.01
-    mode: str = "gauss-seidel"
+    mode: Mode = "gauss-seidel"
     settle_time: float | None = None
     keep_series: bool = False
     timeout: float | None = None
@@ -266,8 +269,12 @@ def prepare(target_name: str, settings: SweepSettings) -> _Prepared:
         For bad input (including the target's own problems).
     """
     from ..scenarios import open_target, preflight
-    from ..ssp.master import time_grid
+    from ..ssp.master import Mode, time_grid
 
+    # The master steps any other text as gauss-seidel: refused, not run as that.
+    if settings.mode not in get_args(Mode):
+        raise SpecError(f"--master {settings.mode}: expected one of "
+                        f"{', '.join(get_args(Mode))}")
     if settings.timeout is not None and not (math.isfinite(settings.timeout)
                                              and settings.timeout > 0):
         raise SpecError(f"--timeout {settings.timeout:g}: must be a positive number of seconds")

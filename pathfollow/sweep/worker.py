@@ -51,9 +51,12 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..ssp.master import Mode
 
 __all__ = ["RunSettings", "Task", "Job", "STATUSES", "FINISHED", "METRIC_COLUMNS",
            "STARTUP_TIMEOUT", "hard_deadline", "measure", "classify"]
@@ -91,8 +94,7 @@ class RunSettings:
     ----------
     step_size, stop_time : float
         Communication step and stop time [s].
-    mode : str
-        ``gauss-seidel`` or ``jacobi``.
+    mode : {"gauss-seidel", "jacobi"}
     settle_time : float
         Start of the settled window of the metrics [s], the same for every
         run (also one that stops early).
@@ -111,7 +113,7 @@ class RunSettings:
 
     step_size: float
     stop_time: float
-    mode: str
+    mode: Mode
     settle_time: float
     overrides: tuple[tuple[tuple[str, str], str], ...] = ()
     timeout: float | None = None
@@ -365,7 +367,7 @@ def _run(job: Job, task: Task) -> dict[str, Any]:
     overrides.update(dict(task.overrides))
     step = settings.step_size if task.step_size is None else task.step_size
     options = RunOptions(step_size=step, stop_time=settings.stop_time,
-                         mode=settings.mode, overrides=overrides)  # type: ignore[arg-type]
+                         mode=settings.mode, overrides=overrides)
     result = None
     started = time.monotonic()
     try:
@@ -473,6 +475,7 @@ def measure(result, path, speed_ref, settle_time: float) -> dict[str, Any]:
 # -- the executors' entry points ---------------------------------------------------
 
 _JOB: dict[str, Job] = {}
+_CLOSE_AT_EXIT = False  # close_all is registered to run when this dask worker ends
 
 
 def init_local(job: Job, stop, notes, root: str, lifeline=None, startups=None) -> None:
@@ -517,9 +520,10 @@ def local_call(task: Task) -> dict[str, Any]:
 
 def dask_call(job: Job, task: Task) -> dict[str, Any]:
     """The function a dask worker runs: ``job(task)`` (the job opened once per process)."""
-    if not _JOB.get("atexit"):
+    global _CLOSE_AT_EXIT
+    if not _CLOSE_AT_EXIT:
         import atexit
         atexit.register(close_all)
-        _JOB["atexit"] = True  # type: ignore[assignment]
+        _CLOSE_AT_EXIT = True
     return job(task)
 

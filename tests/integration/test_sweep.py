@@ -31,6 +31,7 @@ from pathfollow.ssp.master import ReusableSimulation, RunOptions, simulate
 import native_fmus
 from pathfollow.sweep import SweepSettings, parse_vary, prepare, read_table
 from pathfollow.sweep.engine import LocalBackend, execute
+from pathfollow.sweep.specs import SpecError
 from pathfollow.sweep.worker import Job, Task, _arm
 
 pytestmark = pytest.mark.integration
@@ -391,3 +392,12 @@ def test_a_reusable_simulation_runs_as_fresh_simulations_do(fmu_dir):
         assert a.error == b.error
         assert [r.message for r in a.log] == [r.message for r in b.log]
     assert again[1].error and "k1 = 1" in again[1].error and len(again[1].rows) == 1
+
+
+def test_a_stepping_order_the_master_does_not_know_is_refused_not_run_as_gauss_seidel():
+    """The master steps every mode but ``jacobi`` as gauss-seidel: a sweep given
+    another text (here a capitalised one) is refused before anything runs."""
+    settings = SweepSettings(dimensions=parse_vary(["plant.y0=0.5,1.5"]),
+                             mode="Jacobi")
+    with pytest.raises(SpecError):
+        prepare(SCENARIO, settings)
