@@ -107,12 +107,26 @@ class Dimension:
         """Whether the values are numbers (a table column of floats)."""
         return self.continuous or all(isinstance(v, float) for v in self.values)
 
+    @property
+    def bounds(self) -> tuple[float, float]:
+        """``(low, high)`` of a continuous range.
+
+        Raises
+        ------
+        ValueError
+            For a dimension without both bounds (a list or ``lin``/``log`` range).
+        """
+        if self.low is None or self.high is None:
+            raise ValueError(f"{self.name}: a {self.kind} range has no low and high bounds")
+        return self.low, self.high
+
     def at(self, u: float) -> Any:
         """The value at ``u`` in ``[0, 1)``: the dimension's quantile of a sample point."""
-        if self.kind == "uniform":
-            return float(self.low + u * (self.high - self.low))
-        if self.kind == "loguniform":
-            a, b = math.log(self.low), math.log(self.high)
+        if self.continuous:
+            low, high = self.bounds
+            if self.kind == "uniform":
+                return float(low + u * (high - low))
+            a, b = math.log(low), math.log(high)
             return float(math.exp(a + u * (b - a)))
         k = len(self.values)
         return self.values[min(int(u * k), k - 1)]
@@ -208,14 +222,14 @@ def parse_spec(name: str, spec: str) -> Dimension:
         if count > 1 and start == stop:
             raise SpecError(f"{where}: START equals STOP, so the {count} values are one")
         if kind == "lin":
-            values = np.linspace(start, stop, count)
+            grid = np.linspace(start, stop, count)
         else:
             if start == 0.0 or stop == 0.0 or (start < 0.0) != (stop < 0.0):
                 raise SpecError(f"{where}: a log range needs START and STOP of one sign, "
                                 "neither 0")
-            values = np.geomspace(start, stop, count)
-            values[0], values[-1] = start, stop  # exactly the bounds given
-        floats = tuple(float(v) for v in values)
+            grid = np.geomspace(start, stop, count)
+            grid[0], grid[-1] = start, stop  # exactly the bounds given
+        floats = tuple(float(v) for v in grid)
         _distinct(floats, where)
         return Dimension(name, spec, kind, floats)
     if kind in ("uniform", "loguniform"):
