@@ -814,6 +814,24 @@ def _sympy_diff(e: sympy.Basic, s: sympy.Symbol) -> sympy.Expr:
     return result
 
 
+def _chain_rule(e: Function, derivative: Callable[[sympy.Basic], sympy.Expr],
+                charge: Callable[[sympy.Expr], sympy.Expr] = lambda x: x) -> sympy.Expr:
+    """The derivative of ``f(a1, ..., an)``: the sum of ``f_i * da_i`` over the
+    arguments whose derivative is not zero, as ``Function._eval_derivative``
+    forms it (``charge`` counts each product against a budget)."""
+    terms = []
+    for i, a in enumerate(e.args, 1):
+        da = derivative(a)
+        if da.is_zero:
+            continue
+        try:
+            df = e.fdiff(i)
+        except ArgumentIndexError:
+            df = Function.fdiff(e, i)
+        terms.append(charge(charge(df) * da))
+    return sympy.Add(*terms)
+
+
 class _Differentiator:
     """``d/d symbol`` with SymPy's own rules, node by node, under a budget.
 
@@ -893,17 +911,7 @@ class _Differentiator:
             da = self(e.args[0])
             return charge(e.func(da)) if da else zero
         if isinstance(e, Function) and type(e)._eval_derivative in _CHAIN_RULE:
-            terms = []
-            for i, a in enumerate(e.args, 1):
-                da = self(a)
-                if da.is_zero:
-                    continue
-                try:
-                    df = e.fdiff(i)
-                except ArgumentIndexError:
-                    df = Function.fdiff(e, i)
-                terms.append(charge(charge(df) * da))
-            return charge(sympy.Add(*terms))
+            return charge(_chain_rule(e, self, charge))
         # Anything else (Derivative of an opaque function, ...): SymPy's own
         # diff, charged the size of its result.
         result = _sympy_diff(e, s)
@@ -992,17 +1000,7 @@ class Derivatives:
             return zero
         if kind == "chain":  # Function._eval_derivative
             assert isinstance(e, Function)  # what _kind calls "chain"
-            terms = []
-            for i, a in enumerate(e.args, 1):
-                da = d[a]
-                if da.is_zero:
-                    continue
-                try:
-                    df = e.fdiff(i)
-                except ArgumentIndexError:
-                    df = Function.fdiff(e, i)
-                terms.append(df * da)
-            return sympy.Add(*terms)
+            return _chain_rule(e, d.__getitem__)
         return _sympy_diff(e, s)
 
 
