@@ -17,7 +17,7 @@ __all__ = ["lambdify_math", "symbolic_source"]
 
 
 def lambdify_math(args: Sequence[sympy.Symbol] | sympy.Symbol, exprs: Any,
-                  cse: bool = True) -> Callable[..., Any]:
+                  cse: bool = True, now: bool = True) -> Callable[..., Any]:
     """``sympy.lambdify(args, exprs, modules="math", cse=cse)``, with its source kept.
 
     Parameters
@@ -28,6 +28,9 @@ def lambdify_math(args: Sequence[sympy.Symbol] | sympy.Symbol, exprs: Any,
         What it returns (a sequence: a tuple of floats).
     cse : bool
         Share common subexpressions (the chains' nested derivatives).
+    now : bool
+        Compile now; False: at the first call (for what is printed as C and
+        maybe never called: lambdify costs a second on the trailer's chain).
 
     Returns
     -------
@@ -35,11 +38,28 @@ def lambdify_math(args: Sequence[sympy.Symbol] | sympy.Symbol, exprs: Any,
         The compiled function, with attribute ``symbolic = (args, exprs)``
         (both tuples; a single expression becomes a 1-tuple).
     """
-    function = sympy.lambdify(args, exprs, modules="math", cse=cse)
     arguments = tuple(args) if isinstance(args, (list, tuple)) else (args,)
     outputs = tuple(exprs) if isinstance(exprs, (list, tuple)) else (exprs,)
+    if not now:
+        return _AtFirstCall(args, exprs, cse, (arguments, outputs))
+    function = sympy.lambdify(args, exprs, modules="math", cse=cse)
     function.symbolic = (arguments, outputs)
     return function
+
+
+class _AtFirstCall:
+    """A function of :func:`lambdify_math` compiled when it is first called."""
+
+    def __init__(self, args: Any, exprs: Any, cse: bool, symbolic: tuple[tuple, tuple]) -> None:
+        self._source = (args, exprs, cse)
+        self._function: Callable[..., Any] | None = None
+        self.symbolic = symbolic
+
+    def __call__(self, *values: Any) -> Any:
+        if self._function is None:
+            args, exprs, cse = self._source
+            self._function = sympy.lambdify(args, exprs, modules="math", cse=cse)
+        return self._function(*values)
 
 
 def symbolic_source(function: Callable[..., Any]) -> tuple[tuple, tuple]:

@@ -87,6 +87,9 @@ __all__ = [
     "DerivativeBudget",
     "Derivatives",
     "expression_size",
+    "distinct_nodes",
+    "replaced_all",
+    "free_symbols_of",
     "parse_expression",
     "differentiate",
 ]
@@ -649,6 +652,64 @@ def expression_size(expr: sympy.Basic, sizes: dict[sympy.Basic, int] | None = No
             stack.append((node, True))
             stack.extend((a, False) for a in node.args if a not in sizes)
     return sizes[expr]
+
+
+def distinct_nodes(exprs: Sequence[sympy.Basic]) -> list[sympy.Basic]:
+    """Every distinct subexpression of ``exprs``, each visited once.
+
+    ``Basic.atoms``, ``xreplace`` and ``free_symbols`` walk the tree, in
+    which a law's chain repeats its subexpressions thousands of times.
+    """
+    seen: set[sympy.Basic] = set()
+    stack = list(exprs)
+    while stack:
+        node = stack.pop()
+        if node not in seen:
+            seen.add(node)
+            stack.extend(node.args)
+    return list(seen)
+
+
+def replaced_all(exprs: Sequence[sympy.Basic],
+                 mapping: dict[sympy.Basic, sympy.Basic]) -> list[sympy.Basic]:
+    """``[e.xreplace(mapping) for e in exprs]``, each distinct subexpression rebuilt once."""
+    done: dict[sympy.Basic, sympy.Basic] = dict(mapping)
+    stack: list[tuple[sympy.Basic, bool]] = [(e, False) for e in exprs]
+    while stack:
+        node, ready = stack.pop()
+        if node in done:
+            continue
+        if not node.args:
+            done[node] = node
+        elif ready:
+            args = [done[a] for a in node.args]
+            changed = any(new is not old for new, old in zip(args, node.args))
+            done[node] = node.func(*args) if changed else node
+        else:
+            stack.append((node, True))
+            stack.extend((a, False) for a in node.args if a not in done)
+    return [done[e] for e in exprs]
+
+
+def free_symbols_of(exprs: Sequence[sympy.Basic]) -> set[sympy.Basic]:
+    """``set().union(*(e.free_symbols for e in exprs))``, each distinct subexpression once.
+
+    A node whose class has a ``free_symbols`` of its own (a symbol, a
+    ``Derivative``, anything that binds variables) answers for itself.
+    """
+    found: set[sympy.Basic] = set()
+    seen: set[sympy.Basic] = set()
+    stack = list(exprs)
+    while stack:
+        node = stack.pop()
+        if node in seen:
+            continue
+        seen.add(node)
+        if type(node).free_symbols is sympy.Basic.free_symbols:
+            stack.extend(node.args)
+        else:
+            found |= node.free_symbols
+    return found
 
 
 def parse_expression(

@@ -62,12 +62,23 @@ class ImplicitForm:
     def jet_function(self, indices: Sequence[Index]) -> JetFunction:
         """Return ``f(x, y, l) -> values`` of the partials ``indices``.
 
+        Derived once per form and ``indices`` (a law asks when it is set up,
+        its native export again).
+
         Parameters
         ----------
         indices : sequence of (i, j, k)
             Orders of ``d^(i+j+k) s / dx^i dy^j dl^k``; ``k > 0`` only for
             forms that use the projection.
         """
+        key = tuple(tuple(index) for index in indices)
+        jets = self.__dict__.setdefault("_jets", {})
+        if key not in jets:
+            jets[key] = self._derive_jet(key)
+        return jets[key]
+
+    def _derive_jet(self, indices: Sequence[Index]) -> JetFunction:
+        """:meth:`jet_function`, derived."""
         raise NotImplementedError
 
 
@@ -93,7 +104,7 @@ class ExpressionForm(ImplicitForm):
         self.uses_projection = l is not None
         self.name = name
 
-    def jet_function(self, indices: Sequence[Index]) -> JetFunction:
+    def _derive_jet(self, indices: Sequence[Index]) -> JetFunction:
         x, y, l = self.variables
         # One budget for all the partials (a user's path_implicit is hostile
         # input), each partial from the one of order one less.
@@ -149,7 +160,7 @@ class DistanceForm(ImplicitForm):
     def __init__(self, path: Path) -> None:
         self.path = path
 
-    def jet_function(self, indices: Sequence[Index]) -> JetFunction:
+    def _derive_jet(self, indices: Sequence[Index]) -> JetFunction:
         x, y, l = sympy.symbols("x y l", real=True)
         sigma = opaque_curve(l)
         d1 = [sympy.diff(c, l) for c in sigma]

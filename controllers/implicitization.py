@@ -458,7 +458,7 @@ class PiecewiseImplicit(ImplicitForm):
         earlier = p if later == q else q
         return [(later, rising), (earlier, falling)]
 
-    def jet_function(self, indices: Sequence[Index]) -> JetFunction:
+    def _derive_jet(self, indices: Sequence[Index]) -> JetFunction:
         order = max((i + j for i, j, _ in indices), default=0)
         polynomials, weights = self.polynomials, self.weights
         rows_i = np.array([i for i, _, _ in indices], dtype=int)

@@ -17,7 +17,7 @@ import sympy
 from sympy.core.function import AppliedUndef
 
 from .compiled import lambdify_math
-from .expressions import Derivatives, differentiate
+from .expressions import Derivatives, differentiate, distinct_nodes, replaced_all
 
 __all__ = ["lie_derivative", "lie_chain", "Linearization", "linearize", "TransversalChain",
            "transversal_chain", "OpaqueOutput", "opaque_output", "opaque_curve",
@@ -226,14 +226,15 @@ def closest_point_rate(sigma: Sequence[sympy.Expr], lam: sympy.Symbol,
 
 
 def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
-                     alpha: sympy.Expr, curve: Sequence[sympy.Expr] = ()
+                     alpha: sympy.Expr, curve: Sequence[sympy.Expr] = (), now: bool = True
                      ) -> tuple[Callable[..., tuple], tuple[Index, ...], int]:
     """Compile expressions of the opaque ``s`` (and ``sigma``) into one function.
 
     Every ``s`` and partial derivative of ``s`` in ``exprs`` becomes one
     argument after ``args``, then every derivative of the opaque curve
     ``sigma1, sigma2`` (:func:`opaque_curve`): if ``curve`` is given the
-    function takes the whole ``Path.curve_jet(l, order)`` last.
+    function takes the whole ``Path.curve_jet(l, order)`` last. ``now``: as
+    :func:`~controllers.compiled.lambdify_math`'s.
 
     Returns
     -------
@@ -250,7 +251,7 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
     jet: list[sympy.Symbol] = []
     exprs = [sympy.sympify(e) for e in exprs]
     # The trees repeat their subexpressions thousands of times: walk each distinct one once.
-    derivatives = [node for node in _distinct_nodes(exprs) if isinstance(node, sympy.Derivative)]
+    derivatives = [node for node in distinct_nodes(exprs) if isinstance(node, sympy.Derivative)]
     if isinstance(alpha, AppliedUndef):  # else a concrete s: nothing to supply
         variables = alpha.args
         found = {alpha} | {d for d in derivatives if d.expr == alpha}
@@ -279,43 +280,10 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
         for term in terms:
             k = 0 if term == curve[component] else term.derivative_count
             mapping[term] = curve_symbols[2 * k + component]
-    replaced = _replaced(exprs, mapping)
+    replaced = replaced_all(exprs, mapping)
     # cse shares the many common subterms of the nested derivatives.
-    function = lambdify_math([*args, *jet, *curve_symbols], replaced)
+    function = lambdify_math([*args, *jet, *curve_symbols], replaced, now=now)
     return function, indices, order
-
-
-def _distinct_nodes(exprs: Sequence[sympy.Basic]) -> list[sympy.Basic]:
-    """Every distinct subexpression of ``exprs`` (``Basic.atoms`` walks the whole tree)."""
-    seen: set[sympy.Basic] = set()
-    stack = list(exprs)
-    while stack:
-        node = stack.pop()
-        if node not in seen:
-            seen.add(node)
-            stack.extend(node.args)
-    return list(seen)
-
-
-def _replaced(exprs: Sequence[sympy.Basic],
-              mapping: dict[sympy.Basic, sympy.Basic]) -> list[sympy.Basic]:
-    """``[e.xreplace(mapping) for e in exprs]``, each distinct subexpression rebuilt once."""
-    done: dict[sympy.Basic, sympy.Basic] = dict(mapping)
-    stack: list[tuple[sympy.Basic, bool]] = [(e, False) for e in exprs]
-    while stack:
-        node, ready = stack.pop()
-        if node in done:
-            continue
-        if not node.args:
-            done[node] = node
-        elif ready:
-            args = [done[a] for a in node.args]
-            changed = any(new is not old for new, old in zip(args, node.args))
-            done[node] = node.func(*args) if changed else node
-        else:
-            stack.append((node, True))
-            stack.extend((a, False) for a in node.args if a not in done)
-    return [done[e] for e in exprs]
 
 
 @dataclass(frozen=True)

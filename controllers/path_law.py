@@ -280,6 +280,9 @@ class PathFollowingLaw(ControlLaw):
     """How many leading compiled values are diagnostics to repeat while escaping."""
     diagnostic_outputs: ClassVar[tuple[LawOutput, ...]] = ()
     """Outputs after the law's standard ones, computed by :meth:`_diagnostic_terms`."""
+    _compile_now: bool = True
+    """False: :meth:`_compile` leaves the lambdify to the function's first call (the
+    native export derives the law again with symbols only to print it as C)."""
 
     def __init__(self, params: Mapping[str, Any]) -> None:
         super().__init__(params)
@@ -368,7 +371,7 @@ class PathFollowingLaw(ControlLaw):
         The compiled function takes ``(*y, *z, [lambda], *jet, [*curve_jet])``.
         """
         function, jet, self._curve_order = compile_with_jet(exprs, model.args, model.alpha,
-                                                            model.sigma)
+                                                            model.sigma, self._compile_now)
         self._jet_indices = jet  # the partials of s the chain takes (the native export's too)
         self._jet = law_jet(self.form, jet, self.path)
         if self._curve_order >= 0:  # the curve's derivatives now, not at the first step

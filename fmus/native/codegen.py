@@ -18,6 +18,7 @@ from typing import Any, Iterable, Sequence
 import sympy
 from sympy.printing.c import C99CodePrinter
 
+from ...controllers.expressions import free_symbols_of, replaced_all
 from ...controllers.waypoints import spline_of
 
 __all__ = ["ExportError", "c_function", "c_array", "c_string", "spline_table_name"]
@@ -79,10 +80,10 @@ def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Ex
     """
     args = list(args)
     renamed = {a: sympy.Symbol(f"a{k}", real=True) for k, a in enumerate(args)}
-    exprs = [sympy.sympify(e).xreplace(renamed) for e in exprs]
+    exprs = replaced_all([sympy.sympify(e) for e in exprs], renamed)
     allowed = set(renamed.values())
     for e in exprs:
-        extra = e.free_symbols - allowed
+        extra = free_symbols_of([e]) - allowed
         if extra:
             names = ", ".join(sorted(str(s) for s in extra))
             raise ExportError(f"{what}: the expressions use {names}, which the native law "
@@ -93,8 +94,8 @@ def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Ex
                             else ([], exprs))
     printer = _Printer()
     lines = [f"static void {name}(const double *in, double *out)", "{"]
-    used = set().union(*(sympy.sympify(v).free_symbols for _, v in temporaries),
-                       *(sympy.sympify(v).free_symbols for v in reduced))
+    used = free_symbols_of([*(sympy.sympify(v) for _, v in temporaries),
+                            *(sympy.sympify(v) for v in reduced)])
     for k, symbol in enumerate(renamed.values()):
         if symbol in used:  # an argument the expressions do not use is not read
             lines.append(f"    const double a{k} = in[{k}];")

@@ -24,6 +24,7 @@ from typing import Any, Callable, Mapping
 import sympy
 
 from ...controllers.compiled import symbolic_source
+from ...controllers.expressions import free_symbols_of
 from ...controllers.gains import MAX_POLE
 from ...controllers.errors import ExpressionError, ParameterError, PathError
 from ...plants.model import PlantModel
@@ -311,9 +312,10 @@ def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str,
     for name, symbol in symbols.items():
         setattr(law, name, symbol)
     law.model_params = dict(lengths)
+    law._compile_now = False  # only its expressions are printed: no lambdify
     compiled = law._derive()
     args, exprs = symbolic_source(compiled)
-    free = set().union(*(sympy.sympify(e).free_symbols for e in exprs))
+    free = free_symbols_of([sympy.sympify(e) for e in exprs])
     tail = [s for s in (*symbols.values(), *lengths.values()) if s in free]
     indices = law._jet_indices
     jet = law.form.jet_function(indices)

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 import sympy
+from sympy.core.function import AppliedUndef
 
 from pathfollow.controllers.lie import lie_derivative, transversal_chain
 from pathfollow.plants import CAR, UNICYCLE
@@ -241,3 +242,26 @@ def test_each_distinct_subexpression_is_differentiated_once_along_a_chain(monkey
     monkeypatch.setattr(expressions.Derivatives, "_rule", staticmethod(counted))
     linearize([model.alpha], [3], model.drift, model.inputs, model.states)
     assert ruled and len(ruled) == len(set(ruled))
+
+
+def test_the_walks_over_distinct_nodes_equal_sympys_walks_over_the_tree():
+    """compile_with_jet and the C printer walk a chain's distinct nodes only: the same
+    atoms, replacements and free symbols as SymPy's walks over the whole tree."""
+    from pathfollow.controllers.expressions import (distinct_nodes, free_symbols_of,
+                                                    replaced_all)
+    from pathfollow.controllers.lie import linearize
+    from pathfollow.controllers.path_law import symbolic_model
+
+    model = symbolic_model(CAR, {"wheelbase": 0.5}, 0.7, (), sympy.Symbol("l", real=True), True)
+    terms = linearize([model.alpha], [3], model.drift, model.inputs, model.states)
+    exprs = [*terms.chains[0], terms.drift[0], terms.decoupling[0][0]]
+    nodes = set(distinct_nodes(exprs))
+    assert {d for e in exprs for d in e.atoms(sympy.Derivative)} == {
+        n for n in nodes if isinstance(n, sympy.Derivative)}
+    assert {a for e in exprs for a in e.atoms()} == {n for n in nodes if not n.args}
+    mapping = {d: sympy.Symbol(f"d{k}", real=True) for k, d in enumerate(sorted(
+        (n for n in nodes if isinstance(n, (sympy.Derivative, AppliedUndef))), key=str))}
+    replaced = replaced_all(exprs, mapping)
+    assert replaced == [e.xreplace(mapping) for e in exprs]
+    for group in (exprs, replaced):
+        assert free_symbols_of(group) == set().union(*(e.free_symbols for e in group))
