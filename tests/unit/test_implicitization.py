@@ -614,14 +614,15 @@ def test_expression_form_and_implicit_form_dispatch(paths):
 def test_short_blend_zones_are_warned_about_and_logged(paths):
     """Algorithm 2 at 1e-3 needs 64 pieces on the oval: the form says so at set-up,
     and a law built on it puts the warning in its set-up messages (FMU log)."""
-    form = piecewise_implicit(paths["cassini"], "bernstein", 0, 1e-3)
-    assert len(form.polynomials) == 64 and form.blend_jerk > 100
-    assert "blending zones are short" in form.warnings[0]
     good = piecewise_implicit(paths["cassini"], "chebyshev", 0, 1e-3)
     assert good.blend_jerk < 10 and good.warnings == ()
     spec = SPECS["cassini"]
     law = UnicycleDTFL({**UnicycleDTFL.defaults(), "path_x": spec.x, "path_y": spec.y,
                         "path_implicit": "", "path_implicit_method": "bernstein"})
+    form = law.form  # piecewise_implicit of the oval at path_implicit_tol = 1e-3, built once
+    assert isinstance(form, PiecewiseImplicit)
+    assert len(form.polynomials) == 64 and form.blend_jerk > 100
+    assert "blending zones are short" in form.warnings[0]
     assert [w for w, _ in law.setup_messages] == [False, True]
     assert law.setup_messages[0][1].startswith("path_implicit derived: bernstein resultant "
                                                "(64 pieces")
