@@ -13,6 +13,8 @@ from typing import Any, Callable, Sequence
 
 import sympy
 
+from .expressions import distinct_nodes
+
 __all__ = ["lambdify_math", "symbolic_source"]
 
 
@@ -42,9 +44,18 @@ def lambdify_math(args: Sequence[sympy.Symbol] | sympy.Symbol, exprs: Any,
     outputs = tuple(exprs) if isinstance(exprs, (list, tuple)) else (exprs,)
     if not now:
         return _AtFirstCall(args, exprs, cse, (arguments, outputs))
-    function = sympy.lambdify(args, exprs, modules="math", cse=cse)
+    function = _lambdify(args, exprs, cse, outputs)
     function.symbolic = (arguments, outputs)
     return function
+
+
+def _lambdify(args: Any, exprs: Any, cse: bool, outputs: tuple) -> Callable[..., Any]:
+    # lambdify looks for implemented functions (a waypoint path's spline) by walking
+    # the whole tree, a second of a trailer's chain: walked here over its distinct nodes,
+    # and skipped when there are none (the same function either way).
+    implemented = any(hasattr(node, "_imp_") for node in distinct_nodes(
+        [sympy.sympify(e) for e in outputs]))
+    return sympy.lambdify(args, exprs, modules="math", cse=cse, use_imps=implemented)
 
 
 class _AtFirstCall:
@@ -58,7 +69,7 @@ class _AtFirstCall:
     def __call__(self, *values: Any) -> Any:
         if self._function is None:
             args, exprs, cse = self._source
-            self._function = sympy.lambdify(args, exprs, modules="math", cse=cse)
+            self._function = _lambdify(args, exprs, cse, self.symbolic[1])
         return self._function(*values)
 
 

@@ -72,14 +72,19 @@ def test_speed_tracking_of_the_dynamic_laws_does_not_get_worse(fmu_dir):
     unicycle_dtfl_circle: the continuous loop's own tail error, 8.67e-3 and
     2.48e-3), the average hold is the closer to the continuous loop's (by
     7e-6 and 4e-6, zoh by 8e-6 and 7.4e-5)."""
+    errors: dict[tuple, float] = {}  # each run once (pathspeed's average at h = 0.01 twice)
+
     def speed_error(name, overrides, h=0.01):
-        result, _ = run(name, fmu_dir, step_size=h, overrides=overrides)
-        assert result.error is None
-        _, params = scenario_setup(name, fmu_dir)
-        ref = speed_reference(params["speed_ref"])
-        t = result.column("time")
-        return np.abs(tail(result.column("controller.eta2")
-                           - ref(t, result.column("controller.eta1")))).max()
+        key = (name, tuple(sorted(overrides.items())), h)
+        if key not in errors:
+            result, _ = run(name, fmu_dir, step_size=h, overrides=overrides)
+            assert result.error is None
+            _, params = scenario_setup(name, fmu_dir)
+            ref = speed_reference(params["speed_ref"])
+            t = result.column("time")
+            errors[key] = np.abs(tail(result.column("controller.eta2")
+                                      - ref(t, result.column("controller.eta1")))).max()
+        return errors[key]
 
     for name, factor in (("car_dtfl_sine_pathspeed", 10.0), ("car_dtfl_sine_decay", 50.0)):
         average, zoh = speed_error(name, hold("average")), speed_error(name, hold("zoh"))
