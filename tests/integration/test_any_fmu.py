@@ -41,12 +41,9 @@ MODES = ("gauss-seidel", "jacobi")
 
 
 @pytest.fixture(scope="session")
-def native_fmus_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Counter.fmu and Gain.fmu, compiled once per session."""
-    cc = native_fmus.require_compiler()
-    folder = tmp_path_factory.mktemp("native-fmus")
-    native_fmus.build_all(folder, cc)
-    return folder
+def native_fmus_dir(c_fmus) -> Path:
+    """The folder of Counter.fmu and Gain.fmu (the session's, ``conftest.c_fmus``)."""
+    return c_fmus["Counter"].parent
 
 
 def _system(tmp_path: Path, fmus: Path, ssd: str = "counter_gain.ssd",

@@ -24,7 +24,6 @@ import numpy as np
 import pytest
 
 import c_host
-import native_fmus
 from c_host import DISCARD, ERROR, EXIT_FAILED, EXIT_LOAD, EXIT_USAGE, Check
 from pathfollow.scenarios import open_target
 from pathfollow.ssp.master import RunOptions, simulate
@@ -53,10 +52,9 @@ def host(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def test_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Counter.fmu and Gain.fmu, compiled once per session."""
-    cc = native_fmus.require_compiler()
-    return native_fmus.build_all(tmp_path_factory.mktemp("c-host-fmus"), cc)
+def test_fmus(c_fmus) -> dict[str, Path]:
+    """Counter.fmu and Gain.fmu (the session's, ``conftest.c_fmus``)."""
+    return c_fmus
 
 
 @pytest.fixture(scope="session")

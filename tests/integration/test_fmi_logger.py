@@ -29,12 +29,6 @@ SSD = HERE.parent / "data" / "ssd" / "counter_gain.ssd"
 
 
 @pytest.fixture(scope="module")
-def c_fmus(tmp_path_factory) -> dict[str, Path]:
-    return native_fmus.build_all(tmp_path_factory.mktemp("c-fmus"),
-                                 native_fmus.require_compiler())
-
-
-@pytest.fixture(scope="module")
 def system(c_fmus, tmp_path_factory) -> Path:
     """counter_gain.ssd beside its resources/ (Counter and Gain, in C)."""
     folder = tmp_path_factory.mktemp("system")
@@ -64,12 +58,13 @@ def test_the_master_takes_the_pointer_back_from_fmpys_simulate_fmu_logger(system
     _survives("foreign", c_fmus["Counter"], system)
 
 
-def test_a_native_controller_warns_from_the_circles_centre_after_a_native_run(tmp_path):
+def test_a_native_controller_warns_from_the_circles_centre_after_a_native_run(fmu_dir,
+                                                                              tmp_path):
     native_fmus.require_compiler()
     from pathfollow.export import export_system
 
     ssp = tmp_path / "native.ssp"
-    export_system("unicycle_tfl_circle", ssp)
+    export_system("unicycle_tfl_circle", ssp, build_dir=fmu_dir)
     controller = tmp_path / "UnicycleTFL.fmu"
     with zipfile.ZipFile(ssp) as archive:
         controller.write_bytes(archive.read("resources/controller.fmu"))

@@ -47,12 +47,6 @@ def quarantine(tmp_path_factory) -> Path:
     return out
 
 
-@pytest.fixture(scope="module")
-def c_fmus(tmp_path_factory) -> dict[str, Path]:
-    return native_fmus.build_all(tmp_path_factory.mktemp("c-fmus"),
-                                 native_fmus.require_compiler())
-
-
 def _run_fmu(fmu: Path, ending: str, quarantine: Path) -> subprocess.CompletedProcess:
     """Instantiate ``fmu``, step it, free the instance as our master does, then end."""
     script = textwrap.dedent(f"""

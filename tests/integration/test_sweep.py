@@ -291,23 +291,24 @@ def test_a_sampled_sweep_of_an_exported_native_ssp(fmu_dir, tmp_path, capsys):
 
 # -- a worker's start-up: not the run's, bounded all the same -----------------------------
 
-def _slowly_loading_system(folder: Path, load_seconds: int) -> Path:
+def _slowly_loading_system(folder: Path, c_fmus, load_seconds: int) -> Path:
     """``counter_gain.ssd`` of the C test FMUs, Counter's library ``load_seconds`` to load."""
-    cc = native_fmus.require_compiler()
     resources = folder / "resources"
     resources.mkdir(parents=True)
-    native_fmus.build_fmu("Counter", resources, cc, load_seconds=load_seconds)
-    native_fmus.build_fmu("Gain", resources, cc)
+    native_fmus.build_fmu("Counter", resources, native_fmus.require_compiler(),
+                          load_seconds=load_seconds)
+    shutil.copy(c_fmus["Gain"], resources)
     ssd = folder / "counter_gain.ssd"
     shutil.copy(Path(__file__).resolve().parents[1] / "data" / "ssd" / ssd.name, ssd)
     return ssd
 
 
-def test_a_workers_start_up_does_not_count_against_the_runs_timeout(fmu_dir, tmp_path, capsys):
+def test_a_workers_start_up_does_not_count_against_the_runs_timeout(fmu_dir, c_fmus, tmp_path,
+                                                                     capsys):
     """Counter's library sleeps 2 s while a process loads it (once per worker); a run takes
     milliseconds. Under --timeout 1, shorter than the start-up and a run together, every
     run finishes: the first one too, whose worker started up before its clock started."""
-    ssd = _slowly_loading_system(tmp_path / "system", load_seconds=2)
+    ssd = _slowly_loading_system(tmp_path / "system", c_fmus, load_seconds=2)
     status, out, err = sweep(str(ssd), "--vary", "gain.k=1,2,3", "--timeout", "1",
                              "--workers", "1", "--no-progress", "--output", str(tmp_path / "s"),
                              fmu_dir=fmu_dir, capsys=capsys)
@@ -318,11 +319,11 @@ def test_a_workers_start_up_does_not_count_against_the_runs_timeout(fmu_dir, tmp
     assert len({r["worker"] for r in rows}) == 1  # one worker: one start-up, before run 0
 
 
-def test_a_start_up_that_hangs_is_ended_at_its_bound_and_ends_the_sweep(tmp_path):
+def test_a_start_up_that_hangs_is_ended_at_its_bound_and_ends_the_sweep(c_fmus, tmp_path):
     """Counter's library takes 600 s to load: with a start-up bound of 2 s the worker is
     ended and the sweep stops with every run missing (none is to blame, none is re-run
     alone), long before the library would have loaded; no --timeout is needed for it."""
-    ssd = _slowly_loading_system(tmp_path / "system", load_seconds=600)
+    ssd = _slowly_loading_system(tmp_path / "system", c_fmus, load_seconds=600)
     prepared = prepare(str(ssd), SweepSettings(dimensions=parse_vary(["gain.k=1,2,3,4"])))
     assert prepared.job.settings.timeout is None
     job = Job.of(prepared.job.payload,
