@@ -991,7 +991,9 @@ class Derivatives:
             if node in memo:
                 continue
             kind = self._kind(node)
-            pending = [a for a in node.args if a not in memo] if kind else []
+            # The rules build on the arguments' derivatives; SymPy's diff needs none here.
+            needs = kind in ("add", "mul", "pow", "chain")
+            pending = [a for a in node.args if a not in memo] if needs else []
             if ready or not pending:
                 memo[node] = self._rule(node, kind, symbol, memo)
             else:
