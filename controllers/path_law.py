@@ -279,6 +279,9 @@ class PathFollowingLaw(ControlLaw):
     """Whether the law needs the closest point whatever the form (``eta1``)."""
     diagnostic_outputs: ClassVar[tuple[LawOutput, ...]] = ()
     """Outputs after the law's standard ones, computed by :meth:`_diagnostic_terms`."""
+    _compile_now: bool = True
+    """False: :meth:`_compile` leaves the lambdify to the function's first call (the
+    native export derives the law again with symbols only to print it as C)."""
 
     @property
     def diagnostic_count(self) -> int:
@@ -372,7 +375,7 @@ class PathFollowingLaw(ControlLaw):
         The compiled function takes ``(*y, *z, [lambda], *jet, [*curve_jet])``.
         """
         function, jet, self._curve_order = compile_with_jet(exprs, model.args, model.alpha,
-                                                            model.sigma)
+                                                            model.sigma, self._compile_now)
         self._jet_indices = jet  # the partials of s the chain takes (the native export's too)
         self._jet = law_jet(self.form, jet, self.path)
         if self._curve_order >= 0:  # the curve's derivatives now, not at the first step
