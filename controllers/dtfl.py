@@ -103,7 +103,9 @@ class DynamicTransverseLaw(PathFollowingLaw):
         self.u1_max = float(p["u1_max"])
         self.rate_limits = (self.u1_max,)
         self.feedforward = bool(p["feedforward"])
-        self._reference = self._speed_reference(str(p["speed_ref"]))
+        self.reference = self._speed_reference(str(p["speed_ref"]))
+        """``(t, eta1, ..., eta_{k+1}) -> eta2_ref`` and its derivatives along the chain,
+        compiled with its SymPy source kept (the native export prints that)."""
 
     @property
     def diagnostic_count(self) -> int:
@@ -222,7 +224,7 @@ class DynamicTransverseLaw(PathFollowingLaw):
         tangential poles, so a time-varying reference is tracked exactly.
         """
         try:
-            raw = self._reference(t, eta1, *eta_rest)
+            raw = self.reference(t, eta1, *eta_rest)
             ref = [float(v) for v in raw]  # complex -> TypeError
         except (ArithmeticError, ValueError) as error:
             raise ParameterError(f"speed_ref: cannot evaluate at t = {t:.6g}, eta1 = "

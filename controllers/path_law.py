@@ -55,6 +55,7 @@ outputs and its extra parameters.
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Mapping, NamedTuple, Sequence
@@ -67,13 +68,14 @@ from .errors import ParameterError, PathError, error_text
 from .implicit_forms import law_jet
 from .law import (POSITIVE, ControlLaw, Evaluation, Interval, LawOutput, LawParameter,
                   symbolic_work)
-from .lie import (Linearization, closest_point_rate, compile_with_jet, lie_derivative,
+from .compiled import symbolic_source
+from .lie import (Index, Linearization, closest_point_rate, compile_with_jet, lie_derivative,
                   opaque_curve, opaque_output)
 from .path_setup import (check_turning, form_messages, path_from_params, path_messages,
                          turning_radius)
 from .policy import Alarm, CommandLimits
 
-__all__ = ["SymbolicModel", "symbolic_model", "Command", "PathFollowingLaw",
+__all__ = ["SymbolicModel", "symbolic_model", "Command", "SymbolicChain", "PathFollowingLaw",
            "POLICY_PARAMETERS", "STEERING_PARAMETERS", "HOLD_PARAMETER", "HOLDS",
            "HOLD_TABLEAUS", "model_parameters"]
 
@@ -251,6 +253,36 @@ class Command(NamedTuple):
     memory: Any = None
 
 
+@dataclass(frozen=True)
+class SymbolicChain:
+    """A law's chain derived with some of its numbers as symbols, not compiled.
+
+    What :meth:`PathFollowingLaw.symbolic_chain` returns: the native export
+    prints it as C, with the numbers that stay tunable as arguments.
+
+    Attributes
+    ----------
+    args : tuple of sympy.Symbol
+        The compiled chain's arguments ``(*y, *z, [lambda], *jet, [*curve_jet])``.
+    exprs : tuple of sympy.Expr
+        Its values, in the order the law reads them.
+    parameters : dict
+        The symbols that stand for numbers (name -> symbol): the tunable
+        attributes asked for, then the model's lengths.
+    jet : tuple of (i, j, k)
+        The partials of the implicit form ``s`` among ``args``
+        (:meth:`~controllers.implicit_forms.ImplicitForm.jet_function`).
+    curve_order : int
+        The derivatives of sigma among ``args`` (-1: none).
+    """
+
+    args: tuple[sympy.Symbol, ...]
+    exprs: tuple[sympy.Expr, ...]
+    parameters: dict[str, sympy.Symbol]
+    jet: tuple[Index, ...]
+    curve_order: int
+
+
 class _Point(NamedTuple):
     """What :meth:`PathFollowingLaw._measure_at` found at one state (no side effects)."""
 
@@ -359,6 +391,32 @@ class PathFollowingLaw(ControlLaw):
                  eta1: float, command: Command, tube: float) -> tuple[float, ...]:
         """All outputs in the order of :attr:`outputs`, from the limited command."""
         raise NotImplementedError
+
+    def symbolic_chain(self, tunable: Sequence[str] = ("v_nominal",)) -> SymbolicChain:
+        """The law's chain derived again with numbers as symbols, for printing as C.
+
+        Parameters
+        ----------
+        tunable : sequence of str
+            Attributes of the law its derivation reads that become symbols
+            of the same names; the model's lengths (:attr:`model_params`)
+            always do.
+
+        Returns
+        -------
+        SymbolicChain
+            Not compiled. This law is unchanged: a copy is derived.
+        """
+        law = copy.copy(self)
+        parameters = {name: sympy.Symbol(name, real=True) for name in tunable}
+        lengths = {q.name: sympy.Symbol(q.name, real=True) for q in self.plant.parameters}
+        for name, symbol in parameters.items():
+            setattr(law, name, symbol)
+        law.model_params = dict(lengths)
+        law._compile_now = False  # only printed: no lambdify
+        args, exprs = symbolic_source(law._derive())
+        return SymbolicChain(tuple(args), tuple(exprs), {**parameters, **lengths},
+                             tuple(law._jet_indices), law._curve_order)
 
     # -- set-up helpers ---------------------------------------------------------
     def _symbolic_model(self, speed: Any,

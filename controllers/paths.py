@@ -38,7 +38,7 @@ from .expressions import DerivativeBudget, differentiate, parse_expression
 from .waypoints import Spline, fit_spline, parse_points
 from .waypoints import curve as waypoint_curve
 
-__all__ = ["PathSpec", "Projection", "Path", "MAX_PARAMETER"]
+__all__ = ["PathSpec", "Projection", "PathTables", "Path", "MAX_PARAMETER"]
 
 # Sample grid: enough cells to resolve the curve for the global search,
 # the regularity check and the arc-length table.
@@ -118,6 +118,52 @@ class Projection:
     point: np.ndarray
     distance: float
     converged: bool
+
+
+@dataclass(frozen=True, eq=False)
+class PathTables:
+    """What a path's run-time queries read: its sample grid, arc-length table and functions.
+
+    :meth:`Path.project`, :meth:`Path.arc_length`, :meth:`Path.tube_margin`
+    and the evaluations run on these; the native export prints them into
+    the C of ``fmus/native/runtime/path.c``, which runs the same algorithms
+    on the same numbers.
+
+    Attributes
+    ----------
+    cells : int
+        Sample cells of the grid over ``[l0, l1]``.
+    cell : float
+        Their width, ``(l1 - l0) / cells``.
+    nodes : numpy.ndarray, shape (cells + 1,)
+        The grid's parameters.
+    grid : numpy.ndarray, shape (cells + 1, 2)
+        sigma at the nodes.
+    arc_l, arc_s : numpy.ndarray
+        The arc-length table: the arc length from ``l0`` to ``arc_l[j]`` is
+        ``arc_s[j]``.
+    length : float
+        Arc length over ``[l0, l1]`` (``arc_s[-1]``).
+    quadrature : (numpy.ndarray, numpy.ndarray)
+        Gauss-Legendre nodes and weights on ``[0, 1]`` of the arc-length queries.
+    curve : callable
+        ``l -> (x, y, x', y', x'', y'', x''', y''')``, its SymPy source kept
+        (:func:`controllers.compiled.symbolic_source`).
+    speed : callable
+        ``l -> |sigma'(l)|``, its SymPy source kept (compiled without common
+        subexpressions).
+    """
+
+    cells: int
+    cell: float
+    nodes: np.ndarray
+    grid: np.ndarray
+    arc_l: np.ndarray
+    arc_s: np.ndarray
+    length: float
+    quadrature: tuple[np.ndarray, np.ndarray]
+    curve: Callable[[float], tuple]
+    speed: Callable[[float], Any]
 
 
 def _real_tuple(values: Sequence[Any]) -> tuple[float, ...] | None:
@@ -679,6 +725,12 @@ class Path:
     def length(self) -> float:
         """Arc length of the curve over [l0, l1]."""
         return self._length
+
+    @property
+    def tables(self) -> PathTables:
+        """The grid, arc-length table and compiled functions the run-time queries read."""
+        return PathTables(self._n, self._h, self._nodes, self._grid_xy, self._tab_l,
+                          self._tab_s, self._length, self._rules["g8"], self._f, self._speed_f)
 
     @property
     def perimeter(self) -> float | None:

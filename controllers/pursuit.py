@@ -101,7 +101,9 @@ class SteeringAngleLaw(GeometricPathLaw):
         self.k_speed, self.speed_max, self.k_steer, self.phi_max = (
             float(p[k]) for k in ("k_speed", "speed_max", "k_steer", "phi_max"))
         self.wheelbase = self.model_params["wheelbase"]
-        self._reference = self._compile_reference(str(p["speed_ref"]))
+        self.reference = self._compile_reference(str(p["speed_ref"]))
+        """``(t, eta1) -> eta2_ref``, compiled with its SymPy source kept (the native
+        export prints that)."""
         self._direction = 1
 
     def _compile_reference(self, text: str) -> Callable[[float, float], float]:
@@ -115,7 +117,7 @@ class SteeringAngleLaw(GeometricPathLaw):
 
     def _speed_ref(self, t: float, eta1: float) -> float:
         try:
-            value = complex(self._reference(t, eta1))
+            value = complex(self.reference(t, eta1))
         except (ArithmeticError, ValueError, TypeError) as error:
             raise ParameterError(f"speed_ref: cannot evaluate at t = {t:.6g}, eta1 = "
                                  f"{eta1:.6g}: {error_text(error)}") from None

@@ -82,7 +82,9 @@ class UnicycleTracking(ControlLaw):
                 budget = DerivativeBudget(name)
                 d1 = differentiate(e, t, budget=budget)
                 exprs += [e, d1, differentiate(d1, t, budget=budget)]
-            self._reference = lambdify_math([t], exprs)
+            self.reference = lambdify_math([t], exprs)
+            """``t -> (x_r, x_r', x_r'', y_r, y_r', y_r'')``, compiled with its SymPy source
+            kept (the native export prints that)."""
         self.k_x, self.k_y, self.k_theta = (float(p[k]) for k in ("k_x", "k_y", "k_theta"))
         self.omega_max = float(p["omega_max"])
         self._limits = CommandLimits(self.omega_max)
@@ -94,7 +96,7 @@ class UnicycleTracking(ControlLaw):
     def _targets(self, t: float) -> tuple[float, float, float, float, float]:
         """``(x_r, y_r, v_r, theta_r, omega_r)`` at ``t`` (2.27)."""
         try:
-            x, dx, ddx, y, dy, ddy = map(float, self._reference(t))  # complex: TypeError
+            x, dx, ddx, y, dy, ddy = map(float, self.reference(t))  # complex: TypeError
         except (ArithmeticError, ValueError) as error:
             raise PathError(f"ref_x, ref_y: cannot evaluate at t = {t:.6g}: "
                             f"{error_text(error)}") from None

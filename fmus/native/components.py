@@ -27,6 +27,7 @@ from ...controllers.compiled import symbolic_source
 from ...controllers.expressions import free_symbols_of
 from ...controllers.gains import MAX_POLE
 from ...controllers.errors import ExpressionError, ParameterError, PathError
+from ...controllers.paths import Path
 from ...plants.model import PlantModel
 from .codegen import ExportError, c_array, c_function, spline_table_name
 
@@ -240,27 +241,27 @@ def spline_tables(spline: Any) -> str:
     ])
 
 
-def path_tables(path: Any) -> str:
-    """The run-time tables of controllers.paths.Path (see runtime/path.c).
+def path_tables(path: Path) -> str:
+    """A path's :attr:`~controllers.paths.Path.tables` as runtime/path.c reads them.
 
     A path from waypoints adds its spline's (:func:`spline_tables`): the
     printed curve calls ``spline_value`` over them.
     """
-    rules = path._rules["g8"]
+    tables = path.tables
     code = [spline_tables(path.spline)] if path.spline is not None else []
     code += [
         define("PATH_L0", float(path.l0)), define("PATH_L1", float(path.l1)),
-        define("PATH_CLOSED", int(path.closed)), define("PATH_CELLS", int(path._n)),
-        define("PATH_H", float(path._h)), define("PATH_LENGTH", float(path._length)),
-        double_array("PATH_NODES", path._nodes), double_array("PATH_GRID_X", path._grid_xy[:, 0]),
-        double_array("PATH_GRID_Y", path._grid_xy[:, 1]),
-        define("PATH_TAB_N", len(path._tab_list)), double_array("PATH_TAB_L", path._tab_list),
-        double_array("PATH_TAB_S", path._tab_s), double_array("GL8_T", rules[0]),
-        double_array("GL8_W", rules[1]),
+        define("PATH_CLOSED", int(path.closed)), define("PATH_CELLS", tables.cells),
+        define("PATH_H", float(tables.cell)), define("PATH_LENGTH", float(tables.length)),
+        double_array("PATH_NODES", tables.nodes), double_array("PATH_GRID_X", tables.grid[:, 0]),
+        double_array("PATH_GRID_Y", tables.grid[:, 1]),
+        define("PATH_TAB_N", len(tables.arc_l)), double_array("PATH_TAB_L", tables.arc_l),
+        double_array("PATH_TAB_S", tables.arc_s), double_array("GL8_T", tables.quadrature[0]),
+        double_array("GL8_W", tables.quadrature[1]),
     ]
-    args, exprs = symbolic_source(path._f)
+    args, exprs = symbolic_source(tables.curve)
     code.append(c_function("path_curve", args, exprs, "path_x, path_y"))
-    args, exprs = symbolic_source(path._speed_f)
+    args, exprs = symbolic_source(tables.speed)
     # without cse, as Path compiles it: the same operations as the Python arc length
     code.append(c_function("path_speed", args, exprs, "|sigma'|", cse=False))
     return "".join(code)
@@ -307,17 +308,12 @@ def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str,
         raise ExportError(f"{law.model_name}: the {law.form.name} has no native version; give "
                           "path_implicit, or path_implicit_method = distance")
     plant = law.plant
-    symbols = {name: sympy.Symbol(name, real=True) for name in tunable}
-    lengths = {q.name: sympy.Symbol(q.name, real=True) for q in plant.parameters}
-    for name, symbol in symbols.items():
-        setattr(law, name, symbol)
-    law.model_params = dict(lengths)
-    law._compile_now = False  # only its expressions are printed: no lambdify
-    compiled = law._derive()
-    args, exprs = symbolic_source(compiled)
+    chain = law.symbolic_chain(tunable)
+    args, exprs = chain.args, chain.exprs
     free = free_symbols_of([sympy.sympify(e) for e in exprs])
-    tail = [s for s in (*symbols.values(), *lengths.values()) if s in free]
-    indices = law._jet_indices
+    tail = [s for s in chain.parameters.values() if s in free]
+    indices = chain.jet
+    lengths = {q.name: chain.parameters[q.name] for q in plant.parameters}
     jet = law.form.jet_function(indices)
     jet_args, jet_exprs = symbolic_source(jet.compiled)
     form_order = jet.curve_order
@@ -330,7 +326,7 @@ def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str,
         define("N_Y", len(law.inputs)), define("N_Z", len(law.state_names)),
         define("N_VALUES", len(exprs)), define("DIAGNOSTIC_COUNT", law.diagnostic_count),
         define("PROJECTS", int(law.projects)), define("N_JET", len(indices)),
-        define("LAW_CURVE_ORDER", law._curve_order), define("FORM_CURVE_ORDER", form_order),
+        define("LAW_CURVE_ORDER", chain.curve_order), define("FORM_CURVE_ORDER", form_order),
         define("N_CHAIN_PARAMS", len(tail)), define("MAX_POLE", f"{MAX_POLE!r}"),
         int_array("CHAIN_PARAM_VRS", [vr[str(s)] for s in tail]),
         define("HOLD_JET_AT_ENDS", int(hold_at_ends)),
@@ -350,8 +346,8 @@ def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str,
         c_function("law_point_raw", [*x, *lengths.values()], list(point), "the output point"),
         _wrapper("law_point", "law_point_raw", len(x), length_vrs, 2, ["p"]),
     ]
-    if law._curve_order >= 0:
-        code.append(_curve_jet("law_curve_jet", path, law._curve_order))
+    if chain.curve_order >= 0:
+        code.append(_curve_jet("law_curve_jet", path, chain.curve_order))
     if form_order >= 0:
         code.append(_curve_jet("form_curve_jet", path, form_order))
     # The hold (a String: fixed at export) and the controller's model of the plant it

@@ -24,7 +24,7 @@ __all__ = ["source", "constants", "designed_gains"]
 def constants(law: Any, vr: Mapping[str, int]) -> str:
     """What law_dtfl.c reads: chain lengths, gain and start value references, speed_ref."""
     r, k = law.relative_degree, law.order
-    args, exprs = symbolic_source(law._reference)
+    args, exprs = symbolic_source(law.reference)
     return "".join([
         define("RELATIVE_DEGREE", r), define("EXTENSION_ORDER", k),
         define("N_TRANSVERSAL_GAINS", len(law.transversal_gains)),

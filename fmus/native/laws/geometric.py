@@ -42,7 +42,7 @@ def source(law_class: type, params: Mapping[str, Any], vr: Mapping[str, int]) ->
         code = [interface(law, vr), define("SWITCHING", _SWITCHING[law.switching]), _path(law)]
         runtime.append("law_sliding_mode.c")
     elif name in _STEERING:
-        args, exprs = symbolic_source(law._reference)
+        args, exprs = symbolic_source(law.reference)
         code = [interface(law, vr, n_z=len(law.state_names)),
                 define("STEERING_LAW", _STEERING[name]),
                 define("PLANT_STEERING", law.plant.steering), _path(law),

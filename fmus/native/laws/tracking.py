@@ -30,7 +30,7 @@ def interface(law: Any, vr: Mapping[str, int], n_z: int = 0) -> str:
 def source(law_class: type, params: Mapping[str, Any], vr: Mapping[str, int]) -> Source:
     """``model.c``'s part for UnicycleTracking."""
     law = build_law(law_class, params)
-    args, exprs = symbolic_source(law._reference)
+    args, exprs = symbolic_source(law.reference)
     code = [interface(law, vr),
             c_function("tracking_reference", args, exprs,
                        "ref_x, ref_y and their first two derivatives", cse=True)]
