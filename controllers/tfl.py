@@ -35,11 +35,14 @@ limits, logging) is every path-following law's: :mod:`controllers.path_law`.
 """
 from __future__ import annotations
 
-import math
+import functools
 from typing import Callable, Sequence
+
+import sympy
 
 from ..plants.car import CAR
 from ..plants.unicycle import UNICYCLE
+from .compiled import lambdify_math
 from .gains import chain_gains, design_parameters
 from .law import Interval, LawOutput, LawParameter
 from .lie import linearize
@@ -47,7 +50,8 @@ from .path_law import (POLICY_PARAMETERS, STEERING_PARAMETERS, Command, PathFoll
                        model_parameters)
 from .path_setup import PATH_PARAMETERS
 
-__all__ = ["TransverseFeedbackLaw", "UnicycleTFL", "CarTFL", "fixed_speed_outputs", "APPROACH"]
+__all__ = ["TransverseFeedbackLaw", "UnicycleTFL", "CarTFL", "fixed_speed_outputs", "APPROACH",
+           "transversal_command"]
 
 APPROACH = LawParameter("max_approach", "Real", 0.8,
                          "Bounded approach: largest |L_f alpha| / (|v| |grad s|) the "
@@ -57,6 +61,48 @@ APPROACH = LawParameter("max_approach", "Real", 0.8,
 def _speed(reason: str) -> LawParameter:
     return LawParameter("v_nominal", "Real", 1.0, "Fixed translational speed v [m/s]",
                         nonzero=reason)
+
+
+@functools.cache
+def transversal_command(r: int) -> Callable[..., tuple[float, float]]:
+    """The feedback (2.10) / (3.32) of a chain of ``r`` as one compiled function.
+
+    ``u = (v_t - L_f^r alpha) / L_g L_f^{r-1} alpha`` with ``v_t = k . xi``
+    and ``xi1`` saturated (the bounded approach); where ``L_g L_f^{r-1}
+    alpha = 0`` exactly, ``omega_max`` with the sign of the numerator. The
+    margin is ``|sin|`` of the angle between the heading ``theta`` of the
+    output point and ``grad s``.
+
+    Parameters
+    ----------
+    r : int
+        The chain's length.
+
+    Returns
+    -------
+    callable
+        ``(xi_1..xi_r, L_f^r alpha, L_g L_f^{r-1} alpha, ds/dX, ds/dY, theta,
+        k_1..k_r, v_nominal, max_approach, omega_max) -> (omega, margin)``,
+        its SymPy source kept: the native export prints the same expressions
+        as C (fmus/native/runtime/transversal.c calls them).
+    """
+    xi = sympy.symbols(f"xi1:{r + 1}", real=True)
+    k = sympy.symbols(f"k1:{r + 1}", real=True)
+    lf_r, lg_lf, sx, sy, theta, v_nominal, max_approach, omega_max = sympy.symbols(
+        "lf_r lg_lf sx sy theta v_nominal max_approach omega_max", real=True)
+    grad_norm = sympy.sqrt(sx ** 2 + sy ** 2)
+    margin = sympy.Piecewise(
+        (sympy.Abs(sy * sympy.cos(theta) - sx * sympy.sin(theta)) / grad_norm, grad_norm > 0),
+        (sympy.Float(0.0), True))
+    limit = max_approach * sympy.Abs(v_nominal) * grad_norm * (k[1] / k[0])
+    v_t = k[0] * sympy.Min(sympy.Max(xi[0], -limit), limit) + sum(
+        (ki * xii for ki, xii in zip(k[1:], xi[1:])), sympy.S.Zero)
+    numerator = v_t - lf_r
+    # Exactly singular: the largest turn, towards reducing the error.
+    omega = sympy.Piecewise((numerator / lg_lf, sympy.Ne(lg_lf, 0)),
+                            (omega_max, numerator >= 0), (-omega_max, True))
+    return lambdify_math([*xi, lf_r, lg_lf, sx, sy, theta, *k, v_nominal, max_approach,
+                          omega_max], [omega, margin])
 
 
 class TransverseFeedbackLaw(PathFollowingLaw):
@@ -106,18 +152,11 @@ class TransverseFeedbackLaw(PathFollowingLaw):
         ``r = len(xi)``; the bounded approach saturates ``xi1`` (policy 1).
         """
         r = len(xi)
-        grad_norm = math.hypot(sx, sy)
         heading = self.plant.heading if self.plant.output_heading is None \
             else self.plant.output_heading  # the direction the output point moves in
-        theta = y[heading]
-        margin = abs(sy * math.cos(theta) - sx * math.sin(theta)) / grad_norm \
-            if grad_norm > 0.0 else 0.0
-        limit = self.max_approach * abs(self.v_nominal) * grad_norm * (k[1] / k[0])
-        xi1 = min(max(xi[0], -limit), limit)
-        v_t = k[0] * xi1 + sum(ki * xii for ki, xii in zip(k[1:], xi[1:]))
-        numerator = v_t - lf_r
-        # Exactly singular: the largest turn, towards reducing the error.
-        omega = numerator / lg_lf if lg_lf != 0.0 else math.copysign(self.omega_max, numerator)
+        omega, margin = transversal_command(r)(*xi, lf_r, lg_lf, sx, sy, y[heading], *k,
+                                               self.v_nominal, self.max_approach,
+                                               self.omega_max)
         return Command(omega, margin, lambda: (
             f"heading nearly normal to the path (margin {margin:.3g} < margin_warn "
             f"{self.margin_warn:g}, L_g L_f^{r - 1} alpha = {lg_lf:.3g}); omega limited to "

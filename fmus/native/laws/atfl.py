@@ -20,7 +20,8 @@ __all__ = ["source", "constants"]
 
 def constants(law: Any, vr: Mapping[str, int]) -> str:
     """What law_atfl.c reads beyond law_tfl.c's: the mode and the exact law's gains."""
-    return "".join([tfl.constants(law, vr),
+    return "".join([tfl.constants(law, vr), tfl.transversal_commands([law.relative_degree,
+                                                                      len(law.k_exact)]),
                     *(define(f"MODE_{m.upper()}", i) for i, m in enumerate(MODES)),
                     define("ATFL_MODE", f"MODE_{law.mode.upper()}"),
                     define("N_EXACT", len(law.k_exact)),

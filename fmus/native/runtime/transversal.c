@@ -1,7 +1,8 @@
 /* The transversal command shared by the TFL family: TransverseFeedbackLaw._transversal_command.
  *
  * Included by law_tfl.c and law_atfl.c after path_law.c; model.c defines
- * RELATIVE_DEGREE, GAIN_SIGN, OUTPUT_HEADING and GAIN_VRS[] (k1..kr).
+ * RELATIVE_DEGREE, GAIN_SIGN, OUTPUT_HEADING, GAIN_VRS[] (k1..kr) and
+ * transversal_command_of(r, in, out), the command's expressions printed as C.
  */
 
 /* The gains of v_t = k . xi in the thesis's convention of the named gains. */
@@ -26,25 +27,30 @@ static int tfl_check_gains(const Values *v, Message *error)
     return 0;
 }
 
-/* u = (v_t - L_f^r alpha) / L_g L_f^(r-1) alpha, v_t = k . xi with xi1 saturated
- * (the bounded approach), r = len(xi). */
+/* u = (v_t - L_f^r alpha) / L_g L_f^(r-1) alpha, v_t = k . xi with xi1 saturated, and the
+ * margin: controllers/tfl.py transversal_command(r), printed into model.c from its
+ * expressions (transversal_command_of); this passes the arguments and words the note. */
 static void transversal_command(const Values *v, const double *y, const double *xi,
                                 const double *k, int r, double lf_r, double lg_lf, double sx,
                                 double sy, Command *cmd)
 {
-    double grad_norm, theta, limit, xi1, v_t, sum, numerator, omega_max = v->r[VR_omega_max];
-    int i;
-    grad_norm = py_hypot(sx, sy);
-    theta = y[OUTPUT_HEADING];
-    cmd->margin = grad_norm > 0.0 ? fabs(sy * cos(theta) - sx * sin(theta)) / grad_norm : 0.0;
-    limit = v->r[VR_max_approach] * fabs(v->r[VR_v_nominal]) * grad_norm * (k[1] / k[0]);
-    xi1 = clamp(xi[0], -limit, limit);
-    sum = 0.0;
-    for (i = 1; i < r; i++)
-        sum += k[i] * xi[i];
-    v_t = k[0] * xi1 + sum;
-    numerator = v_t - lf_r;
-    cmd->omega = lg_lf != 0.0 ? numerator / lg_lf : copysign(omega_max, numerator);
+    double in[2 * RELATIVE_DEGREE + 8], out[2], omega_max = v->r[VR_omega_max];
+    int i, n = 0;
+    for (i = 0; i < r; i++)
+        in[n++] = xi[i];
+    in[n++] = lf_r;
+    in[n++] = lg_lf;
+    in[n++] = sx;
+    in[n++] = sy;
+    in[n++] = y[OUTPUT_HEADING];
+    for (i = 0; i < r; i++)
+        in[n++] = k[i];
+    in[n++] = v->r[VR_v_nominal];
+    in[n++] = v->r[VR_max_approach];
+    in[n++] = omega_max;
+    transversal_command_of(r, in, out);
+    cmd->omega = out[0];
+    cmd->margin = out[1];
     cmd->n_rates = 0;
     snprintf(cmd->margin_note, sizeof cmd->margin_note,
              "heading nearly normal to the path (margin %.3g < margin_warn %g, L_g L_f^%d alpha "
