@@ -13,6 +13,7 @@ lambdified function, with the arguments in the same order.
 """
 from __future__ import annotations
 
+import re
 from typing import Any, Iterable, Sequence, cast
 
 import sympy
@@ -21,7 +22,8 @@ from sympy.printing.c import C99CodePrinter
 from ...controllers.expressions import free_symbols_of, replaced_all
 from ...controllers.waypoints import spline_of
 
-__all__ = ["ExportError", "c_function", "c_array", "c_string", "spline_table_name"]
+__all__ = ["ExportError", "c_function", "bound_function", "c_array", "c_string",
+           "spline_table_name"]
 
 
 _Reduced = tuple[list[tuple[sympy.Symbol, sympy.Basic]], list[sympy.Basic]]
@@ -82,12 +84,46 @@ def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Ex
         If an expression has a symbol that is not an argument, or a
         function the C printer cannot print.
     """
+    return bound_function(f"static void {name}(const double *in, double *out)", args,
+                          [f"in[{k}]" for k in range(len(args))], exprs,
+                          [f"out[{k}]" for k in range(len(exprs))], what, cse)
+
+
+def bound_function(signature: str, args: Sequence[sympy.Symbol], inputs: Sequence[str],
+                   exprs: Sequence[sympy.Expr], outputs: Sequence[str], what: str,
+                   cse: bool = True) -> str:
+    """Return C source of a function whose arguments are read where the runtime keeps them.
+
+    :func:`c_function` with each argument bound to a C expression of the
+    function's parameters (``v->r[12]``, ``y[2]``, ``values[5]``) and each
+    value to an lvalue, so that the runtime calls it without packing and
+    unpacking arrays.
+
+    Parameters
+    ----------
+    signature : str
+        The C function's head, e.g. ``static void law_command(const Values *v,
+        const double *y, double *out)``.
+    args : sequence of sympy.Symbol
+        The expressions' arguments.
+    inputs : sequence of str
+        The C expression each argument is read from, in the order of ``args``.
+    exprs : sequence of sympy.Expr
+        The values; every free symbol must be in ``args``.
+    outputs : sequence of str
+        The lvalue each value is written to, in the order of ``exprs``.
+    what, cse
+        As :func:`c_function`.
+    """
     args = list(args)
+    if len(inputs) != len(args) or len(outputs) != len(exprs):
+        raise ExportError(f"{what}: {len(args)} arguments and {len(exprs)} values bound to "
+                          f"{len(inputs)} inputs and {len(outputs)} outputs")
     renamed: dict[sympy.Basic, sympy.Basic] = {
         a: sympy.Symbol(f"a{k}", real=True) for k, a in enumerate(args)}
-    outputs = replaced_all([sympy.sympify(e) for e in exprs], renamed)
+    values = replaced_all([sympy.sympify(e) for e in exprs], renamed)
     allowed = set(renamed.values())
-    for e in outputs:
+    for e in values:
         extra = free_symbols_of([e]) - allowed
         if extra:
             names = ", ".join(sorted(str(s) for s in extra))
@@ -97,24 +133,31 @@ def c_function(name: str, args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Ex
     # seconds of every export for a fifth fewer operations; lambdify's cse has none.
     # sympy is unannotated: pyright infers sympy.cse's result over all its options
     # (list=False, postprocess, ...); with the defaults it is (replacements, expressions).
-    temporaries, reduced = (cast(_Reduced, sympy.cse(outputs,
+    temporaries, reduced = (cast(_Reduced, sympy.cse(values,
                                                      symbols=sympy.numbered_symbols("t")))
-                            if cse else ([], outputs))
+                            if cse else ([], values))
     printer = _Printer()
-    lines = [f"static void {name}(const double *in, double *out)", "{"]
+    lines = [signature, "{"]
     used = free_symbols_of([*(sympy.sympify(v) for _, v in temporaries),
                             *(sympy.sympify(v) for v in reduced)])
     for k, symbol in enumerate(renamed.values()):
         if symbol in used:  # an argument the expressions do not use is not read
-            lines.append(f"    const double a{k} = in[{k}];")
+            lines.append(f"    const double a{k} = {inputs[k]};")
     for symbol, value in temporaries:
         lines.append(f"    const double {symbol} = {_print(printer, value, what)};")
-    for k, value in enumerate(reduced):
-        lines.append(f"    out[{k}] = {_print(printer, value, what)};")
-    if not used & set(renamed.values()):
-        lines.append("    (void)in;")
+    for target, value in zip(outputs, reduced):
+        lines.append(f"    {target} = {_print(printer, value, what)};")
+    lines += _unused_parameters(signature, "\n".join(lines[2:]))
     lines.append("}")
     return "\n".join(lines) + "\n"
+
+
+def _unused_parameters(signature: str, body: str) -> list[str]:
+    """``(void)name;`` for each parameter of ``signature`` the body never names."""
+    inside = signature[signature.index("(") + 1:signature.rindex(")")]
+    names = [re.findall(r"\w+", part)[-1] for part in inside.split(",") if part.strip()]
+    return [f"    (void){name};" for name in names
+            if name != "void" and not re.search(rf"\b{name}\b", body)]
 
 
 def _print(printer: _Printer, expr: sympy.Basic, what: str) -> str:

@@ -97,6 +97,31 @@ def test_native_run_matches_python(scenario, mode, exported, fmu_dir):
     assert difference[worst] <= TOLERANCE, (native[0][worst], difference[worst])
 
 
+def test_native_trailer_atfl_switching_matches_python(fmu_dir, tmp_path):
+    """TrailerATFL's switching mode (the scenario runs the approximate law) from 0.5 m off
+    the circle: the exact law's printed command, the switch with its memory.
+
+    The exact law divides by L_g L_f^2 alpha, which vanishes on the path: it amplifies the
+    last bits in which the C and the Python chains differ (by about 1e-15 relative) to
+    1e-7 within a second, so the runs are compared where that cannot reach: the commands
+    at the first sample, and the steps at which both switch.
+    """
+    overrides = {("controller", "mode"): "switching", ("plant", "x0"): 1.5}
+    ssp = tmp_path / "trailer_atfl_switching.ssp"
+    export_system("trailer_atfl_circle", ssp, overrides=overrides, build_dir=fmu_dir)
+    with open_target(str(ssp), fmu_dir) as opened:
+        native = simulate(opened.system, opened.fmus, RunOptions(stop_time=2.0))
+    with open_target("trailer_atfl_circle", fmu_dir) as opened:
+        python = simulate(opened.system, opened.fmus,
+                          RunOptions(stop_time=2.0, overrides=overrides))
+    assert native.error is None and python.error is None, (native.error, python.error)
+    (names, got), (_, expected) = _numeric(native), _numeric(python)
+    used = names.index("controller.exact_law")
+    assert got[:, used].max() == 1.0 and got[:, used].min() == 0.0  # both laws ran
+    assert np.array_equal(got[:, used], expected[:, used])
+    assert np.allclose(got[0], expected[0], rtol=1e-12, atol=1e-12)
+
+
 def _members(ssp: Path) -> dict[str, bytes]:
     with zipfile.ZipFile(ssp) as archive:
         return {name: archive.read(name) for name in archive.namelist()

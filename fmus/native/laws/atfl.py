@@ -1,8 +1,8 @@
 """Native export of the trailer's approximate TFL (controllers/atfl.py TrailerATFL; runtime/law_atfl.c).
 
 ``mode`` and ``exact_poles`` are strings, fixed at export: the mode becomes
-``ATFL_MODE`` and the exact law's gains (designed from ``exact_poles``) the
-constant ``K_EXACT``. The chain is the TFL family's with ``r = 4`` and the
+``ATFL_MODE`` and the exact law's gains (designed from ``exact_poles``)
+constants of its printed command (``exact_command``). The chain is the TFL family's with ``r = 4`` and the
 neglected ``L_g L_f^2 alpha`` as a diagnostic; the switching law's scale
 ``v_nominal^2 / (wheelbase hitch_length)`` is computed in C from the
 (tunable) parameters, as ``_configure`` computes it.
@@ -12,20 +12,18 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 from ....controllers.atfl import MODES
-from ..components import Source, define, double_array, path_law_source
+from ..components import Source, define, path_law_source
 from . import tfl
 
 __all__ = ["source", "constants"]
 
 
 def constants(law: Any, vr: Mapping[str, int]) -> str:
-    """What law_atfl.c reads beyond law_tfl.c's: the mode and the exact law's gains."""
-    return "".join([tfl.constants(law, vr), tfl.transversal_commands([law.relative_degree,
-                                                                      len(law.k_exact)]),
+    """What law_atfl.c reads: law_tfl.c's, the exact law's command and the mode."""
+    return "".join([tfl.constants(law, vr), tfl.command("tfl_command", law, vr),
+                    tfl.command("exact_command", law, vr, exact=True),
                     *(define(f"MODE_{m.upper()}", i) for i, m in enumerate(MODES)),
-                    define("ATFL_MODE", f"MODE_{law.mode.upper()}"),
-                    define("N_EXACT", len(law.k_exact)),
-                    double_array("K_EXACT", law.k_exact)])
+                    define("ATFL_MODE", f"MODE_{law.mode.upper()}")])
 
 
 def source(law_class: type, params: Mapping[str, Any], vr: Mapping[str, int]) -> Source:

@@ -5,43 +5,48 @@ from typing import Any, Mapping, Sequence
 
 from ....controllers.compiled import symbolic_source
 from ....controllers.tfl import transversal_command
-from ..codegen import c_function
+from ..codegen import bound_function
 from ..components import Source, define, int_array, path_law_source
 
-__all__ = ["source", "constants", "designed_gains", "transversal_commands"]
+__all__ = ["source", "constants", "designed_gains", "command"]
 
 
-def transversal_commands(lengths: Sequence[int]) -> str:
-    """``transversal_command_of(r, in, out)``: controllers.tfl.transversal_command(r) as C.
+def command(name: str, law: Any, vr: Mapping[str, int], exact: bool = False) -> str:
+    """``name(v, y, values, out)``: the law's transversal command as C, ``out = (omega, margin)``.
 
-    One printed function per chain length the law uses, and the dispatch
-    runtime/transversal.c calls.
+    controllers.tfl.transversal_command printed with each argument read
+    where the runtime keeps it: ``xi``, the Lie derivatives and ``grad s``
+    in the chain's values, the heading in the state, the gains and limits
+    in the parameters. ``exact``: TrailerATFL's exact law (relative degree
+    3, its designed gains fixed at export).
     """
-    code, cases = [], []
-    for r in sorted(set(lengths)):
-        args, exprs = symbolic_source(transversal_command(r))
-        code.append(c_function(f"transversal_command_{r}", args, exprs,
-                               f"the transversal command of a chain of {r}"))
-        cases.append(f"    case {r}:\n        transversal_command_{r}(in, out);\n        return;")
-    return "".join(code) + "".join([
-        "static void transversal_command_of(int r, const double *in, double *out)\n{\n",
-        "    switch (r) {\n", "\n".join(cases), "\n    default:\n        out[0] = out[1] = NAN;\n",
-        "    }\n}\n"])
+    r = len(law.k_exact) if exact else law.relative_degree
+    n = law.diagnostic_count
+    plant = law.plant
+    heading = plant.heading if plant.output_heading is None else plant.output_heading
+    lie = [f"values[{r}]", f"values[{r + 1}]"] if exact else [f"values[{n}]",
+                                                              f"values[{n + 1}]"]
+    gains = ([f"{k:.17g}" for k in law.k_exact] if exact else
+             [f"({law.gain_sign}) * v->r[{vr[f'k{i + 1}']}]" for i in range(r)])
+    inputs = [*(f"values[{i}]" for i in range(r)), *lie, f"values[{n + 2}]",
+              f"values[{n + 3}]", f"y[{heading}]", *gains,
+              *(f"v->r[{vr[name]}]" for name in ("v_nominal", "max_approach", "omega_max"))]
+    args, exprs = symbolic_source(transversal_command(r))
+    return bound_function(f"static void {name}(const Values *v, const double *y, "
+                          "const double *values, double *out)", args, inputs, exprs,
+                          ["out[0]", "out[1]"], f"the transversal command of {law.model_name}")
 
 
 def constants(law: Any, vr: Mapping[str, int]) -> str:
-    """What runtime/transversal.c reads: relative degree, gain convention and gains, output heading."""
+    """What runtime/transversal.c reads: relative degree, gain convention and gains."""
     r = law.relative_degree
-    plant = law.plant
-    heading = plant.heading if plant.output_heading is None else plant.output_heading
     return "".join([define("RELATIVE_DEGREE", r), define("GAIN_SIGN", f"({law.gain_sign})"),
-                    define("OUTPUT_HEADING", heading),
                     int_array("GAIN_VRS", [vr[f"k{i + 1}"] for i in range(r)])])
 
 
 def tfl_constants(law: Any, vr: Mapping[str, int]) -> str:
-    """law_tfl.c's constants and its one transversal command."""
-    return constants(law, vr) + transversal_commands([law.relative_degree])
+    """law_tfl.c's constants and its transversal command."""
+    return constants(law, vr) + command("tfl_command", law, vr)
 
 
 def designed_gains(law: Any, kind: str = "transversal",

@@ -1,11 +1,11 @@
 /* The trailer's approximate TFL: controllers/atfl.py TrailerATFL in C.
  *
  * A TransverseFeedbackLaw with r = 4 (law_tfl.c's law) and the mode fixed at
- * export: approximate (4.12), exact (relative degree 3, gains K_EXACT from
+ * export: approximate (4.12), exact (relative degree 3, its gains designed from
  * exact_poles) or switching between them with hysteresis on the neglected
- * L_g L_f^2 alpha. model.c defines, beyond what law_tfl.c reads
- * (RELATIVE_DEGREE, GAIN_SIGN, OUTPUT_HEADING, GAIN_VRS[]), MODE_APPROXIMATE,
- * MODE_EXACT, MODE_SWITCHING, ATFL_MODE, N_EXACT, K_EXACT[] and VR_switch_on,
+ * L_g L_f^2 alpha. model.c defines, beyond what law_tfl.c reads, exact_command (the
+ * exact law's command, printed from its expressions), MODE_APPROXIMATE,
+ * MODE_EXACT, MODE_SWITCHING, ATFL_MODE and VR_switch_on,
  * VR_switch_off, VR_wheelbase, VR_hitch_length; the chain's values are
  * xi_1..xi_4, L_g L_f^2 alpha, L_f^4 alpha, L_g L_f^3 alpha, ds/dX, ds/dY.
  */
@@ -69,14 +69,13 @@ static int family_control(LawState *s, const Values *v, double t, const double *
                           const double *z, const double *values, double eta1, Command *cmd,
                           Message *error)
 {
-    double k[RELATIVE_DEGREE], neglected = values[RELATIVE_DEGREE],
-           lf_r = values[DIAGNOSTIC_COUNT], lg_lf = values[DIAGNOSTIC_COUNT + 1],
-           sx = values[DIAGNOSTIC_COUNT + 2], sy = values[DIAGNOSTIC_COUNT + 3];
+    double out[2], neglected = values[RELATIVE_DEGREE];
     int exact = atfl_exact(s); /* the switch as the last sample left it */
     (void)t; (void)z; (void)eta1; (void)error;
 #if ATFL_MODE == MODE_SWITCHING
     {
-        double level = fabs(neglected) / (atfl_scale(v) * fmax(py_hypot(sx, sy), 1e-300));
+        double grad = py_hypot(values[DIAGNOSTIC_COUNT + 2], values[DIAGNOSTIC_COUNT + 3]),
+               level = fabs(neglected) / (atfl_scale(v) * fmax(grad, 1e-300));
         if (exact && level < v->r[VR_switch_off])
             exact = 0;
         else if (!exact && level > v->r[VR_switch_on])
@@ -84,11 +83,11 @@ static int family_control(LawState *s, const Values *v, double t, const double *
     }
 #endif
     if (exact) { /* relative degree 3: xi3' = L_f^3 alpha + L_g L_f^2 alpha u */
-        transversal_command(v, y, values, K_EXACT, N_EXACT, values[N_EXACT], neglected, sx,
-                            sy, cmd);
+        exact_command(v, y, values, out);
+        tfl_issue(v, out, RELATIVE_DEGREE - 1, neglected, cmd);
     } else {
-        tfl_gains(v, k);
-        transversal_command(v, y, values, k, RELATIVE_DEGREE, lf_r, lg_lf, sx, sy, cmd);
+        tfl_command(v, y, values, out);
+        tfl_issue(v, out, RELATIVE_DEGREE, values[DIAGNOSTIC_COUNT + 1], cmd);
     }
     cmd->memory = exact;
     return 0;

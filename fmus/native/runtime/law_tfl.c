@@ -1,9 +1,8 @@
 /* Fixed-speed transverse feedback linearization: controllers/tfl.py in C.
  *
- * model.c defines RELATIVE_DEGREE, GAIN_SIGN, OUTPUT_HEADING (the state the
- * output point moves along), GAIN_VRS[] (k1..kr) and VR_v_nominal,
- * VR_max_approach; the chain's values are xi_1..xi_r, the diagnostics,
- * L_f^r alpha, L_g L_f^(r-1) alpha, ds/dX, ds/dY.
+ * model.c defines RELATIVE_DEGREE, GAIN_SIGN, GAIN_VRS[] (k1..kr), VR_v_nominal and
+ * tfl_command (the command, printed from the law's expressions); the chain's values are
+ * xi_1..xi_r, the diagnostics, L_f^r alpha, L_g L_f^(r-1) alpha, ds/dX, ds/dY.
  */
 
 typedef struct {
@@ -31,12 +30,10 @@ static int family_control(LawState *s, const Values *v, double t, const double *
                           const double *z, const double *values, double eta1, Command *cmd,
                           Message *error)
 {
-    double k[RELATIVE_DEGREE];
+    double out[2];
     (void)s; (void)t; (void)z; (void)eta1; (void)error;
-    tfl_gains(v, k);
-    transversal_command(v, y, values, k, RELATIVE_DEGREE, values[DIAGNOSTIC_COUNT],
-                        values[DIAGNOSTIC_COUNT + 1], values[DIAGNOSTIC_COUNT + 2],
-                        values[DIAGNOSTIC_COUNT + 3], cmd);
+    tfl_command(v, y, values, out);
+    tfl_issue(v, out, RELATIVE_DEGREE, values[DIAGNOSTIC_COUNT + 1], cmd);
     return 0;
 }
 

@@ -1,8 +1,8 @@
-/* The transversal command shared by the TFL family: TransverseFeedbackLaw._transversal_command.
+/* What the TFL family shares: TransverseFeedbackLaw's gains, command and outputs.
  *
  * Included by law_tfl.c and law_atfl.c after path_law.c; model.c defines
- * RELATIVE_DEGREE, GAIN_SIGN, OUTPUT_HEADING, GAIN_VRS[] (k1..kr) and
- * transversal_command_of(r, in, out), the command's expressions printed as C.
+ * RELATIVE_DEGREE, GAIN_SIGN, GAIN_VRS[] (k1..kr) and tfl_command(v, y, values, out),
+ * the command's expressions printed as C.
  */
 
 /* The gains of v_t = k . xi in the thesis's convention of the named gains. */
@@ -27,35 +27,17 @@ static int tfl_check_gains(const Values *v, Message *error)
     return 0;
 }
 
-/* u = (v_t - L_f^r alpha) / L_g L_f^(r-1) alpha, v_t = k . xi with xi1 saturated, and the
- * margin: controllers/tfl.py transversal_command(r), printed into model.c from its
- * expressions (transversal_command_of); this passes the arguments and words the note. */
-static void transversal_command(const Values *v, const double *y, const double *xi,
-                                const double *k, int r, double lf_r, double lg_lf, double sx,
-                                double sy, Command *cmd)
+/* The command of tfl_command or exact_command (model.c: controllers/tfl.py
+ * transversal_command printed as C, out = (omega, margin)) and what its margin's alarm says. */
+static void tfl_issue(const Values *v, const double *out, int r, double lg_lf, Command *cmd)
 {
-    double in[2 * RELATIVE_DEGREE + 8], out[2], omega_max = v->r[VR_omega_max];
-    int i, n = 0;
-    for (i = 0; i < r; i++)
-        in[n++] = xi[i];
-    in[n++] = lf_r;
-    in[n++] = lg_lf;
-    in[n++] = sx;
-    in[n++] = sy;
-    in[n++] = y[OUTPUT_HEADING];
-    for (i = 0; i < r; i++)
-        in[n++] = k[i];
-    in[n++] = v->r[VR_v_nominal];
-    in[n++] = v->r[VR_max_approach];
-    in[n++] = omega_max;
-    transversal_command_of(r, in, out);
     cmd->omega = out[0];
     cmd->margin = out[1];
     cmd->n_rates = 0;
     snprintf(cmd->margin_note, sizeof cmd->margin_note,
              "heading nearly normal to the path (margin %.3g < margin_warn %g, L_g L_f^%d alpha "
              "= %.3g); omega limited to +-%g", cmd->margin, v->r[VR_margin_warn], r - 1, lg_lf,
-             omega_max);
+             v->r[VR_omega_max]);
 }
 
 /* The outputs every fixed-speed law begins with (TransverseFeedbackLaw._outputs):
