@@ -17,13 +17,15 @@ from __future__ import annotations
 import math
 from typing import Any, ClassVar, Mapping, NamedTuple, Sequence
 
+import sympy
+
 from ..plants.model import PlantModel
 from .errors import PathError
 from .law import ControlLaw
 from .path_setup import check_turning, path_messages, path_only, turning_radius
 from .policy import CommandLimits
 
-__all__ = ["PathFrame", "GeometricPathLaw", "wrap_angle"]
+__all__ = ["PathFrame", "GeometricPathLaw", "wrap_angle", "wrapped_angle"]
 
 _ARC_NEWTON_ITERS = 30
 """Newton iterations of the inverse arc length (quadratic: 3-5 suffice)."""
@@ -32,6 +34,15 @@ _ARC_NEWTON_ITERS = 30
 def wrap_angle(angle: float) -> float:
     """``angle`` wrapped to ``(-pi, pi]``."""
     return math.atan2(math.sin(angle), math.cos(angle))
+
+
+def wrapped_angle(angle: sympy.Expr) -> sympy.Expr:
+    """:func:`wrap_angle` as a SymPy expression, for the laws' compiled commands.
+
+    ``atan2(sin(angle), cos(angle))``: lambdified and printed as C, the same
+    operations as :func:`wrap_angle`.
+    """
+    return sympy.atan2(sympy.sin(angle), sympy.cos(angle))
 
 
 class PathFrame(NamedTuple):

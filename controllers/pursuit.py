@@ -29,9 +29,16 @@ measured path speed,
 ``eta2 = v (t . heading) / (1 - kappa d)`` the closest point's speed, so
 that off the path (heading error, offset on a bend) the path speed still
 converges to the reference; the integral stops while ``v`` is at a bound.
+
+The speed loop (:func:`speed_loop`) and each law's steering angle with the
+servo (:func:`pure_pursuit_command`, :func:`stanley_command`) are SymPy
+expressions, compiled for these laws and printed as C for the native ones;
+the goal point search, the front axle's projection and the direction of
+travel are not closed-form and stay code.
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, Callable, Mapping, Sequence
 
@@ -41,12 +48,13 @@ from ..plants.car import CAR
 from .compiled import lambdify_math
 from .errors import ParameterError, error_text
 from .expressions import parse_expression
-from .geometric import GeometricPathLaw, PathFrame, wrap_angle
+from .geometric import GeometricPathLaw, PathFrame, wrap_angle, wrapped_angle
 from .law import NONNEGATIVE, POSITIVE, Evaluation, LawOutput, LawParameter, symbolic_work
 from .path_law import STEERING_PARAMETERS, model_parameters
 from .path_setup import CURVE_PARAMETERS
 
-__all__ = ["SteeringAngleLaw", "CarPurePursuit", "CarStanley"]
+__all__ = ["SteeringAngleLaw", "CarPurePursuit", "CarStanley", "speed_loop",
+           "pure_pursuit_command", "stanley_command"]
 
 SPEED_PARAMETERS = (
     LawParameter("speed_ref", "String", "1", "eta2_ref(t, eta1): the signed speed of the "
@@ -70,6 +78,101 @@ SERVO_PARAMETERS = (
 )
 
 
+@functools.cache
+def speed_loop() -> Callable[..., list[float]]:
+    """The speed loop of the steering-angle laws as one compiled function.
+
+    ``v = clip(|eta2_ref| + zeta, 0, speed_max)``, the closest point's speed
+    ``eta2 = direction v (t . heading) / (1 - kappa d)`` and the integral's
+    rate ``zeta' = k_speed (|eta2_ref| - direction eta2)``, 0 while ``v`` is
+    at a bound and the rate would push it further (anti-windup).
+
+    Returns
+    -------
+    callable
+        ``(eta2_ref, zeta, theta, psi, tube, direction, k_speed, speed_max) ->
+        [v, eta2, rate]`` (``psi``, ``tube`` the rear axle's path frame), its
+        SymPy source kept: the native export prints the same expressions as C
+        (fmus/native/runtime/law_steering.c calls them).
+    """
+    ref, zeta, theta, psi, tube, direction, k_speed, speed_max = sympy.symbols(
+        "eta2_ref zeta theta psi tube direction k_speed speed_max", real=True)
+    zero = sympy.Float(0.0)
+    raw = sympy.Abs(ref) + zeta
+    v = sympy.Min(sympy.Max(raw, zero), speed_max)
+    along = v * sympy.cos(theta) * sympy.cos(psi) + v * sympy.sin(theta) * sympy.sin(psi)
+    # direction * eta2 = along / tube, the speed along the direction of travel (+-1 squared).
+    rate = k_speed * (sympy.Abs(ref) - along / tube)
+    # Nested, not one condition with |: SymPy prints a || b && c unparenthesized in C.
+    held = sympy.Piecewise((zero, (raw <= 0) & (rate < 0)),
+                           (sympy.Piecewise((zero, (raw >= speed_max) & (rate > 0)),
+                                            (rate, True)), True))
+    return lambdify_math([ref, zeta, theta, psi, tube, direction, k_speed, speed_max],
+                         [v, direction * along / tube, held])
+
+
+def _servo(phi_ref: sympy.Expr) -> tuple[list[sympy.Symbol], list[sympy.Expr]]:
+    """The servo's arguments and ``[phi_ref, omega]``: ``phi_ref`` clipped to ``phi_max``.
+
+    ``omega = k_steer (phi_ref - phi)`` before the shared limits.
+    """
+    phi, k_steer, phi_max = sympy.symbols("phi k_steer phi_max", real=True)
+    clipped = sympy.Min(sympy.Max(phi_ref, -phi_max), phi_max)
+    return [phi, k_steer, phi_max], [clipped, k_steer * (clipped - phi)]
+
+
+@functools.cache
+def pure_pursuit_command() -> Callable[..., list[float]]:
+    """Pure pursuit's steering angle and the servo as one compiled function.
+
+    ``phi_ref = atan(2 l sin(alpha) / |g - p|)``, ``alpha`` the bearing of
+    the goal point ``g`` from the heading at the rear axle ``p``; 0 at the
+    goal (the end of an open path: wheels straight).
+
+    Returns
+    -------
+    callable
+        ``(goal_x, goal_y, x, y, theta, wheelbase, phi, k_steer, phi_max) ->
+        [phi_ref, omega]`` (``phi_ref`` clipped to ``phi_max``; ``omega``
+        before the shared limits), its SymPy source kept: the native export
+        prints the same expressions as C (fmus/native/runtime/law_steering.c
+        calls them).
+    """
+    goal_x, goal_y, x, y, theta, wheelbase = sympy.symbols(
+        "goal_x goal_y x y theta wheelbase", real=True)
+    distance = sympy.sqrt((goal_x - x) ** 2 + (goal_y - y) ** 2)
+    alpha = sympy.atan2(goal_y - y, goal_x - x) - theta
+    phi_ref = sympy.Piecewise((sympy.atan(2 * wheelbase * sympy.sin(alpha) / distance),
+                               distance > 0), (sympy.Float(0.0), True))
+    servo, exprs = _servo(phi_ref)
+    return lambdify_math([goal_x, goal_y, x, y, theta, wheelbase, *servo], exprs)
+
+
+@functools.cache
+def stanley_command() -> Callable[..., list[float]]:
+    """Stanley's steering angle and the servo as one compiled function.
+
+    ``phi_ref = psi - theta - atan(k e_f / (k_soft + |v|))`` with the
+    heading difference wrapped, ``psi`` and ``e_f`` the front axle's path
+    frame. The cross-track term is an ``atan2``, so that it is also defined
+    where ``k_soft + |v| = 0``: ``+-pi/2`` off the path, 0 on it.
+
+    Returns
+    -------
+    callable
+        ``(psi, offset, theta, speed, k_stanley, k_soft, phi, k_steer, phi_max)
+        -> [phi_ref, omega]`` (``phi_ref`` clipped to ``phi_max``; ``omega``
+        before the shared limits), its SymPy source kept: the native export
+        prints the same expressions as C (fmus/native/runtime/law_steering.c
+        calls them).
+    """
+    psi, offset, theta, speed, k, soft = sympy.symbols(
+        "psi offset theta speed k_stanley k_soft", real=True)
+    phi_ref = wrapped_angle(psi - theta) - sympy.atan2(k * offset, soft + speed)
+    servo, exprs = _servo(phi_ref)
+    return lambdify_math([psi, offset, theta, speed, k, soft, *servo], exprs)
+
+
 def steering_outputs(*own: LawOutput) -> tuple[LawOutput, ...]:
     """The outputs of a steering-angle law: the commands, its ``own``, then the shared ones."""
     return (
@@ -90,7 +193,8 @@ def steering_outputs(*own: LawOutput) -> tuple[LawOutput, ...]:
 class SteeringAngleLaw(GeometricPathLaw):
     """A car law that asks for a steering angle: speed loop and steering servo.
 
-    Subclasses implement :meth:`_steering` (the angle from the frames).
+    Subclasses implement :meth:`_point` (the frame of the law's reference
+    point) and :meth:`_command` (the steering angle and the servo).
     """
 
     plant = CAR
@@ -137,14 +241,24 @@ class SteeringAngleLaw(GeometricPathLaw):
         """The speed loop's integral over ``h`` with its rate held."""
         return [z[0] + h * hold[0]] if hold else list(z)
 
-    def _steering(self, y: Sequence[float], rear: PathFrame, speed: float,
-                  direction: int) -> tuple[float, PathFrame, tuple[float, ...]]:
-        """The steering angle asked for, the frame of the law's reference point, extras."""
+    def _point(self, y: Sequence[float], rear: PathFrame, speed: float,
+               direction: int) -> tuple[PathFrame, tuple[float, ...]]:
+        """The frame of the law's reference point, and the law's extra outputs."""
+        raise NotImplementedError
+
+    def _command(self, y: Sequence[float], point: PathFrame, extras: Sequence[float],
+                 speed: float) -> list[float]:
+        """``[phi_ref, omega]``: the law's compiled steering angle and servo."""
         raise NotImplementedError
 
     def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = (), *,
                  step: float | None = None, previous: Sequence[float] = ()) -> Evaluation:
-        """Return the outputs in the order of :func:`steering_outputs`."""
+        """Return the outputs in the order of :func:`steering_outputs`.
+
+        The speed loop is :func:`speed_loop`, the steering angle and servo the
+        law's :meth:`_command` (their C twin: fmus/native/runtime/law_steering.c);
+        then the shared limits.
+        """
         z = list(z) if len(z) else self.initial_state()
         x, yy, theta, phi = y
         # The direction is the reference's sign; a zero reference keeps the last one.
@@ -154,16 +268,12 @@ class SteeringAngleLaw(GeometricPathLaw):
             self._direction = -self._direction
             rear = self.frame((x, yy), self._direction)
         direction = self._direction
-        raw = abs(ref) + z[0]
-        v = min(max(raw, 0.0), self.speed_max)
-        eta2 = rear.closest_point_speed((v * math.cos(theta), v * math.sin(theta)), direction)
-        rate = self.k_speed * (abs(ref) - direction * eta2)
-        if (raw <= 0.0 and rate < 0.0) or (raw >= self.speed_max and rate > 0.0):
-            rate = 0.0  # anti-windup: v is at a bound
-        phi_ref, point, extras = self._steering(y, rear, v, direction)
-        phi_ref = min(max(phi_ref, -self.phi_max), self.phi_max)
+        v, eta2, rate = speed_loop()(ref, z[0], theta, rear.heading, rear.tube, direction,
+                                     self.k_speed, self.speed_max)
+        point, extras = self._point(y, rear, v, direction)
+        phi_ref, omega = self._command(y, point, extras, v)
         notes: list[str] = []
-        omega, _ = self.limits.apply(y, self.k_steer * (phi_ref - phi), (), notes, step)
+        omega, _ = self.limits.apply(y, omega, (), notes, step)
         heading_error = wrap_angle(point.heading - theta)
         return Evaluation((v, omega, *extras, phi_ref, point.offset, heading_error, rear.eta1,
                            eta2, z[0]), "; ".join(notes) or None, hold=(rate,))
@@ -188,16 +298,17 @@ class CarPurePursuit(SteeringAngleLaw):
         *SERVO_PARAMETERS,
     )
 
-    def _steering(self, y: Sequence[float], rear: PathFrame, speed: float,
-                  direction: int) -> tuple[float, PathFrame, tuple[float, ...]]:
-        x, yy, theta = y[0], y[1], y[2]
+    def _point(self, y: Sequence[float], rear: PathFrame, speed: float,
+               direction: int) -> tuple[PathFrame, tuple[float, ...]]:
+        """The rear axle's frame, and the goal point a lookahead ahead of its closest point."""
         lookahead = float(self.params["lookahead"]) + float(self.params["lookahead_gain"]) * speed
-        gx, gy = self.point_ahead(rear, lookahead, direction)
-        distance = math.hypot(gx - x, gy - yy)
-        if distance == 0.0:  # at the goal (the end of an open path): wheels straight
-            return 0.0, rear, (gx, gy)
-        alpha = math.atan2(gy - yy, gx - x) - theta
-        return math.atan(2.0 * self.wheelbase * math.sin(alpha) / distance), rear, (gx, gy)
+        return rear, self.point_ahead(rear, lookahead, direction)
+
+    def _command(self, y: Sequence[float], point: PathFrame, extras: Sequence[float],
+                 speed: float) -> list[float]:
+        """:func:`pure_pursuit_command` at the goal point ``extras``."""
+        return pure_pursuit_command()(*extras, y[0], y[1], y[2], self.wheelbase, y[3],
+                                      self.k_steer, self.phi_max)
 
 
 class CarStanley(SteeringAngleLaw):
@@ -217,12 +328,16 @@ class CarStanley(SteeringAngleLaw):
         *SERVO_PARAMETERS,
     )
 
-    def _steering(self, y: Sequence[float], rear: PathFrame, speed: float,
-                  direction: int) -> tuple[float, PathFrame, tuple[float, ...]]:
+    def _point(self, y: Sequence[float], rear: PathFrame, speed: float,
+               direction: int) -> tuple[PathFrame, tuple[float, ...]]:
+        """The front axle's frame; no extra outputs."""
         x, yy, theta = y[0], y[1], y[2]
         front = (x + self.wheelbase * math.cos(theta), yy + self.wheelbase * math.sin(theta))
-        frame = self.frame(front, direction, key="front")
-        k, soft = float(self.params["k_stanley"]), float(self.params["k_soft"])
-        cross = math.atan2(k * frame.offset, soft + speed) if soft + speed > 0.0 else \
-            math.copysign(math.pi / 2, frame.offset)
-        return wrap_angle(frame.heading - theta) - cross, frame, ()
+        return self.frame(front, direction, key="front"), ()
+
+    def _command(self, y: Sequence[float], point: PathFrame, extras: Sequence[float],
+                 speed: float) -> list[float]:
+        """:func:`stanley_command` on the front axle's frame ``point``."""
+        return stanley_command()(point.heading, point.offset, y[2], speed,
+                                 float(self.params["k_stanley"]),
+                                 float(self.params["k_soft"]), y[3], self.k_steer, self.phi_max)

@@ -26,23 +26,68 @@ each step and the heading zig-zags by ``M h``. The usual boundary layer
 only reached to within the layer. Neither makes the path invariant: on a
 curved path ``theta_ref`` keeps moving, and the law reacts to the error it
 has already made (thesis 2.3.2, the comparison's point).
+
+From the path frame on, the law is one SymPy expression,
+:func:`sliding_mode_command`, compiled for this law and printed as C for the
+native one.
 """
 from __future__ import annotations
 
-import math
-from typing import Any, Mapping, Sequence
+import functools
+from typing import Any, Callable, Mapping, Sequence
+
+import sympy
 
 from ..plants.unicycle import UNICYCLE
+from .compiled import lambdify_math
 from .errors import ParameterError
-from .geometric import GeometricPathLaw, wrap_angle
+from .geometric import GeometricPathLaw, wrapped_angle
 from .law import POSITIVE, Evaluation, LawOutput, LawParameter
 from .path_setup import CURVE_PARAMETERS
 from .policy import Alarm
 
-__all__ = ["UnicycleSlidingMode", "SWITCHING"]
+__all__ = ["UnicycleSlidingMode", "SWITCHING", "sliding_mode_command"]
 
 SWITCHING = ("sign", "sat", "tanh")
 """Values of ``switching``: the pure law, and its two boundary-layer variants."""
+
+
+@functools.cache
+def sliding_mode_command(switching: str) -> Callable[..., list[float]]:
+    """The law (2.31), (2.32) from the path frame, as one compiled function.
+
+    ``theta_ref = psi - atan(c e)``, ``s_theta = theta - theta_ref`` wrapped,
+    the rate ``theta_ref' = psi' - c e' / (1 + (c e)^2)`` along the motion
+    (``psi' = kappa`` times the closest point's speed ``v cos(theta - psi) /
+    (1 - kappa d)``, ``e' = v sin(theta - psi)``) and ``omega = -M sw(s_theta)``.
+
+    Parameters
+    ----------
+    switching : {"sign", "sat", "tanh"}
+        ``sw``: ``sgn(s)``, ``sat(s / eps)`` or ``tanh(s / eps)``.
+
+    Returns
+    -------
+    callable
+        ``(theta, psi, offset, curvature, tube, v_nominal, M, c, boundary) ->
+        [omega, s_theta, theta_ref, theta_ref_rate]`` (``omega`` before the rate
+        limit; ``psi``, ``offset``, ``curvature``, ``tube`` the path frame's),
+        its SymPy source kept: the native export prints the same expressions
+        as C (fmus/native/runtime/law_sliding_mode.c calls them).
+    """
+    theta, psi, offset, kappa, tube, v, m, c, eps = sympy.symbols(
+        "theta psi offset curvature tube v_nominal M c boundary", real=True)
+    ce = c * offset
+    theta_ref = psi - sympy.atan(ce)
+    s = wrapped_angle(theta - theta_ref)
+    relative = theta - psi
+    rate = kappa * v * sympy.cos(relative) / tube - c * v * sympy.sin(relative) / (1 + ce ** 2)
+    one = sympy.Float(1.0)
+    sw = {"sign": sympy.Piecewise((one, s > 0), (-one, s < 0), (sympy.Float(0.0), True)),
+          "sat": sympy.Min(sympy.Max(s / eps, -one), one),
+          "tanh": sympy.tanh(s / eps)}[switching]
+    return lambdify_math([theta, psi, offset, kappa, tube, v, m, c, eps],
+                         [-m * sw, s, theta_ref, rate])
 
 
 class UnicycleSlidingMode(GeometricPathLaw):
@@ -102,31 +147,24 @@ class UnicycleSlidingMode(GeometricPathLaw):
                                  f"{self.omega_max:g} (the limit would cut the switching law)")
         self._reaching = Alarm()
 
-    def _switch(self, s: float) -> float:
-        """``sgn(s)``, ``sat(s / eps)`` or ``tanh(s / eps)``."""
-        if self.switching == "sign":
-            return math.copysign(1.0, s) if s != 0.0 else 0.0
-        if self.switching == "sat":
-            return min(max(s / self.boundary, -1.0), 1.0)
-        return math.tanh(s / self.boundary)
-
     def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = (), *,
                  step: float | None = None, previous: Sequence[float] = ()) -> Evaluation:
-        """Return ``(v, omega, s_theta, theta_ref, theta_ref_rate, offset, eta1)``."""
+        """Return ``(v, omega, s_theta, theta_ref, theta_ref_rate, offset, eta1)``.
+
+        The law from the path frame is :func:`sliding_mode_command` (its C
+        twin: fmus/native/runtime/law_sliding_mode.c); then the reaching
+        alarm and the rate limit.
+        """
         x, yy, theta = y
         frame = self.frame((x, yy), self.direction)
-        ce = self.c * frame.offset
-        theta_ref = frame.heading - math.atan(ce)
-        s = wrap_angle(theta - theta_ref)
-        # theta_ref' = psi' - c e' / (1 + (c e)^2), psi' = kappa * (speed of the closest point)
-        relative = theta - frame.heading
         v = self.v_nominal
-        rate = (frame.curvature * v * math.cos(relative) / frame.tube
-                - self.c * v * math.sin(relative) / (1.0 + ce * ce))
+        omega, s, theta_ref, rate = sliding_mode_command(self.switching)(
+            theta, frame.heading, frame.offset, frame.curvature, frame.tube, v, self.M,
+            self.c, self.boundary)
         notes: list[str] = []
         if self._reaching.update(abs(rate) >= self.M, abs(rate) < 0.5 * self.M):
             notes.append(f"reaching condition lost: |theta_ref'| = {abs(rate):.3g} >= M = "
                          f"{self.M:g}; the sliding surface is not attractive here")
-        omega, _ = self.limits.apply(y, -self.M * self._switch(s), (), notes)
+        omega, _ = self.limits.apply(y, omega, (), notes)
         return Evaluation((v, omega, s, theta_ref, rate, frame.offset, frame.eta1),
                           "; ".join(notes) or None)

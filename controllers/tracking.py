@@ -16,11 +16,14 @@ make the origin of the error dynamics (2.29) exponentially stable for
 ``k_x, k_y, k_theta > 0`` and a reference that keeps moving. The thesis's
 (2.30) is garbled (it writes v-dot and omega-dot and a ``c3 omega_r y_e``
 term): see docs/errata.md.
+
+The law (2.27-2.29) is one SymPy expression, :func:`kanayama_command`,
+compiled for this law and printed as C for the native one.
 """
 from __future__ import annotations
 
-import math
-from typing import Any, Mapping, Sequence
+import functools
+from typing import Any, Callable, Mapping, Sequence
 
 import sympy
 
@@ -28,13 +31,52 @@ from ..plants.unicycle import UNICYCLE
 from .compiled import lambdify_math
 from .errors import ParameterError, PathError, error_text
 from .expressions import DerivativeBudget, differentiate, parse_expression
+from .geometric import wrapped_angle
 from .law import POSITIVE, ControlLaw, Evaluation, LawOutput, LawParameter, symbolic_work
 from .policy import CommandLimits
 
-__all__ = ["UnicycleTracking"]
+__all__ = ["UnicycleTracking", "kanayama_command"]
 
 _MIN_SPEED = 1e-9
 """Reference speed below which theta_r and omega_r are undefined [m/s]."""
+
+
+@functools.cache
+def kanayama_command() -> Callable[..., list[float]]:
+    """Kanayama's law (2.27-2.29) as one compiled function.
+
+    From the reference ``(x_r, y_r)`` and its first two derivatives, the
+    reference heading, speed and turn rate (2.27), the error in the robot's
+    frame (2.28) and the law. Where the reference does not move, ``omega_r``
+    is 0 (the law refuses that reference: ``v_r`` is returned to be
+    checked).
+
+    Returns
+    -------
+    callable
+        ``(x_r, dx_r, ddx_r, y_r, dy_r, ddy_r, x, y, theta, k_x, k_y, k_theta)
+        -> [v, omega, x_e, y_e, theta_e, x_r, y_r, v_r]`` (``omega`` before the
+        rate limit), its SymPy source kept: the native export prints the same
+        expressions as C (fmus/native/runtime/law_tracking.c calls them).
+    """
+    x_r, dx, ddx, y_r, dy, ddy, x, y, theta, k_x, k_y, k_theta = sympy.symbols(
+        "x_r dx_r ddx_r y_r dy_r ddy_r x y theta k_x k_y k_theta", real=True)
+    speed2 = dx ** 2 + dy ** 2
+    v_r = sympy.sqrt(speed2)
+    theta_r = sympy.atan2(dy, dx)
+    # Guarded for Python (no ZeroDivisionError): the law refuses v_r < _MIN_SPEED anyway.
+    omega_r = sympy.Piecewise(((dx * ddy - ddx * dy) / speed2, speed2 > 0),
+                              (sympy.Float(0.0), True))
+    c, s = sympy.cos(theta), sympy.sin(theta)
+    x_e = c * (x_r - x) + s * (y_r - y)
+    y_e = -s * (x_r - x) + c * (y_r - y)
+    # cos and sin of theta_r - theta, not of its wrapped value: the same numbers, and SymPy
+    # would rewrite cos(atan2(a, b)) as b / sqrt(a^2 + b^2).
+    theta_e = wrapped_angle(theta_r - theta)
+    v = v_r * sympy.cos(theta_r - theta) + k_x * x_e
+    omega = omega_r + v_r * (k_y * y_e + k_theta * sympy.sin(theta_r - theta))
+    return lambdify_math([x_r, dx, ddx, y_r, dy, ddy, x, y, theta, k_x, k_y, k_theta],
+                         [v, omega, x_e, y_e, theta_e, x_r, y_r, v_r])
 
 
 class UnicycleTracking(ControlLaw):
@@ -88,41 +130,34 @@ class UnicycleTracking(ControlLaw):
         self.k_x, self.k_y, self.k_theta = (float(p[k]) for k in ("k_x", "k_y", "k_theta"))
         self.omega_max = float(p["omega_max"])
         self._limits = CommandLimits(self.omega_max)
-        if self._targets(0.0)[2] < _MIN_SPEED:
+        if self._command(0.0, (0.0, 0.0, 0.0))[7] < _MIN_SPEED:
             raise ParameterError(f"{self.model_name}: ref_x, ref_y: the reference trajectory "
                                  "does not move at t = 0 (zero speed: its heading theta_r and "
                                  "turn rate omega_r (2.27) are undefined)")
 
-    def _targets(self, t: float) -> tuple[float, float, float, float, float]:
-        """``(x_r, y_r, v_r, theta_r, omega_r)`` at ``t`` (2.27)."""
+    def _command(self, t: float, y: Sequence[float]) -> list[float]:
+        """:func:`kanayama_command` at time ``t``, state ``y``."""
         try:
-            x, dx, ddx, y, dy, ddy = map(float, self.reference(t))  # complex: TypeError
+            reference = [float(r) for r in self.reference(t)]  # complex: TypeError
         except (ArithmeticError, ValueError) as error:
             raise PathError(f"ref_x, ref_y: cannot evaluate at t = {t:.6g}: "
                             f"{error_text(error)}") from None
         except TypeError:
             raise PathError(f"ref_x, ref_y: not real at t = {t:.6g} (the reference or a "
                             "derivative has an imaginary part)") from None
-        speed2 = dx * dx + dy * dy
-        v_r = math.sqrt(speed2)
-        if v_r < _MIN_SPEED:
-            return x, y, v_r, 0.0, 0.0
-        return x, y, v_r, math.atan2(dy, dx), (dx * ddy - ddx * dy) / speed2
+        return kanayama_command()(*reference, *y, self.k_x, self.k_y, self.k_theta)
 
     def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = (), *,
                  step: float | None = None, previous: Sequence[float] = ()) -> Evaluation:
-        """Return ``(v, omega, x_e, y_e, theta_e, x_r, y_r)`` at time ``t``, state ``y``."""
-        x_r, y_r, v_r, theta_r, omega_r = self._targets(t)
-        if v_r < _MIN_SPEED:
+        """Return ``(v, omega, x_e, y_e, theta_e, x_r, y_r)`` at time ``t``, state ``y``.
+
+        The law is :func:`kanayama_command` (its C twin:
+        fmus/native/runtime/law_tracking.c); then the rate limit.
+        """
+        values = self._command(t, y)
+        if values[7] < _MIN_SPEED:
             raise PathError(f"ref_x, ref_y: the reference stops at t = {t:.6g} (zero speed): "
                             "theta_r and omega_r (2.27) are undefined")
-        x, yy, theta = y
-        dx, dy = x_r - x, y_r - yy
-        c, s = math.cos(theta), math.sin(theta)
-        x_e, y_e = c * dx + s * dy, -s * dx + c * dy
-        theta_e = math.atan2(math.sin(theta_r - theta), math.cos(theta_r - theta))
-        v = v_r * math.cos(theta_e) + self.k_x * x_e
-        omega_raw = omega_r + v_r * (self.k_y * y_e + self.k_theta * math.sin(theta_e))
         notes: list[str] = []
-        omega, _ = self._limits.apply(y, omega_raw, (), notes)
-        return Evaluation((v, omega, x_e, y_e, theta_e, x_r, y_r), "; ".join(notes) or None)
+        values[1], _ = self._limits.apply(y, values[1], (), notes)
+        return Evaluation(tuple(values[:7]), "; ".join(notes) or None)

@@ -16,14 +16,16 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 from ....controllers.compiled import symbolic_source
+from ....controllers.pursuit import pure_pursuit_command, speed_loop, stanley_command
+from ....controllers.sliding_mode import sliding_mode_command
 from ..codegen import ExportError, c_function
 from ..components import Source, path_tables, build_law, define
-from .tracking import interface
+from .tracking import interface, law_function
 
 __all__ = ["source"]
 
-_SWITCHING = {"sign": 0, "sat": 1, "tanh": 2}
-_STEERING = {"CarPurePursuit": "STEERING_PURE_PURSUIT", "CarStanley": "STEERING_STANLEY"}
+_STEERING = {"CarPurePursuit": ("STEERING_PURE_PURSUIT", pure_pursuit_command),
+             "CarStanley": ("STEERING_STANLEY", stanley_command)}
 
 
 def _path(law: Any) -> str:
@@ -39,14 +41,37 @@ def source(law_class: type, params: Mapping[str, Any], vr: Mapping[str, int]) ->
     name = law_class.__name__
     runtime = ["policy.c", "path.c", "geometric.c"]
     if name == "UnicycleSlidingMode":
-        code = [interface(law, vr), define("SWITCHING", _SWITCHING[law.switching]), _path(law)]
+        # The path frame's fields are arguments: PathFrame is declared after model.c.
+        command = law_function(
+            "static void smc_command(const Values *v, const double *y, double heading, "
+            "double offset, double curvature, double tube, double *out)", law,
+            sliding_mode_command(law.switching),
+            {"psi": "heading", "offset": "offset", "curvature": "curvature", "tube": "tube"},
+            ["out[1]", "out[2]", "out[3]", "out[4]"],
+            f"the sliding-mode law of {law.model_name} (switching = {law.switching})")
+        code = [interface(law, vr), _path(law), command]
         runtime.append("law_sliding_mode.c")
     elif name in _STEERING:
         args, exprs = symbolic_source(law.reference)
-        code = [interface(law, vr, n_z=len(law.state_names)),
-                define("STEERING_LAW", _STEERING[name]),
+        kind, steering = _STEERING[name]
+        loop = law_function(
+            "static void steering_speed_loop(const Values *v, const double *y, const double *z, "
+            "double ref, double heading, double tube, int direction, double *speed, "
+            "double *eta2, double *rate)", law, speed_loop(),
+            {"eta2_ref": "ref", "zeta": "z[0]", "psi": "heading", "tube": "tube",
+             "direction": "direction"}, ["*speed", "*eta2", "*rate"],
+            f"the speed loop of {law.model_name}")
+        command = law_function(
+            "static void steering_command(const Values *v, const double *y, double heading, "
+            "double offset, const double *extras, double speed, double *phi_ref, "
+            "double *omega)", law, steering(),
+            {"goal_x": "extras[0]", "goal_y": "extras[1]", "psi": "heading",
+             "offset": "offset", "speed": "speed"}, ["*phi_ref", "*omega"],
+            f"the steering angle of {law.model_name}")
+        code = [interface(law, vr, n_z=len(law.state_names)), define("STEERING_LAW", kind),
                 define("PLANT_STEERING", law.plant.steering), _path(law),
-                c_function("speed_reference", args, exprs, "speed_ref", cse=False)]
+                c_function("speed_reference", args, exprs, "speed_ref", cse=False), loop,
+                command]
         runtime.append("law_steering.c")
     else:
         raise ExportError(f"{law_class.model_name}: no native version of this law yet")

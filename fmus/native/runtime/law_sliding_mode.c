@@ -1,15 +1,16 @@
 /* Sliding-mode path following of the unicycle: controllers/sliding_mode.py in C.
  *
- * model.c defines SWITCHING (0 sign, 1 sat, 2 tanh: the string parameter,
- * fixed at export) and VR_* of the law's parameters (v_nominal, M, c,
- * boundary, omega_max tunable; path_direction an Integer). The path frame
- * comes from geometric.c.
+ * model.c defines
+ *   smc_command(v, y, heading, offset, curvature, tube, out)
+ *          the law from the path frame: controllers/sliding_mode.py
+ *          sliding_mode_command(switching) printed for the switching fixed at export,
+ *          out[1..4] = (omega before the rate limit, s_theta, theta_ref, theta_ref_rate)
+ *   VR_* of the law's parameters (v_nominal, M, c, boundary, omega_max tunable;
+ *   path_direction an Integer).
+ * The path frame comes from geometric.c.
  */
 
 #define MAX_HOLD 0
-#define SWITCHING_SIGN 0
-#define SWITCHING_SAT 1
-#define SWITCHING_TANH 2
 
 typedef struct {
     WarmStart output;
@@ -40,51 +41,24 @@ static void family_advance(const Values *v, double *z, const double *hold, doubl
     (void)v; (void)z; (void)hold; (void)h;
 }
 
-/* _switch: sgn(s), sat(s / eps) or tanh(s / eps). */
-static double smc_switch(double s, double boundary)
-{
-#if SWITCHING == SWITCHING_SIGN
-    (void)boundary;
-    return s != 0.0 ? copysign(1.0, s) : 0.0;
-#elif SWITCHING == SWITCHING_SAT
-    return clamp(s / boundary, -1.0, 1.0);
-#else
-    return tanh(s / boundary);
-#endif
-}
-
 /* UnicycleSlidingMode.evaluate: (v, omega, s_theta, theta_ref, theta_ref_rate, offset, eta1). */
 static int law_evaluate(LawState *s, const Values *v, double t, const double *y,
                         const double *z, const Sampling *sampling, double *out, double *hold,
                         Notes *notes, Message *error)
 {
-    int direction = v->i[VR_path_direction];
-    double m = v->r[VR_M], c = v->r[VR_c], speed = v->r[VR_v_nominal], ce, theta_ref, sliding,
-           relative, rate, omega, rates[1];
-    double x = y[0], yy = y[1], theta = y[2];
+    double m = v->r[VR_M], rate, rates[1];
     PathFrame frame;
-    (void)t; (void)z; (void)hold;
-    if (geo_frame(&s->output, x, yy, direction, &frame, error) != 0)
+    (void)t; (void)z; (void)hold; (void)sampling;
+    if (geo_frame(&s->output, y[0], y[1], v->i[VR_path_direction], &frame, error) != 0)
         return -1;
-    ce = c * frame.offset;
-    theta_ref = frame.heading - atan(ce);
-    sliding = wrap_angle(theta - theta_ref);
-    /* theta_ref' = psi' - c e' / (1 + (c e)^2), psi' = kappa * (speed of the closest point) */
-    relative = theta - frame.heading;
-    rate = (frame.curvature * speed * cos(relative) / frame.tube
-            - c * speed * sin(relative) / (1.0 + ce * ce));
+    smc_command(v, y, frame.heading, frame.offset, frame.curvature, frame.tube, out);
+    rate = out[4];
     if (alarm_update(&s->reaching, fabs(rate) >= m, fabs(rate) < 0.5 * m))
         note(notes, "reaching condition lost: |theta_ref'| = %.3g >= M = %g; the sliding "
              "surface is not attractive here", fabs(rate), m);
-    omega = -m * smc_switch(sliding, v->r[VR_boundary]);
-    (void)sampling;
-    limits_apply(&s->limits, y, v->r[VR_omega_max], NULL, 0, 0.0, -1, &omega, rates, notes,
+    limits_apply(&s->limits, y, v->r[VR_omega_max], NULL, 0, 0.0, -1, &out[1], rates, notes,
                  STEERING_TIME);
-    out[0] = speed;
-    out[1] = omega;
-    out[2] = sliding;
-    out[3] = theta_ref;
-    out[4] = rate;
+    out[0] = v->r[VR_v_nominal];
     out[5] = frame.offset;
     out[6] = frame.eta1;
     return 0;

@@ -1,10 +1,15 @@
 /* Pure pursuit and Stanley for the car: controllers/pursuit.py in C.
  *
- * SteeringAngleLaw.evaluate (the speed loop and the steering servo) with
- * the steering angle of CarPurePursuit or CarStanley. model.c defines
+ * SteeringAngleLaw.evaluate with CarPurePursuit's or CarStanley's reference point.
+ * model.c defines
  *   STEERING_LAW            STEERING_PURE_PURSUIT or STEERING_STANLEY
  *   PLANT_STEERING          the steering angle's index in the plant state
  *   speed_reference(in, out) eta2_ref(t, eta1), printed from speed_ref (fixed at export)
+ *   steering_speed_loop(v, y, z, ref, heading, tube, direction, &speed, &eta2, &rate)
+ *                           the speed loop: controllers/pursuit.py speed_loop printed
+ *   steering_command(v, y, heading, offset, extras, speed, &phi_ref, &omega)
+ *                           the steering angle and servo: controllers/pursuit.py
+ *                           pure_pursuit_command or stanley_command printed
  *   VR_* of the law's parameters (all numbers tunable)
  * and the path frame comes from geometric.c. The one internal state is
  * zeta, the speed loop's integral: its rate is held over each step.
@@ -51,49 +56,31 @@ static int steering_speed_ref(double t, double eta1, double *value, Message *err
     return 0;
 }
 
-/* _steering: the angle asked for, the frame of the law's reference point, extras. */
-static int steering_angle(LawState *s, const Values *v, const double *y, const PathFrame *rear,
-                          double speed, int direction, double *phi_ref, PathFrame *point,
-                          double *extras, Message *error)
-{
-    double x = y[0], yy = y[1], theta = y[2], wheelbase = v->r[VR_wheelbase];
-#if STEERING_LAW == STEERING_PURE_PURSUIT
-    double lookahead = v->r[VR_lookahead] + v->r[VR_lookahead_gain] * speed, gx = 0.0, gy = 0.0,
-           distance, alpha;
-    (void)s;
-    if (geo_point_ahead(rear, lookahead, direction, &gx, &gy, error) != 0)
-        return -1;
-    distance = py_hypot(gx - x, gy - yy);
-    *point = *rear;
-    extras[0] = gx;
-    extras[1] = gy;
-    if (distance == 0.0) { /* at the goal (the end of an open path): wheels straight */
-        *phi_ref = 0.0;
-        return 0;
-    }
-    alpha = atan2(gy - yy, gx - x) - theta;
-    *phi_ref = atan(2.0 * wheelbase * sin(alpha) / distance);
-    return 0;
-#else
-    double fx = x + wheelbase * cos(theta), fy = yy + wheelbase * sin(theta), k, soft, cross;
-    (void)rear;
-    (void)extras;
-    if (geo_frame(&s->front, fx, fy, direction, point, error) != 0)
-        return -1;
-    k = v->r[VR_k_stanley];
-    soft = v->r[VR_k_soft];
-    cross = soft + speed > 0.0 ? atan2(k * point->offset, soft + speed)
-                               : copysign(M_PI / 2, point->offset);
-    *phi_ref = wrap_angle(point->heading - theta) - cross;
-    return 0;
-#endif
-}
-
 #if STEERING_LAW == STEERING_PURE_PURSUIT
 #define N_EXTRAS 2
 #else
 #define N_EXTRAS 0
 #endif
+
+/* _point: the frame of the law's reference point, and the extra outputs. */
+static int steering_point(LawState *s, const Values *v, const double *y, const PathFrame *rear,
+                          double speed, int direction, PathFrame *point, double *extras,
+                          Message *error)
+{
+#if STEERING_LAW == STEERING_PURE_PURSUIT
+    /* the goal point a lookahead ahead of the rear axle's closest point */
+    double lookahead = v->r[VR_lookahead] + v->r[VR_lookahead_gain] * speed;
+    (void)s; (void)y;
+    *point = *rear;
+    return geo_point_ahead(rear, lookahead, direction, &extras[0], &extras[1], error);
+#else
+    /* the front axle's frame */
+    double wheelbase = v->r[VR_wheelbase];
+    (void)rear; (void)speed; (void)extras;
+    return geo_frame(&s->front, y[0] + wheelbase * cos(y[2]), y[1] + wheelbase * sin(y[2]),
+                     direction, point, error);
+#endif
+}
 
 /* SteeringAngleLaw.evaluate: (v, omega, *extras, phi_ref, offset, heading_error, eta1,
  * eta2, zeta), and the rate of zeta to hold. */
@@ -101,42 +88,34 @@ static int law_evaluate(LawState *s, const Values *v, double t, const double *y,
                         const double *z, const Sampling *sampling, double *out, double *hold,
                         Notes *notes, Message *error)
 {
-    double x = y[0], yy = y[1], theta = y[2], phi = y[3], speed_max = v->r[VR_speed_max],
-           phi_max = v->r[VR_phi_max], ref, raw, speed, eta2, rate, phi_ref, omega,
-           heading_error, extras[N_EXTRAS > 0 ? N_EXTRAS : 1], rates[1];
+    double ref, speed, eta2, rate, phi_ref, omega, extras[N_EXTRAS > 0 ? N_EXTRAS : 1] = {0.0},
+           rates[1];
     PathFrame rear, point;
-    int direction, k, n = 0;
+    int k, n = 0;
     /* The direction is the reference's sign; a zero reference keeps the last one. */
-    if (geo_frame(&s->output, x, yy, s->direction, &rear, error) != 0)
+    if (geo_frame(&s->output, y[0], y[1], s->direction, &rear, error) != 0)
         return -1;
     if (steering_speed_ref(t, rear.eta1, &ref, error) != 0)
         return -1;
     if (ref != 0.0 && (int)copysign(1.0, ref) != s->direction) {
         s->direction = -s->direction;
-        if (geo_frame(&s->output, x, yy, s->direction, &rear, error) != 0)
+        if (geo_frame(&s->output, y[0], y[1], s->direction, &rear, error) != 0)
             return -1;
     }
-    direction = s->direction;
-    raw = fabs(ref) + z[0];
-    speed = clamp(raw, 0.0, speed_max);
-    eta2 = geo_closest_point_speed(&rear, speed * cos(theta), speed * sin(theta), direction);
-    rate = v->r[VR_k_speed] * (fabs(ref) - direction * eta2);
-    if ((raw <= 0.0 && rate < 0.0) || (raw >= speed_max && rate > 0.0))
-        rate = 0.0; /* anti-windup: v is at a bound */
-    if (steering_angle(s, v, y, &rear, speed, direction, &phi_ref, &point, extras, error) != 0)
+    steering_speed_loop(v, y, z, ref, rear.heading, rear.tube, s->direction, &speed, &eta2,
+                        &rate);
+    if (steering_point(s, v, y, &rear, speed, s->direction, &point, extras, error) != 0)
         return -1;
-    phi_ref = clamp(phi_ref, -phi_max, phi_max);
-    omega = v->r[VR_k_steer] * (phi_ref - phi);
-    limits_apply(&s->limits, y, v->r[VR_omega_max], NULL, 0, phi_max, PLANT_STEERING, &omega,
-                 rates, notes, steering_time(sampling->has_step, sampling->step));
-    heading_error = wrap_angle(point.heading - theta);
+    steering_command(v, y, point.heading, point.offset, extras, speed, &phi_ref, &omega);
+    limits_apply(&s->limits, y, v->r[VR_omega_max], NULL, 0, v->r[VR_phi_max], PLANT_STEERING,
+                 &omega, rates, notes, steering_time(sampling->has_step, sampling->step));
     out[n++] = speed;
     out[n++] = omega;
     for (k = 0; k < N_EXTRAS; k++)
         out[n++] = extras[k];
     out[n++] = phi_ref;
     out[n++] = point.offset;
-    out[n++] = heading_error;
+    out[n++] = wrap_angle(point.heading - y[2]);
     out[n++] = rear.eta1;
     out[n++] = eta2;
     out[n++] = z[0];
