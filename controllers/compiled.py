@@ -13,13 +13,22 @@ from typing import Any, Callable, Sequence
 
 import sympy
 
-from .expressions import distinct_nodes
+from .expressions import distinct_nodes, replaced_all
 
-__all__ = ["lambdify_math", "symbolic_source"]
+__all__ = ["lambdify_math", "symbolic_source", "printed_names"]
+
+
+def printed_names(args: Sequence[sympy.Symbol]) -> dict[sympy.Basic, sympy.Basic]:
+    """``args[k] -> a<k>`` (real): the names the native export prints the arguments with.
+
+    (:func:`fmus.native.codegen.bound_function` renames them so.)
+    """
+    return {a: sympy.Symbol(f"a{k}", real=True) for k, a in enumerate(args)}
 
 
 def lambdify_math(args: Sequence[sympy.Symbol] | sympy.Symbol, exprs: Any,
-                  cse: bool = True, now: bool = True) -> Callable[..., Any]:
+                  cse: bool = True, now: bool = True,
+                  as_printed: bool = False) -> Callable[..., Any]:
     """``sympy.lambdify(args, exprs, modules="math", cse=cse)``, with its source kept.
 
     Parameters
@@ -33,6 +42,13 @@ def lambdify_math(args: Sequence[sympy.Symbol] | sympy.Symbol, exprs: Any,
     now : bool
         Compile now; False: at the first call (for what is printed as C and
         maybe never called: lambdify costs a second on the trailer's chain).
+    as_printed : bool
+        Compile the expressions over the arguments renamed as the native
+        export prints them (:func:`printed_names`). SymPy orders the terms of
+        a sum and the factors of a product by name, and a float sum or
+        product of three or more depends on that order: so renamed, the
+        Python function and the printed C evaluate the same tree, bit for
+        bit. ``symbolic`` keeps the names of ``args``.
 
     Returns
     -------
@@ -42,10 +58,17 @@ def lambdify_math(args: Sequence[sympy.Symbol] | sympy.Symbol, exprs: Any,
     """
     arguments = tuple(args) if isinstance(args, (list, tuple)) else (args,)
     outputs = tuple(exprs) if isinstance(exprs, (list, tuple)) else (exprs,)
+    symbolic = (arguments, outputs)
+    if as_printed:
+        renamed = printed_names(arguments)
+        values = replaced_all([sympy.sympify(e) for e in outputs], renamed)
+        args = list(renamed.values())
+        exprs, outputs = (values if isinstance(exprs, (list, tuple)) else values[0],
+                          tuple(values))
     if not now:
-        return _AtFirstCall(args, exprs, cse, (arguments, outputs))
+        return _AtFirstCall(args, exprs, cse, symbolic, outputs)
     function = _lambdify(args, exprs, cse, outputs)
-    function.symbolic = (arguments, outputs)
+    function.symbolic = symbolic
     return function
 
 
@@ -61,15 +84,16 @@ def _lambdify(args: Any, exprs: Any, cse: bool, outputs: tuple) -> Callable[...,
 class _AtFirstCall:
     """A function of :func:`lambdify_math` compiled when it is first called."""
 
-    def __init__(self, args: Any, exprs: Any, cse: bool, symbolic: tuple[tuple, tuple]) -> None:
-        self._source = (args, exprs, cse)
+    def __init__(self, args: Any, exprs: Any, cse: bool, symbolic: tuple[tuple, tuple],
+                 outputs: tuple) -> None:
+        self._source = (args, exprs, cse, outputs)
         self._function: Callable[..., Any] | None = None
         self.symbolic = symbolic
 
     def __call__(self, *values: Any) -> Any:
         if self._function is None:
-            args, exprs, cse = self._source
-            self._function = _lambdify(args, exprs, cse, self.symbolic[1])
+            args, exprs, cse, outputs = self._source
+            self._function = _lambdify(args, exprs, cse, outputs)
         return self._function(*values)
 
 

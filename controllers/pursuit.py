@@ -108,7 +108,7 @@ def speed_loop() -> Callable[..., list[float]]:
                            (sympy.Piecewise((zero, (raw >= speed_max) & (rate > 0)),
                                             (rate, True)), True))
     return lambdify_math([ref, zeta, theta, psi, tube, direction, k_speed, speed_max],
-                         [v, direction * along / tube, held])
+                         [v, direction * along / tube, held], as_printed=True)
 
 
 def _servo(phi_ref: sympy.Expr) -> tuple[list[sympy.Symbol], list[sympy.Expr]]:
@@ -145,7 +145,8 @@ def pure_pursuit_command() -> Callable[..., list[float]]:
     phi_ref = sympy.Piecewise((sympy.atan(2 * wheelbase * sympy.sin(alpha) / distance),
                                distance > 0), (sympy.Float(0.0), True))
     servo, exprs = _servo(phi_ref)
-    return lambdify_math([goal_x, goal_y, x, y, theta, wheelbase, *servo], exprs)
+    return lambdify_math([goal_x, goal_y, x, y, theta, wheelbase, *servo], exprs,
+                         as_printed=True)
 
 
 @functools.cache
@@ -170,7 +171,8 @@ def stanley_command() -> Callable[..., list[float]]:
         "psi offset theta speed k_stanley k_soft", real=True)
     phi_ref = wrapped_angle(psi - theta) - sympy.atan2(k * offset, soft + speed)
     servo, exprs = _servo(phi_ref)
-    return lambdify_math([psi, offset, theta, speed, k, soft, *servo], exprs)
+    return lambdify_math([psi, offset, theta, speed, k, soft, *servo], exprs,
+                         as_printed=True)
 
 
 def steering_outputs(*own: LawOutput) -> tuple[LawOutput, ...]:

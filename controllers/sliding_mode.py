@@ -87,7 +87,7 @@ def sliding_mode_command(switching: str) -> Callable[..., list[float]]:
           "sat": sympy.Min(sympy.Max(s / eps, -one), one),
           "tanh": sympy.tanh(s / eps)}[switching]
     return lambdify_math([theta, psi, offset, kappa, tube, v, m, c, eps],
-                         [-m * sw, s, theta_ref, rate])
+                         [-m * sw, s, theta_ref, rate], as_printed=True)
 
 
 class UnicycleSlidingMode(GeometricPathLaw):

@@ -76,7 +76,7 @@ def kanayama_command() -> Callable[..., list[float]]:
     v = v_r * sympy.cos(theta_r - theta) + k_x * x_e
     omega = omega_r + v_r * (k_y * y_e + k_theta * sympy.sin(theta_r - theta))
     return lambdify_math([x_r, dx, ddx, y_r, dy, ddy, x, y, theta, k_x, k_y, k_theta],
-                         [v, omega, x_e, y_e, theta_e, x_r, y_r, v_r])
+                         [v, omega, x_e, y_e, theta_e, x_r, y_r, v_r], as_printed=True)
 
 
 class UnicycleTracking(ControlLaw):
