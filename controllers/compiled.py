@@ -18,7 +18,7 @@ from .expressions import distinct_nodes, replaced_all
 __all__ = ["lambdify_math", "symbolic_source", "printed_names"]
 
 
-def printed_names(args: Sequence[sympy.Symbol]) -> dict[sympy.Basic, sympy.Basic]:
+def printed_names(args: Sequence[Any]) -> dict[sympy.Basic, sympy.Basic]:
     """``args[k] -> a<k>`` (real): the names the native export prints the arguments with.
 
     (:func:`fmus.native.codegen.bound_function` renames them so.)
@@ -59,15 +59,16 @@ def lambdify_math(args: Sequence[sympy.Symbol] | sympy.Symbol, exprs: Any,
     arguments = tuple(args) if isinstance(args, (list, tuple)) else (args,)
     outputs = tuple(exprs) if isinstance(exprs, (list, tuple)) else (exprs,)
     symbolic = (arguments, outputs)
+    compiled: Any = args
     if as_printed:
         renamed = printed_names(arguments)
         values = replaced_all([sympy.sympify(e) for e in outputs], renamed)
-        args = list(renamed.values())
+        compiled = list(renamed.values())
         exprs, outputs = (values if isinstance(exprs, (list, tuple)) else values[0],
                           tuple(values))
     if not now:
-        return _AtFirstCall(args, exprs, cse, symbolic, outputs)
-    function = _lambdify(args, exprs, cse, outputs)
+        return _AtFirstCall(compiled, exprs, cse, symbolic, outputs)
+    function = _lambdify(compiled, exprs, cse, outputs)
     function.symbolic = symbolic
     return function
 

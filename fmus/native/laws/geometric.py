@@ -2,14 +2,23 @@
 
 UnicycleSlidingMode (runtime/law_sliding_mode.c), CarPurePursuit and
 CarStanley (runtime/law_steering.c), on the path frame of runtime/geometric.c
-and the path of runtime/path.c. Fixed at export: the curve (its tables and
-printed derivatives), ``switching``, ``speed_ref`` (printed from the
+and the path of runtime/path.c. Each law's command is printed from the
+expressions the Python law lambdifies (controllers.sliding_mode
+sliding_mode_command; controllers.pursuit speed_loop, pure_pursuit_command,
+stanley_command), its arguments read where the runtime keeps them. Fixed at
+export: the curve (its tables and printed derivatives), ``switching`` (only
+its switching function is printed), ``speed_ref`` (printed from the
 expression the Python law lambdifies). Every number stays a parameter.
 
 The symbolic pieces are printed with the common subexpressions the Python
-functions were compiled with (the path's jet: ``cse=True``; ``speed_ref``:
-none), and the runtime computes ``math.hypot`` as CPython does (``py_hypot``, base.h): the
-native and Python runs of a scenario agree bit for bit.
+functions were compiled with (the path's jet and the commands: ``cse=True``;
+``speed_ref``: none), the commands over the argument names the Python
+compiled them with (``as_printed``), and the runtime computes ``math.hypot``
+as CPython does (``py_hypot``, base.h). The one difference of operations
+left: the compiler evaluates a printed square ``pow(x, 2.0)`` as ``x*x``
+where Python's ``x**2`` calls libm's ``pow``, which rounds otherwise in
+about one of 1200 random arguments (glibc 2.36): the native and Python runs
+of a scenario agree to rounding, most of them bit for bit.
 """
 from __future__ import annotations
 
