@@ -52,6 +52,7 @@ at speed changes.
 from __future__ import annotations
 
 import cmath
+import functools
 import math
 from typing import Callable, ClassVar, Sequence
 
@@ -70,7 +71,80 @@ from .path_law import (POLICY_PARAMETERS, STEERING_PARAMETERS, Command, PathFoll
 from .path_setup import PATH_PARAMETERS
 from .policy import damped_solve
 
-__all__ = ["DynamicTransverseLaw", "UnicycleDTFL", "CarDTFL", "dynamic_outputs", "dynamic_parameters"]
+__all__ = ["DynamicTransverseLaw", "UnicycleDTFL", "CarDTFL", "dynamic_outputs", "dynamic_parameters",
+           "extension_flow", "escape_rate", "decoupled_targets"]
+
+
+@functools.cache
+def extension_flow(n: int) -> Callable[..., Sequence[float]]:
+    """The extension chain of ``n`` integrators over ``h`` with its rate ``u1`` held, exactly.
+
+    ``zeta_i(h) = sum_{j >= i} zeta_j h^(j-i) / (j-i)! + u1 h^(n-i+1) / (n-i+1)!``.
+
+    Returns
+    -------
+    callable
+        ``(zeta_1..zeta_n, u1, h) -> (zeta_1(h)..zeta_n(h))``, its SymPy
+        source kept: the native law's ``family_advance`` is printed from it.
+    """
+    zeta = sympy.symbols(f"zeta1:{n + 1}", real=True)
+    u1, h = sympy.symbols("u1 h", real=True)
+    flow = [sum((zeta[j] * h ** (j - i) / sympy.factorial(j - i) for j in range(i, n)),
+                sympy.S.Zero) + u1 * h ** (n - i) / sympy.factorial(n - i) for i in range(n)]
+    return lambdify_math([*zeta, u1, h], flow)
+
+
+@functools.cache
+def escape_rate(n: int) -> Callable[..., Sequence[float]]:
+    """The rate that brings the speed back to ``v_nominal``: the chain with poles at -1.
+
+    ``u1 = -sum_i C(n, i) zeta_{i+1}``, the coefficients of ``(s + 1)^n``.
+
+    Returns
+    -------
+    callable
+        ``(zeta_1..zeta_n) -> (u1,)``, its SymPy source kept (the native
+        law prints it).
+    """
+    zeta = sympy.symbols(f"zeta1:{n + 1}", real=True)
+    return lambdify_math(zeta, [-sum((sympy.binomial(n, i) * zeta[i] for i in range(n)),
+                                     sympy.S.Zero)])
+
+
+@functools.cache
+def decoupled_targets(r: int, k: int) -> Callable[..., Sequence[float]]:
+    """``w = (v_tangential - L_f^r pi, v_transversal - L_f^r alpha)`` of (2.22, 3.15).
+
+    The tangential law (2.24, 3.18 with k4 = 0) with optional feedforward:
+    ``v_| = ref^(k) + sum_j k_j (eta_{j+2} - ref^(j))``, where without it
+    the reference is a set point (its derivatives taken as 0); the
+    transversal law ``v_t = sum_i k_i xi_i``.
+
+    Parameters
+    ----------
+    r, k : int
+        The transversal chain's length and the extension's order.
+
+    Returns
+    -------
+    callable
+        ``(ref_0..ref_k, eta_2..eta_{k+1}, tangential gains, xi_1..xi_r,
+        transversal gains, L_f^r pi, L_f^r alpha, feedforward) -> w``
+        (feedforward 1.0 or 0.0), its SymPy source kept (the native law
+        prints it).
+    """
+    ref = sympy.symbols(f"ref0:{k + 1}", real=True)
+    eta = sympy.symbols(f"eta2:{k + 2}", real=True)
+    k_tan = sympy.symbols(f"k_tan1:{k + 1}", real=True)
+    xi = sympy.symbols(f"xi1:{r + 1}", real=True)
+    k_tr = sympy.symbols(f"k_tr1:{r + 1}", real=True)
+    b_pi, b_alpha, feedforward = sympy.symbols("b_pi b_alpha feedforward", real=True)
+    target = [ref[0], *(feedforward * e for e in ref[1:])]
+    tangential = target[k] + sum((g * (e - t) for g, e, t in zip(k_tan, eta, target)),
+                                 sympy.S.Zero)
+    transversal = sum((g * x for g, x in zip(k_tr, xi)), sympy.S.Zero)
+    return lambdify_math([*ref, *eta, *k_tan, *xi, *k_tr, b_pi, b_alpha, feedforward],
+                         [tangential - b_pi, transversal - b_alpha])
 
 
 class DynamicTransverseLaw(PathFollowingLaw):
@@ -185,10 +259,7 @@ class DynamicTransverseLaw(PathFollowingLaw):
 
         ``zeta_i(h) = sum_{j >= i} zeta_j h^(j-i) / (j-i)! + u1 h^(n-i+1) / (n-i+1)!``.
         """
-        n = len(z)
-        taylor = [h ** k / math.factorial(k) for k in range(n + 1)]
-        return [sum((z[j] * taylor[j - i] for j in range(i, n)), 0.0) + hold[0] * taylor[n - i]
-                for i in range(n)]
+        return list(extension_flow(len(z))(*z, hold[0], h))
 
     def _control(self, t: float, y: Sequence[float], z: Sequence[float],
                  values: Sequence[float], eta1: float) -> Command:
@@ -196,9 +267,11 @@ class DynamicTransverseLaw(PathFollowingLaw):
         r, n = self.relative_degree, self.diagnostic_count
         xi, eta_rest = values[:r], values[r:r + self.order]
         b_pi, b_alpha, d11, d12, d21, d22 = values[n:n + 6]
-        w = (self._tangential(t, eta1, eta_rest) - b_pi,
-             sum(k * e for k, e in zip(self.k_transversal, xi)) - b_alpha)
-        u1, omega, margin = damped_solve(((d11, d12), (d21, d22)), w, self.margin_warn)
+        w = decoupled_targets(r, self.order)(
+            *self._speed_ref(t, eta1, eta_rest), *eta_rest, *self.k_tangential, *xi,
+            *self.k_transversal, b_pi, b_alpha, 1.0 if self.feedforward else 0.0)
+        u1, omega, margin = damped_solve(((d11, d12), (d21, d22)), (w[0], w[1]),
+                                         self.margin_warn)
         return Command(omega, margin, lambda: (
             f"decoupling matrix nearly singular (margin {margin:.3g} < margin_warn "
             f"{self.margin_warn:g}, speed v = {self.v_nominal + z[0]:.3g}); damped inverse, "
@@ -216,12 +289,18 @@ class DynamicTransverseLaw(PathFollowingLaw):
         """``v = v_nominal + zeta1`` (2.13, 3.5)."""
         return self.v_nominal + z[0]
 
-    def _tangential(self, t: float, eta1: float, eta_rest: Sequence[float]) -> float:
-        """Tangential law (2.24, 3.18 with k4 = 0), with optional feedforward.
+    def _speed_ref(self, t: float, eta1: float, eta_rest: Sequence[float]) -> list[float]:
+        """``eta2_ref`` and its derivatives along the chain: ``(ref, ref', ..., ref^(k))``.
 
-        With feedforward, ``v_| = ref^(r-1) + sum_j k_j (eta_{j+2} - ref^(j))``:
-        the chain's error to the reference and its derivatives decays with the
-        tangential poles, so a time-varying reference is tracked exactly.
+        With feedforward the tangential law (:func:`decoupled_targets`) tracks
+        them all: the chain's error to the reference and its derivatives
+        decays with the tangential poles, so a time-varying reference is
+        tracked exactly.
+
+        Raises
+        ------
+        ParameterError
+            If they cannot be evaluated, or are not finite and real.
         """
         try:
             raw = self.reference(t, eta1, *eta_rest)
@@ -236,20 +315,14 @@ class DynamicTransverseLaw(PathFollowingLaw):
         if not all(map(math.isfinite, ref)):
             raise ParameterError(f"speed_ref is not finite at t = {t:.6g}, eta1 = {eta1:.6g} "
                                  "(it or a derivative the feedforward needs)")
-        if not self.feedforward:  # the thesis's plain law: the reference as a set point
-            ref = [ref[0], *([0.0] * len(eta_rest))]
-        law = ref[len(eta_rest)]
-        for k, state, target in zip(self.k_tangential, eta_rest, ref):
-            law += k * (state - target)
-        return law
+        return ref
 
     def _escape_rates(self, z: Sequence[float]) -> tuple[float, ...]:
         """The speed back to v_nominal: the extension chain with poles at -1.
 
         ``u1 = -sum_i C(n, i) zeta_{i+1}``, the coefficients of ``(s + 1)^n``.
         """
-        n = len(z)
-        return (-sum(math.comb(n, i) * z[i] for i in range(n)),)
+        return tuple(escape_rate(len(z))(*z))
 
 
 def dynamic_parameters(gains: tuple[tuple[str, float, str], ...], order: int) -> tuple:

@@ -14,15 +14,46 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 from ....controllers.compiled import symbolic_source
-from ..codegen import c_function
+from ....controllers.dtfl import decoupled_targets, escape_rate, extension_flow
+from ..codegen import bound_function, c_function
 from ..components import Source, define, int_array, path_law_source
 from . import tfl
 
-__all__ = ["source", "constants", "designed_gains"]
+__all__ = ["source", "constants", "designed_gains", "dynamics"]
+
+
+def dynamics(law: Any, vr: Mapping[str, int]) -> str:
+    """The extension's flow and escape rate and the decoupled targets ``w``, printed as C.
+
+    controllers/dtfl.py's extension_flow, escape_rate and decoupled_targets
+    with their arguments read where law_dtfl.c keeps them: the states in
+    ``z``, the chain's values in ``values``, the gains and the feedforward
+    switch in the parameters.
+    """
+    r, k, n = law.relative_degree, law.order, law.diagnostic_count
+    flow, escape, targets = extension_flow(k), escape_rate(k), decoupled_targets(r, k)
+    inputs = [*(f"ref[{i}]" for i in range(k + 1)), *(f"values[{r + i}]" for i in range(k)),
+              *(f"v->r[{vr[name]}]" for name in law.tangential_gains),
+              *(f"values[{i}]" for i in range(r)),
+              *(f"v->r[{vr[name]}]" for name in law.transversal_gains),
+              f"values[{n}]", f"values[{n + 1}]", f"(v->i[{vr['feedforward']}] ? 1.0 : 0.0)"]
+    return "".join([
+        bound_function("static void family_advance(const Values *v, double *z, "
+                       "const double *hold, double h)", symbolic_source(flow)[0],
+                       [*(f"z[{i}]" for i in range(k)), "hold[0]", "h"],
+                       symbolic_source(flow)[1], [f"z[{i}]" for i in range(k)],
+                       "the extension's flow"),
+        bound_function("static void escape_rate(const double *z, double *out)",
+                       symbolic_source(escape)[0], [f"z[{i}]" for i in range(k)],
+                       symbolic_source(escape)[1], ["out[0]"], "the escape rate"),
+        bound_function("static void decoupled_targets(const Values *v, const double *values, "
+                       "const double *ref, double *w)", symbolic_source(targets)[0], inputs,
+                       symbolic_source(targets)[1], ["w[0]", "w[1]"], "the decoupled targets"),
+    ])
 
 
 def constants(law: Any, vr: Mapping[str, int]) -> str:
-    """What law_dtfl.c reads: chain lengths, gain and start value references, speed_ref."""
+    """What law_dtfl.c reads: chain lengths, gains, starts, speed_ref, the printed dynamics."""
     r, k = law.relative_degree, law.order
     args, exprs = symbolic_source(law.reference)
     return "".join([
@@ -34,6 +65,7 @@ def constants(law: Any, vr: Mapping[str, int]) -> str:
         int_array("ZETA_START_VRS", [vr[f"zeta{i + 1}_0"] for i in range(k)]),
         define("N_REFERENCE", len(exprs)),
         c_function("speed_reference", args, exprs, "speed_ref"),
+        dynamics(law, vr),
     ])
 
 

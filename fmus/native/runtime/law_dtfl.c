@@ -10,8 +10,9 @@
  * N_TRANSVERSAL_GAINS (r), N_TANGENTIAL_GAINS (k), TRANSVERSAL_GAIN_VRS[],
  * TANGENTIAL_GAIN_VRS[], ZETA_START_VRS[], N_REFERENCE (k + 1),
  * speed_reference(in, out) (eta2_ref and its derivatives along the chain at
- * (t, eta1, ..., eta_{k+1})) and VR_v_nominal, VR_feedforward, VR_u1_max,
- * VR_margin_warn; the chain's values are xi_1..xi_r, eta_2..eta_{k+1}, the
+ * (t, eta1, ..., eta_{k+1})), VR_v_nominal, VR_u1_max, VR_margin_warn, and printed from
+ * controllers/dtfl.py's expressions family_advance (extension_flow), escape_rate and
+ * decoupled_targets (w = v - b); the chain's values are xi_1..xi_r, eta_2..eta_{k+1}, the
  * law's diagnostics, L_f^r pi, L_f^r alpha, d11, d12, d21, d22.
  */
 
@@ -36,7 +37,7 @@ static void dtfl_gains(const Values *v, const int *vrs, int n, double *k)
 static int dtfl_check_chain(const Values *v, const int *vrs, int n, const char *kind,
                             Message *error)
 {
-    double k[4];
+    double k[4] = {0.0, 0.0, 0.0, 0.0}; /* n <= 4; zeros for the compiler that cannot see it */
     char listing[256];
     size_t used = 0;
     int i;
@@ -71,32 +72,11 @@ static void family_initial_state(const Values *v, double *z)
         z[i] = v->r[ZETA_START_VRS[i]];
 }
 
-/* advance: the extension chain integrated exactly over h with u1 held. */
-static void family_advance(const Values *v, double *z, const double *hold, double h)
+/* _speed_ref: eta2_ref and its derivatives along the chain, which must be finite. */
+static int dtfl_speed_ref(double t, double eta1, const double *eta_rest, double *ref,
+                          Message *error)
 {
-    double taylor[EXTENSION_ORDER + 1], next[EXTENSION_ORDER], factorial = 1.0, sum;
-    int i, j;
-    (void)v;
-    for (i = 0; i <= EXTENSION_ORDER; i++) {
-        if (i > 0)
-            factorial *= (double)i;
-        taylor[i] = pow(h, (double)i) / factorial;
-    }
-    for (i = 0; i < EXTENSION_ORDER; i++) {
-        sum = 0.0;
-        for (j = i; j < EXTENSION_ORDER; j++)
-            sum += z[j] * taylor[j - i];
-        next[i] = sum + hold[0] * taylor[EXTENSION_ORDER - i];
-    }
-    for (i = 0; i < EXTENSION_ORDER; i++)
-        z[i] = next[i];
-}
-
-/* _tangential: the tangential law (2.24, 3.18 with k4 = 0), optional feedforward. */
-static int dtfl_tangential(const Values *v, double t, double eta1, const double *eta_rest,
-                           double *law, Message *error)
-{
-    double in[EXTENSION_ORDER + 2], ref[N_REFERENCE], k[N_TANGENTIAL_GAINS];
+    double in[EXTENSION_ORDER + 2];
     int i;
     in[0] = t;
     in[1] = eta1;
@@ -106,13 +86,6 @@ static int dtfl_tangential(const Values *v, double t, double eta1, const double 
     if (!all_finite(ref, N_REFERENCE))
         return failure(error, "speed_ref is not finite (or not real) at t = %.6g, eta1 = "
                        "%.6g (it or a derivative the feedforward needs)", t, eta1);
-    if (!v->i[VR_feedforward]) /* the thesis's plain law: the reference as a set point */
-        for (i = 1; i < N_REFERENCE; i++)
-            ref[i] = 0.0;
-    dtfl_gains(v, TANGENTIAL_GAIN_VRS, N_TANGENTIAL_GAINS, k);
-    *law = ref[EXTENSION_ORDER];
-    for (i = 0; i < EXTENSION_ORDER; i++)
-        *law += k[i] * (eta_rest[i] - ref[i]);
     return 0;
 }
 
@@ -120,19 +93,13 @@ static int family_control(LawState *s, const Values *v, double t, const double *
                           const double *z, const double *values, double eta1, Command *cmd,
                           Message *error)
 {
-    const double *xi = values, *eta_rest = values + RELATIVE_DEGREE,
-                 *b = values + DIAGNOSTIC_COUNT;
-    double k[N_TRANSVERSAL_GAINS], d[4], w[2], tangential = 0.0, sum, u1, omega, margin;
+    const double *b = values + DIAGNOSTIC_COUNT;
+    double ref[N_REFERENCE], d[4], w[2], u1, omega, margin;
     int i;
     (void)s; (void)y;
-    if (dtfl_tangential(v, t, eta1, eta_rest, &tangential, error) != 0)
+    if (dtfl_speed_ref(t, eta1, values + RELATIVE_DEGREE, ref, error) != 0)
         return -1;
-    dtfl_gains(v, TRANSVERSAL_GAIN_VRS, N_TRANSVERSAL_GAINS, k);
-    sum = 0.0;
-    for (i = 0; i < RELATIVE_DEGREE; i++)
-        sum += k[i] * xi[i];
-    w[0] = tangential - b[0];
-    w[1] = sum - b[1];
+    decoupled_targets(v, values, ref, w);
     for (i = 0; i < 4; i++)
         d[i] = b[2 + i];
     damped_solve(d, w, v->r[VR_margin_warn], &u1, &omega, &margin);
@@ -155,17 +122,11 @@ static double family_plant_speed(const Values *v, const double *z)
     return v->r[VR_v_nominal] + z[0];
 }
 
-/* _escape_rates: the speed back to v_nominal, the extension chain with poles at -1. */
+/* _escape_rates: the speed back to v_nominal (escape_rate, printed into model.c). */
 static void family_escape_rates(const Values *v, const double *z, Command *cmd)
 {
-    double sum = 0.0, binomial = 1.0;
-    int i;
     (void)v;
-    for (i = 0; i < EXTENSION_ORDER; i++) {
-        sum += binomial * z[i]; /* C(k, i) */
-        binomial = binomial * (double)(EXTENSION_ORDER - i) / (double)(i + 1);
-    }
-    cmd->rates[0] = -sum;
+    escape_rate(z, cmd->rates);
     cmd->n_rates = 1;
 }
 
