@@ -55,7 +55,6 @@ outputs and its extra parameters.
 """
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Mapping, NamedTuple, Sequence
@@ -167,7 +166,7 @@ class SymbolicModel:
     sigma: tuple[sympy.Expr, ...] = field(default=())
 
 
-def symbolic_model(plant: PlantModel, model_params: Mapping[str, float], speed: Any,
+def symbolic_model(plant: PlantModel, model_params: Mapping[str, Any], speed: Any,
                    extension: Sequence[sympy.Symbol] = (),
                    lam: sympy.Symbol | None = None, lam_in_s: bool = False) -> SymbolicModel:
     """Build the plant model a law differentiates.
@@ -178,7 +177,7 @@ def symbolic_model(plant: PlantModel, model_params: Mapping[str, float], speed: 
         The plant (its columns and output map, written once for numbers and
         symbols).
     model_params : mapping
-        The controller's model of the plant (``wheelbase``, ...).
+        The controller's model of the plant (``wheelbase``, ...): numbers or symbols.
     speed : number or sympy.Expr
         The translational speed ``v``: ``v_nominal`` for the fixed-speed
         laws, ``v_nominal + zeta1`` for the dynamic extension.
@@ -311,9 +310,10 @@ class PathFollowingLaw(ControlLaw):
     """Whether the law needs the closest point whatever the form (``eta1``)."""
     diagnostic_outputs: ClassVar[tuple[LawOutput, ...]] = ()
     """Outputs after the law's standard ones, computed by :meth:`_diagnostic_terms`."""
-    _compile_now: bool = True
-    """False: :meth:`_compile` leaves the lambdify to the function's first call (the
-    native export derives the law again with symbols only to print it as C)."""
+    chain_parameters: ClassVar[tuple[str, ...]] = ("v_nominal",)
+    """Attributes the derivation reads that the chain takes as arguments, with the model's
+    lengths: not folded into its coefficients, so that the native law, which prints the
+    same chain as C, keeps them tunable and computes what this law computes."""
 
     @property
     def diagnostic_count(self) -> int:
@@ -350,7 +350,7 @@ class PathFollowingLaw(ControlLaw):
         self._configure()
         self.projects = self.tracks_arc_length or self.form.uses_projection
         with symbolic_work(self.model_name):
-            self._compiled = self._derive()
+            self._compiled = self._derive_with_parameters()
         self._guess: float | None = None  # warm start of the projection
         # Last finite diagnostics, reported while the law escapes: NaN never leaves it.
         self._diagnostics: tuple[float, ...] = (0.0,) * self.diagnostic_count
@@ -392,38 +392,37 @@ class PathFollowingLaw(ControlLaw):
         """All outputs in the order of :attr:`outputs`, from the limited command."""
         raise NotImplementedError
 
-    def symbolic_chain(self, tunable: Sequence[str] = ("v_nominal",)) -> SymbolicChain:
-        """The law's chain derived again with numbers as symbols, for printing as C.
+    def symbolic_chain(self) -> SymbolicChain:
+        """The chain this law evaluates, as SymPy: what the native export prints as C."""
+        args, exprs = symbolic_source(self._compiled)
+        return SymbolicChain(tuple(args), tuple(exprs), dict(self._chain_symbols),
+                             tuple(self._jet_indices), self._curve_order)
 
-        Parameters
-        ----------
-        tunable : sequence of str
-            Attributes of the law its derivation reads that become symbols
-            of the same names; the model's lengths (:attr:`model_params`)
-            always do.
+    def _derive_with_parameters(self) -> Callable[..., Sequence[float]]:
+        """:meth:`_derive` with :attr:`chain_parameters` and the model's lengths as symbols.
 
-        Returns
-        -------
-        SymbolicChain
-            Not compiled. This law is unchanged: a copy is derived.
+        The chain takes their values last (:attr:`_chain_values`); the
+        attributes keep their numbers.
         """
-        law = copy.copy(self)
-        parameters = {name: sympy.Symbol(name, real=True) for name in tunable}
-        lengths = {q.name: sympy.Symbol(q.name, real=True) for q in self.plant.parameters}
-        for name, symbol in parameters.items():
-            setattr(law, name, symbol)
-        law.model_params = dict(lengths)
-        law._compile_now = False  # only printed: no lambdify
-        args, exprs = symbolic_source(law._derive())
-        return SymbolicChain(tuple(args), tuple(exprs), {**parameters, **lengths},
-                             tuple(law._jet_indices), law._curve_order)
+        numbers = {name: getattr(self, name) for name in self.chain_parameters}
+        self._chain_symbols = {name: sympy.Symbol(name, real=True)
+                               for name in (*numbers, *self.model_params)}
+        self._chain_values = (*numbers.values(), *self.model_params.values())
+        try:
+            for name in numbers:
+                setattr(self, name, self._chain_symbols[name])
+            return self._derive()  # its model's lengths: _symbolic_model
+        finally:
+            for name, value in numbers.items():
+                setattr(self, name, value)
 
     # -- set-up helpers ---------------------------------------------------------
     def _symbolic_model(self, speed: Any,
                         extension: Sequence[sympy.Symbol] = ()) -> SymbolicModel:
         """This law's :func:`symbolic_model`, with ``lambda`` where needed."""
         lam = self.path.l_symbol if self.projects else None
-        return symbolic_model(self.plant, self.model_params, speed, extension, lam,
+        lengths = {name: self._chain_symbols[name] for name in self.model_params}
+        return symbolic_model(self.plant, lengths, speed, extension, lam,
                               self.form.uses_projection)
 
     def _compile(self, exprs: Sequence[sympy.Expr],
@@ -432,8 +431,9 @@ class PathFollowingLaw(ControlLaw):
 
         The compiled function takes ``(*y, *z, [lambda], *jet, [*curve_jet])``.
         """
-        function, jet, self._curve_order = compile_with_jet(exprs, model.args, model.alpha,
-                                                            model.sigma, self._compile_now)
+        function, jet, self._curve_order = compile_with_jet(
+            exprs, model.args, model.alpha, model.sigma,
+            parameters=tuple(self._chain_symbols.values()))
         self._jet_indices = jet  # the partials of s the chain takes (the native export's too)
         self._jet = law_jet(self.form, jet, self.path)
         if self._curve_order >= 0:  # the curve's derivatives now, not at the first step
@@ -514,7 +514,8 @@ class PathFollowingLaw(ControlLaw):
         try:
             jet = self._jet(point[0], point[1], lam if lam is not None else 0.0)
             curve = self.path.curve_jet(lam, self._curve_order) if lam is not None else ()
-            values = self._compiled(*y, *z, *(() if lam is None else (lam,)), *jet, *curve)
+            values = self._compiled(*y, *z, *(() if lam is None else (lam,)), *jet, *curve,
+                                    *self._chain_values)
         except (ArithmeticError, ValueError) as error:
             raise PathError(f"{self.form.name}: cannot evaluate s and its derivatives at the "
                             f"output of state {tuple(round(v, 6) for v in y)}: "

@@ -18,16 +18,14 @@ from typing import Any, Iterable, Sequence, cast
 
 import sympy
 from sympy.printing.c import C99CodePrinter
+from sympy.printing.precedence import PRECEDENCE
 
-from ...controllers.expressions import free_symbols_of, replaced_all
+from ...controllers.compiled import shared_form
+from ...controllers.expressions import free_symbols_of
 from ...controllers.waypoints import spline_of
 
 __all__ = ["ExportError", "c_function", "bound_function", "c_array", "c_string",
            "spline_table_name"]
-
-
-_Reduced = tuple[list[tuple[sympy.Symbol, sympy.Basic]], list[sympy.Basic]]
-"""What :func:`sympy.cse` returns: the temporaries and the reduced expressions."""
 
 
 class ExportError(ValueError):
@@ -35,7 +33,28 @@ class ExportError(ValueError):
 
 
 class _Printer(C99CodePrinter):
-    """C99 with every number a double literal (no integer division in C)."""
+    """C99 with every number a double literal (no integer division in C).
+
+    Each node the floating-point operation Python's printer writes
+    (controllers.compiled.PythonPrinter): a square as a product, ``x**-1``
+    and ``x**(-1/2)`` as divisions, other powers (a cube root too) by
+    ``pow``, and ``Mod`` as Python's float modulo (``py_mod``, base.h).
+    """
+
+    def _print_Pow(self, expr: sympy.Pow) -> str:
+        base = self.parenthesize(expr.base, PRECEDENCE["Mul"])
+        if expr.exp == 2:
+            return f"({base}*{base})"
+        if expr.exp == -1:
+            return f"(1.0/{base})"
+        if expr.exp == sympy.S.Half:
+            return f"sqrt({self._print(expr.base)})"
+        if expr.exp == -sympy.S.Half:
+            return f"(1.0/sqrt({self._print(expr.base)}))"
+        return f"pow({self._print(expr.base)}, {self._print(expr.exp)})"
+
+    def _print_Mod(self, expr: sympy.Mod) -> str:
+        return f"py_mod({self._print(expr.args[0])}, {self._print(expr.args[1])})"
 
     def _print_Integer(self, expr: sympy.Integer) -> str:
         return f"{int(expr)}.0"
@@ -115,32 +134,25 @@ def bound_function(signature: str, args: Sequence[sympy.Symbol], inputs: Sequenc
     what, cse
         As :func:`c_function`.
     """
-    args = list(args)
     if len(inputs) != len(args) or len(outputs) != len(exprs):
         raise ExportError(f"{what}: {len(args)} arguments and {len(exprs)} values bound to "
                           f"{len(inputs)} inputs and {len(outputs)} outputs")
-    renamed: dict[sympy.Basic, sympy.Basic] = {
-        a: sympy.Symbol(f"a{k}", real=True) for k, a in enumerate(args)}
-    values = replaced_all([sympy.sympify(e) for e in exprs], renamed)
-    allowed = set(renamed.values())
-    for e in values:
-        extra = free_symbols_of([e]) - allowed
+    allowed = set(args)
+    for e in exprs:
+        extra = free_symbols_of([sympy.sympify(e)]) - allowed
         if extra:
             names = ", ".join(sorted(str(s) for s in extra))
             raise ExportError(f"{what}: the expressions use {names}, which the native law "
                               "does not supply")
-    # No "basic" optimizations (factor_terms): on the trailer's chain they cost
-    # seconds of every export for a fifth fewer operations; lambdify's cse has none.
-    # sympy is unannotated: pyright infers sympy.cse's result over all its options
-    # (list=False, postprocess, ...); with the defaults it is (replacements, expressions).
-    temporaries, reduced = (cast(_Reduced, sympy.cse(values,
-                                                     symbols=sympy.numbered_symbols("t")))
-                            if cse else ([], values))
+    # The form lambdify_math compiles for the Python law: the same temporaries, the same
+    # order of terms. (No "basic" cse optimizations: on the trailer's chain they cost
+    # seconds for a fifth fewer operations.)
+    renamed, temporaries, reduced = shared_form(args, exprs, cse)
     printer = _Printer()
     lines = [signature, "{"]
     used = free_symbols_of([*(sympy.sympify(v) for _, v in temporaries),
                             *(sympy.sympify(v) for v in reduced)])
-    for k, symbol in enumerate(renamed.values()):
+    for k, symbol in enumerate(renamed):
         if symbol in used:  # an argument the expressions do not use is not read
             lines.append(f"    const double a{k} = {inputs[k]};")
     for symbol, value in temporaries:

@@ -273,12 +273,13 @@ def _curve_jet(name: str, path: Any, order: int) -> str:
 
 
 def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str, int],
-                    runtime: str, constants: Callable[[Any, Mapping[str, int]], str],
-                    tunable: tuple[str, ...] = ("v_nominal",)) -> Source:
+                    runtime: str, constants: Callable[[Any, Mapping[str, int]], str]) -> Source:
     """``model.c``'s part for a path-following law (TFL, DTFL and their kin).
 
-    The law is built from ``params`` (checked as the Python FMU checks them),
-    then derived once more with the numbers that stay parameters as symbols.
+    The law is built from ``params`` (checked as the Python FMU checks them);
+    its chain, which takes the numbers that stay parameters as arguments
+    (:attr:`~controllers.path_law.PathFollowingLaw.chain_parameters`, the
+    model's lengths), is printed as C.
 
     Parameters
     ----------
@@ -290,9 +291,6 @@ def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str,
         The family's runtime file (``law_tfl.c``: it includes ``path_law.c``).
     constants : callable
         ``constants(law, vr) -> str``: the family's own C definitions.
-    tunable : tuple of str
-        Attributes of the law its derivation reads that stay parameters (as
-        symbols in the chain); the controller's model lengths always do.
 
     Raises
     ------
@@ -308,10 +306,8 @@ def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str,
         raise ExportError(f"{law.model_name}: the {law.form.name} has no native version; give "
                           "path_implicit, or path_implicit_method = distance")
     plant = law.plant
-    chain = law.symbolic_chain(tunable)
-    args, exprs = chain.args, chain.exprs
-    free = free_symbols_of([sympy.sympify(e) for e in exprs])
-    tail = [s for s in chain.parameters.values() if s in free]
+    chain = law.symbolic_chain()
+    exprs = chain.exprs
     indices = chain.jet
     lengths = {q.name: chain.parameters[q.name] for q in plant.parameters}
     jet = law.form.jet_function(indices)
@@ -327,8 +323,8 @@ def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str,
         define("N_VALUES", len(exprs)), define("DIAGNOSTIC_COUNT", law.diagnostic_count),
         define("PROJECTS", int(law.projects)), define("N_JET", len(indices)),
         define("LAW_CURVE_ORDER", chain.curve_order), define("FORM_CURVE_ORDER", form_order),
-        define("N_CHAIN_PARAMS", len(tail)), define("MAX_POLE", f"{MAX_POLE!r}"),
-        int_array("CHAIN_PARAM_VRS", [vr[str(s)] for s in tail]),
+        define("N_CHAIN_PARAMS", len(chain.parameters)), define("MAX_POLE", f"{MAX_POLE!r}"),
+        int_array("CHAIN_PARAM_VRS", [vr[name] for name in chain.parameters]),
         define("HOLD_JET_AT_ENDS", int(hold_at_ends)),
         int_array("JET_KEEP", [int(k == 0) for _, _, k in indices]),
         define("PLANT_HEADING", plant.heading),
@@ -341,7 +337,7 @@ def path_law_source(law_class: type, params: Mapping[str, Any], vr: Mapping[str,
         *(define(f"VR_{p.name}", vr[p.name]) for p in law.parameters),
         constants(law, vr),
         path_tables(path),
-        c_function("law_chain", [*args, *tail], exprs, f"{law.model_name} transversal chain"),
+        c_function("law_chain", chain.args, exprs, f"{law.model_name} transversal chain"),
         c_function("form_jet", jet_args, jet_exprs, law.form.name),
         c_function("law_point_raw", [*x, *lengths.values()], list(point), "the output point"),
         _wrapper("law_point", "law_point_raw", len(x), length_vrs, 2, ["p"]),

@@ -253,7 +253,12 @@ def symbolic_model(law):
              lie_derivative(top_eta, s["f"], st), s["f"][len(st) - 3], *s["eta"], *s["xi"]]
     # ... and the path's sigma(l) for the opaque curve.
     curve = dict(zip(s["sigma"], law.path.sigma_expr))
-    exprs = [sympy.sympify(e).subs(alpha, concrete).subs(curve).doit() for e in exprs]
+    # The chain keeps v_nominal and the model's lengths as symbols (the native law's
+    # parameters): their numbers here.
+    numbers = {symbol: law.model_params[name] if name in law.model_params else
+               getattr(law, name) for name, symbol in law.symbolic_chain().parameters.items()}
+    exprs = [sympy.sympify(e).subs(alpha, concrete).subs(curve).subs(numbers).doit()
+             for e in exprs]
     function = sympy.lambdify(st, exprs, modules="math", cse=True)
     r = law.relative_degree
 
