@@ -24,7 +24,6 @@ from typing import Any, Callable, Mapping
 import sympy
 
 from ...controllers.compiled import symbolic_source
-from ...controllers.expressions import free_symbols_of
 from ...controllers.gains import MAX_POLE
 from ...controllers.errors import ExpressionError, ParameterError, PathError
 from ...controllers.paths import Path
