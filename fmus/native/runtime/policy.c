@@ -3,12 +3,14 @@
 #define STEERING_TIME 0.02
 #define STEERING_STEPS 4
 
-/* steering_time: the steering limit's time constant for a command held over h (h <= 0: none). */
+/* steering_time: the steering limit's time constant for a command held over h (has_step 0:
+ * none known). Python's max(STEERING_TIME, STEERING_STEPS * h): the first unless the second
+ * is greater (so also for a NaN step). */
 static MAYBE_UNUSED double steering_time(int has_step, double h)
 {
     if (!has_step)
         return STEERING_TIME;
-    return STEERING_TIME > STEERING_STEPS * h ? STEERING_TIME : STEERING_STEPS * h;
+    return STEERING_STEPS * h > STEERING_TIME ? STEERING_STEPS * h : STEERING_TIME;
 }
 
 typedef struct {
@@ -51,19 +53,20 @@ static MAYBE_UNUSED int episodes_update(Episodes *e, int active)
     return report;
 }
 
-/* saturate: clip to [-limit, limit]; NaN (no command) becomes 0. */
-static MAYBE_UNUSED double saturate(double value, double limit)
-{
-    if (isnan(value))
-        return 0.0;
-    return fmin(fmax(value, -limit), limit);
-}
-
 static MAYBE_UNUSED double clamp(double value, double low, double high)
 {
     /* Python's min(max(value, low), high), NaN included */
     double m = value > low ? value : (low > value ? low : value);
     return high < m ? high : m;
+}
+
+/* saturate: clip to [-limit, limit]; NaN (no command) becomes 0. As Python's min(max(...)),
+ * which keeps the first of two equal zeros where fmin and fmax may take either. */
+static MAYBE_UNUSED double saturate(double value, double limit)
+{
+    if (isnan(value))
+        return 0.0;
+    return clamp(value, -limit, limit);
 }
 
 /* limit_steering: cut the rate towards phi_max near it; returns whether it acted. */
