@@ -3,7 +3,8 @@
 A waypoint path is a spline (controllers/waypoints.py) that SymPy sees as
 opaque functions; the native export prints them as calls of
 ``spline_value`` (fmus/native/runtime/spline.c) over the spline's tables,
-printed exactly into model.c. Here: that C evaluation equals
+printed exactly into model.c. Here: that C evaluation (through the shim of
+native_twins, as test_native_twins compares the rest of the runtime) equals
 ``Spline.value`` bit for bit, at random parameters and at every edge (the
 knots and their neighbours, the ends, beyond them, wrapped periods, signed
 zeros, non-finite values); and for every family of path-following law the
@@ -14,7 +15,6 @@ scenario with the same ``--path`` to the bar of every native export
 from __future__ import annotations
 
 import math
-import struct
 import subprocess
 from pathlib import Path
 
@@ -23,11 +23,11 @@ import pytest
 from fmpy import read_model_description
 
 import native_fmus
+import native_twins
+from native_twins import same_double
 from pathfollow.cli import main
 from pathfollow.controllers.waypoints import DEGREE, fit_spline, format_points
-from pathfollow.fmus.native.codegen import spline_table_name
-from pathfollow.fmus.native.components import spline_tables
-from pathfollow.fmus.native.export import _CFLAGS, RUNTIME_DIR, export_fmu
+from pathfollow.fmus.native.export import export_fmu
 from test_native_export import TOLERANCE
 
 pytestmark = pytest.mark.integration
@@ -38,56 +38,16 @@ STOP_TIME = "6"
 
 # -- the C evaluation, bit for bit ------------------------------------------------------
 
-_HARNESS = """
-#include <inttypes.h>
-#include <stdint.h>
-#define N_VARIABLES 1
-#define PATHFOLLOW_NATIVE_LOGGER /* no FMU here: base.h's logger would be unused */
-#include "base.h"
-{tables}
-/* For each 64-bit pattern of l on stdin: l modulo the length as a closed path wraps it,
- * then the spline at l, every axis and order (one past the degree). */
-int main(void)
-{{
-    uint64_t bits;
-    double l, value;
-    int axis, order;
-    while (scanf("%" SCNx64, &bits) == 1) {{
-        memcpy(&l, &bits, sizeof l);
-        value = py_mod(l, {name}.length);
-        memcpy(&bits, &value, sizeof bits);
-        printf("%016" PRIx64 "\\n", bits);
-        for (axis = 0; axis < 2; axis++)
-            for (order = 0; order <= {degree} + 1; order++) {{
-                value = spline_value(&{name}, axis, order, l);
-                memcpy(&bits, &value, sizeof bits);
-                printf("%016" PRIx64 "\\n", bits);
-            }}
-    }}
-    return 0;
-}}
-"""
-
-
-def _bits(value: float) -> int:
-    return struct.unpack("<Q", struct.pack("<d", value))[0]
-
-
-def _c_values(spline, ls: list[float], folder: Path) -> list[int]:
-    """py_mod's and spline_value's results at ``ls`` as bit patterns, compiled as the
-    native FMUs are."""
-    source = folder / "harness.c"
-    source.write_text(_HARNESS.format(tables=spline_tables(spline), degree=spline.degree,
-                                      name=spline_table_name(spline)))
-    program = folder / "harness"
-    flags = [f for f in _CFLAGS if f not in ("-shared", "-fPIC")]
-    built = subprocess.run([native_fmus.require_compiler(), *flags, "-Werror", "-I",
-                            str(native_fmus.HEADERS), "-I", str(RUNTIME_DIR), str(source),
-                            "-o", str(program), "-lm"], capture_output=True, text=True)
-    assert built.returncode == 0, built.stderr[-2000:]
-    done = subprocess.run([str(program)], input="".join(f"{_bits(l):x}\n" for l in ls),
-                          capture_output=True, text=True, check=True)
-    return [int(line, 16) for line in done.stdout.split()]
+def _c_values(spline, ls: list[float], folder: Path) -> list[float]:
+    """py_mod's l modulo the length and spline_value's every axis and order (one past the
+    degree) at each of ``ls``, from the shim of spline.c over the export's tables
+    (native_twins: compiled as the native FMUs are)."""
+    shim = native_twins.build({"spline": native_twins.spline_source(spline)}, folder)["spline"]
+    assert shim.twin_spline_length() == spline.length
+    return [value for l in ls for value in (
+        shim.twin_py_mod(l, spline.length),
+        *(shim.twin_spline_value(axis, order, l) for axis in range(2)
+          for order in range(spline.degree + 2)))]
 
 
 def _edges(spline) -> list[float]:
@@ -113,11 +73,11 @@ def test_c_spline_equals_python_bit_for_bit(closed, smoothing, tmp_path):
     length = spline.length
     ls = _edges(spline) + [float(v) for v in rng.uniform(-1.5 * length, 2.5 * length, 400)]
     got = _c_values(spline, ls, tmp_path)
-    expected = [_bits(value) for l in ls for value in (
+    expected = [value for l in ls for value in (
         l % length, *(spline.value(axis, order, l) for axis in range(2)
                       for order in range(DEGREE + 2)))]
     assert len(got) == len(expected)
-    different = [k for k, (a, b) in enumerate(zip(got, expected)) if a != b]
+    different = [k for k, (a, b) in enumerate(zip(got, expected)) if not same_double(a, b)]
     per_l = 1 + 2 * (DEGREE + 2)
     assert not different, [(ls[k // per_l], k % per_l, got[k], expected[k])
                            for k in different[:5]]
