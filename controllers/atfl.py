@@ -27,6 +27,9 @@ L_f^3 alpha) / L_g L_f^2 alpha``; singular on the path) or ``switching``:
 the exact law where the neglected term is large (``|L_g L_f^2 alpha|``
 above ``switch_on`` of its scale), the approximate one near the path (below
 ``switch_off``), with that hysteresis so the law does not chatter.
+
+C twin: fmus/native/runtime/law_atfl.c, the native FMUs' law (compared with
+this one over whole runs by ``tests/integration/test_native_export.py``).
 """
 from __future__ import annotations
 

@@ -48,6 +48,9 @@ step with the rate ``u1`` held, and holds the physical commands ``v`` and
 ``omega`` (the plant's inputs); holding the extended input in the plant
 instead would change the speed within the step and lose path invariance
 at speed changes.
+
+C twin: fmus/native/runtime/law_dtfl.c, the native FMUs' law (compared with
+this one over whole runs by ``tests/integration/test_native_export.py``).
 """
 from __future__ import annotations
 

@@ -5,6 +5,16 @@ chains of integrators (thesis 2.23, 3.16), ``z' = A z + B w`` with ``A``
 the shift matrix and ``B = e_r``. A law ``w = k . z`` places the poles of
 the chain; the thesis writes its gains with this sign, so stable gains are
 negative (``k_i < 0``, eqs. 2.12, 2.24, 3.17, 3.18).
+
+C twins
+-------
+The native FMUs run the same in C, compared function by function by
+``tests/integration/test_native_twins.py`` (the native laws check named gains
+exactly on the coefficients, by Routh-Hurwitz and Schur-Cohn, where
+:func:`chain_gains` asks numpy for the poles):
+
+* ``chain_gains``: fmus/native/runtime/policy.c ``chain_stable``
+* ``chain_gains``: fmus/native/runtime/policy.c ``chain_poles_within``
 """
 from __future__ import annotations
 

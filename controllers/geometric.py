@@ -11,6 +11,16 @@ Conventions. Every quantity is taken in the *direction of travel*
 (``+1``: along ``sigma'``, ``-1``: against it): the path heading points
 that way, the offset is positive to the left of it, the curvature positive
 where the path turns left.
+
+C twins
+-------
+The native FMUs run the same in C, compared function by function by
+``tests/integration/test_native_twins.py``:
+
+* ``wrap_angle``: fmus/native/runtime/geometric.c ``wrap_angle``
+* ``GeometricPathLaw.frame``: fmus/native/runtime/geometric.c ``geo_frame``
+* ``GeometricPathLaw.point_ahead``: fmus/native/runtime/geometric.c ``geo_point_ahead``
+* ``PathFrame.closest_point_speed``: fmus/native/runtime/geometric.c ``geo_closest_point_speed``
 """
 from __future__ import annotations
 

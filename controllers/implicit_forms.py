@@ -23,6 +23,14 @@ its parameter ``l``. Three kinds of form:
 
 :func:`controllers.path_setup.implicit_form` chooses among them from the law's
 parameters.
+
+C twins
+-------
+The native FMUs run the same in C, compared function by function by
+``tests/integration/test_native_twins.py`` (through the hold of path_law.c;
+the forms' jets themselves are printed from SymPy):
+
+* ``law_jet``: fmus/native/runtime/path_law.c ``law_jet_values``
 """
 from __future__ import annotations
 

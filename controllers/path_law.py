@@ -52,6 +52,19 @@ A law module (``tfl.py``, ``dtfl.py``) adds only its mathematics: which
 outputs it linearizes (:meth:`~PathFollowingLaw._derive`), its control
 from the compiled values (:meth:`~PathFollowingLaw._control`), its
 outputs and its extra parameters.
+
+C twins
+-------
+The native FMUs run the same in C, compared function by function by
+``tests/integration/test_native_twins.py`` (the hold and the report; each law
+family's module in C: its module's docstring):
+
+* ``PathFollowingLaw.evaluate``: fmus/native/runtime/path_law.c ``path_law_evaluate``
+* ``PathFollowingLaw._measure_at``: fmus/native/runtime/path_law.c ``law_measure_at``
+* ``PathFollowingLaw._report``: fmus/native/runtime/path_law.c ``law_report``
+* ``PathFollowingLaw._trusted_command``: fmus/native/runtime/path_law.c ``law_trusted_command``
+* ``PathFollowingLaw._look_ahead``: fmus/native/runtime/path_law.c ``law_look_ahead``
+* ``PathFollowingLaw._straighten``: fmus/native/runtime/path_law.c ``law_straighten``
 """
 from __future__ import annotations
 

@@ -18,6 +18,35 @@ References
    operator, eq. (3.19) projection for non unit-speed curves, eq. (3.20)
    arc length eta1 = g(lambda*), Example 3.4.1 (quartic with implicit
    form).
+
+C twins
+-------
+The native FMUs run the same in C, compared function by function by
+``tests/integration/test_native_twins.py`` (the global search's minimization
+where phi keeps its sign in a cell is a golden section in C, SciPy's bounded
+Brent here; the arc length beyond an open path's ends adaptive Gauss-Legendre
+in C, SciPy's quad here):
+
+* ``Path.project``: fmus/native/runtime/path.c ``path_project``
+* ``Path._newton``: fmus/native/runtime/path.c ``path_newton``
+* ``Path._end_point``: fmus/native/runtime/path.c ``path_end_point``
+* ``Path._global``: fmus/native/runtime/path.c ``path_global``
+* ``Path._refine``: fmus/native/runtime/path.c ``path_refine``
+* ``Path._polish``: fmus/native/runtime/path.c ``path_minimize``
+* ``_bracketed_newton``: fmus/native/runtime/path.c ``path_bracketed``
+* ``Path._phi``: fmus/native/runtime/path.c ``path_phi``
+* ``Path._result``: fmus/native/runtime/path.c ``path_result``
+* ``Path._dist2``: fmus/native/runtime/path.c ``path_dist2``
+* ``Path.arc_length``: fmus/native/runtime/path.c ``path_arc_length``
+* ``Path._table_integral``: fmus/native/runtime/path.c ``path_table_integral``
+* ``Path._gl8``: fmus/native/runtime/path.c ``path_gl8``
+* ``Path._quad``: fmus/native/runtime/path.c ``path_quad``
+* ``Path._checked_speed``: fmus/native/runtime/path.c ``path_checked_speed``
+* ``Path.tube_margin``: fmus/native/runtime/path.c ``path_tube_margin``
+* ``Path._eval``: fmus/native/runtime/path.c ``path_eval``
+* ``Path._wrap``: fmus/native/runtime/path.c ``path_wrap``
+* ``Path.curve_jet``: fmus/native/runtime/geometric.c ``geo_jet``
+* ``Path.arc_speed``: fmus/native/runtime/geometric.c ``geo_arc_speed``
 """
 
 from __future__ import annotations

@@ -14,6 +14,20 @@ never as NaN. The pieces here are the policy's parts; the base
 * :class:`Alarm` logs a condition once when it starts and re-arms once it
   has clearly cleared (hysteresis); :class:`Episodes` logs a recurring one
   on its 1st, 10th, 100th... episode with totals.
+
+C twins
+-------
+The native FMUs run the same in C, compared function by function by
+``tests/integration/test_native_twins.py``:
+
+* ``saturate``: fmus/native/runtime/policy.c ``saturate``
+* ``limit_steering``: fmus/native/runtime/policy.c ``limit_steering``
+* ``steering_time``: fmus/native/runtime/policy.c ``steering_time``
+* ``damped_solve``: fmus/native/runtime/policy.c ``damped_solve``
+* ``Alarm.update``: fmus/native/runtime/policy.c ``alarm_update``
+* ``Episodes.update``: fmus/native/runtime/policy.c ``episodes_update``
+* ``CommandLimits.acts``: fmus/native/runtime/policy.c ``limits_acts``
+* ``CommandLimits.apply``: fmus/native/runtime/policy.c ``limits_apply``
 """
 from __future__ import annotations
 

@@ -29,6 +29,9 @@ measured path speed,
 ``eta2 = v (t . heading) / (1 - kappa d)`` the closest point's speed, so
 that off the path (heading error, offset on a bend) the path speed still
 converges to the reference; the integral stops while ``v`` is at a bound.
+
+C twin: fmus/native/runtime/law_steering.c, the native FMUs' law (compared
+with this one over whole runs by ``tests/integration/test_native_export.py``).
 """
 from __future__ import annotations
 

@@ -26,6 +26,9 @@ each step and the heading zig-zags by ``M h``. The usual boundary layer
 only reached to within the layer. Neither makes the path invariant: on a
 curved path ``theta_ref`` keeps moving, and the law reacts to the error it
 has already made (thesis 2.3.2, the comparison's point).
+
+C twin: fmus/native/runtime/law_sliding_mode.c, the native FMUs' law (compared
+with this one over whole runs by ``tests/integration/test_native_export.py``).
 """
 from __future__ import annotations
 

@@ -32,6 +32,10 @@ is untouched:
 
 The rest of the policy (escape outside the tube, command and steering
 limits, logging) is every path-following law's: :mod:`controllers.path_law`.
+
+C twin: fmus/native/runtime/law_tfl.c and fmus/native/runtime/transversal.c,
+the native FMUs' law (compared with this one over whole runs by
+``tests/integration/test_native_export.py``).
 """
 from __future__ import annotations
 

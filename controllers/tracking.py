@@ -16,6 +16,9 @@ make the origin of the error dynamics (2.29) exponentially stable for
 ``k_x, k_y, k_theta > 0`` and a reference that keeps moving. The thesis's
 (2.30) is garbled (it writes v-dot and omega-dot and a ``c3 omega_r y_e``
 term): see docs/errata.md.
+
+C twin: fmus/native/runtime/law_tracking.c, the native FMUs' law (compared
+with this one over whole runs by ``tests/integration/test_native_export.py``).
 """
 from __future__ import annotations
 

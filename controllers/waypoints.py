@@ -21,6 +21,14 @@ own evaluation over the same tables (``spline_value`` of
 evaluate the same piecewise polynomial in the same order of operations:
 Taylor coefficients per piece, found by bisection, Horner's rule, a closed
 path's parameter wrapped by the remainder of the period.
+
+C twins
+-------
+The native FMUs run the same in C, compared function by function by
+``tests/integration/test_native_twins.py`` (and
+``tests/integration/test_native_waypoints.py`` bit for bit):
+
+* ``Spline.value``: fmus/native/runtime/spline.c ``spline_value``
 """
 from __future__ import annotations
 

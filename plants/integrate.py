@@ -10,6 +10,13 @@ The split is chosen from the rates themselves (no error estimate or
 rejected steps), which keeps the result a smooth function of the inputs,
 as the master-to-reference comparisons rely on, and costs one Python call
 per stage.
+
+C twins
+-------
+The native FMUs run the same in C, compared function by function by
+``tests/integration/test_native_twins.py``:
+
+* ``step_held``: fmus/native/runtime/integrate.c ``plant_step_held``
 """
 from __future__ import annotations
 

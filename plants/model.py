@@ -4,6 +4,14 @@ A plant is a set of pure functions in the convention of python-control's
 ``nlsys`` (``updfcn(t, x, u, params)``), so that the same right-hand side
 serves :func:`scipy.integrate.solve_ivp`, :class:`control.NonlinearIOSystem`
 and the FMU adapter in :mod:`fmus`.
+
+C twins
+-------
+The native FMUs run the same in C, compared function by function by
+``tests/integration/test_native_twins.py`` (the vector fields printed from the
+same SymPy expressions):
+
+* ``PlantModel.rhs``: fmus/native/runtime/integrate.c ``plant_rhs``
 """
 from __future__ import annotations
 

@@ -9,6 +9,13 @@ theta      heading, measured from the x axis                      rad
 
 Inputs: ``v`` translational speed (m/s), ``omega`` turn rate (rad/s).
 Output: ``(px, py) = (x, y)``. No physical parameters.
+
+C twins
+-------
+The native FMUs run the same in C, compared function by function by
+``tests/integration/test_native_twins.py``:
+
+* ``flow``: fmus/native/runtime/unicycle_flow.c ``plant_flow``
 """
 from __future__ import annotations
 

@@ -107,7 +107,8 @@ static MAYBE_UNUSED int all_finite(const double *values, int n)
     return 1;
 }
 
-/* Python's bisect.bisect_right(a, x, 0, n): the first index whose element is > x. */
+/* Python's bisect.bisect_right(a, x, 0, n): the first index whose element is > x.
+ * Python twin: bisect bisect_right */
 static MAYBE_UNUSED int bisect_right(const double *a, int n, double x)
 {
     int lo = 0, hi = n;
@@ -122,7 +123,8 @@ static MAYBE_UNUSED int bisect_right(const double *a, int n, double x)
 }
 
 /* Python's float modulo a % b (CPython's float_rem): the sign of b, and a zero remainder is
- * +0.0 for b > 0 (fmod gives -0.0 for a negative a; a spline's piece offset keeps that sign). */
+ * +0.0 for b > 0 (fmod gives -0.0 for a negative a; a spline's piece offset keeps that sign).
+ * Python twin: operator mod (a % b of floats) */
 static MAYBE_UNUSED double py_mod(double a, double b)
 {
     double r = fmod(a, b);
@@ -162,6 +164,7 @@ static MAYBE_UNUSED DoubleLength dl_mul(double x, double y)
     return r;
 }
 
+/* math.hypot, as the comment above says. Python twin: math hypot */
 static MAYBE_UNUSED double py_hypot(double a, double b)
 {
     double vec[2], max, scale, csum = 1.0, frac1 = 0.0, frac2 = 0.0, h, x;

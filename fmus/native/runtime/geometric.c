@@ -27,10 +27,12 @@ typedef struct {
     double guess;
 } WarmStart;
 
-/* wrap_angle: the angle wrapped to (-pi, pi]. */
+/* wrap_angle: the angle wrapped to (-pi, pi].
+ * Python twin: controllers/geometric.py wrap_angle */
 static MAYBE_UNUSED double wrap_angle(double angle) { return atan2(sin(angle), cos(angle)); }
 
-/* Path.curve_jet(l, 2): 6 numbers; -1 if not finite. */
+/* Path.curve_jet(l, 2): 6 numbers; -1 if not finite.
+ * Python twin: controllers/paths.py Path.curve_jet */
 static MAYBE_UNUSED int geo_jet(double l, double *jet, Message *error)
 {
     double at[1];
@@ -42,7 +44,7 @@ static MAYBE_UNUSED int geo_jet(double l, double *jet, Message *error)
     return 0;
 }
 
-/* Path.arc_speed: |sigma'(l)|. */
+/* Path.arc_speed: |sigma'(l)|. Python twin: controllers/paths.py Path.arc_speed */
 static MAYBE_UNUSED int geo_arc_speed(double l, double *speed, Message *error)
 {
     double v[8];
@@ -52,7 +54,8 @@ static MAYBE_UNUSED int geo_arc_speed(double l, double *speed, Message *error)
     return 0;
 }
 
-/* GeometricPathLaw.frame: the path frame at the closest point of (px, py). */
+/* GeometricPathLaw.frame: the path frame at the closest point of (px, py).
+ * Python twin: controllers/geometric.py GeometricPathLaw.frame */
 static MAYBE_UNUSED int geo_frame(WarmStart *warm, double px, double py, int direction,
                                   PathFrame *f, Message *error)
 {
@@ -85,7 +88,8 @@ static MAYBE_UNUSED int geo_frame(WarmStart *warm, double px, double py, int dir
     return path_tube_margin(f->l, px, py, &f->tube, error);
 }
 
-/* PathFrame.closest_point_speed: the closest point's arc-length rate, along sigma'. */
+/* PathFrame.closest_point_speed: the closest point's arc-length rate, along sigma'.
+ * Python twin: controllers/geometric.py PathFrame.closest_point_speed */
 static MAYBE_UNUSED double geo_closest_point_speed(const PathFrame *f, double vx, double vy,
                                                    int direction)
 {
@@ -93,7 +97,8 @@ static MAYBE_UNUSED double geo_closest_point_speed(const PathFrame *f, double vx
     return direction * along / f->tube;
 }
 
-/* GeometricPathLaw.point_ahead: the path point distance metres of arc length ahead. */
+/* GeometricPathLaw.point_ahead: the path point distance metres of arc length ahead.
+ * Python twin: controllers/geometric.py GeometricPathLaw.point_ahead */
 static MAYBE_UNUSED int geo_point_ahead(const PathFrame *f, double distance, int direction,
                                         double *gx, double *gy, Message *error)
 {

@@ -14,6 +14,8 @@
 #define MAX_STEP (MAX_SUBSTEPS * MAX_SUBSTEP)
 #define STAGES 12
 
+/* The plant's rate g_v(x) v + g_omega(x) omega.
+ * Python twin: plants/model.py PlantModel.rhs */
 static MAYBE_UNUSED void plant_rhs(const Values *v, const double *x, const double *u, double *dx)
 {
     double g_v[N_STATES], g_omega[N_STATES];
@@ -23,7 +25,8 @@ static MAYBE_UNUSED void plant_rhs(const Values *v, const double *x, const doubl
         dx[k] = u[0] * g_v[k] + u[1] * g_omega[k];
 }
 
-/* step_held: advance x over h with u held; 0, or -1 with the reason. */
+/* step_held: advance x over h with u held; 0, or -1 with the reason.
+ * Python twin: plants/integrate.py step_held */
 static MAYBE_UNUSED int plant_step_held(const Values *v, double t, double *x, const double *u,
                                         double h, Message *reason)
 {

@@ -22,6 +22,7 @@ typedef struct {
     int converged;
 } Projection;
 
+/* l in [l0, l1) on a closed path. Python twin: controllers/paths.py Path._wrap */
 static MAYBE_UNUSED double path_wrap(double l)
 {
 #if PATH_CLOSED
@@ -31,7 +32,8 @@ static MAYBE_UNUSED double path_wrap(double l)
 #endif
 }
 
-/* The 8 numbers of Path._eval at l (wrapped); 0, or -1 if not finite. */
+/* The 8 numbers of Path._eval at l (wrapped); 0, or -1 if not finite.
+ * Python twin: controllers/paths.py Path._eval */
 static MAYBE_UNUSED int path_eval(double l, double *out, Message *error)
 {
     double in[1];
@@ -43,6 +45,8 @@ static MAYBE_UNUSED int path_eval(double l, double *out, Message *error)
     return 0;
 }
 
+/* |sigma'(l)|, refused if not finite.
+ * Python twin: controllers/paths.py Path._checked_speed */
 static MAYBE_UNUSED int path_checked_speed(double l, double *speed, Message *error)
 {
     double in[1];
@@ -53,6 +57,8 @@ static MAYBE_UNUSED int path_checked_speed(double l, double *speed, Message *err
     return 0;
 }
 
+/* 8-point Gauss-Legendre of |sigma'| over [a, b].
+ * Python twin: controllers/paths.py Path._gl8 */
 static MAYBE_UNUSED int path_gl8(double a, double b, double *value, Message *error)
 {
     double d = b - a, total = 0.0, speed;
@@ -67,7 +73,8 @@ static MAYBE_UNUSED int path_gl8(double a, double b, double *value, Message *err
 }
 
 /* Integral of |sigma'| over [a, b] outside the table (open paths beyond their ends):
- * adaptive Gauss-Legendre, halving until two levels agree to 1e-13. */
+ * adaptive Gauss-Legendre, halving until two levels agree to 1e-13 (the Python: SciPy's quad,
+ * epsrel 1e-13; they agree to about 1e-13). Python twin: controllers/paths.py Path._quad */
 static MAYBE_UNUSED int path_quad(double a, double b, double *value, Message *error)
 {
     int pieces, k;
@@ -91,6 +98,8 @@ static MAYBE_UNUSED int path_quad(double a, double b, double *value, Message *er
     return 0;
 }
 
+/* The arc-length table at l: Gauss-Legendre from the nearer end of l's piece.
+ * Python twin: controllers/paths.py Path._table_integral */
 static MAYBE_UNUSED int path_table_integral(double l, double *value, Message *error)
 {
     /* bisect_right(tab, l) - 1, clamped to a piece */
@@ -118,7 +127,8 @@ static MAYBE_UNUSED int path_table_integral(double l, double *value, Message *er
     return 0;
 }
 
-/* Path.arc_length: eta1 = g(l) of eq. (3.20), unwrapped for closed paths. */
+/* Path.arc_length: eta1 = g(l) of eq. (3.20), unwrapped for closed paths.
+ * Python twin: controllers/paths.py Path.arc_length */
 static MAYBE_UNUSED int path_arc_length(double l, double *value, Message *error)
 {
 #if PATH_CLOSED
@@ -150,7 +160,8 @@ static MAYBE_UNUSED int path_arc_length(double l, double *value, Message *error)
 #endif
 }
 
-/* Path.tube_margin: 1 - kappa d at the closest point sigma(l) of (px, py). */
+/* Path.tube_margin: 1 - kappa d at the closest point sigma(l) of (px, py).
+ * Python twin: controllers/paths.py Path.tube_margin */
 static MAYBE_UNUSED int path_tube_margin(double l, double px, double py, double *value, Message *error)
 {
     double v[8], speed2;
@@ -161,6 +172,8 @@ static MAYBE_UNUSED int path_tube_margin(double l, double px, double py, double 
     return 0;
 }
 
+/* phi = (sigma - p) . sigma' and its derivative in l.
+ * Python twin: controllers/paths.py Path._phi */
 static MAYBE_UNUSED int path_phi(double l, double px, double py, double *phi, double *dphi, Message *error)
 {
     double v[8], ex, ey;
@@ -173,6 +186,7 @@ static MAYBE_UNUSED int path_phi(double l, double px, double py, double *phi, do
     return 0;
 }
 
+/* The projection on sigma(l). Python twin: controllers/paths.py Path._result */
 static MAYBE_UNUSED int path_result(double l, double px, double py, int converged, Projection *out,
                        Message *error)
 {
@@ -187,6 +201,7 @@ static MAYBE_UNUSED int path_result(double l, double px, double py, int converge
     return 0;
 }
 
+/* |sigma(l) - p|^2. Python twin: controllers/paths.py Path._dist2 */
 static MAYBE_UNUSED int path_dist2(double l, double px, double py, double *value, Message *error)
 {
     double v[8];
@@ -196,7 +211,7 @@ static MAYBE_UNUSED int path_dist2(double l, double px, double py, double *value
     return 0;
 }
 
-/* _end_point: 1 found, 0 not, -1 error. */
+/* _end_point: 1 found, 0 not, -1 error. Python twin: controllers/paths.py Path._end_point */
 static MAYBE_UNUSED int path_end_point(double px, double py, double guess, double beyond, Projection *out,
                           Message *error)
 {
@@ -218,7 +233,8 @@ static MAYBE_UNUSED int path_end_point(double px, double py, double guess, doubl
     return 1;
 }
 
-/* _newton, warm-started: 1 found, 0 not trusted (use the global search), -1 error. */
+/* _newton, warm-started: 1 found, 0 not trusted (use the global search), -1 error.
+ * Python twin: controllers/paths.py Path._newton */
 static MAYBE_UNUSED int path_newton(double px, double py, double guess, Projection *out, Message *error)
 {
     double h = PATH_H, l = guess;
@@ -257,7 +273,8 @@ static MAYBE_UNUSED int path_newton(double px, double py, double guess, Projecti
     return 0;
 }
 
-/* _bracketed_newton: root of phi in [lo, hi] with phi(lo) < 0 < phi(hi). */
+/* _bracketed_newton: root of phi in [lo, hi] with phi(lo) < 0 < phi(hi).
+ * Python twin: controllers/paths.py _bracketed_newton */
 static MAYBE_UNUSED int path_bracketed(double px, double py, double lo, double hi, double tol, double *root,
                           int *converged, Message *error)
 {
@@ -293,7 +310,9 @@ static MAYBE_UNUSED int path_bracketed(double px, double py, double lo, double h
 
 /* Minimum of the squared distance on [a, b] by golden-section search (where
  * phi has no sign change in the cell; SciPy's bounded Brent in Python), then
- * polished by Newton on phi as Path._polish does. */
+ * polished by Newton on phi as Path._polish does: the same distance, the parameter to rounding
+ * but where the distance is flat (the centre of curvature). Python twin: controllers/paths.py
+ * Path._polish */
 static MAYBE_UNUSED int path_minimize(double px, double py, double a, double b, double tol, Projection *out,
                          Message *error)
 {
@@ -344,7 +363,8 @@ static MAYBE_UNUSED int path_minimize(double px, double py, double a, double b, 
     return 0;
 }
 
-/* _refine: local minimum of the distance on [a, b] (one or two cells). */
+/* _refine: local minimum of the distance on [a, b] (one or two cells).
+ * Python twin: controllers/paths.py Path._refine */
 static MAYBE_UNUSED int path_refine(double px, double py, double a, double b, Projection *best,
                        Message *error)
 {
@@ -388,7 +408,8 @@ static MAYBE_UNUSED int path_refine(double px, double py, double a, double b, Pr
     return 0;
 }
 
-/* _global: refine the best sample minima of the grid. */
+/* _global: refine the best sample minima of the grid. Python twin: controllers/paths.py
+ * Path._global */
 static MAYBE_UNUSED int path_global(double px, double py, int has_guess, double guess, Projection *out,
                        Message *error)
 {
@@ -452,7 +473,8 @@ static MAYBE_UNUSED int path_global(double px, double py, int has_guess, double 
     return 0;
 }
 
-/* Path.project: warm-started Newton, else the global search. */
+/* Path.project: warm-started Newton, else the global search.
+ * Python twin: controllers/paths.py Path.project */
 static MAYBE_UNUSED int path_project(double px, double py, int has_guess, double guess, Projection *out,
                         Message *error)
 {

@@ -63,7 +63,8 @@ static void family_escape_rates(const Values *v, const double *z, Command *cmd);
 
 static double law_param(const Values *v, int vr) { return v->r[vr]; }
 
-/* The form's jet at (x, y, l), held at the ends of an open path (law_jet). */
+/* The form's jet at (x, y, l), held at the ends of an open path (law_jet).
+ * Python twin: controllers/implicit_forms.py law_jet */
 static int law_jet_values(double px, double py, double l, double *jet, Message *error)
 {
     double in[3 + (FORM_CURVE_ORDER >= 0 ? 2 * (FORM_CURVE_ORDER + 1) : 0)];
@@ -106,7 +107,8 @@ typedef struct {
 } Point;
 
 /* _measure_at: project (from the guess) and evaluate the chain at (y, z), no side effects;
- * 0 with pt filled, or -1 (s or the path cannot be evaluated there). */
+ * 0 with pt filled, or -1 (s or the path cannot be evaluated there).
+ * Python twin: controllers/path_law.py PathFollowingLaw._measure_at */
 static int law_measure_at(const Values *v, const double *y, const double *z, int has_guess,
                           double guess, double *values, Point *pt, Message *error)
 {
@@ -171,7 +173,8 @@ static int law_measure_at(const Values *v, const double *y, const double *z, int
     return 0;
 }
 
-/* _report: the alarms of what law_measure_at found at the sample, logged once each. */
+/* _report: the alarms of what law_measure_at found at the sample, logged once each.
+ * Python twin: controllers/path_law.py PathFollowingLaw._report */
 static void law_report(LawState *s, const Values *v, const Point *pt, Notes *notes)
 {
     int finite;
@@ -198,7 +201,8 @@ static void law_report(LawState *s, const Values *v, const Point *pt, Notes *not
 
 /* _trusted_command: the law's command at a predicted state (no side effects), 1; 0 where
  * the hold must not use it (untrusted, margin below margin_warn, a limit would act, the law
- * cannot be evaluated there). */
+ * cannot be evaluated there).
+ * Python twin: controllers/path_law.py PathFollowingLaw._trusted_command */
 static int law_trusted_command(const LawState *s, const Values *v, double t, const double *y,
                                const double *z, int has_guess, double guess,
                                const Sampling *sampling, Command *cmd, int *has_lam,
@@ -232,7 +236,8 @@ static int law_trusted_command(const LawState *s, const Values *v, double t, con
  * the state the policy limits it at in at[], 1; 0: fall back to zoh at the sample. cmd is the
  * law at the sample (y, z), (has_lam, lam) its closest point; the held command keeps cmd's
  * margin. A delayed hold falls back to the law at the predicted x(t) where only its stages
- * fail, to the sample where the prediction itself fails. */
+ * fail, to the sample where the prediction itself fails.
+ * Python twin: controllers/path_law.py PathFollowingLaw._look_ahead */
 static int law_look_ahead(const LawState *s, const Values *v, double t, const double *y,
                           const double *z, const Command *cmd, int has_lam, double lam,
                           const Sampling *sampling, Command *held, double *at)
@@ -323,6 +328,8 @@ static int law_look_ahead(const LawState *s, const Values *v, double t, const do
     return 1;
 }
 
+/* The escape's steering: wheels straight, no turn.
+ * Python twin: controllers/path_law.py PathFollowingLaw._straighten */
 static double law_straighten(const double *y)
 {
 #if PLANT_STEERING >= 0
@@ -335,7 +342,8 @@ static double law_straighten(const double *y)
 
 static void law_reset(LawState *s) { memset(s, 0, sizeof *s); }
 
-/* PathFollowingLaw.evaluate: 0 with the outputs and held rates, or -1. */
+/* PathFollowingLaw.evaluate: 0 with the outputs and held rates, or -1.
+ * Python twin: controllers/path_law.py PathFollowingLaw.evaluate */
 static int path_law_evaluate(LawState *s, const Values *v, double t, const double *y,
                              const double *z, const Sampling *sampling, double *out,
                              double *hold, Notes *notes, Message *error)

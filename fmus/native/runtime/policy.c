@@ -5,7 +5,7 @@
 
 /* steering_time: the steering limit's time constant for a command held over h (has_step 0:
  * none known). Python's max(STEERING_TIME, STEERING_STEPS * h): the first unless the second
- * is greater (so also for a NaN step). */
+ * is greater (so also for a NaN step). Python twin: controllers/policy.py steering_time */
 static MAYBE_UNUSED double steering_time(int has_step, double h)
 {
     if (!has_step)
@@ -17,7 +17,8 @@ typedef struct {
     int raised;
 } Alarm;
 
-/* Alarm.update: log when the condition starts; re-arm once it has cleared. */
+/* Alarm.update: log when the condition starts; re-arm once it has cleared.
+ * Python twin: controllers/policy.py Alarm.update */
 static MAYBE_UNUSED int alarm_update(Alarm *a, int active, int cleared)
 {
     if (active && !a->raised) {
@@ -35,7 +36,8 @@ typedef struct {
     long steps;
 } Episodes;
 
-/* Episodes.update: log the 1st, 10th, 100th, ... episode. */
+/* Episodes.update: log the 1st, 10th, 100th, ... episode (the Python asks whether log10 of
+ * the count is an integer). Python twin: controllers/policy.py Episodes.update */
 static MAYBE_UNUSED int episodes_update(Episodes *e, int active)
 {
     int report = 0;
@@ -61,7 +63,8 @@ static MAYBE_UNUSED double clamp(double value, double low, double high)
 }
 
 /* saturate: clip to [-limit, limit]; NaN (no command) becomes 0. As Python's min(max(...)),
- * which keeps the first of two equal zeros where fmin and fmax may take either. */
+ * which keeps the first of two equal zeros where fmin and fmax may take either.
+ * Python twin: controllers/policy.py saturate */
 static MAYBE_UNUSED double saturate(double value, double limit)
 {
     if (isnan(value))
@@ -69,7 +72,8 @@ static MAYBE_UNUSED double saturate(double value, double limit)
     return clamp(value, -limit, limit);
 }
 
-/* limit_steering: cut the rate towards phi_max near it; returns whether it acted. */
+/* limit_steering: cut the rate towards phi_max near it; returns whether it acted.
+ * Python twin: controllers/policy.py limit_steering */
 static MAYBE_UNUSED int limit_steering(double phi, double *omega, double phi_max, double time)
 {
     double upper = (phi_max - phi) / time, lower = (-phi_max - phi) / time;
@@ -79,7 +83,9 @@ static MAYBE_UNUSED int limit_steering(double phi, double *omega, double phi_max
     return active;
 }
 
-/* damped_solve: D u = w for a 2x2 D, damped least squares where nearly singular. */
+/* damped_solve: D u = w for a 2x2 D, damped least squares where nearly singular. The damping's
+ * pow(t, 2) compiles to t * t (GCC) where Python's t ** 2 calls the C library's pow: they may
+ * differ by an ulp. Python twin: controllers/policy.py damped_solve */
 static MAYBE_UNUSED void damped_solve(const double d[4], const double w[2], double margin_warn, double *u1,
                          double *u2, double *margin)
 {
@@ -110,7 +116,8 @@ typedef struct {
     Alarm steering;
 } CommandLimits;
 
-/* CommandLimits.acts: whether limits_apply would change omega or the rates (no state). */
+/* CommandLimits.acts: whether limits_apply would change omega or the rates (no state).
+ * Python twin: controllers/policy.py CommandLimits.acts */
 static MAYBE_UNUSED int limits_acts(const double *y, double omega_max, const double *rate_limits,
                                     int n_rates, double phi_max, int steering, double omega,
                                     const double *rates, double time)
@@ -127,7 +134,8 @@ static MAYBE_UNUSED int limits_acts(const double *y, double omega_max, const dou
 }
 
 /* CommandLimits.apply: omega and the rates clipped, then the steering limit (time constant
- * steering_time of the step the command is held over). */
+ * steering_time of the step the command is held over). Python twin: controllers/policy.py
+ * CommandLimits.apply */
 static MAYBE_UNUSED void limits_apply(CommandLimits *lim, const double *y, double omega_max,
                          const double *rate_limits, int n_rates, double phi_max, int steering,
                          double *omega, double *rates, Notes *notes, double time)
@@ -173,7 +181,9 @@ static MAYBE_UNUSED void limits_apply(CommandLimits *lim, const double *y, doubl
     *omega = limited;
 }
 
-/* Whether the chain z^(r) = k . z is stable (Routh-Hurwitz of s^r - k_r s^(r-1) - ... - k_1). */
+/* Whether the chain z^(r) = k . z is stable (Routh-Hurwitz of s^r - k_r s^(r-1) - ... - k_1),
+ * exactly where chain_gains asks numpy for the poles. Python twin: controllers/gains.py
+ * chain_gains */
 static MAYBE_UNUSED int chain_stable(const double *k, int r)
 {
     double a0 = -k[0], a1 = r > 1 ? -k[1] : 0.0, a2 = r > 2 ? -k[2] : 0.0,
@@ -195,7 +205,8 @@ static MAYBE_UNUSED int chain_stable(const double *k, int r)
 
 /* Whether every root of s^r - k_r s^(r-1) - ... - k_1 lies within |s| < bound (the
  * Schur-Cohn test of the polynomial scaled to the unit disk, s = bound z): the chain's
- * fastest pole, as chain_gains bounds it by MAX_POLE. */
+ * fastest pole, as chain_gains bounds it by MAX_POLE (which accepts |p| = MAX_POLE itself,
+ * where this strict test refuses it). Python twin: controllers/gains.py chain_gains */
 static MAYBE_UNUSED int chain_poles_within(const double *k, int r, double bound)
 {
     double c[5], next[5], scale = 1.0;

@@ -24,7 +24,8 @@ typedef struct {
     const double *factors;         /* [d * (k + 1) + j] = j! / (j - d)!, 0 for j < d */
 } SplineTable;
 
-/* The order-th derivative of coordinate axis (0: x, 1: y) at l. */
+/* The order-th derivative of coordinate axis (0: x, 1: y) at l.
+ * Python twin: controllers/waypoints.py Spline.value */
 static MAYBE_UNUSED double spline_value(const SplineTable *s, int axis, int order, double l)
 {
     const int k = s->degree;

@@ -1,4 +1,5 @@
-/* The unicycle's exact flow under held (v, omega): plants/unicycle.py's flow(). */
+/* The unicycle's exact flow under held (v, omega): plants/unicycle.py's flow().
+ * Python twin: plants/unicycle.py flow */
 #define PLANT_FLOW 1
 
 static void plant_flow(double *x, const double *u, double h)
