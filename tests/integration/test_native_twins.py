@@ -12,9 +12,13 @@ FMUs; these tests say which function moved when a run moves.
 """
 from __future__ import annotations
 
+import ast
 import bisect
+import importlib
 import math
+import re
 import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -693,3 +697,79 @@ def test_law_look_ahead_as_look_ahead(twins, hold):
             k, y, h, held, held_command)
         assert _agree(at, held_at, 1e-12), (k, at, held_at)
     assert min(kinds.values()) > 10, kinds
+
+
+# -- the names -------------------------------------------------------------------------------
+
+RUNTIME = Path(native_twins.RUNTIME_DIR)
+REPOSITORY = RUNTIME.parents[2]
+TWINNED = ("base.h", "policy.c", "integrate.c", "unicycle_flow.c", "path.c", "geometric.c",
+           "spline.c", "path_law.c")
+"""The runtime files whose every function names its Python twin, or has none."""
+NO_TWIN = {"note", "failure", "all_finite", "dl_fast_sum", "dl_mul", "say", "clamp",
+           "law_param", "law_reset"}
+"""Their functions with no Python function to mirror (helpers; Python's min(max(...)))."""
+
+
+def _c_functions(text: str) -> dict[str, str]:
+    """Function name -> its leading comment (one line, ' * ' margins removed), for every
+    static function defined (not only declared) in ``text``."""
+    comments = [(m.end(), " ".join(line.strip().lstrip("*").strip()
+                                   for line in m.group(1).splitlines()))
+                for m in re.finditer(r"/\*(.*?)\*/", text, re.S)]
+    out = {}
+    for m in re.finditer(r"^static\b[^;{(]*?\b(\w+)\s*\(", text, re.M):
+        rest = text[m.end():]
+        if rest[:rest.index(")") + 1].count("(") == 0 and re.match(r"[^;{]*\{", rest):
+            last_function = max((f.start() for f in re.finditer(r"^static\b", text[:m.start()],
+                                                                  re.M)), default=-1)
+            leading = [c for end, c in comments if last_function < end <= m.start()]
+            out[m.group(1)] = leading[-1] if leading else ""
+    return out
+
+
+def _resolve(where: str, name: str) -> Any:
+    module = ("pathfollow." + where[:-3].replace("/", ".")) if where.endswith(".py") else where
+    found: Any = importlib.import_module(module)
+    for part in name.split("."):
+        found = getattr(found, part)
+    return found
+
+
+def _python_listings() -> dict[str, list[tuple[str, str, str]]]:
+    """Python file -> the (Python name, C file, C function) its module docstring lists."""
+    out = {}
+    for path in sorted([*REPOSITORY.glob("controllers/*.py"), *REPOSITORY.glob("plants/*.py")]):
+        doc = ast.get_docstring(ast.parse(path.read_text())) or ""
+        for runtime_file in re.findall(r"fmus/native/runtime/([\w.]+)", doc):
+            assert (RUNTIME / runtime_file).is_file(), (path.name, runtime_file)
+        out[path.relative_to(REPOSITORY).as_posix()] = re.findall(
+            r"^\* ``([\w.]+)``: fmus/native/runtime/([\w.]+) ``(\w+)``$", doc, re.M)
+    return out
+
+
+def test_twins_name_each_other():
+    """Each function of the twinned runtime files names its Python twin in its leading
+    comment ("Python twin: controllers/paths.py Path.project"), or is a helper without one;
+    the twin exists, and a twin in the project lists the C function back in its module
+    docstring ("* ``Path.project``: fmus/native/runtime/path.c ``path_project``"); every
+    listing names a C function that names it back."""
+    listings = _python_listings()
+    named = {}
+    for runtime_file in TWINNED:
+        for function, comment in _c_functions((RUNTIME / runtime_file).read_text()).items():
+            found = re.search(r"Python twin: (\S+) ([\w.]+)", comment)
+            if function in NO_TWIN:
+                assert found is None, (runtime_file, function)
+                continue
+            assert found, f"{runtime_file} {function}: no 'Python twin:' in its comment"
+            where, name = found.groups()
+            assert _resolve(where, name) is not None
+            named[(runtime_file, function)] = (where, name)
+            if where.endswith(".py"):
+                assert (name, runtime_file, function) in listings[where], (
+                    f"{where} does not list {name}: {runtime_file} {function}")
+    for where, rows in listings.items():
+        for name, runtime_file, function in rows:
+            assert named.get((runtime_file, function)) == (where, name), (
+                where, name, runtime_file, function)
