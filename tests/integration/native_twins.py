@@ -4,7 +4,7 @@ The runtime (``fmus/native/runtime``) is a library of ``static`` functions
 that a native FMU's one translation unit includes after its generated
 tables. A *shim* here is such a translation unit: base.h, the tables the
 export itself prints for a real path or plant
-(:func:`~fmus.native.components.path_tables`,
+(a geometric law's path tables and jet,
 :func:`~fmus.native.components.plant_model_source`,
 :func:`~fmus.native.components.spline_tables`, a law's
 :func:`~fmus.native.components.law_source`), the runtime files, and small
@@ -29,11 +29,10 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import native_fmus
-from pathfollow.controllers.compiled import symbolic_source
-from pathfollow.fmus.native.codegen import c_function, spline_table_name
-from pathfollow.fmus.native.components import (law_source, path_tables, plant_model_source,
-                                               spline_tables)
+from pathfollow.fmus.native.codegen import spline_table_name
+from pathfollow.fmus.native.components import law_source, plant_model_source, spline_tables
 from pathfollow.fmus.native.export import _CFLAGS, HEADERS, RUNTIME_DIR
+from pathfollow.fmus.native.laws.geometric import _path as geometric_path
 
 __all__ = ["Shim", "build", "base_source", "path_source", "plant_source", "spline_source",
            "law_shim_source", "bits", "same_double", "MESSAGE_SIZE"]
@@ -41,7 +40,7 @@ __all__ = ["Shim", "build", "base_source", "path_source", "plant_source", "splin
 MESSAGE_SIZE = 512
 """base.h's MESSAGE_SIZE: the error buffers the wrappers fill."""
 
-_HEAD = """/* A test shim of pathfollow-fmu's native runtime (tests/integration/native_twins.py). */
+_HEAD = """/* A test shim of the native runtime (tests/integration/native_twins.py). */
 #define N_VARIABLES {n_variables}
 #define PATHFOLLOW_NATIVE_LOGGER /* no FMU here: base.h's logger would be unused */
 #include "base.h"
@@ -283,17 +282,14 @@ TWIN double twin_wrap_angle(double angle) { return wrap_angle(angle); }
 """
 
 
-def path_source(path: Any) -> str:
-    """The shim of path.c and geometric.c on ``path`` (a :class:`~controllers.paths.Path`).
+def path_source(law: Any) -> str:
+    """The shim of path.c and geometric.c on a geometric law's path.
 
-    The tables are the export's (:func:`~fmus.native.components.path_tables`),
-    and ``geo_curve_jet`` is printed from ``Path.jet_function(2)`` with common
-    subexpressions, as the geometric laws' export prints it.
+    What the geometric laws' export prints for ``law``
+    (:class:`~controllers.geometric.GeometricPathLaw`): the path's tables and
+    ``geo_curve_jet``, ``Path.jet_function(2)`` printed as C.
     """
-    args, exprs = symbolic_source(path.jet_function(2))
-    return (_head() + path_tables(path)
-            + c_function("geo_curve_jet", args, exprs, "the path's derivatives up to order 2")
-            + _PATH)
+    return _head() + geometric_path(law) + _PATH
 
 
 # -- integrate.c and unicycle_flow.c -------------------------------------------------------
@@ -348,7 +344,7 @@ TWIN double twin_spline_length(void) {{ return {name}.length; }}
 
 
 def spline_source(spline: Any) -> str:
-    """The shim of spline.c over ``spline``'s tables (:func:`~fmus.native.components.spline_tables`)."""
+    """The shim of spline.c over ``spline``'s tables (what ``spline_tables`` prints)."""
     return _head() + spline_tables(spline) + _SPLINE.format(name=spline_table_name(spline))
 
 
@@ -463,7 +459,6 @@ def law_shim_source(law_class: type, params: Mapping[str, Any]) -> tuple[str, di
 
 _D = ctypes.c_double
 _I = ctypes.c_int
-_L = ctypes.c_long
 _PD = ctypes.POINTER(ctypes.c_double)
 _PI = ctypes.POINTER(ctypes.c_int)
 _PL = ctypes.POINTER(ctypes.c_long)

@@ -86,8 +86,7 @@ class Twins:
         self.laws = {name: UnicycleSlidingMode(params) for name, params in CURVES.items()}
         self.tfl = {hold: UnicycleTFL(_tfl_params(hold)) for hold in HOLDS}
         sources = {"base": native_twins.base_source(),
-                   **{name: native_twins.path_source(law.path)
-                      for name, law in self.laws.items()},
+                   **{name: native_twins.path_source(law) for name, law in self.laws.items()},
                    "Car": native_twins.plant_source(CAR),
                    "Trailer": native_twins.plant_source(TRAILER),
                    "Unicycle": native_twins.plant_source(UNICYCLE)}
@@ -149,8 +148,9 @@ def test_bisect_right_is_bisect(twins):
     rng = np.random.default_rng(3)
     for size in (0, 1, 2, 7, 64, 257):
         a = np.sort(rng.choice([-0.0, 0.0, 1.0, 2.5, *rng.normal(size=8)], size)).tolist()
-        xs = [*a, *(np.nextafter(v, math.inf) for v in a), *(np.nextafter(v, -math.inf) for v in a),
-              *rng.normal(size=50), -0.0, 0.0, math.inf, -math.inf, math.nan]
+        xs = [*a, *(np.nextafter(v, math.inf) for v in a),
+              *(np.nextafter(v, -math.inf) for v in a), *rng.normal(size=50), -0.0, 0.0,
+              math.inf, -math.inf, math.nan]
         for x in xs:
             assert twins.base.bisect_right(a, float(x)) == bisect.bisect_right(a, float(x)), \
                 (a, x)
@@ -223,7 +223,8 @@ def test_damped_solve_as_damped_solve(twins):
     cases += [([[1.0, 0.0], [math.cos(a), math.sin(a)]], [1.0, -2.0])
               for a in (theta, np.nextafter(theta, 0.0), np.nextafter(theta, 1.0), 0.0, math.pi)]
     cases += [([[0.0, 0.0], [0.0, 0.0]], [1.0, 1.0]), ([[1.0, 2.0], [2.0, 4.0]], [1.0, 0.5]),
-              ([[0.0, 0.0], [0.0, 3.0]], [0.0, -0.0]), ([[1e-300, 0.0], [0.0, 1e-300]], [1.0, 1.0])]
+              ([[0.0, 0.0], [0.0, 3.0]], [0.0, -0.0]),
+              ([[1e-300, 0.0], [0.0, 1e-300]], [1.0, 1.0])]
     branches = {True: 0, False: 0}
     squares_differ = 0
     for d, w in cases:
@@ -314,6 +315,13 @@ def test_chain_checks_accept_what_chain_gains_accepts(twins):
         verdicts[accepted] += 1
     assert min(verdicts.values()) > 500 and undecided < 0.05 * len(samples), (verdicts,
                                                                               undecided)
+    # On the imaginary axis exactly (integer coefficients, no rounding): not Hurwitz, as
+    # chain_gains's poles.real < 0 means, though numpy's poles land either side of it.
+    # s^2 + 1, (s + 1)(s^2 + 1), (s + 1)(s^2 + 4), (s^2 + 1)(s^2 + s + 1),
+    # (s^2 + 1)(s^2 + s + 2)
+    for gains in ([-1.0, 0.0], [-1.0, -1.0, -1.0], [-4.0, -4.0, -1.0],
+                  [-1.0, -1.0, -2.0, -1.0], [-2.0, -1.0, -3.0, -1.0]):
+        assert not twins.base.chain_stable(gains), gains
 
 
 def test_alarm_and_episodes_sequences(twins):
@@ -459,7 +467,8 @@ def test_path_arc_length_as_path_arc_length(twins, curve):
     assert not _differences(got)
     if not path.closed:
         beyond = [path.l0 - 0.5, path.l0 - 4.0, path.l1 + 1e-9, path.l1 + 0.25, path.l1 + 7.0,
-                  *rng.uniform(path.l0 - 10.0, path.l0, 10), *rng.uniform(path.l1, path.l1 + 10, 10)]
+                  *rng.uniform(path.l0 - 10.0, path.l0, 10),
+                  *rng.uniform(path.l1, path.l1 + 10.0, 10)]
         for l in beyond:
             c, p = shim.arc_length(l), path.arc_length(l)
             assert math.isclose(c, p, rel_tol=1e-12, abs_tol=1e-14), (l, c, p)
