@@ -8,7 +8,11 @@ with the Python. The bar is written per function: *bit for bit* (signed
 zeros told apart, NaN with NaN) where the C does the Python's operations in
 the Python's order; otherwise a stated tolerance and why. The whole-run
 comparisons (test_native_export, 1e-9 over a scenario) stay the bar of the
-FMUs; these tests say which function moved when a run moves.
+FMUs; these tests say which function moved when a run moves. spline.c's
+``spline_value`` is compared bit for bit in test_native_waypoints, through
+the same shims; the law families' files (law_*.c, transversal.c) over whole
+runs only, but for the hold and the report of path_law.c, reached here
+through UnicycleTFL's export.
 """
 from __future__ import annotations
 
@@ -100,7 +104,8 @@ class Twins:
 
 @pytest.fixture(scope="session")
 def twins(tmp_path_factory) -> Twins:
-    """Every shim, compiled once per session (one compiler each, side by side: about 2 s)."""
+    """Every shim, built once per session: the laws, their tables printed, one compiler
+    per shim side by side (about 5 s of CPU in all)."""
     return Twins(tmp_path_factory.mktemp("native-twins"))
 
 
