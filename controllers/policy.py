@@ -180,7 +180,10 @@ def damped_solve(d: Sequence[Sequence[float]], w: Sequence[float],
     margin = abs(det) / norms if norms > 0.0 else 0.0
     if margin >= margin_warn:
         return (e * w[0] - b * w[1]) / det, (a * w[1] - c * w[0]) / det, margin
-    mu2 = (1.0 - margin / margin_warn) ** 2 * 1e-2 * max(norms, 1e-12)
+    shortfall = 1.0 - margin / margin_warn
+    # a product, not ** 2: the C library's pow is not always correctly rounded (the C twin's
+    # square is the same product)
+    mu2 = shortfall * shortfall * 1e-2 * max(norms, 1e-12)
     m11, m12, m22 = a * a + b * b + mu2, a * c + b * e, c * c + e * e + mu2
     det_m = m11 * m22 - m12 * m12
     y1 = (m22 * w[0] - m12 * w[1]) / det_m

@@ -211,11 +211,8 @@ def test_damped_solve_as_damped_solve(twins):
     """damped_solve: the exact inverse above margin_warn, damped least squares below it,
     both branches and the switch between them, singular and zero matrices.
 
-    Bit for bit (the same operations, py_hypot as math.hypot) except for one: the damping
-    squares ``t = 1 - margin / margin_warn`` with ``pow(t, 2)``, which GCC compiles as
-    ``t * t`` (correctly rounded) where Python's ``t ** 2`` calls the C library's pow (off
-    by an ulp for about 1 in 1200 doubles). Where the two squares differ the solution
-    agrees to 1e-12 of its size; everywhere else bit for bit."""
+    Bit for bit: the same operations, py_hypot as math.hypot, the damping's square a
+    product on both sides."""
     rng = np.random.default_rng(6)
     margin_warn = 0.05
     cases = []
@@ -231,22 +228,12 @@ def test_damped_solve_as_damped_solve(twins):
               ([[0.0, 0.0], [0.0, 3.0]], [0.0, -0.0]),
               ([[1e-300, 0.0], [0.0, 1e-300]], [1.0, 1.0])]
     branches = {True: 0, False: 0}
-    squares_differ = 0
     for d, w in cases:
         c = twins.base.damped_solve(d, w, margin_warn)
         p = policy.damped_solve(d, w, margin_warn)
-        exact = p[2] >= margin_warn
-        branches[exact] += 1
-        t = 1.0 - p[2] / margin_warn
-        if exact or t ** 2 == t * t:
-            assert all(map(same_double, c, p)), (d, w, c, p)
-        else:
-            squares_differ += 1
-            size = max(abs(p[0]), abs(p[1]))
-            assert same_double(c[2], p[2]) and all(
-                abs(a - b) <= 1e-12 * size for a, b in zip(c[:2], p[:2])), (d, w, c, p)
-    assert min(branches.values()) > 500 and squares_differ < 0.01 * len(cases), (
-        branches, squares_differ)
+        branches[p[2] >= margin_warn] += 1
+        assert all(map(same_double, c, p)), (d, w, c, p)
+    assert min(branches.values()) > 500, branches
 
 
 def _python_accepts(gains: list[float]) -> bool:

@@ -83,22 +83,22 @@ static MAYBE_UNUSED int limit_steering(double phi, double *omega, double phi_max
     return active;
 }
 
-/* damped_solve: D u = w for a 2x2 D, damped least squares where nearly singular. The damping's
- * pow(t, 2) compiles to t * t (GCC) where Python's t ** 2 calls the C library's pow: they may
- * differ by an ulp. Python twin: controllers/policy.py damped_solve */
+/* damped_solve: D u = w for a 2x2 D, damped least squares where nearly singular (the damping's
+ * square a product, as the Python's). Python twin: controllers/policy.py damped_solve */
 static MAYBE_UNUSED void damped_solve(const double d[4], const double w[2], double margin_warn, double *u1,
                          double *u2, double *margin)
 {
     double a = d[0], b = d[1], c = d[2], e = d[3];
     double det = a * e - b * c, norms = py_hypot(a, b) * py_hypot(c, e), mu2, m11, m12, m22, det_m,
-           y1, y2;
+           y1, y2, shortfall;
     *margin = norms > 0.0 ? fabs(det) / norms : 0.0;
     if (*margin >= margin_warn) {
         *u1 = (e * w[0] - b * w[1]) / det;
         *u2 = (a * w[1] - c * w[0]) / det;
         return;
     }
-    mu2 = pow(1.0 - *margin / margin_warn, 2) * 1e-2 * fmax(norms, 1e-12);
+    shortfall = 1.0 - *margin / margin_warn;
+    mu2 = shortfall * shortfall * 1e-2 * fmax(norms, 1e-12);
     m11 = a * a + b * b + mu2;
     m12 = a * c + b * e;
     m22 = c * c + e * e + mu2;
