@@ -1,15 +1,18 @@
 """SymPy expressions printed as C functions for the native FMUs.
 
 The laws are derived symbolically (:mod:`controllers.lie`, the path's
-derivatives, the implicit forms); the Python FMUs compile those expressions
-with :func:`sympy.lambdify`. The native FMUs print the *same* expressions
-with SymPy's C99 printer, common subexpressions eliminated by
-:func:`sympy.cse`, into functions of the form
+derivatives, the implicit forms, the commands); the Python FMUs compile
+those expressions with :func:`controllers.compiled.lambdify_math`. The
+native FMUs print the *same* compiled form
+(:func:`controllers.compiled.shared_form`: the same arguments, temporaries
+and order of terms) with SymPy's C99 printer, each node the operation the
+Python printer writes, into functions of the form
 
     static void name(const double *in, double *out)
 
-so that a C law calls one function where the Python law calls one
-lambdified function, with the arguments in the same order.
+(:func:`c_function`), or with each argument read where the runtime keeps it
+(:func:`bound_function`), so that a C law calls one function where the
+Python law calls one lambdified function, and computes the same doubles.
 """
 from __future__ import annotations
 

@@ -10,9 +10,9 @@ of runtime files (``fmus/native/runtime``) it includes, in order.
   point with the lengths as arguments (tunable), DOP853's tableau;
 * control laws (:func:`law_source`): each law family's module in
   :mod:`fmus.native.laws`; the path-following ones share
-  :func:`path_law_source`: the transversal chain and the form's jet,
-  re-derived with ``v_nominal`` and the controller's model lengths as
-  symbols (tunable), the path's tables, and for the hold the controller's
+  :func:`path_law_source`: the transversal chain the Python law evaluates
+  (it takes ``v_nominal`` and the controller's model lengths as arguments:
+  tunable) and the form's jet, the path's tables, and for the hold the controller's
   model of the plant (:func:`plant_model_source` with the controller's
   lengths) and the scheme's tableau.
 """

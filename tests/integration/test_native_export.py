@@ -2,7 +2,7 @@
 
 ``pathfollow export`` writes each component as C generated from the law's
 SymPy derivation, built with the system compiler. Here, for every scenario:
-the native and Python runs in our master give the same CSV within 1e-9 over
+the native and Python runs in our master give the same CSV bit for bit over
 the whole run, in both master modes; the native FMUs validate clean in fmpy,
 have the Python FMUs' variables, and no Python in their dependencies. The
 C host (``tests/data/c_host``) runs a native loop with no Python in its
@@ -35,7 +35,8 @@ from pathfollow.ssp.master import RunOptions, simulate
 pytestmark = pytest.mark.integration
 
 TOLERANCE = 1e-9
-"""Largest |native - Python| of any recorded value over a whole run."""
+"""Largest |native - Python| of any recorded value over a whole run, where a test does not
+ask for them to be bitwise equal."""
 
 MODES = ("gauss-seidel", "jacobi")
 
@@ -88,38 +89,42 @@ def _numeric(result) -> tuple[list[str], np.ndarray]:
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("scenario", scenario_names())
 def test_native_run_matches_python(scenario, mode, exported, fmu_dir):
+    """Bit for bit: the native law evaluates the very compiled form of the Python law's
+    expressions (controllers/compiled.py shared_form) with the same floating-point
+    operations, and the hand-written runtime those of its Python twins (test_native_twins),
+    compiled without contractions; the C and Python math functions are the same library's.
+    (1e-9, the bar of the runs that cannot be bitwise, would hide a second source.)"""
     native = _numeric(_run(str(exported[scenario]), fmu_dir, mode))
     python = _numeric(_run(scenario, fmu_dir, mode))
     assert native[0] == python[0]
     assert native[1].shape == python[1].shape
     difference = np.abs(native[1] - python[1]).max(axis=0)
     worst = int(np.argmax(difference))
-    assert difference[worst] <= TOLERANCE, (native[0][worst], difference[worst])
+    assert np.array_equal(native[1], python[1]), (native[0][worst], difference[worst])
 
 
 def test_native_trailer_atfl_switching_matches_python(fmu_dir, tmp_path):
     """TrailerATFL's switching mode (the scenario runs the approximate law) from 0.5 m off
     the circle: the exact law's printed command, the switch with its memory.
 
-    The exact law divides by L_g L_f^2 alpha, which vanishes on the path: it amplifies the
-    last bits in which the C and the Python chains differ (by about 1e-15 relative) to
-    1e-7 within a second, so the runs are compared where that cannot reach: the commands
-    at the first sample, and the steps at which both switch.
+    The exact law divides by L_g L_f^2 alpha, which vanishes on the path: any last bit in
+    which the C and the Python chains differed would grow to 0.1 within 8 s (it did while
+    the Python law folded v_nominal and the lengths into its chain's coefficients and the
+    native one took them as arguments). Bit for bit, as every scenario.
     """
     overrides = {("controller", "mode"): "switching", ("plant", "x0"): 1.5}
     ssp = tmp_path / "trailer_atfl_switching.ssp"
     export_system("trailer_atfl_circle", ssp, overrides=overrides, build_dir=fmu_dir)
     with open_target(str(ssp), fmu_dir) as opened:
-        native = simulate(opened.system, opened.fmus, RunOptions(stop_time=2.0))
+        native = simulate(opened.system, opened.fmus, RunOptions(stop_time=8.0))
     with open_target("trailer_atfl_circle", fmu_dir) as opened:
         python = simulate(opened.system, opened.fmus,
-                          RunOptions(stop_time=2.0, overrides=overrides))
+                          RunOptions(stop_time=8.0, overrides=overrides))
     assert native.error is None and python.error is None, (native.error, python.error)
     (names, got), (_, expected) = _numeric(native), _numeric(python)
     used = names.index("controller.exact_law")
     assert got[:, used].max() == 1.0 and got[:, used].min() == 0.0  # both laws ran
-    assert np.array_equal(got[:, used], expected[:, used])
-    assert np.allclose(got[0], expected[0], rtol=1e-12, atol=1e-12)
+    assert np.array_equal(got, expected)
 
 
 def _members(ssp: Path) -> dict[str, bytes]:
