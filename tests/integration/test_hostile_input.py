@@ -24,6 +24,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import psutil
 import pytest
 
 from pathfollow.results import read_csv
@@ -238,10 +239,17 @@ def test_an_interrupt_keeps_every_row_and_ends_with_the_signals_status(place, fm
     process = subprocess.Popen(command, cwd=work, env=dict(os.environ, TMPDIR=str(scratch)),
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    # Interrupt mid-run: once the FMUs have started (their unpack folder exists) and stepped.
+    # Interrupt mid-run: once the FMUs have started (their unpack folder exists) and the
+    # process has then worked 3 s of CPU, well into the stepping (instantiating both takes
+    # under a second). Wall time would not tell: on a loaded machine 3 s of it may all go
+    # to other processes, and the signal would come before the first step.
     while not any(scratch.iterdir()) and time.monotonic() < deadline:
         time.sleep(0.05)
-    time.sleep(3.0)
+    running = psutil.Process(process.pid)
+    started = sum(running.cpu_times()[:2])
+    while (sum(running.cpu_times()[:2]) < started + 3.0 and process.poll() is None
+           and time.monotonic() < deadline):
+        time.sleep(0.05)
     process.send_signal(signum)
     out, err = process.communicate(timeout=120)
     assert process.returncode == 128 + signum, (out, err)
