@@ -27,6 +27,8 @@ __all__ = ["PathFrame", "GeometricPathLaw", "wrap_angle"]
 
 _ARC_NEWTON_ITERS = 30
 """Newton iterations of the inverse arc length (quadratic: 3-5 suffice)."""
+_ARC_TOL = 1e-10
+"""The inverse arc length's tolerance, relative to ``max(1, |arc length|)``."""
 
 
 def wrap_angle(angle: float) -> float:
@@ -141,7 +143,7 @@ class GeometricPathLaw(ControlLaw):
             if self.path.perimeter is None:
                 l = min(max(l, self.path.l0), self.path.l1)
             error = self.path.arc_length(l) - target
-            if abs(error) <= 1e-10 * max(1.0, abs(target)):
+            if abs(error) <= _ARC_TOL * max(1.0, abs(target)):
                 break
             l -= error / self.path.arc_speed(l)
         else:

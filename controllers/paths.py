@@ -50,6 +50,13 @@ _GRADIENT_TOL = 1e-6  # smallest |grad s| on the curve relative to its largest
 _IMPLICIT_TOL = 1e-6  # |s(sigma(l))| relative to the scale of s
 _REGULAR_TOL = 1e-9  # smallest |sigma'| relative to |sigma'| two cells away
 _NEWTON_ITERS = 12
+_NEWTON_STEP_TOL = 1e-8  # warm-started Newton converged: a step below this part of a cell
+_L_ROUNDING = 4e-16  # ... or below ~2 ulps of l: no further step moves it
+_BRACKET_ITERS = 200  # iteration limit of the safeguarded Newton in a sign-changing bracket
+_REFINE_TOL = 1e-14  # the closest point's l in a cell, relative to max(1, |l|)
+_POLISH_SLACK = 1e-15  # Newton's polish of Brent's point is kept unless farther by this
+_QUAD_EPSABS = 1e-14  # arc length beyond an open path's ends: absolute ...
+_QUAD_EPSREL = 1e-13  # ... and relative tolerance of the integral
 _GLOBAL_CANDIDATES = 3  # sample minima refined by the global search
 _QUAD_ORDER = 8  # Gauss-Legendre points for arc-length queries
 _MAX_LEVELS = 30  # refinement levels of the arc-length table (4**-30 of a cell)
@@ -301,7 +308,7 @@ class Path:
             # (~sqrt(eps)) is not.
             if v > 0 and self._speed_slope(lo)[0] < 0 < self._speed_slope(hi)[0]:
                 t, _ = _bracketed_newton(self._speed_slope, lo, hi,
-                                         4e-16 * max(1.0, abs(lo), abs(hi)))
+                                         _L_ROUNDING * max(1.0, abs(lo), abs(hi)))
                 if self.arc_speed(t) < v:
                     v, at = self.arc_speed(t), t
             if not v > _REGULAR_TOL * float(local[i]):
@@ -457,8 +464,8 @@ class Path:
             import scipy.integrate  # rarely needed: keep it out of every FMU's start-up
 
             warnings.simplefilter("ignore", scipy.integrate.IntegrationWarning)
-            val, _ = scipy.integrate.quad(self._checked_speed, a, b, epsabs=1e-14,
-                                          epsrel=1e-13, limit=500)
+            val, _ = scipy.integrate.quad(self._checked_speed, a, b, epsabs=_QUAD_EPSABS,
+                                          epsrel=_QUAD_EPSREL, limit=500)
         return float(val)
 
     def _gl8(self, a: float, b: float) -> float:
@@ -824,7 +831,7 @@ class Path:
                 return self._end_point(px, py, guess, new)
             if abs(new - guess) > h:
                 return None
-            if abs(step) <= 1e-8 * h or abs(step) <= 4e-16 * abs(l):
+            if abs(step) <= _NEWTON_STEP_TOL * h or abs(step) <= _L_ROUNDING * abs(l):
                 # Error after this step is O(step^2): update to first order.
                 x, y = x + step * dx, y + step * dy
                 return Projection(new, np.array((x, y)), math.hypot(x - px, y - py), True)
@@ -877,7 +884,7 @@ class Path:
 
     def _refine(self, px: float, py: float, a: float, b: float) -> Projection:
         """Local minimum of the distance on [a, b] (one or two cells)."""
-        tol = 1e-14 * max(1.0, abs(a), abs(b))
+        tol = _REFINE_TOL * max(1.0, abs(a), abs(b))
         options = []
         if not self.closed:  # end points may be the (clamped) answer
             options += [self._result(t, px, py, True) for t in (a, b) if t in (self.l0, self.l1)]
@@ -908,9 +915,9 @@ class Path:
             new = l - phi / dphi
             if not a <= new <= b:
                 return start
-            if abs(new - l) <= 1e-14 * max(1.0, abs(l)):
+            if abs(new - l) <= _REFINE_TOL * max(1.0, abs(l)):
                 polished = self._result(new, px, py, True)
-                return polished if polished.distance <= start.distance + 1e-15 else start
+                return polished if polished.distance <= start.distance + _POLISH_SLACK else start
             l = new
         return start
 
@@ -947,7 +954,7 @@ def _bracketed_newton(fun: Callable[[float], tuple[float, float]], lo: float, hi
         Whether the tolerance was met within the iteration limit.
     """
     l = 0.5 * (lo + hi)
-    for _ in range(200):
+    for _ in range(_BRACKET_ITERS):
         f, df = fun(l)
         if f < 0:
             lo = l

@@ -130,6 +130,12 @@ def limit_steering(phi: float, omega: float, phi_max: float,
     return limited, limited != omega
 
 
+_DAMPING = 1e-2
+"""``damped_solve``'s ``mu^2`` at zero margin, relative to the product of ``D``'s row norms."""
+_DAMPING_FLOOR = 1e-12
+"""Smallest row-norm product ``mu^2`` scales with: a zero ``D`` is still damped."""
+
+
 def damped_solve(d: Sequence[Sequence[float]], w: Sequence[float],
                  margin_warn: float) -> tuple[float, float, float]:
     """Solve ``D u = w`` for a 2x2 decoupling matrix, damped where nearly singular.
@@ -166,7 +172,7 @@ def damped_solve(d: Sequence[Sequence[float]], w: Sequence[float],
     margin = abs(det) / norms if norms > 0.0 else 0.0
     if margin >= margin_warn:
         return (e * w[0] - b * w[1]) / det, (a * w[1] - c * w[0]) / det, margin
-    mu2 = (1.0 - margin / margin_warn) ** 2 * 1e-2 * max(norms, 1e-12)
+    mu2 = (1.0 - margin / margin_warn) ** 2 * _DAMPING * max(norms, _DAMPING_FLOOR)
     m11, m12, m22 = a * a + b * b + mu2, a * c + b * e, c * c + e * e + mu2
     det_m = m11 * m22 - m12 * m12
     y1 = (m22 * w[0] - m12 * w[1]) / det_m

@@ -20,6 +20,10 @@ from .model import PlantModel
 
 __all__ = ["UNICYCLE", "columns", "output", "flow"]
 
+_SERIES_TURN = 1e-4
+"""Turn ``|omega h|`` [rad] below which the flow uses its series (the first term left out,
+``turn**5 / 720``, is far below rounding there)."""
+
 
 def columns(x: Sequence, params: Mapping[str, float],
             lib: ModuleType = math) -> tuple[list, list]:
@@ -76,7 +80,7 @@ def flow(x: Sequence[float], u: Sequence[float], params: Mapping[str, float],
     v, omega = u
     theta = x[2]
     a = omega * h
-    if abs(a) < 1e-4:  # series: the closed forms cancel badly here
+    if abs(a) < _SERIES_TURN:  # series: the closed forms cancel badly here
         a2 = a * a
         s, c = 1.0 - a2 / 6.0 + a2 * a2 / 120.0, a / 2.0 - a * a2 / 24.0
     else:

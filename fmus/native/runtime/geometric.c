@@ -7,10 +7,9 @@
  *                           interleaved at in[0] = l (wrapped), printed from
  *                           the expressions of Path.jet_function(2).
  * Each projected point keeps its own warm start (a WarmStart), as the
- * Python law keeps one guess per key ("output", "front").
+ * Python law keeps one guess per key ("output", "front"). model.c defines
+ * ARC_NEWTON_ITERS and ARC_TOL (fmus/native/constants.py).
  */
-
-#define ARC_NEWTON_ITERS 30
 
 typedef struct {
     double l;         /* parameter of the closest point (unwrapped on closed paths) */
@@ -112,7 +111,7 @@ static MAYBE_UNUSED int geo_point_ahead(const PathFrame *f, double distance, int
         if (path_arc_length(l, &arc, error) != 0)
             return -1;
         miss = arc - target;
-        if (fabs(miss) <= 1e-10 * fmax(1.0, fabs(target)))
+        if (fabs(miss) <= ARC_TOL * fmax(1.0, fabs(target)))
             break;
         if (geo_arc_speed(l, &speed, error) != 0)
             return -1;

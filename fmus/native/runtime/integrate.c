@@ -6,13 +6,11 @@
  *   N_STATES, N_ANGLES, ANGLE_STATES[], PLANT_FLOW (1: plant_flow, unicycle_flow.c)
  *   plant_columns(v, x, g_v, g_omega)  the input vector fields at x (the model's lengths)
  *   DOP853_A, DOP853_B, DOP853_C       DOP853's 8th-order tableau (from SciPy)
+ * and, with every model, MAX_SUBSTEP, MAX_TURN, MAX_SUBSTEPS (fmus/native/constants.py).
  */
 
-#define MAX_SUBSTEP 0.02
-#define MAX_TURN 0.05
-#define MAX_SUBSTEPS 20000
-#define MAX_STEP (MAX_SUBSTEPS * MAX_SUBSTEP)
-#define STAGES 12
+#define MAX_STEP (MAX_SUBSTEPS * MAX_SUBSTEP) /* as plants/integrate.py's MAX_STEP */
+#define STAGES 12                             /* DOP853's 8th-order formula */
 
 static MAYBE_UNUSED void plant_rhs(const Values *v, const double *x, const double *u, double *dx)
 {

@@ -8,7 +8,6 @@
  */
 
 #define MAX_HOLD 0
-#define MIN_SPEED 1e-9
 
 typedef struct {
     CommandLimits limits;

@@ -8,12 +8,19 @@
  *   PATH_LENGTH (the arc-length table), GL8_T[], GL8_W[] (Gauss-Legendre on [0, 1]),
  *   path_curve(in, out): sigma, sigma', sigma'', sigma''' interleaved at in[0] = l
  *   path_speed(in, out): |sigma'(l)|
+ * and, with every model, the Path's iteration limits and tolerances (NEWTON_ITERS, ...,
+ * QUAD_ORDER: the points of GL8_T, fmus/native/constants.py).
  * A path that cannot be evaluated (a non-finite value) makes the call fail
  * with a message; the law then reports it through the FMU's status.
  */
 
-#define NEWTON_ITERS 12
-#define GLOBAL_CANDIDATES 3
+/* C's own quadrature beyond an open path's ends (Python calls SciPy's quad with the same
+ * tolerances): the most pieces it halves into. */
+#define QUAD_MAX_PIECES 4096
+/* Golden-section search (Python calls SciPy's bounded Brent): a limit it does not reach, as
+ * b - a <= 2 max(1, |a|, |b|) shrinks by 0.618 a step to below the tolerance,
+ * REFINE_TOL max(1, |a|, |b|), within 70. */
+#define GOLDEN_ITERS 200
 
 typedef struct {
     double l;
@@ -57,7 +64,7 @@ static MAYBE_UNUSED int path_gl8(double a, double b, double *value, Message *err
 {
     double d = b - a, total = 0.0, speed;
     int k;
-    for (k = 0; k < 8; k++) {
+    for (k = 0; k < QUAD_ORDER; k++) {
         if (path_checked_speed(a + GL8_T[k] * d, &speed, error) != 0)
             return -1;
         total += GL8_W[k] * speed;
@@ -67,21 +74,21 @@ static MAYBE_UNUSED int path_gl8(double a, double b, double *value, Message *err
 }
 
 /* Integral of |sigma'| over [a, b] outside the table (open paths beyond their ends):
- * adaptive Gauss-Legendre, halving until two levels agree to 1e-13. */
+ * adaptive Gauss-Legendre, halving until two levels agree to QUAD_EPSREL. */
 static MAYBE_UNUSED int path_quad(double a, double b, double *value, Message *error)
 {
     int pieces, k;
     double previous = 0.0;
     if (path_gl8(a, b, &previous, error) != 0)
         return -1;
-    for (pieces = 2; pieces <= 4096; pieces *= 2) {
+    for (pieces = 2; pieces <= QUAD_MAX_PIECES; pieces *= 2) {
         double total = 0.0, part, width = (b - a) / pieces;
         for (k = 0; k < pieces; k++) {
             if (path_gl8(a + k * width, a + (k + 1) * width, &part, error) != 0)
                 return -1;
             total += part;
         }
-        if (fabs(total - previous) <= 1e-13 * fabs(total) + 1e-14) {
+        if (fabs(total - previous) <= QUAD_EPSREL * fabs(total) + QUAD_EPSABS) {
             *value = total;
             return 0;
         }
@@ -243,7 +250,7 @@ static MAYBE_UNUSED int path_newton(double px, double py, double guess, Projecti
             return path_end_point(px, py, guess, next, out, error);
         if (fabs(next - guess) > h)
             return 0;
-        if (fabs(step) <= 1e-8 * h || fabs(step) <= 4e-16 * fabs(l)) {
+        if (fabs(step) <= NEWTON_STEP_TOL * h || fabs(step) <= L_ROUNDING * fabs(l)) {
             double x = v[0] + step * v[2], y = v[1] + step * v[3];
             out->l = next;
             out->x = x;
@@ -263,7 +270,7 @@ static MAYBE_UNUSED int path_bracketed(double px, double py, double lo, double h
 {
     double l = 0.5 * (lo + hi);
     int k;
-    for (k = 0; k < 200; k++) {
+    for (k = 0; k < BRACKET_ITERS; k++) {
         double f, df, next;
         if (path_phi(l, px, py, &f, &df, error) != 0)
             return -1;
@@ -302,7 +309,7 @@ static MAYBE_UNUSED int path_minimize(double px, double py, double a, double b, 
     int k;
     if (path_dist2(c, px, py, &fc, error) != 0 || path_dist2(d, px, py, &fd, error) != 0)
         return -1;
-    for (k = 0; k < 200 && hi - lo > tol; k++) {
+    for (k = 0; k < GOLDEN_ITERS && hi - lo > tol; k++) {
         if (fc < fd) {
             hi = d;
             d = c;
@@ -332,10 +339,10 @@ static MAYBE_UNUSED int path_minimize(double px, double py, double a, double b, 
         next = l - phi / dphi;
         if (!(a <= next && next <= b))
             return 0;
-        if (fabs(next - l) <= 1e-14 * (fabs(l) > 1.0 ? fabs(l) : 1.0)) {
+        if (fabs(next - l) <= REFINE_TOL * (fabs(l) > 1.0 ? fabs(l) : 1.0)) {
             if (path_result(next, px, py, 1, &polished, error) != 0)
                 return -1;
-            if (polished.distance <= out->distance + 1e-15)
+            if (polished.distance <= out->distance + POLISH_SLACK)
                 *out = polished;
             return 0;
         }
@@ -348,7 +355,7 @@ static MAYBE_UNUSED int path_minimize(double px, double py, double a, double b, 
 static MAYBE_UNUSED int path_refine(double px, double py, double a, double b, Projection *best,
                        Message *error)
 {
-    double tol = 1e-14 * fmax(1.0, fmax(fabs(a), fabs(b))), pa, pb, dummy;
+    double tol = REFINE_TOL * fmax(1.0, fmax(fabs(a), fabs(b))), pa, pb, dummy;
     Projection option;
     int have = 0;
     if (!PATH_CLOSED) {

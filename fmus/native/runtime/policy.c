@@ -1,7 +1,7 @@
-/* The shared singularity and saturation policy: controllers/policy.py in C. */
-
-#define STEERING_TIME 0.02
-#define STEERING_STEPS 4
+/* The shared singularity and saturation policy: controllers/policy.py in C.
+ *
+ * model.c defines before it STEERING_TIME, STEERING_STEPS, DAMPING and DAMPING_FLOOR
+ * (fmus/native/constants.py). */
 
 /* steering_time: the steering limit's time constant for a command held over h (h <= 0: none). */
 static MAYBE_UNUSED double steering_time(int has_step, double h)
@@ -89,7 +89,7 @@ static MAYBE_UNUSED void damped_solve(const double d[4], const double w[2], doub
         *u2 = (a * w[1] - c * w[0]) / det;
         return;
     }
-    mu2 = pow(1.0 - *margin / margin_warn, 2) * 1e-2 * fmax(norms, 1e-12);
+    mu2 = pow(1.0 - *margin / margin_warn, 2) * DAMPING * fmax(norms, DAMPING_FLOOR);
     m11 = a * a + b * b + mu2;
     m12 = a * c + b * e;
     m22 = c * c + e * e + mu2;

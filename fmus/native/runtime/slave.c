@@ -22,8 +22,6 @@
  * derivatives, no asynchronous steps: the model description says so.
  */
 
-#define TIME_TOLERANCE 1e-9 /* as fmus/adapter.py: relative to max(1, |t|) */
-
 /* The states of the FMI 2.0 co-simulation state machine an instance can be in, as bits of
  * the masks of CALLS. The standard's stepInProgress and stepCanceled belong to asynchronous
  * steps, which these FMUs do not run; its fatal state to fmi2Fatal, which they never return. */
@@ -533,7 +531,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     if (!(isfinite(h) && h > 0.0))
         return refuse(inst, "communication step size must be positive and finite, got h = %g",
                       h);
-    scale = fabs(inst->time) > 1.0 ? fabs(inst->time) : 1.0;
+    scale = fabs(inst->time) > 1.0 ? fabs(inst->time) : 1.0; /* as fmus/adapter.py's check */
     if (!(isfinite(t) && fabs(t - inst->time) <= TIME_TOLERANCE * scale))
         return refuse(inst, "currentCommunicationPoint %.17g is not the end of the last step "
                       "(%.17g); this FMU can neither skip ahead nor go back", t, inst->time);

@@ -4,7 +4,7 @@
 static void plant_flow(double *x, const double *u, double h)
 {
     double v = u[0], omega = u[1], theta = x[2], a = omega * h, s, c, cos_t, sin_t;
-    if (fabs(a) < 1e-4) { /* series: the closed forms cancel badly here */
+    if (fabs(a) < SERIES_TURN) { /* series: the closed forms cancel badly here */
         double a2 = a * a;
         s = 1.0 - a2 / 6.0 + a2 * a2 / 120.0;
         c = a / 2.0 - a * a2 / 24.0;
