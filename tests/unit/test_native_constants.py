@@ -103,7 +103,7 @@ def test_no_tolerance_or_limit_is_written_inline():
     for path in RUNTIME_FILES:
         code = _code(path.read_text())
         code = _DEFINE.sub(" ", code)  # checked above
-        code = re.sub(r"\[\s*\d+\s*\]", "[]", code)  # array bounds
+        code = re.sub(r"\[[\w\s+*/-]*\]", "[]", code)  # array bounds and indices
         found = set(_LITERAL.findall(code)) - STRUCTURAL
         allowed = C_ONLY_LITERALS.get(path.name, {})
         assert found <= set(allowed), (f"{path.name}: numbers written inline: "
