@@ -1,7 +1,7 @@
-/* The shared singularity and saturation policy: controllers/policy.py in C. */
-
-#define STEERING_TIME 0.02
-#define STEERING_STEPS 4
+/* The shared singularity and saturation policy: controllers/policy.py in C.
+ *
+ * model.c defines before it STEERING_TIME, STEERING_STEPS, DAMPING and DAMPING_FLOOR
+ * (fmus/native/constants.py). */
 
 /* steering_time: the steering limit's time constant for a command held over h (has_step 0:
  * none known). Python's max(STEERING_TIME, STEERING_STEPS * h): the first unless the second
@@ -98,7 +98,7 @@ static MAYBE_UNUSED void damped_solve(const double d[4], const double w[2], doub
         return;
     }
     shortfall = 1.0 - *margin / margin_warn;
-    mu2 = shortfall * shortfall * 1e-2 * fmax(norms, 1e-12);
+    mu2 = shortfall * shortfall * DAMPING * fmax(norms, DAMPING_FLOOR);
     m11 = a * a + b * b + mu2;
     m12 = a * c + b * e;
     m22 = c * c + e * e + mu2;
