@@ -31,6 +31,7 @@ from typing import Any, Mapping, Sequence
 import native_fmus
 from pathfollow.fmus.native.codegen import spline_table_name
 from pathfollow.fmus.native.components import law_source, plant_model_source, spline_tables
+from pathfollow.fmus.native.constants import runtime_defines
 from pathfollow.fmus.native.export import _CFLAGS, HEADERS, RUNTIME_DIR
 from pathfollow.fmus.native.laws.geometric import _path as geometric_path
 
@@ -62,7 +63,10 @@ TWIN int twin_all_finite(const double *values, int n) {{ return all_finite(value
 
 
 def _head(n_variables: int = 1) -> str:
-    return _HEAD.format(n_variables=max(1, n_variables))
+    """What every shim begins with, the runtime's constants as model.c defines them."""
+    head = _HEAD.format(n_variables=max(1, n_variables))
+    marker = '#define MODEL_NAME "twins"\n'
+    return head.replace(marker, marker + runtime_defines())
 
 
 # -- base.h and policy.c --------------------------------------------------------------------
