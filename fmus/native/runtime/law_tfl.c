@@ -19,13 +19,6 @@ typedef struct {
 /* Checks of _configure the declarations cannot say: the gains stabilize the chain. */
 static int family_check(const Values *v, Message *error) { return tfl_check_gains(v, error); }
 
-static void family_initial_state(const Values *v, double *z) { (void)v; (void)z; }
-
-static void family_advance(const Values *v, double *z, const double *hold, double h)
-{
-    (void)v; (void)z; (void)hold; (void)h;
-}
-
 static int family_control(LawState *s, const Values *v, double t, const double *y,
                           const double *z, const double *values, double eta1, Command *cmd,
                           Message *error)
@@ -38,19 +31,6 @@ static int family_control(LawState *s, const Values *v, double t, const double *
 }
 
 static void family_remember(LawState *s, const Command *cmd) { (void)s; (void)cmd; }
-
-/* _plant_speed: v_nominal. */
-static double family_plant_speed(const Values *v, const double *z)
-{
-    (void)z;
-    return v->r[VR_v_nominal];
-}
-
-static void family_escape_rates(const Values *v, const double *z, Command *cmd)
-{
-    (void)v; (void)z;
-    cmd->n_rates = 0;
-}
 
 static void family_outputs(LawState *s, const Values *v, const double *y, const double *z,
                            const double *diagnostics, double eta1, const Command *cmd,

@@ -55,3 +55,24 @@ static int tfl_outputs(const Values *v, const double *diagnostics, const Command
         out[n++] = diagnostics[i];
     return n;
 }
+
+/* What a fixed-speed law is without internal states: v_nominal throughout. */
+static void family_initial_state(const Values *v, double *z) { (void)v; (void)z; }
+
+static void family_advance(const Values *v, double *z, const double *hold, double h)
+{
+    (void)v; (void)z; (void)hold; (void)h;
+}
+
+/* _plant_speed: v_nominal. */
+static double family_plant_speed(const Values *v, const double *z)
+{
+    (void)z;
+    return v->r[VR_v_nominal];
+}
+
+static void family_escape_rates(const Values *v, const double *z, Command *cmd)
+{
+    (void)v; (void)z;
+    cmd->n_rates = 0;
+}
