@@ -58,11 +58,11 @@ class Source:
 
 
 def define(name: str, value: Any) -> str:
-    """``#define name value`` (a float written exactly)."""
+    """``#define name value`` (a float written exactly, as a double: ``400.0``, not ``400``)."""
     if isinstance(value, bool):
         value = int(value)
     if isinstance(value, float):
-        return f"#define {name} ({value:.17g})\n"
+        return f"#define {name} ({value!r})\n"
     return f"#define {name} {value}\n"
 
 

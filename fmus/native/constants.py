@@ -72,11 +72,7 @@ def runtime_defines() -> str:
     lines = []
     for name, value in RUNTIME_CONSTANTS.items():
         line = define(name, value)
-        written = line.split(None, 2)[2]
-        # define writes 17 significant digits: a whole float (400.0) would
-        # come out as "(400)", an int in C, which divides as one.
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or (
-                isinstance(value, float) and not ("." in written or "e" in written)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise TypeError(f"runtime constant {name} = {value!r}: not an int or a float "
                             "that C reads as a double")
         lines.append(line)

@@ -133,12 +133,13 @@ def test_the_emitted_values_are_the_python_values():
             assert type(value) is int and literal == str(value), (name, text)
 
 
-def test_a_whole_float_is_refused_rather_than_written_as_an_int(monkeypatch):
+def test_a_whole_float_is_written_as_a_double(monkeypatch):
+    """400.0 as (400.0): C would divide (400) as an int."""
     from pathfollow.fmus.native import constants
 
     monkeypatch.setattr(constants, "RUNTIME_CONSTANTS", {"MAX_STEP": integrate.MAX_STEP})
-    with pytest.raises(TypeError, match="MAX_STEP"):
-        constants.runtime_defines()
+    assert constants.runtime_defines() == f"#define MAX_STEP ({integrate.MAX_STEP!r})\n"
+    assert "." in repr(integrate.MAX_STEP)
 
 
 def test_the_runtime_uses_every_table_constant():
