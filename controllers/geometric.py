@@ -11,6 +11,16 @@ Conventions. Every quantity is taken in the *direction of travel*
 (``+1``: along ``sigma'``, ``-1``: against it): the path heading points
 that way, the offset is positive to the left of it, the curvature positive
 where the path turns left.
+
+C twins
+-------
+The native FMUs run the same in C, compared function by function by
+``tests/integration/test_native_twins.py``:
+
+* ``wrap_angle``: fmus/native/runtime/geometric.c ``wrap_angle``
+* ``GeometricPathLaw.frame``: fmus/native/runtime/geometric.c ``geo_frame``
+* ``GeometricPathLaw.point_ahead``: fmus/native/runtime/geometric.c ``geo_point_ahead``
+* ``PathFrame.closest_point_speed``: fmus/native/runtime/geometric.c ``geo_closest_point_speed``
 """
 from __future__ import annotations
 
@@ -29,6 +39,8 @@ __all__ = ["PathFrame", "GeometricPathLaw", "wrap_angle", "wrapped_angle"]
 
 _ARC_NEWTON_ITERS = 30
 """Newton iterations of the inverse arc length (quadratic: 3-5 suffice)."""
+_ARC_TOL = 1e-10
+"""The inverse arc length's tolerance, relative to ``max(1, |arc length|)``."""
 
 
 def wrap_angle(angle: float) -> float:
@@ -152,7 +164,7 @@ class GeometricPathLaw(ControlLaw):
             if self.path.perimeter is None:
                 l = min(max(l, self.path.l0), self.path.l1)
             error = self.path.arc_length(l) - target
-            if abs(error) <= 1e-10 * max(1.0, abs(target)):
+            if abs(error) <= _ARC_TOL * max(1.0, abs(target)):
                 break
             l -= error / self.path.arc_speed(l)
         else:

@@ -14,6 +14,20 @@ never as NaN. The pieces here are the policy's parts; the base
 * :class:`Alarm` logs a condition once when it starts and re-arms once it
   has clearly cleared (hysteresis); :class:`Episodes` logs a recurring one
   on its 1st, 10th, 100th... episode with totals.
+
+C twins
+-------
+The native FMUs run the same in C, compared function by function by
+``tests/integration/test_native_twins.py``:
+
+* ``saturate``: fmus/native/runtime/policy.c ``saturate``
+* ``limit_steering``: fmus/native/runtime/policy.c ``limit_steering``
+* ``steering_time``: fmus/native/runtime/policy.c ``steering_time``
+* ``damped_solve``: fmus/native/runtime/policy.c ``damped_solve``
+* ``Alarm.update``: fmus/native/runtime/policy.c ``alarm_update``
+* ``Episodes.update``: fmus/native/runtime/policy.c ``episodes_update``
+* ``CommandLimits.acts``: fmus/native/runtime/policy.c ``limits_acts``
+* ``CommandLimits.apply``: fmus/native/runtime/policy.c ``limits_apply``
 """
 from __future__ import annotations
 
@@ -130,6 +144,12 @@ def limit_steering(phi: float, omega: float, phi_max: float,
     return limited, limited != omega
 
 
+_DAMPING = 1e-2
+"""``damped_solve``'s ``mu^2`` at zero margin, relative to the product of ``D``'s row norms."""
+_DAMPING_FLOOR = 1e-12
+"""Smallest row-norm product ``mu^2`` scales with: a zero ``D`` is still damped."""
+
+
 def damped_solve(d: Sequence[Sequence[float]], w: Sequence[float],
                  margin_warn: float) -> tuple[float, float, float]:
     """Solve ``D u = w`` for a 2x2 decoupling matrix, damped where nearly singular.
@@ -166,7 +186,10 @@ def damped_solve(d: Sequence[Sequence[float]], w: Sequence[float],
     margin = abs(det) / norms if norms > 0.0 else 0.0
     if margin >= margin_warn:
         return (e * w[0] - b * w[1]) / det, (a * w[1] - c * w[0]) / det, margin
-    mu2 = (1.0 - margin / margin_warn) ** 2 * 1e-2 * max(norms, 1e-12)
+    shortfall = 1.0 - margin / margin_warn
+    # a product, not ** 2: the C library's pow is not always correctly rounded (the C twin's
+    # square is the same product)
+    mu2 = shortfall * shortfall * _DAMPING * max(norms, _DAMPING_FLOOR)
     m11, m12, m22 = a * a + b * b + mu2, a * c + b * e, c * c + e * e + mu2
     det_m = m11 * m22 - m12 * m12
     y1 = (m22 * w[0] - m12 * w[1]) / det_m

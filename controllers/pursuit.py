@@ -35,6 +35,9 @@ servo (:func:`pure_pursuit_command`, :func:`stanley_command`) are SymPy
 expressions, compiled for these laws and printed as C for the native ones;
 the goal point search, the front axle's projection and the direction of
 travel are not closed-form and stay code.
+
+C twin: fmus/native/runtime/law_steering.c, the native FMUs' law (compared
+with this one over whole runs by ``tests/integration/test_native_export.py``).
 """
 from __future__ import annotations
 
@@ -108,7 +111,7 @@ def speed_loop() -> Callable[..., list[float]]:
                            (sympy.Piecewise((zero, (raw >= speed_max) & (rate > 0)),
                                             (rate, True)), True))
     return lambdify_math([ref, zeta, theta, psi, tube, direction, k_speed, speed_max],
-                         [v, direction * along / tube, held], as_printed=True)
+                         [v, direction * along / tube, held])
 
 
 def _servo(phi_ref: sympy.Expr) -> tuple[list[sympy.Symbol], list[sympy.Expr]]:
@@ -145,8 +148,7 @@ def pure_pursuit_command() -> Callable[..., list[float]]:
     phi_ref = sympy.Piecewise((sympy.atan(2 * wheelbase * sympy.sin(alpha) / distance),
                                distance > 0), (sympy.Float(0.0), True))
     servo, exprs = _servo(phi_ref)
-    return lambdify_math([goal_x, goal_y, x, y, theta, wheelbase, *servo], exprs,
-                         as_printed=True)
+    return lambdify_math([goal_x, goal_y, x, y, theta, wheelbase, *servo], exprs)
 
 
 @functools.cache
@@ -171,8 +173,7 @@ def stanley_command() -> Callable[..., list[float]]:
         "psi offset theta speed k_stanley k_soft", real=True)
     phi_ref = wrapped_angle(psi - theta) - sympy.atan2(k * offset, soft + speed)
     servo, exprs = _servo(phi_ref)
-    return lambdify_math([psi, offset, theta, speed, k, soft, *servo], exprs,
-                         as_printed=True)
+    return lambdify_math([psi, offset, theta, speed, k, soft, *servo], exprs)
 
 
 def steering_outputs(*own: LawOutput) -> tuple[LawOutput, ...]:

@@ -30,6 +30,9 @@ has already made (thesis 2.3.2, the comparison's point).
 From the path frame on, the law is one SymPy expression,
 :func:`sliding_mode_command`, compiled for this law and printed as C for the
 native one.
+
+C twin: fmus/native/runtime/law_sliding_mode.c, the native FMUs' law (compared
+with this one over whole runs by ``tests/integration/test_native_export.py``).
 """
 from __future__ import annotations
 
@@ -87,7 +90,7 @@ def sliding_mode_command(switching: str) -> Callable[..., list[float]]:
           "sat": sympy.Min(sympy.Max(s / eps, -one), one),
           "tanh": sympy.tanh(s / eps)}[switching]
     return lambdify_math([theta, psi, offset, kappa, tube, v, m, c, eps],
-                         [-m * sw, s, theta_ref, rate], as_printed=True)
+                         [-m * sw, s, theta_ref, rate])
 
 
 class UnicycleSlidingMode(GeometricPathLaw):

@@ -19,6 +19,9 @@ term): see docs/errata.md.
 
 The law (2.27-2.29) is one SymPy expression, :func:`kanayama_command`,
 compiled for this law and printed as C for the native one.
+
+C twin: fmus/native/runtime/law_tracking.c, the native FMUs' law (compared
+with this one over whole runs by ``tests/integration/test_native_export.py``).
 """
 from __future__ import annotations
 
@@ -76,7 +79,7 @@ def kanayama_command() -> Callable[..., list[float]]:
     v = v_r * sympy.cos(theta_r - theta) + k_x * x_e
     omega = omega_r + v_r * (k_y * y_e + k_theta * sympy.sin(theta_r - theta))
     return lambdify_math([x_r, dx, ddx, y_r, dy, ddy, x, y, theta, k_x, k_y, k_theta],
-                         [v, omega, x_e, y_e, theta_e, x_r, y_r, v_r], as_printed=True)
+                         [v, omega, x_e, y_e, theta_e, x_r, y_r, v_r])
 
 
 class UnicycleTracking(ControlLaw):

@@ -2,24 +2,19 @@
 
 Each command (Kanayama's law, the sliding-mode law for each switching
 function, the steering laws' speed loop and steering angles) is one SymPy
-expression, compiled by the Python law with ``lambdify_math(...,
-as_printed=True)`` and printed as C by the native export. Here each is
-printed with :func:`~fmus.native.codegen.c_function` (the arithmetic of the
-export's bound function), compiled and called through ctypes on random and
-edge arguments, and compared with the Python function bit for bit.
-
-Compiled at ``-O0``: from ``-O1`` on, C compilers evaluate ``pow(x, 2.0)``
-as ``x*x``, a correctly rounded product, where Python's ``x**2`` calls
-libm's ``pow`` (which rounds otherwise in about one of 1200 random
-arguments with glibc 2.36); at ``-O0`` both call ``pow``, so any other
-difference is a difference of operations or of their order.
+expression, compiled by the Python law with ``lambdify_math`` and printed as
+C by the native export. Here each is printed with
+:func:`~fmus.native.codegen.c_function` (the arithmetic of the export's bound
+function), compiled with the export's flags and called through ctypes on
+random and edge arguments, and compared with the Python function bit for
+bit: the same operations in the same order, not only the same values to
+rounding.
 """
 from __future__ import annotations
 
 import ctypes
 import math
 import subprocess
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -31,6 +26,7 @@ from pathfollow.controllers.pursuit import pure_pursuit_command, speed_loop, sta
 from pathfollow.controllers.sliding_mode import SWITCHING, sliding_mode_command
 from pathfollow.controllers.tracking import kanayama_command
 from pathfollow.fmus.native.codegen import c_function
+from pathfollow.fmus.native.export import _CFLAGS
 
 pytestmark = pytest.mark.integration
 
@@ -80,7 +76,7 @@ def _edge_arguments(names: list[str]) -> list[dict[str, float]]:
 
 @pytest.fixture(scope="module")
 def compiled(tmp_path_factory) -> dict[str, Callable[[list[float]], list[float]]]:
-    """Name -> the command's printed C, compiled at -O0 and called through ctypes."""
+    """Name -> the command's printed C, compiled as the export compiles, called by ctypes."""
     cc = native_fmus.require_compiler()
     folder = tmp_path_factory.mktemp("commands")
     code = ["#include <math.h>\n"]
@@ -92,9 +88,8 @@ def compiled(tmp_path_factory) -> dict[str, Callable[[list[float]], list[float]]
         code.append(f"void {name}(const double *in, double *out) {{ {name}_printed(in, out); }}\n")
     source, library = folder / "commands.c", folder / "commands.so"
     source.write_text("".join(code))
-    built = subprocess.run([cc, "-shared", "-fPIC", "-O0", "-std=c99", "-ffp-contract=off",
-                            "-Wall", "-Wextra", "-Werror", str(source), "-o", str(library),
-                            "-lm"], capture_output=True, text=True)
+    built = subprocess.run([cc, *_CFLAGS, "-Werror", str(source), "-o", str(library), "-lm"],
+                           capture_output=True, text=True)
     assert built.returncode == 0, built.stderr[-2000:]
     shared = ctypes.CDLL(str(library))
 
@@ -115,7 +110,7 @@ def compiled(tmp_path_factory) -> dict[str, Callable[[list[float]], list[float]]
 def test_printed_command_is_the_lambdified_one_bit_for_bit(name, compiled):
     function = COMMANDS[name]()
     names = [str(a) for a in symbolic_source(function)[0]]
-    # Python floats, as the laws pass them (a NumPy scalar's ** is NumPy's, not libm's pow).
+    # Python floats, as the laws pass them (not NumPy scalars, whose arithmetic is NumPy's).
     rows = [[float(v) for v in row]
             for row in _random_arguments(names, np.random.default_rng(2024), 2000)]
     rows += [[edge.get(n, 1.0) for n in names] for edge in _edge_arguments(names)]

@@ -10,15 +10,10 @@ export: the curve (its tables and printed derivatives), ``switching`` (only
 its switching function is printed), ``speed_ref`` (printed from the
 expression the Python law lambdifies). Every number stays a parameter.
 
-The symbolic pieces are printed with the common subexpressions the Python
-functions were compiled with (the path's jet and the commands: ``cse=True``;
-``speed_ref``: none), the commands over the argument names the Python
-compiled them with (``as_printed``), and the runtime computes ``math.hypot``
-as CPython does (``py_hypot``, base.h). The one difference of operations
-left: the compiler evaluates a printed square ``pow(x, 2.0)`` as ``x*x``
-where Python's ``x**2`` calls libm's ``pow``, which rounds otherwise in
-about one of 1200 random arguments (glibc 2.36): the native and Python runs
-of a scenario agree to rounding, most of them bit for bit.
+The symbolic pieces are printed from the compiled form the Python functions
+evaluate (controllers.compiled.shared_form), and the runtime computes
+``math.hypot`` as CPython does (``py_hypot``, base.h): the native and Python
+runs of a scenario agree bit for bit.
 """
 from __future__ import annotations
 

@@ -7,10 +7,9 @@
  *                           interleaved at in[0] = l (wrapped), printed from
  *                           the expressions of Path.jet_function(2).
  * Each projected point keeps its own warm start (a WarmStart), as the
- * Python law keeps one guess per key ("output", "front").
+ * Python law keeps one guess per key ("output", "front"). model.c defines
+ * ARC_NEWTON_ITERS and ARC_TOL (fmus/native/constants.py).
  */
-
-#define ARC_NEWTON_ITERS 30
 
 typedef struct {
     double l;         /* parameter of the closest point (unwrapped on closed paths) */
@@ -27,10 +26,12 @@ typedef struct {
     double guess;
 } WarmStart;
 
-/* wrap_angle: the angle wrapped to (-pi, pi]. */
+/* wrap_angle: the angle wrapped to (-pi, pi].
+ * Python twin: controllers/geometric.py wrap_angle */
 static MAYBE_UNUSED double wrap_angle(double angle) { return atan2(sin(angle), cos(angle)); }
 
-/* Path.curve_jet(l, 2): 6 numbers; -1 if not finite. */
+/* Path.curve_jet(l, 2): 6 numbers; -1 if not finite.
+ * Python twin: controllers/paths.py Path.curve_jet */
 static MAYBE_UNUSED int geo_jet(double l, double *jet, Message *error)
 {
     double at[1];
@@ -42,7 +43,7 @@ static MAYBE_UNUSED int geo_jet(double l, double *jet, Message *error)
     return 0;
 }
 
-/* Path.arc_speed: |sigma'(l)|. */
+/* Path.arc_speed: |sigma'(l)|. Python twin: controllers/paths.py Path.arc_speed */
 static MAYBE_UNUSED int geo_arc_speed(double l, double *speed, Message *error)
 {
     double v[8];
@@ -52,7 +53,8 @@ static MAYBE_UNUSED int geo_arc_speed(double l, double *speed, Message *error)
     return 0;
 }
 
-/* GeometricPathLaw.frame: the path frame at the closest point of (px, py). */
+/* GeometricPathLaw.frame: the path frame at the closest point of (px, py).
+ * Python twin: controllers/geometric.py GeometricPathLaw.frame */
 static MAYBE_UNUSED int geo_frame(WarmStart *warm, double px, double py, int direction,
                                   PathFrame *f, Message *error)
 {
@@ -85,7 +87,8 @@ static MAYBE_UNUSED int geo_frame(WarmStart *warm, double px, double py, int dir
     return path_tube_margin(f->l, px, py, &f->tube, error);
 }
 
-/* PathFrame.closest_point_speed: the closest point's arc-length rate, along sigma'. */
+/* PathFrame.closest_point_speed: the closest point's arc-length rate, along sigma'.
+ * Python twin: controllers/geometric.py PathFrame.closest_point_speed */
 static MAYBE_UNUSED double geo_closest_point_speed(const PathFrame *f, double vx, double vy,
                                                    int direction)
 {
@@ -93,7 +96,8 @@ static MAYBE_UNUSED double geo_closest_point_speed(const PathFrame *f, double vx
     return direction * along / f->tube;
 }
 
-/* GeometricPathLaw.point_ahead: the path point distance metres of arc length ahead. */
+/* GeometricPathLaw.point_ahead: the path point distance metres of arc length ahead.
+ * Python twin: controllers/geometric.py GeometricPathLaw.point_ahead */
 static MAYBE_UNUSED int geo_point_ahead(const PathFrame *f, double distance, int direction,
                                         double *gx, double *gy, Message *error)
 {
@@ -112,7 +116,7 @@ static MAYBE_UNUSED int geo_point_ahead(const PathFrame *f, double distance, int
         if (path_arc_length(l, &arc, error) != 0)
             return -1;
         miss = arc - target;
-        if (fabs(miss) <= 1e-10 * fmax(1.0, fabs(target)))
+        if (fabs(miss) <= ARC_TOL * fmax(1.0, fabs(target)))
             break;
         if (geo_arc_speed(l, &speed, error) != 0)
             return -1;

@@ -12,7 +12,6 @@
  */
 
 #define MAX_HOLD 0
-#define MIN_SPEED 1e-9
 
 typedef struct {
     CommandLimits limits;

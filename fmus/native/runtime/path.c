@@ -8,12 +8,19 @@
  *   PATH_LENGTH (the arc-length table), GL8_T[], GL8_W[] (Gauss-Legendre on [0, 1]),
  *   path_curve(in, out): sigma, sigma', sigma'', sigma''' interleaved at in[0] = l
  *   path_speed(in, out): |sigma'(l)|
+ * and, with every model, the Path's iteration limits and tolerances (NEWTON_ITERS, ...,
+ * QUAD_ORDER: the points of GL8_T, fmus/native/constants.py).
  * A path that cannot be evaluated (a non-finite value) makes the call fail
  * with a message; the law then reports it through the FMU's status.
  */
 
-#define NEWTON_ITERS 12
-#define GLOBAL_CANDIDATES 3
+/* C's own quadrature beyond an open path's ends (Python calls SciPy's quad with the same
+ * tolerances): the most pieces it halves into. */
+#define QUAD_MAX_PIECES 4096
+/* Golden-section search (Python calls SciPy's bounded Brent): a limit it does not reach, as
+ * b - a <= 2 max(1, |a|, |b|) shrinks by 0.618 a step to below the tolerance,
+ * REFINE_TOL max(1, |a|, |b|), within 70. */
+#define GOLDEN_ITERS 200
 
 typedef struct {
     double l;
@@ -22,6 +29,7 @@ typedef struct {
     int converged;
 } Projection;
 
+/* l in [l0, l1) on a closed path. Python twin: controllers/paths.py Path._wrap */
 static MAYBE_UNUSED double path_wrap(double l)
 {
 #if PATH_CLOSED
@@ -31,7 +39,8 @@ static MAYBE_UNUSED double path_wrap(double l)
 #endif
 }
 
-/* The 8 numbers of Path._eval at l (wrapped); 0, or -1 if not finite. */
+/* The 8 numbers of Path._eval at l (wrapped); 0, or -1 if not finite.
+ * Python twin: controllers/paths.py Path._eval */
 static MAYBE_UNUSED int path_eval(double l, double *out, Message *error)
 {
     double in[1];
@@ -43,6 +52,8 @@ static MAYBE_UNUSED int path_eval(double l, double *out, Message *error)
     return 0;
 }
 
+/* |sigma'(l)|, refused if not finite.
+ * Python twin: controllers/paths.py Path._checked_speed */
 static MAYBE_UNUSED int path_checked_speed(double l, double *speed, Message *error)
 {
     double in[1];
@@ -53,11 +64,13 @@ static MAYBE_UNUSED int path_checked_speed(double l, double *speed, Message *err
     return 0;
 }
 
+/* 8-point Gauss-Legendre of |sigma'| over [a, b].
+ * Python twin: controllers/paths.py Path._gl8 */
 static MAYBE_UNUSED int path_gl8(double a, double b, double *value, Message *error)
 {
     double d = b - a, total = 0.0, speed;
     int k;
-    for (k = 0; k < 8; k++) {
+    for (k = 0; k < QUAD_ORDER; k++) {
         if (path_checked_speed(a + GL8_T[k] * d, &speed, error) != 0)
             return -1;
         total += GL8_W[k] * speed;
@@ -67,21 +80,23 @@ static MAYBE_UNUSED int path_gl8(double a, double b, double *value, Message *err
 }
 
 /* Integral of |sigma'| over [a, b] outside the table (open paths beyond their ends):
- * adaptive Gauss-Legendre, halving until two levels agree to 1e-13. */
+ * adaptive Gauss-Legendre, halving until two levels agree to QUAD_EPSREL (the Python: SciPy's
+ * quad to the same tolerance; they agree to about 1e-13). Python twin: controllers/paths.py
+ * Path._quad */
 static MAYBE_UNUSED int path_quad(double a, double b, double *value, Message *error)
 {
     int pieces, k;
     double previous = 0.0;
     if (path_gl8(a, b, &previous, error) != 0)
         return -1;
-    for (pieces = 2; pieces <= 4096; pieces *= 2) {
+    for (pieces = 2; pieces <= QUAD_MAX_PIECES; pieces *= 2) {
         double total = 0.0, part, width = (b - a) / pieces;
         for (k = 0; k < pieces; k++) {
             if (path_gl8(a + k * width, a + (k + 1) * width, &part, error) != 0)
                 return -1;
             total += part;
         }
-        if (fabs(total - previous) <= 1e-13 * fabs(total) + 1e-14) {
+        if (fabs(total - previous) <= QUAD_EPSREL * fabs(total) + QUAD_EPSABS) {
             *value = total;
             return 0;
         }
@@ -91,6 +106,8 @@ static MAYBE_UNUSED int path_quad(double a, double b, double *value, Message *er
     return 0;
 }
 
+/* The arc-length table at l: Gauss-Legendre from the nearer end of l's piece.
+ * Python twin: controllers/paths.py Path._table_integral */
 static MAYBE_UNUSED int path_table_integral(double l, double *value, Message *error)
 {
     /* bisect_right(tab, l) - 1, clamped to a piece */
@@ -118,7 +135,8 @@ static MAYBE_UNUSED int path_table_integral(double l, double *value, Message *er
     return 0;
 }
 
-/* Path.arc_length: eta1 = g(l) of eq. (3.20), unwrapped for closed paths. */
+/* Path.arc_length: eta1 = g(l) of eq. (3.20), unwrapped for closed paths.
+ * Python twin: controllers/paths.py Path.arc_length */
 static MAYBE_UNUSED int path_arc_length(double l, double *value, Message *error)
 {
 #if PATH_CLOSED
@@ -150,7 +168,8 @@ static MAYBE_UNUSED int path_arc_length(double l, double *value, Message *error)
 #endif
 }
 
-/* Path.tube_margin: 1 - kappa d at the closest point sigma(l) of (px, py). */
+/* Path.tube_margin: 1 - kappa d at the closest point sigma(l) of (px, py).
+ * Python twin: controllers/paths.py Path.tube_margin */
 static MAYBE_UNUSED int path_tube_margin(double l, double px, double py, double *value, Message *error)
 {
     double v[8], speed2;
@@ -161,6 +180,8 @@ static MAYBE_UNUSED int path_tube_margin(double l, double px, double py, double 
     return 0;
 }
 
+/* phi = (sigma - p) . sigma' and its derivative in l.
+ * Python twin: controllers/paths.py Path._phi */
 static MAYBE_UNUSED int path_phi(double l, double px, double py, double *phi, double *dphi, Message *error)
 {
     double v[8], ex, ey;
@@ -173,6 +194,7 @@ static MAYBE_UNUSED int path_phi(double l, double px, double py, double *phi, do
     return 0;
 }
 
+/* The projection on sigma(l). Python twin: controllers/paths.py Path._result */
 static MAYBE_UNUSED int path_result(double l, double px, double py, int converged, Projection *out,
                        Message *error)
 {
@@ -187,6 +209,7 @@ static MAYBE_UNUSED int path_result(double l, double px, double py, int converge
     return 0;
 }
 
+/* |sigma(l) - p|^2. Python twin: controllers/paths.py Path._dist2 */
 static MAYBE_UNUSED int path_dist2(double l, double px, double py, double *value, Message *error)
 {
     double v[8];
@@ -196,7 +219,7 @@ static MAYBE_UNUSED int path_dist2(double l, double px, double py, double *value
     return 0;
 }
 
-/* _end_point: 1 found, 0 not, -1 error. */
+/* _end_point: 1 found, 0 not, -1 error. Python twin: controllers/paths.py Path._end_point */
 static MAYBE_UNUSED int path_end_point(double px, double py, double guess, double beyond, Projection *out,
                           Message *error)
 {
@@ -218,7 +241,8 @@ static MAYBE_UNUSED int path_end_point(double px, double py, double guess, doubl
     return 1;
 }
 
-/* _newton, warm-started: 1 found, 0 not trusted (use the global search), -1 error. */
+/* _newton, warm-started: 1 found, 0 not trusted (use the global search), -1 error.
+ * Python twin: controllers/paths.py Path._newton */
 static MAYBE_UNUSED int path_newton(double px, double py, double guess, Projection *out, Message *error)
 {
     double h = PATH_H, l = guess;
@@ -243,7 +267,7 @@ static MAYBE_UNUSED int path_newton(double px, double py, double guess, Projecti
             return path_end_point(px, py, guess, next, out, error);
         if (fabs(next - guess) > h)
             return 0;
-        if (fabs(step) <= 1e-8 * h || fabs(step) <= 4e-16 * fabs(l)) {
+        if (fabs(step) <= NEWTON_STEP_TOL * h || fabs(step) <= L_ROUNDING * fabs(l)) {
             double x = v[0] + step * v[2], y = v[1] + step * v[3];
             out->l = next;
             out->x = x;
@@ -257,13 +281,14 @@ static MAYBE_UNUSED int path_newton(double px, double py, double guess, Projecti
     return 0;
 }
 
-/* _bracketed_newton: root of phi in [lo, hi] with phi(lo) < 0 < phi(hi). */
+/* _bracketed_newton: root of phi in [lo, hi] with phi(lo) < 0 < phi(hi).
+ * Python twin: controllers/paths.py _bracketed_newton */
 static MAYBE_UNUSED int path_bracketed(double px, double py, double lo, double hi, double tol, double *root,
                           int *converged, Message *error)
 {
     double l = 0.5 * (lo + hi);
     int k;
-    for (k = 0; k < 200; k++) {
+    for (k = 0; k < BRACKET_ITERS; k++) {
         double f, df, next;
         if (path_phi(l, px, py, &f, &df, error) != 0)
             return -1;
@@ -293,7 +318,9 @@ static MAYBE_UNUSED int path_bracketed(double px, double py, double lo, double h
 
 /* Minimum of the squared distance on [a, b] by golden-section search (where
  * phi has no sign change in the cell; SciPy's bounded Brent in Python), then
- * polished by Newton on phi as Path._polish does. */
+ * polished by Newton on phi as Path._polish does: the same distance, the parameter to rounding
+ * but where the distance is flat (the centre of curvature). Python twin: controllers/paths.py
+ * Path._polish */
 static MAYBE_UNUSED int path_minimize(double px, double py, double a, double b, double tol, Projection *out,
                          Message *error)
 {
@@ -302,7 +329,7 @@ static MAYBE_UNUSED int path_minimize(double px, double py, double a, double b, 
     int k;
     if (path_dist2(c, px, py, &fc, error) != 0 || path_dist2(d, px, py, &fd, error) != 0)
         return -1;
-    for (k = 0; k < 200 && hi - lo > tol; k++) {
+    for (k = 0; k < GOLDEN_ITERS && hi - lo > tol; k++) {
         if (fc < fd) {
             hi = d;
             d = c;
@@ -332,10 +359,10 @@ static MAYBE_UNUSED int path_minimize(double px, double py, double a, double b, 
         next = l - phi / dphi;
         if (!(a <= next && next <= b))
             return 0;
-        if (fabs(next - l) <= 1e-14 * (fabs(l) > 1.0 ? fabs(l) : 1.0)) {
+        if (fabs(next - l) <= REFINE_TOL * (fabs(l) > 1.0 ? fabs(l) : 1.0)) {
             if (path_result(next, px, py, 1, &polished, error) != 0)
                 return -1;
-            if (polished.distance <= out->distance + 1e-15)
+            if (polished.distance <= out->distance + POLISH_SLACK)
                 *out = polished;
             return 0;
         }
@@ -344,11 +371,12 @@ static MAYBE_UNUSED int path_minimize(double px, double py, double a, double b, 
     return 0;
 }
 
-/* _refine: local minimum of the distance on [a, b] (one or two cells). */
+/* _refine: local minimum of the distance on [a, b] (one or two cells).
+ * Python twin: controllers/paths.py Path._refine */
 static MAYBE_UNUSED int path_refine(double px, double py, double a, double b, Projection *best,
                        Message *error)
 {
-    double tol = 1e-14 * fmax(1.0, fmax(fabs(a), fabs(b))), pa, pb, dummy;
+    double tol = REFINE_TOL * fmax(1.0, fmax(fabs(a), fabs(b))), pa, pb, dummy;
     Projection option;
     int have = 0;
     if (!PATH_CLOSED) {
@@ -388,7 +416,8 @@ static MAYBE_UNUSED int path_refine(double px, double py, double a, double b, Pr
     return 0;
 }
 
-/* _global: refine the best sample minima of the grid. */
+/* _global: refine the best sample minima of the grid. Python twin: controllers/paths.py
+ * Path._global */
 static MAYBE_UNUSED int path_global(double px, double py, int has_guess, double guess, Projection *out,
                        Message *error)
 {
@@ -452,7 +481,8 @@ static MAYBE_UNUSED int path_global(double px, double py, int has_guess, double 
     return 0;
 }
 
-/* Path.project: warm-started Newton, else the global search. */
+/* Path.project: warm-started Newton, else the global search.
+ * Python twin: controllers/paths.py Path.project */
 static MAYBE_UNUSED int path_project(double px, double py, int has_guess, double guess, Projection *out,
                         Message *error)
 {
