@@ -47,8 +47,7 @@ C_ONLY_DEFINES = {  # what the runtime may define as a number itself, and why C 
                  "M_LN10")},
     "PLANT_FLOW": "flag: the model's exact flow is there",
     "MAX_HOLD": "flag: the law holds a command over the step",
-    **{m: "enumeration" for m in ("SWITCHING_SIGN", "SWITCHING_SAT", "SWITCHING_TANH",
-                                  "STEERING_PURE_PURSUIT", "STEERING_STANLEY", "TROUBLE_NONE",
+    **{m: "enumeration" for m in ("STEERING_PURE_PURSUIT", "STEERING_STANLEY", "TROUBLE_NONE",
                                   "TROUBLE_STATE", "TROUBLE_TUBE", "TROUBLE_CHAIN")},
     "N_EXTRAS": "count of a law's extra outputs",
 }
