@@ -20,7 +20,6 @@ The native FMUs run the same in C, compared function by function by
 * ``wrap_angle``: fmus/native/runtime/geometric.c ``wrap_angle``
 * ``GeometricPathLaw.frame``: fmus/native/runtime/geometric.c ``geo_frame``
 * ``GeometricPathLaw.point_ahead``: fmus/native/runtime/geometric.c ``geo_point_ahead``
-* ``PathFrame.closest_point_speed``: fmus/native/runtime/geometric.c ``geo_closest_point_speed``
 """
 from __future__ import annotations
 
@@ -87,15 +86,6 @@ class PathFrame(NamedTuple):
     offset: float
     curvature: float
     tube: float
-
-    def closest_point_speed(self, velocity: Sequence[float], direction: int) -> float:
-        """Rate of the closest point's arc length, along ``sigma'``, for a point moving at ``velocity``.
-
-        ``eta2 = |sigma'| lambda' = (velocity . t) / (1 - kappa d)`` (cf. 3.21),
-        ``t`` the unit tangent along ``sigma'``.
-        """
-        along = velocity[0] * math.cos(self.heading) + velocity[1] * math.sin(self.heading)
-        return direction * along / self.tube
 
 
 class GeometricPathLaw(ControlLaw):

@@ -274,13 +274,6 @@ TWIN int twin_geo_point_ahead(const double *frame, double distance, int directio
     return 0;
 }
 
-TWIN double twin_geo_closest_point_speed(const double *frame, double vx, double vy,
-                                         int direction)
-{
-    PathFrame f;
-    twin_get_frame(frame, &f);
-    return geo_closest_point_speed(&f, vx, vy, direction);
-}
 
 TWIN double twin_wrap_angle(double angle) { return wrap_angle(angle); }
 """
@@ -491,7 +484,6 @@ _SIGNATURES: dict[str, tuple[Any, tuple[Any, ...]]] = {
     "twin_path_wrap": (_D, (_D,)),
     "twin_geo_frame": (_I, (_PD, _D, _D, _I, _PD, _PC)),
     "twin_geo_point_ahead": (_I, (_PD, _D, _I, _PD, _PC)),
-    "twin_geo_closest_point_speed": (_D, (_PD, _D, _D, _I)),
     "twin_wrap_angle": (_D, (_D,)),
     "twin_plant_step_held": (_I, (_PD, _D, _PD, _PD, _D, _PC)),
     "twin_plant_flow": (None, (_PD, _PD, _D)),
@@ -634,10 +626,6 @@ class Shim:
         self._checked(self.library.twin_geo_point_ahead(_doubles(frame), distance, direction,
                                                         out, error), error)
         return out[0], out[1]
-
-    def closest_point_speed(self, frame: Sequence[float], vx: float, vy: float,
-                            direction: int) -> float:
-        return self.library.twin_geo_closest_point_speed(_doubles(frame), vx, vy, direction)
 
     # integrate.c, unicycle_flow.c
     def step_held(self, lengths: Sequence[float], t: float, x: Sequence[float],

@@ -496,8 +496,8 @@ def test_non_finite_points_refused_as_python(twins):
 @pytest.mark.parametrize("curve", sorted(CURVES))
 def test_geometric_frame_and_point_ahead_bit_for_bit(twins, curve):
     """geo_frame along a drive near the path (each frame warm-started by the last, in both
-    directions of travel), then geo_point_ahead and geo_closest_point_speed at each frame:
-    GeometricPathLaw.frame, .point_ahead and PathFrame.closest_point_speed bit for bit (the
+    directions of travel), then geo_point_ahead at each frame: GeometricPathLaw.frame and
+    .point_ahead bit for bit (the
     same projection, the same jet, py_hypot, pow(speed, 3) as speed ** 3)."""
     rng = np.random.default_rng(14)
     law, shim = twins.laws[curve], twins.shims[curve]
@@ -524,9 +524,6 @@ def test_geometric_frame_and_point_ahead_bit_for_bit(twins, curve):
                     continue
                 got = shim.point_ahead(c, distance, direction)
                 assert all(map(same_double, got, expected)), (curve, l, distance, got, expected)
-            velocity = rng.normal(size=2).tolist()
-            assert same_double(shim.closest_point_speed(c, *velocity, direction),
-                               p.closest_point_speed(velocity, direction))
 
 
 def test_wrap_angle_bit_for_bit(twins):

@@ -1,7 +1,7 @@
 /* The path frame of the geometric comparison laws: controllers/geometric.py in C.
  *
- * GeometricPathLaw.frame, PathFrame.closest_point_speed, point_ahead and
- * wrap_angle, on path.c (included before this file). model.c defines, with
+ * GeometricPathLaw.frame, point_ahead and wrap_angle, on path.c (included before
+ * this file). model.c defines, with
  * the path's tables,
  *   geo_curve_jet(in, out): Path.curve_jet(l, 2), (sigma, sigma', sigma'')
  *                           interleaved at in[0] = l (wrapped), printed from
@@ -85,15 +85,6 @@ static MAYBE_UNUSED int geo_frame(WarmStart *warm, double px, double py, int dir
     if (path_arc_length(f->l, &f->eta1, error) != 0)
         return -1;
     return path_tube_margin(f->l, px, py, &f->tube, error);
-}
-
-/* PathFrame.closest_point_speed: the closest point's arc-length rate, along sigma'.
- * Python twin: controllers/geometric.py PathFrame.closest_point_speed */
-static MAYBE_UNUSED double geo_closest_point_speed(const PathFrame *f, double vx, double vy,
-                                                   int direction)
-{
-    double along = vx * cos(f->heading) + vy * sin(f->heading);
-    return direction * along / f->tube;
 }
 
 /* GeometricPathLaw.point_ahead: the path point distance metres of arc length ahead.
