@@ -298,7 +298,16 @@ class Instance:
     def instantiate(self, start_time: float) -> None:
         fmi_logger.install()  # other code may have moved the process-wide pointer since
         self.in_error = self.initialized = False
-        self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+        try:
+            self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+        except Exception:  # noqa: BLE001 - fmpy's bare Exception when it returned NULL
+            if self.slave.component is not None:
+                raise
+            # the FMU's own reason, on one line (pythonfmu logs a traceback's lines)
+            detail = f": {' '.join(self.last_error.split())}" if self.last_error else ""
+            raise SimulationError(f"component '{self.name}': fmi2Instantiate returned no "
+                                  f"instance{detail}", component=self.name,
+                                  time=start_time) from None
         self.instantiated = True
         self.slave.setupExperiment(startTime=start_time)
 

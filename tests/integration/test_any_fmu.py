@@ -31,6 +31,7 @@ import native_fmus
 from pathfollow.validate import check_fmu
 from pathfollow.results import read_csv, read_csv_strings
 from pathfollow.scenarios import open_target
+from pathfollow.ssp.errors import SimulationError
 from pathfollow.ssp.master import RunOptions, simulate
 
 pytestmark = pytest.mark.integration
@@ -354,3 +355,42 @@ def test_outputs_without_dependencies_are_legal_and_validate_and_run_agree(nativ
     columns, rows = read_csv(tmp_path / "r.csv")
     expected = _expected("gauss-seidel", 6)
     assert rows[:, columns.index("gain.y")].tolist() == expected["gain.y"]
+
+
+# -- an FMU that refuses to be instantiated -------------------------------------------
+
+def _with_guid(fmu: Path, out: Path, guid: str) -> Path:
+    """``fmu`` with another GUID in its model description than its library checks."""
+    import re
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(out, "w") as target:
+        for item in source.infolist():
+            data = source.read(item)
+            if item.filename == "modelDescription.xml":
+                text, n = re.subn(r'guid="[^"]*"', f'guid="{guid}"', data.decode())
+                assert n == 1
+                data = text.encode()
+            target.writestr(item, data)
+    return out
+
+
+def test_an_fmu_that_returns_no_instance_stops_the_run_naming_it(native_fmus_dir, tmp_path):
+    """fmi2Instantiate returns NULL (Gain's library checks the GUID it is given): the API
+    raises SimulationError naming the component, with the FMU's own message; the command
+    line says so in one line, exit 1, and writes no result."""
+    ssd = _system(tmp_path, native_fmus_dir)
+    _with_guid(native_fmus_dir / "Gain.fmu", tmp_path / "resources" / "Gain.fmu",
+               "{00000000-0000-0000-0000-000000000000}")
+    with open_target(str(ssd), tmp_path / "build") as target:
+        with pytest.raises(SimulationError) as info:
+            simulate(target.system, target.fmus, RunOptions(step_size=0.1))
+    assert (info.value.component, info.value.time) == ("gain", 0.0)
+    assert "{00000000-0000-0000-0000-000000000000}" in str(info.value)  # Gain's own message
+    done = pathfollow("run", ssd.name, "--step-size", "0.1", "--output", "r.csv",
+                      cwd=tmp_path)
+    assert done.returncode == 1 and "Traceback" not in done.stderr, done.stderr
+    echoed, last = done.stderr.splitlines()  # the FMU's error as logged, then the run's line
+    assert echoed.startswith("[error] fmi2Instantiate") and last.startswith("pathfollow: ")
+    assert "'gain'" in last and "fmi2Instantiate" in last, last
+    assert not (tmp_path / "r.csv").exists()
