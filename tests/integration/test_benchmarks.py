@@ -15,6 +15,7 @@ on a freed callback; ``tests/integration/test_fmi_logger.py`` pins the fix.)
 """
 from __future__ import annotations
 
+import math
 import os
 import re
 import subprocess
@@ -235,5 +236,8 @@ def test_bench_waypoints(runs):
     line = re.search(r"^\| a line of .* \| ([\d.e+-]+) \| ([\d.e+-]+) \| ([\d.e+-]+) \|$",
                      out, re.M)
     assert line and max(float(v) for v in line.groups()) < 1e-12
-    native = re.search(r"^\| 100 points \| [\d.]+ \| \d+ \| ([\d.]+) \|$", out, re.M)
-    assert native and float(native.group(1)) > 0
+    # The native figure is printed, whatever it is: in the quick run it is the difference of
+    # two single whole-process runs, 18,000 steps of a few microseconds apart, which the
+    # noise of a loaded machine can make negative (a time, not what this test checks).
+    native = re.search(r"^\| 100 points \| [\d.]+ \| \d+ \| (-?[\d.]+) \|$", out, re.M)
+    assert native and math.isfinite(float(native.group(1)))
