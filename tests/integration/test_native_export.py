@@ -92,7 +92,7 @@ def test_native_run_matches_python(scenario, mode, exported, fmu_dir):
     """Bit for bit: the native law evaluates the very compiled form of the Python law's
     expressions (controllers/compiled.py shared_form) with the same floating-point
     operations, and the hand-written runtime those of its Python twins (test_native_twins),
-    compiled without contractions; the C and Python math functions are the same library's.
+    compiled without fused multiply-adds; the C and Python math functions are one library's.
     (1e-9, the bar of the runs that cannot be bitwise, would hide a second source.)"""
     native = _numeric(_run(str(exported[scenario]), fmu_dir, mode))
     python = _numeric(_run(scenario, fmu_dir, mode))
