@@ -20,24 +20,61 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path as FilePath
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
 from .controllers.approximation import Approximation, Curve, curve_from_expressions
 from .controllers.paths import Path
-from .metrics import THRESHOLDS, first_time_below
+from .metrics import THRESHOLDS, ClosestPoints, Metrics, first_time_below
 from .results import tangential_speed
 from .ssp.master import SimulationResult
 from .ssp.output_files import write_figure
 
-if TYPE_CHECKING:  # annotations only: compare draws its figure with this module
+if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from .compare import Comparison, Run
-
 __all__ = ["plot_result", "plot_comparison", "plot_metric", "plot_map", "write_plots",
-           "PLOT_METRICS", "MAX_LINES", "draw_approximation", "plot_approximation"]
+           "PLOT_METRICS", "MAX_LINES", "draw_approximation", "plot_approximation",
+           "ComparedRun", "Compared"]
+
+
+class ComparedRun(Protocol):
+    """What the comparison figure reads of one run (a ``pathfollow.compare.Run``).
+
+    Said here, not imported: ``compare`` draws its figure with this module.
+    """
+
+    @property
+    def label(self) -> str: ...
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def result(self) -> SimulationResult: ...
+
+    @property
+    def closest(self) -> ClosestPoints: ...
+
+    @property
+    def metrics(self) -> Metrics: ...
+
+
+class Compared(Protocol):
+    """What the comparison figure reads of a comparison (a ``pathfollow.compare.Comparison``)."""
+
+    @property
+    def runs(self) -> Sequence[ComparedRun]: ...
+
+    @property
+    def path(self) -> Path: ...
+
+    @property
+    def plant(self) -> str: ...
+
+    @property
+    def settle_time(self) -> float: ...
 
 
 def _figure(figsize: tuple[float, float]) -> Figure:
@@ -213,7 +250,7 @@ Box = tuple[float, float, float, float]
 """``(x_min, x_max, y_min, y_max)`` of a panel."""
 
 
-def _frame(runs: Sequence[Run]) -> Box:
+def _frame(runs: Sequence[ComparedRun]) -> Box:
     px = np.concatenate([[]] + [r.result.column("plant.px") for r in runs])
     py = np.concatenate([[]] + [r.result.column("plant.py") for r in runs])
     px, py = px[np.isfinite(px)], py[np.isfinite(py)]
@@ -223,7 +260,7 @@ def _frame(runs: Sequence[Run]) -> Box:
     return (px.min() - pad, px.max() + pad, py.min() - pad, py.max() + pad)
 
 
-def _zoom(runs: Sequence[Run], size: float) -> tuple[Box, str] | None:
+def _zoom(runs: Sequence[ComparedRun], size: float) -> tuple[Box, str] | None:
     """The part of the plane the zoomed panel shows, and why.
 
     Where the runs differ at a glance: if some run's largest error after
@@ -269,7 +306,7 @@ def _draw_path(ax, path: Path, box: Box, n: int) -> None:
     ax.plot(curve[:, 0], curve[:, 1], "k--", lw=0.9, label="path", zorder=3)
 
 
-def plot_comparison(comparison: Comparison, output: FilePath | str) -> FilePath:
+def plot_comparison(comparison: Compared, output: FilePath | str) -> FilePath:
     """Draw the comparison and save it as PNG.
 
     Panels: the output trajectories over the path with the zoom window
