@@ -82,7 +82,7 @@ class PythonPrinter(PythonCodePrinter):
 
 
 def lambdify_math(args: Sequence[sympy.Symbol] | sympy.Symbol, exprs: Any,
-                  cse: bool = True, now: bool = True) -> Callable[..., Any]:
+                  cse: bool = True) -> Callable[..., Any]:
     """``sympy.lambdify(args, exprs, modules="math", cse=cse)`` on its :func:`shared_form`.
 
     Parameters
@@ -93,9 +93,6 @@ def lambdify_math(args: Sequence[sympy.Symbol] | sympy.Symbol, exprs: Any,
         What it returns (a sequence: a list of floats).
     cse : bool
         Share common subexpressions (the chains' nested derivatives).
-    now : bool
-        Compile now; False: at the first call (for what is printed as C and
-        maybe never called: lambdify costs a second on the trailer's chain).
 
     Returns
     -------
@@ -106,8 +103,6 @@ def lambdify_math(args: Sequence[sympy.Symbol] | sympy.Symbol, exprs: Any,
     arguments = tuple(args) if isinstance(args, (list, tuple)) else (args,)
     outputs = tuple(exprs) if isinstance(exprs, (list, tuple)) else (exprs,)
     single = not isinstance(exprs, (list, tuple))
-    if not now:
-        return _AtFirstCall(arguments, outputs, cse, single)
     function = _lambdify(arguments, outputs, cse, single)
     function.symbolic = (arguments, outputs)
     return function
@@ -125,20 +120,6 @@ def _lambdify(arguments: tuple, outputs: tuple, cse: bool, single: bool) -> Call
     # sympy is unannotated: its cse parameter takes a function too (documented).
     return sympy.lambdify(renamed, shared[1], modules="math", printer=printer,
                           use_imps=implemented, cse=cast(Any, lambda _: shared))
-
-
-class _AtFirstCall:
-    """A function of :func:`lambdify_math` compiled when it is first called."""
-
-    def __init__(self, arguments: tuple, outputs: tuple, cse: bool, single: bool) -> None:
-        self._source = (arguments, outputs, cse, single)
-        self._function: Callable[..., Any] | None = None
-        self.symbolic = (arguments, outputs)
-
-    def __call__(self, *values: Any) -> Any:
-        if self._function is None:
-            self._function = _lambdify(*self._source)
-        return self._function(*values)
 
 
 def symbolic_source(function: Callable[..., Any]) -> tuple[tuple, tuple]:

@@ -226,7 +226,7 @@ def closest_point_rate(sigma: Sequence[sympy.Expr], lam: sympy.Symbol,
 
 
 def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
-                     alpha: sympy.Expr, curve: Sequence[sympy.Expr] = (), now: bool = True,
+                     alpha: sympy.Expr, curve: Sequence[sympy.Expr] = (),
                      parameters: Sequence[sympy.Symbol] = ()
                      ) -> tuple[Callable[..., tuple], tuple[Index, ...], int]:
     """Compile expressions of the opaque ``s`` (and ``sigma``) into one function.
@@ -235,8 +235,7 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
     argument after ``args``, then every derivative of the opaque curve
     ``sigma1, sigma2`` (:func:`opaque_curve`): if ``curve`` is given the
     function takes the whole ``Path.curve_jet(l, order)``; ``parameters``
-    (numbers the expressions keep as symbols) come last. ``now``: as
-    :func:`~controllers.compiled.lambdify_math`'s.
+    (numbers the expressions keep as symbols) come last.
 
     Returns
     -------
@@ -282,7 +281,7 @@ def compile_with_jet(exprs: Sequence[sympy.Expr], args: Sequence[sympy.Symbol],
             mapping[d] = curve_symbols[2 * d.derivative_count + component]
     replaced = replaced_all(exprs, mapping)
     # cse shares the many common subterms of the nested derivatives.
-    function = lambdify_math([*args, *jet, *curve_symbols, *parameters], replaced, now=now)
+    function = lambdify_math([*args, *jet, *curve_symbols, *parameters], replaced)
     return function, indices, order
 
 

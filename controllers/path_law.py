@@ -279,8 +279,8 @@ class SymbolicChain:
     exprs : tuple of sympy.Expr
         Its values, in the order the law reads them.
     parameters : dict
-        The symbols that stand for numbers (name -> symbol): the tunable
-        attributes asked for, then the model's lengths.
+        The symbols that stand for numbers (name -> symbol):
+        :attr:`PathFollowingLaw.chain_parameters`, then the model's lengths.
     jet : tuple of (i, j, k)
         The partials of the implicit form ``s`` among ``args``
         (:meth:`~controllers.implicit_forms.ImplicitForm.jet_function`).
