@@ -41,7 +41,7 @@ import sympy
 from ..plants.trailer import TRAILER
 from .errors import ParameterError
 from .gains import chain_gains, design_parameters
-from .law import Interval, LawOutput, LawParameter
+from .law import Interval, LawOutput, LawParameter, Relation
 from .lie import Linearization, lie_derivative
 from .path_law import (POLICY_PARAMETERS, STEERING_PARAMETERS, Command, SymbolicModel,
                        model_parameters)
@@ -52,6 +52,13 @@ from .tfl import APPROACH, TransverseFeedbackLaw, fixed_speed_outputs
 __all__ = ["TrailerATFL", "TrailerADTFL", "MODES"]
 
 MODES = ("approximate", "exact", "switching")
+
+_SPEED, _WHEELBASE, _HITCH = sympy.symbols("v_nominal wheelbase hitch_length")
+SWITCH_SCALE = _SPEED * _SPEED / (_WHEELBASE * _HITCH)
+"""v^2 / (l d1): the size of L_g L_f^2 alpha away from the path, which the switch measures against."""
+
+_GRADIENT_FLOOR = 1e-300
+"""|grad s| below which the switch divides by this instead (a degenerate implicit form)."""
 """Values of TrailerATFL's ``mode``."""
 
 
@@ -99,6 +106,15 @@ class TrailerATFL(TransverseFeedbackLaw):
         APPROACH,
         *POLICY_PARAMETERS,
     )
+    relations = (
+        Relation(sympy.Symbol("switch_off") < sympy.Symbol("switch_on"),
+                 "switch_off ({switch_off}) must be below switch_on ({switch_on})"),
+        # Float products: inf or 0 for extreme lengths, never an exception.
+        Relation(sympy.And(SWITCH_SCALE > 0, SWITCH_SCALE < sympy.oo),
+                 "v_nominal^2 / (wheelbase hitch_length) = {scale} is out of range (v_nominal "
+                 "= {v_nominal}, wheelbase = {wheelbase}, hitch_length = {hitch_length})",
+                 terms=(("scale", SWITCH_SCALE),)),
+    )
 
     def _configure(self) -> None:
         super()._configure()
@@ -110,19 +126,9 @@ class TrailerATFL(TransverseFeedbackLaw):
         self.k_exact = chain_gains({"exact_poles": p["exact_poles"]}, ("k1", "k2", "k3"),
                                    "exact", self.model_name)
         self.switch_on, self.switch_off = float(p["switch_on"]), float(p["switch_off"])
-        if not self.switch_off < self.switch_on:
-            raise ParameterError(f"{self.model_name}: switch_off ({self.switch_off:g}) must be "
-                                 f"below switch_on ({self.switch_on:g})")
-        # |L_g L_f^2 alpha| is measured against v^2 |grad s| / (l d1), its size
-        # away from the path (it carries v^2 and the two lengths).
+        # The relations have checked it: positive and finite. Its C twin: law_atfl.c atfl_scale.
         self._scale = (self.v_nominal * self.v_nominal
                        / (self.model_params["wheelbase"] * self.model_params["hitch_length"]))
-        if not 0.0 < self._scale < math.inf:  # float products: inf or 0, never an exception
-            raise ParameterError(f"{self.model_name}: v_nominal^2 / (wheelbase hitch_length) "
-                                 f"= {self._scale:g} is out of range (v_nominal = "
-                                 f"{self.v_nominal:g}, wheelbase = "
-                                 f"{self.model_params['wheelbase']:g}, hitch_length = "
-                                 f"{self.model_params['hitch_length']:g})")
         self._exact = self.mode == "exact"
 
     def _diagnostic_terms(self, model: SymbolicModel, terms: Linearization) -> list[sympy.Expr]:
@@ -138,7 +144,7 @@ class TrailerATFL(TransverseFeedbackLaw):
         lf_r, lg_lf, sx, sy = values[n:n + 4]
         exact = self._exact  # the switch as the last sample left it; committed by _remember
         if self.mode == "switching":
-            level = abs(neglected) / (self._scale * max(math.hypot(sx, sy), 1e-300))
+            level = abs(neglected) / (self._scale * max(math.hypot(sx, sy), _GRADIENT_FLOOR))
             if exact and level < self.switch_off:
                 exact = False
             elif not exact and level > self.switch_on:

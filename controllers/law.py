@@ -8,14 +8,19 @@ then) and afterwards only evaluated.
 from __future__ import annotations
 
 import math
+import string
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, ClassVar, Iterator, Literal, Mapping, Sequence
+from functools import cached_property
+from typing import Any, Callable, ClassVar, Iterator, Literal, Mapping, Sequence
 
+import sympy
+
+from .compiled import lambdify_math
 from .errors import ExpressionError, ParameterError, PathError, one_line
 
-__all__ = ["Interval", "POSITIVE", "NONNEGATIVE", "LawParameter", "LawOutput", "Evaluation",
-           "ControlLaw", "symbolic_work"]
+__all__ = ["Interval", "POSITIVE", "NONNEGATIVE", "LawParameter", "Relation", "LawOutput",
+           "Evaluation", "ControlLaw", "symbolic_work"]
 
 ParameterType = Literal["Real", "Integer", "Boolean", "String"]
 
@@ -87,6 +92,8 @@ class LawParameter:
         Where a Real value must lie; checked when the law is built.
     nonzero : str, optional
         If given, the value must not be 0; the text says why (for the message).
+    choices : tuple of int, optional
+        The values an Integer parameter may take (a direction: 1 or -1).
     """
 
     name: str
@@ -95,9 +102,14 @@ class LawParameter:
     description: str
     bounds: Interval | None = None
     nonzero: str | None = None
+    choices: tuple[int, ...] | None = None
 
     def problem(self, value: Any) -> str | None:
         """Return what is wrong with ``value`` for this parameter, or None."""
+        if self.type == "Integer" and self.choices is not None:
+            if isinstance(value, bool) or value not in self.choices:
+                return f"must be {' or '.join(str(c) for c in self.choices)}, got {value!r}"
+            return None
         if self.type != "Real":
             return None
         number = float(value)
@@ -108,6 +120,59 @@ class LawParameter:
         if self.bounds is not None:
             return self.bounds.problem(number)
         return None
+
+
+@dataclass(frozen=True)
+class Relation:
+    """A condition among a law's Real parameters that no single declaration can say.
+
+    It is SymPy, so that the Python law evaluates it and the native export
+    prints it as C (``fmus/native/export.py``): the same operations, the
+    same verdict, the same message.
+
+    Attributes
+    ----------
+    holds : sympy.Boolean
+        The condition, in symbols named as the parameters (``M <= omega_max``).
+    message : str
+        What is wrong when it fails, after the law's name. ``{name}`` shows
+        the value of a parameter or of a term, formatted as ``%g``.
+    terms : tuple of (str, sympy.Expr)
+        Named expressions the message shows (a ratio the condition bounds).
+    """
+
+    holds: Any
+    message: str
+    terms: tuple[tuple[str, Any], ...] = ()
+
+    @cached_property
+    def fields(self) -> tuple[str, ...]:
+        """The names the message shows, in order."""
+        return tuple(name for _, name, _, _ in string.Formatter().parse(self.message)
+                     if name is not None)
+
+    @cached_property
+    def symbolic(self) -> tuple[tuple[sympy.Symbol, ...], tuple[Any, ...]]:
+        """``(args, exprs)``: the parameters it reads (by name), then the condition and the fields."""
+        terms = dict(self.terms)
+        shown = [terms.get(name, sympy.Symbol(name)) for name in self.fields]
+        exprs = (self.holds, *shown)
+        used = set().union(*(sympy.sympify(e).free_symbols for e in exprs))
+        return tuple(sorted(used, key=str)), exprs
+
+    @cached_property
+    def _compiled(self) -> Callable[..., list[Any]]:
+        args, exprs = self.symbolic
+        return lambdify_math(args, list(exprs), cse=False)
+
+    def problem(self, values: Mapping[str, Any]) -> str | None:
+        """Return the message for the parameter ``values`` if the condition fails, or None."""
+        args, _ = self.symbolic
+        holds, *shown = self._compiled(*(float(values[str(a)]) for a in args))
+        if holds:
+            return None
+        return self.message.format(**{name: format(value, "g")
+                                      for name, value in zip(self.fields, shown)})
 
 
 @dataclass(frozen=True)
@@ -144,8 +209,8 @@ class ControlLaw:
 
     Subclasses set the class attributes and implement :meth:`evaluate`.
     Every parameter is checked against its declaration (finite, bounds,
-    nonzero) when the law is built; a law checks only what a declaration
-    cannot say.
+    nonzero, choices), then the :attr:`relations` among them, when the law
+    is built; a law checks only what neither can say.
     """
 
     model_name: ClassVar[str]
@@ -154,6 +219,8 @@ class ControlLaw:
     input_descriptions: ClassVar[tuple[str, ...]]
     outputs: ClassVar[tuple[LawOutput, ...]]
     parameters: ClassVar[tuple[LawParameter, ...]]
+    relations: ClassVar[tuple[Relation, ...]] = ()
+    """Conditions among the Real parameters, checked after the declarations."""
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         # A law for a plant reads the plant's states unless it says otherwise.
@@ -162,6 +229,12 @@ class ControlLaw:
         if plant is not None and "inputs" not in cls.__dict__:
             cls.inputs = plant.states
             cls.input_descriptions = plant.state_descriptions
+        real = {p.name for p in getattr(cls, "parameters", ()) if p.type == "Real"}
+        for relation in cls.__dict__.get("relations", ()):
+            unknown = sorted(str(a) for a in relation.symbolic[0] if str(a) not in real)
+            if unknown:
+                raise TypeError(f"{cls.__name__}: a relation reads {', '.join(unknown)}, "
+                                "which is not a Real parameter")
 
     def __init__(self, params: Mapping[str, Any]) -> None:
         known = {p.name: p for p in self.parameters}
@@ -175,6 +248,10 @@ class ControlLaw:
                 # "parameter k1 = nan is not finite", "omega_max must be positive, got 0"
                 subject = f"parameter {p.name} " if problem.startswith("=") else f"{p.name} "
                 raise ParameterError(f"{self.model_name}: {subject}{problem}")
+        for relation in self.relations:
+            problem = relation.problem(self.params)
+            if problem is not None:
+                raise ParameterError(f"{self.model_name}: {problem}")
         self.setup_messages: list[tuple[bool, str]] = []
         """What set-up found, for the log: ``(is_warning, text)``."""
 

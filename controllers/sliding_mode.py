@@ -45,13 +45,16 @@ from ..plants.unicycle import UNICYCLE
 from .compiled import lambdify_math
 from .errors import ParameterError
 from .geometric import GeometricPathLaw, wrapped_angle
-from .law import POSITIVE, Evaluation, LawOutput, LawParameter
+from .law import POSITIVE, Evaluation, LawOutput, LawParameter, Relation
 from .path_setup import CURVE_PARAMETERS
 from .policy import Alarm
 
 __all__ = ["UnicycleSlidingMode", "SWITCHING", "sliding_mode_command"]
 
 SWITCHING = ("sign", "sat", "tanh")
+
+_REACHING_CLEARS = 0.5
+"""The reaching alarm's episode ends once |theta_ref'| is below this fraction of M."""
 """Values of ``switching``: the pure law, and its two boundary-layer variants."""
 
 
@@ -118,7 +121,7 @@ class UnicycleSlidingMode(GeometricPathLaw):
         LawParameter("v_nominal", "Real", 1.0, "Fixed translational speed v > 0 (forward: "
                      "the guidance heading assumes it) [m/s]", bounds=POSITIVE),
         LawParameter("path_direction", "Integer", 1, "Direction of travel along the path: 1 "
-                     "along increasing l, -1 against it"),
+                     "along increasing l, -1 against it", choices=(1, -1)),
         LawParameter("M", "Real", 3.0, "Switching gain M > max |theta_ref'| in omega = -M "
                      "sgn(s_theta) (2.32) [rad/s]", bounds=POSITIVE),
         LawParameter("c", "Real", 1.0, "Guidance gain c > 0 in theta_ref = psi - atan(c e) "
@@ -130,24 +133,22 @@ class UnicycleSlidingMode(GeometricPathLaw):
         LawParameter("omega_max", "Real", 10.0, "Rate limit: |omega| <= omega_max; M must not "
                      "exceed it [rad/s]", bounds=POSITIVE),
     )
+    relations = (
+        Relation(sympy.Symbol("M") <= sympy.Symbol("omega_max"),
+                 "M = {M} exceeds omega_max = {omega_max} (the limit would cut the switching "
+                 "law)"),
+    )
 
     def __init__(self, params: Mapping[str, Any]) -> None:
         super().__init__(params)
         p = self.params
-        direction = p["path_direction"]
-        if isinstance(direction, bool) or direction not in (1, -1):
-            raise ParameterError(f"{self.model_name}: path_direction must be 1 or -1, got "
-                                 f"{direction!r}")
-        self.direction = int(direction)
+        self.direction = int(p["path_direction"])
         self.switching = str(p["switching"]).strip()
         if self.switching not in SWITCHING:
             raise ParameterError(f"{self.model_name}: switching must be one of "
                                  f"{', '.join(SWITCHING)}, got {p['switching']!r}")
         self.v_nominal, self.M, self.c, self.boundary = (
             float(p[k]) for k in ("v_nominal", "M", "c", "boundary"))
-        if self.M > self.omega_max:
-            raise ParameterError(f"{self.model_name}: M = {self.M:g} exceeds omega_max = "
-                                 f"{self.omega_max:g} (the limit would cut the switching law)")
         self._reaching = Alarm()
 
     def evaluate(self, t: float, y: Sequence[float], z: Sequence[float] = (), *,
@@ -165,7 +166,7 @@ class UnicycleSlidingMode(GeometricPathLaw):
             theta, frame.heading, frame.offset, frame.curvature, frame.tube, v, self.M,
             self.c, self.boundary)
         notes: list[str] = []
-        if self._reaching.update(abs(rate) >= self.M, abs(rate) < 0.5 * self.M):
+        if self._reaching.update(abs(rate) >= self.M, abs(rate) < _REACHING_CLEARS * self.M):
             notes.append(f"reaching condition lost: |theta_ref'| = {abs(rate):.3g} >= M = "
                          f"{self.M:g}; the sliding surface is not attractive here")
         omega, _ = self.limits.apply(y, omega, (), notes)

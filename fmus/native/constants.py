@@ -15,7 +15,7 @@ from __future__ import annotations
 from types import MappingProxyType
 from typing import Mapping
 
-from ...controllers import geometric, paths, policy, tracking
+from ...controllers import atfl, geometric, paths, policy, sliding_mode, tracking
 from ...plants import integrate, unicycle
 from .. import adapter
 from .components import define
@@ -48,6 +48,10 @@ RUNTIME_CONSTANTS: Mapping[str, int | float] = MappingProxyType({
     # geometric.c: controllers/geometric.py's point_ahead
     "ARC_NEWTON_ITERS": geometric._ARC_NEWTON_ITERS,
     "ARC_TOL": geometric._ARC_TOL,
+    # law_atfl.c: controllers/atfl.py's switch
+    "GRADIENT_FLOOR": atfl._GRADIENT_FLOOR,
+    # law_sliding_mode.c: controllers/sliding_mode.py's reaching alarm
+    "REACHING_CLEARS": sliding_mode._REACHING_CLEARS,
     # law_tracking.c: controllers/tracking.py
     "MIN_SPEED": tracking._MIN_SPEED,
     # slave.c: fmus/adapter.py's step check

@@ -28,6 +28,7 @@ import math
 import os
 import shutil
 import stat
+import string
 import subprocess
 import tempfile
 import uuid
@@ -38,10 +39,10 @@ from typing import Any, Mapping
 
 import fmpy
 
-from ...controllers.law import ControlLaw
+from ...controllers.law import ControlLaw, Relation
 from ...plants.model import PlantModel
 from .. import registry
-from .codegen import ExportError, c_string
+from .codegen import ExportError, bound_function, c_string
 from .components import Source, law_source, plant_source
 from .constants import runtime_defines
 
@@ -145,13 +146,29 @@ def _variables(root: ET.Element) -> list[dict[str, Any]]:
 
 
 def _declared_checks(law: type[ControlLaw], vr: Mapping[str, int]) -> str:
-    """``check_declared(v, error)``: every Real parameter's declaration, as ControlLaw checks it."""
+    """``check_declared(v, error)``: the parameters' declarations, then the law's relations.
+
+    As ControlLaw checks them, in the same order and with the same messages:
+    each Real parameter finite, nonzero and in its bounds, each Integer one
+    of its choices, then each :class:`~controllers.law.Relation` printed from
+    its SymPy (``relation_k``, the operations Python evaluates).
+    """
+    functions = []
     lines = ["static int check_declared(const Values *v, Message *error)", "{"]
     for p in law.parameters:
-        if p.type != "Real" or fixed_at_export(p.name, p.type):
+        if fixed_at_export(p.name, p.type):
+            continue
+        name = c_string(p.name)
+        if p.type == "Integer" and p.choices is not None:
+            value = f"v->i[{vr[p.name]}]"
+            allowed = " || ".join(f"{value} == {c}" for c in p.choices)
+            text = " or ".join(str(c) for c in p.choices)
+            lines += [f"    if (!({allowed}))",
+                      f"        return failure(error, \"%s: %s must be {text}, got %d\", "
+                      f"MODEL_NAME, {name}, {value});"]
+        if p.type != "Real":
             continue
         value = f"v->r[{vr[p.name]}]"
-        name = c_string(p.name)
         lines += [f"    if (!isfinite({value}))",
                   f"        return failure(error, \"%s: parameter %s = %g is not finite\", "
                   f"MODEL_NAME, {name}, {value});"]
@@ -169,8 +186,33 @@ def _declared_checks(law: type[ControlLaw], vr: Mapping[str, int]) -> str:
             lines += [f"    if (!(({low}) && ({high})))",
                       f"        return failure(error, \"%s: %s %s, got %g\", MODEL_NAME, {name}, "
                       f"{c_string(text)}, {value});"]
+    for k, relation in enumerate(law.relations):
+        args, exprs = relation.symbolic
+        outputs = [f"out[{j}]" for j in range(len(exprs))]
+        functions.append(bound_function(
+            f"static void relation_{k}(const Values *v, double *out)", args,
+            [f"v->r[{vr[str(a)]}]" for a in args], list(exprs), outputs,
+            f"{law.model_name}'s relation {relation.holds}", cse=False))
+        shown = "".join(f", out[{j + 1}]" for j in range(len(relation.fields)))
+        lines += ["    {",
+                  f"        double out[{len(exprs)}];",
+                  f"        relation_{k}(v, out);",
+                  "        if (out[0] == 0.0)",
+                  f"            return failure(error, \"%s: \" {c_string(_printf(relation))}, "
+                  f"MODEL_NAME{shown});",
+                  "    }"]
     lines += ["    (void)v;", "    (void)error;", "    return 0;", "}"]
-    return "\n".join(lines) + "\n"
+    return "\n".join([*functions, "\n".join(lines) + "\n"])
+
+
+def _printf(relation: Relation) -> str:
+    """A relation's message as a printf format: each field ``%g``, each ``%`` doubled."""
+    parts = []
+    for literal, field, _, _ in string.Formatter().parse(relation.message):
+        parts.append(literal.replace("%", "%%"))
+        if field is not None:
+            parts.append("%g")
+    return "".join(parts)
 
 
 _LITERAL_BYTES = 4095

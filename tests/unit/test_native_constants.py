@@ -14,7 +14,7 @@ import re
 
 import pytest
 
-from pathfollow.controllers import geometric, paths, policy, tracking
+from pathfollow.controllers import atfl, geometric, paths, policy, sliding_mode, tracking
 from pathfollow.fmus import adapter
 from pathfollow.fmus.native.constants import RUNTIME_CONSTANTS, runtime_defines
 from pathfollow.fmus.native.export import RUNTIME_DIR
@@ -33,6 +33,8 @@ OWNERS = {  # C name -> the Python module and name that own the value
     "GLOBAL_CANDIDATES": (paths, "_GLOBAL_CANDIDATES"), "QUAD_ORDER": (paths, "_QUAD_ORDER"),
     "QUAD_EPSABS": (paths, "_QUAD_EPSABS"), "QUAD_EPSREL": (paths, "_QUAD_EPSREL"),
     "ARC_NEWTON_ITERS": (geometric, "_ARC_NEWTON_ITERS"), "ARC_TOL": (geometric, "_ARC_TOL"),
+    "GRADIENT_FLOOR": (atfl, "_GRADIENT_FLOOR"),
+    "REACHING_CLEARS": (sliding_mode, "_REACHING_CLEARS"),
     "MIN_SPEED": (tracking, "_MIN_SPEED"), "TIME_TOLERANCE": (adapter, "TIME_TOLERANCE"),
 }
 
@@ -65,7 +67,6 @@ C_ONLY_LITERALS = {  # file -> literal -> why it is the C's own
                "8": "the eight numbers of Path._eval at a point"},
     "policy.c": {"10": "episodes logged on the 1st, 10th, 100th, ..."},
     "unicycle_flow.c": {"6.0": "3!", "24.0": "4!", "120.0": "5!: the series' factorials"},
-    "law_atfl.c": {"1e-300": "the guard of controllers/atfl.py's division, in a law file"},
 }
 
 _NUMBER = r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?"

@@ -21,12 +21,15 @@ typedef struct {
 #include "path_law.c"
 #include "transversal.c"
 
-/* |L_g L_f^2 alpha| is measured against v^2 |grad s| / (l d1) (TrailerATFL._scale). */
+#if ATFL_MODE == MODE_SWITCHING
+/* |L_g L_f^2 alpha| is measured against v^2 |grad s| / (l d1) (TrailerATFL._scale; the
+ * relations have checked it is positive and finite). */
 static double atfl_scale(const Values *v)
 {
     double speed = v->r[VR_v_nominal];
     return speed * speed / (v->r[VR_wheelbase] * v->r[VR_hitch_length]);
 }
+#endif
 
 static int atfl_exact(const LawState *s)
 {
@@ -41,23 +44,6 @@ static int atfl_exact(const LawState *s)
 #endif
 }
 
-/* Checks of _configure the declarations cannot say, in its order. */
-static int family_check(const Values *v, Message *error)
-{
-    double on = v->r[VR_switch_on], off = v->r[VR_switch_off], scale;
-    if (tfl_check_gains(v, error) != 0)
-        return -1;
-    if (!(off < on))
-        return failure(error, "%s: switch_off (%g) must be below switch_on (%g)", MODEL_NAME,
-                       off, on);
-    scale = atfl_scale(v);
-    if (!(0.0 < scale && scale < HUGE_VAL))
-        return failure(error, "%s: v_nominal^2 / (wheelbase hitch_length) = %g is out of range "
-                       "(v_nominal = %g, wheelbase = %g, hitch_length = %g)", MODEL_NAME, scale,
-                       v->r[VR_v_nominal], v->r[VR_wheelbase], v->r[VR_hitch_length]);
-    return 0;
-}
-
 static int family_control(LawState *s, const Values *v, double t, const double *y,
                           const double *z, const double *values, double eta1, Command *cmd,
                           Message *error)
@@ -68,7 +54,7 @@ static int family_control(LawState *s, const Values *v, double t, const double *
 #if ATFL_MODE == MODE_SWITCHING
     {
         double grad = py_hypot(values[DIAGNOSTIC_COUNT + 2], values[DIAGNOSTIC_COUNT + 3]),
-               level = fabs(neglected) / (atfl_scale(v) * fmax(grad, 1e-300));
+               level = fabs(neglected) / (atfl_scale(v) * fmax(grad, GRADIENT_FLOOR));
         if (exact && level < v->r[VR_switch_off])
             exact = 0;
         else if (!exact && level > v->r[VR_switch_on])

@@ -20,19 +20,8 @@ typedef struct {
 
 static void law_reset(LawState *s) { memset(s, 0, sizeof *s); }
 
-/* Checks of UnicycleSlidingMode.__init__ the declarations cannot say. */
-static int family_check(const Values *v, Message *error)
-{
-    int direction = v->i[VR_path_direction];
-    double m = v->r[VR_M], omega_max = v->r[VR_omega_max];
-    if (direction != 1 && direction != -1)
-        return failure(error, "%s: path_direction must be 1 or -1, got %d", MODEL_NAME,
-                       direction);
-    if (m > omega_max)
-        return failure(error, "%s: M = %g exceeds omega_max = %g (the limit would cut the "
-                       "switching law)", MODEL_NAME, m, omega_max);
-    return 0;
-}
+/* The declarations and relations say every check of UnicycleSlidingMode.__init__. */
+static int family_check(const Values *v, Message *error) { (void)v; (void)error; return 0; }
 
 static void family_initial_state(const Values *v, double *z) { (void)v; (void)z; }
 
@@ -53,7 +42,7 @@ static int law_evaluate(LawState *s, const Values *v, double t, const double *y,
         return -1;
     smc_command(v, y, frame.heading, frame.offset, frame.curvature, frame.tube, out);
     rate = out[4];
-    if (alarm_update(&s->reaching, fabs(rate) >= m, fabs(rate) < 0.5 * m))
+    if (alarm_update(&s->reaching, fabs(rate) >= m, fabs(rate) < REACHING_CLEARS * m))
         note(notes, "reaching condition lost: |theta_ref'| = %.3g >= M = %g; the sliding "
              "surface is not attractive here", fabs(rate), m);
     limits_apply(&s->limits, y, v->r[VR_omega_max], NULL, 0, 0.0, -1, &out[1], rates, notes,

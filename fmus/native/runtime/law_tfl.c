@@ -16,9 +16,6 @@ typedef struct {
 #include "path_law.c"
 #include "transversal.c"
 
-/* Checks of _configure the declarations cannot say: the gains stabilize the chain. */
-static int family_check(const Values *v, Message *error) { return tfl_check_gains(v, error); }
-
 static int family_control(LawState *s, const Values *v, double t, const double *y,
                           const double *z, const double *values, double eta1, Command *cmd,
                           Message *error)

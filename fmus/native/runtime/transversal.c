@@ -13,8 +13,9 @@ static void tfl_gains(const Values *v, double *k)
         k[i] = GAIN_SIGN * v->r[GAIN_VRS[i]];
 }
 
-/* The named gains stabilize the chain (a check _configure makes). */
-static int tfl_check_gains(const Values *v, Message *error)
+/* What _configure checks beyond the declarations and relations: the named gains
+ * stabilize the chain. */
+static int family_check(const Values *v, Message *error)
 {
     double k[RELATIVE_DEGREE];
     tfl_gains(v, k);
