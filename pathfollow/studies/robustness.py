@@ -1212,7 +1212,12 @@ def run_deltas(scenario: str, deltas: Sequence[float], *, step_size: float = 0.0
     opened = open_target(scenario) if build_dir is None else open_target(scenario, build_dir)
     runs: list[DeltaRun] = []
     with opened as target:
-        model = float(component_parameters(target, "controller", extra)["wheelbase"])
+        controller = component_parameters(target, "controller", extra)
+        if "wheelbase" not in controller:
+            raise SystemDescriptionError("the controller has no parameter wheelbase (the runs "
+                                         "vary the plant's wheelbase against the controller's "
+                                         "model of it)", file=target.system.file)
+        model = float(controller["wheelbase"])
         path = controller_path(target, extra)
         if path is None:
             raise SystemDescriptionError("the controller follows no path of ours (the runs "

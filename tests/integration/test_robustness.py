@@ -105,3 +105,11 @@ def test_a_system_without_a_stop_time_is_refused_before_any_run(settle_time, tmp
     with pytest.raises(SystemDescriptionError) as refused:
         rb.run_deltas(str(ssd), [0.1], settle_time=settle_time, build_dir=fmu_dir)
     assert refused.value.file == ssd
+
+
+def test_a_controller_without_a_wheelbase_is_refused_before_any_run(fmu_dir):
+    """The unicycle's controller has no model of a wheelbase to vary against: bad input,
+    named with the scenario's file, not a KeyError."""
+    with pytest.raises(SystemDescriptionError) as refused:
+        rb.run_deltas("unicycle_tfl_circle", [0.1], stop_time=1.0, build_dir=fmu_dir)
+    assert refused.value.file == SCENARIO_DIR / "unicycle_tfl_circle.ssd"
