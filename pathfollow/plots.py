@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 
 __all__ = ["plot_result", "plot_comparison", "plot_metric", "plot_map", "write_plots",
            "PLOT_METRICS", "MAX_LINES", "draw_approximation", "plot_approximation",
-           "ComparedRun", "Compared"]
+           "ComparedRun", "Compared", "agg_figure"]
 
 
 class ComparedRun(Protocol):
@@ -77,8 +77,9 @@ class Compared(Protocol):
     def settle_time(self) -> float: ...
 
 
-def _figure(figsize: tuple[float, float]) -> Figure:
-    """A figure on its own Agg canvas (files only: the machines have no screen)."""
+def agg_figure(figsize: tuple[float, float]) -> Figure:
+    """A figure on its own Agg canvas, not attached to pyplot (files only: no GUI backend,
+    no process-wide figure state)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -148,7 +149,7 @@ def plot_result(result: SimulationResult, path: Path | None, output: str | os.Pa
     exact_matrix = "controller.d11" in result.columns
     neglected = "controller.neglected" in result.columns
     rows = (3 if dynamic else 2) + (exact_matrix or neglected)
-    fig = _figure((12, 4.2 * rows))
+    fig = agg_figure((12, 4.2 * rows))
     grid = fig.add_gridspec(rows, 2, height_ratios=(1.2,) + (1.0,) * (rows - 1))
     ax = fig.add_subplot(grid[0, :])
     # Frame the trajectory (an open path may be far longer than the run).
@@ -319,7 +320,7 @@ def plot_comparison(comparison: Compared, output: FilePath | str) -> FilePath:
     runs = [r for r in comparison.runs if len(r.result.rows)]
     path = comparison.path
     colours = {r.label: f"C{k % 10}" for k, r in enumerate(comparison.runs)}
-    fig = _figure((13, 13))
+    fig = agg_figure((13, 13))
     grid = fig.add_gridspec(3, 2, height_ratios=(1.3, 1.0, 1.0))
     box = _frame(runs)
     size = max(box[1] - box[0], box[3] - box[2])
@@ -435,7 +436,7 @@ def plot_metric(rows: Sequence[Mapping[str, Any]], parameter: str, metrics: Sequ
     """
 
     metrics = list(metrics)
-    fig = _figure((8, 2.8 * len(metrics)))
+    fig = agg_figure((8, 2.8 * len(metrics)))
     axes = fig.subplots(len(metrics), 1, squeeze=False, sharex=True)
     placed = [r for r in rows if _finite(r.get(parameter))]
     groups: dict[tuple, list[Mapping[str, Any]]] = {}
@@ -491,7 +492,7 @@ def plot_map(rows: Sequence[Mapping[str, Any]], x: str, y: str, metric: str,
     ``ok`` are red crosses; ``ok`` runs whose metric is NaN (never settled)
     grey.
     """
-    fig = _figure((8, 6.5))
+    fig = agg_figure((8, 6.5))
     ax = fig.subplots()
     points = [r for r in rows if _finite(r.get(x)) and _finite(r.get(y))]
     ok = [r for r in points if r.get("status") == "ok" and _finite(r.get(metric))]
@@ -605,7 +606,7 @@ def draw_approximation(approximation: Approximation, curve: CurveLike, *,
     """
     if isinstance(curve, tuple):
         curve = curve_from_expressions(*curve)
-    figure = _figure((6.0, 6.0))
+    figure = agg_figure((6.0, 6.0))
     axes = figure.add_subplot()
     l0, l1 = approximation.interval
     dense = np.linspace(l0, l1, points * len(approximation.pieces))

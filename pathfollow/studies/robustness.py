@@ -1265,14 +1265,13 @@ def plot_figure_39(runs: Sequence[DeltaRun], path: Path, output: FilePath | str,
     pathlib.Path
         The PNG written.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from ..plots import agg_figure
+    from ..ssp.output_files import write_figure
 
     chosen = [next(((r, r.result) for r in runs if r.delta == d and r.result is not None
                     and len(r.result.rows)), None) for d in deltas]
-    fig, axes = plt.subplots(3, len(deltas), figsize=(4.2 * len(deltas), 11), squeeze=False)
+    fig = agg_figure((4.2 * len(deltas), 11))
+    axes = fig.subplots(3, len(deltas), squeeze=False)
     for column, (delta, pick) in enumerate(zip(deltas, chosen)):
         top, middle, bottom = axes[:, column]
         letter = "abcdefgh"[column] if column < 8 else str(column)
@@ -1319,9 +1318,7 @@ def plot_figure_39(runs: Sequence[DeltaRun], path: Path, output: FilePath | str,
     fig.tight_layout()
     output = FilePath(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return output
+    return write_figure(fig, output, dpi=110)
 
 
 def travel_direction(compiled: CompiledPerturbation, x: float, y: float, theta: float) -> int:

@@ -113,3 +113,14 @@ def test_a_controller_without_a_wheelbase_is_refused_before_any_run(fmu_dir):
     with pytest.raises(SystemDescriptionError) as refused:
         rb.run_deltas("unicycle_tfl_circle", [0.1], stop_time=1.0, build_dir=fmu_dir)
     assert refused.value.file == SCENARIO_DIR / "unicycle_tfl_circle.ssd"
+
+
+def test_figure_3_9_is_drawn_for_the_runs(fmu_dir, tmp_path):
+    """One column per delta, three rows: a PNG of that many panels' size."""
+    from matplotlib.image import imread
+
+    runs, path = rb.run_deltas("car_tfl_circle", [0.0, 0.5], stop_time=2.0, build_dir=fmu_dir)
+    png = rb.plot_figure_39(runs, path, tmp_path / "fig39.png", "car_tfl_circle",
+                            deltas=(0.0, 0.5))
+    height, width = imread(png).shape[:2]
+    assert (height, width) == (11 * 110, round(2 * 4.2 * 110))
