@@ -6,15 +6,21 @@ the shift matrix and ``B = e_r``. A law ``w = k . z`` places the poles of
 the chain; the thesis writes its gains with this sign, so stable gains are
 negative (``k_i < 0``, eqs. 2.12, 2.24, 3.17, 3.18).
 
+Gains are judged on their coefficients, not on computed poles: Hurwitz
+stability by Routh-Hurwitz (:func:`chain_stable`) and the bound
+:data:`MAX_POLE` by Schur-Cohn (:func:`chain_poles_within`). Both are a few
+products and comparisons that the native FMUs repeat operation for
+operation, so a gain set gets the same verdict in both, to the bit, even
+where rounding decides (at a repeated pole just inside the bound); numpy's
+eigenvalues would carry their own rounding there.
+
 C twins
 -------
 The native FMUs run the same in C, compared function by function by
-``tests/integration/test_native_twins.py`` (the native laws check named gains
-exactly on the coefficients, by Routh-Hurwitz and Schur-Cohn, where
-:func:`chain_gains` asks numpy for the poles):
+``tests/integration/test_native_twins.py``:
 
-* ``chain_gains``: fmus/native/runtime/policy.c ``chain_stable``
-* ``chain_gains``: fmus/native/runtime/policy.c ``chain_poles_within``
+* ``chain_stable``: fmus/native/runtime/policy.c ``chain_stable``
+* ``chain_poles_within``: fmus/native/runtime/policy.c ``chain_poles_within``
 """
 from __future__ import annotations
 
@@ -28,19 +34,26 @@ from .errors import ParameterError, one_line
 from .law import LawParameter
 
 __all__ = ["MAX_POLE", "integrator_chain", "gains_from_poles", "gains_from_lqr",
-           "parse_numbers", "chain_poles", "chain_gains", "design_parameters"]
+           "parse_numbers", "chain_poles", "chain_stable", "chain_poles_within", "chain_gains",
+           "design_parameters"]
 
 Poles = NDArray[np.floating] | NDArray[np.complexfloating]
 """Eigenvalues as :func:`numpy.linalg.eigvals` gives them: real dtype when all are real."""
 
 MAX_POLE = 1e6
-"""The fastest closed-loop pole a chain may have, ``|p| <= MAX_POLE`` [1/s].
+"""The bound on a chain's closed-loop poles, ``|p| < MAX_POLE`` [1/s].
 
 A time constant below a microsecond is beyond any communication step these
 robots are co-simulated with: the sampled law would only saturate, and the
 gains (up to ``MAX_POLE ** r``) would soon overflow the command. Poles, LQR
 weights and named gains that put a pole beyond it are refused at build,
 with the parameter named, instead of running to a meaningless result.
+The bound itself is refused. Gains, named or designed, are judged by
+:func:`chain_poles_within` on their coefficients, as the native FMUs judge
+them; just inside the bound that test cannot resolve a repeated pole (it
+refuses poles repeated r times at ``(1 - e) MAX_POLE`` up to about e = 4e-6
+for r = 2, 1e-4 for r = 3 and 6e-4 for r = 4, as the gains happen to
+round), and refuses them the same way in both.
 """
 
 
@@ -110,6 +123,52 @@ def chain_poles(gains: Sequence[float]) -> Poles:
     return np.linalg.eigvals(a + b @ np.atleast_2d(gains))
 
 
+def chain_stable(gains: Sequence[float]) -> bool:
+    """Whether ``w = k . z`` makes the chain Hurwitz stable (Routh-Hurwitz, r <= 4).
+
+    The test of ``s^r - k_r s^(r-1) - ... - k_1`` on its coefficients; False
+    for a NaN. C twin: fmus/native/runtime/policy.c ``chain_stable``.
+    """
+    r = len(gains)
+    a0 = -gains[0] if r > 0 else 0.0
+    a1, a2, a3 = (-gains[i] if r > i else 0.0 for i in (1, 2, 3))
+    if r == 1:
+        return a0 > 0
+    if r == 2:
+        return a0 > 0 and a1 > 0
+    if r == 3:
+        return a0 > 0 and a1 > 0 and a2 > 0 and a2 * a1 > a0
+    if r == 4:
+        return (a0 > 0 and a1 > 0 and a2 > 0 and a3 > 0 and a3 * a2 > a1
+                and a3 * a2 * a1 > a1 * a1 + a3 * a3 * a0)
+    return False
+
+
+def chain_poles_within(gains: Sequence[float], bound: float) -> bool:
+    """Whether every pole of the chain under ``w = k . z`` lies in ``|s| < bound`` (r <= 4).
+
+    The Schur-Cohn test of the characteristic polynomial scaled to the unit
+    disk (``s = bound z``). Near the circle its margin is small: for a pole
+    repeated ``r`` times at ``(1 - e) bound`` it is about ``e**r``, so there
+    rounding decides (the same way in C). C twin:
+    fmus/native/runtime/policy.c ``chain_poles_within``.
+    """
+    r = len(gains)
+    if not 1 <= r <= 4:
+        return False
+    c = [0.0] * (r + 1)
+    c[r] = 1.0
+    scale = 1.0
+    for i in range(r - 1, -1, -1):  # c_i = -k_(i+1) / bound^(r-i)
+        scale *= bound
+        c[i] = -gains[i] / scale
+    for n in range(r, 0, -1):
+        if not abs(c[0]) < abs(c[n]):
+            return False
+        c[:n] = [c[n] * c[i + 1] - c[0] * c[n - 1 - i] for i in range(n)]  # (c_n f - c_0 f*) / z
+    return True
+
+
 def parse_numbers(text: str, count: int, what: str) -> list[float]:
     """Parse ``count`` comma-separated finite numbers (no expressions)."""
     parts = [p.strip() for p in text.split(",")]
@@ -153,13 +212,13 @@ def chain_gains(params: Mapping[str, Any], names: Sequence[str], kind: str, mode
     -------
     list of float, shape (r,)
         ``k_1 .. k_r`` with ``w = k . z``: finite, Hurwitz, every closed-loop
-        pole within ``|p| <= MAX_POLE``.
+        pole within ``|p| < MAX_POLE``.
 
     Raises
     ------
     ParameterError
         One line naming the parameter: malformed poles or weights, a pole
-        beyond :data:`MAX_POLE`, an LQR design that fails or cannot run
+        at or beyond :data:`MAX_POLE`, an LQR design that fails or cannot run
         (python-control not importable), designed gains that are not finite
         or do not stabilize the chain, named gains that do not stabilize it.
     """
@@ -172,13 +231,12 @@ def chain_gains(params: Mapping[str, Any], names: Sequence[str], kind: str, mode
         if any(q >= 0.0 for q in poles):
             raise ParameterError(f"{model}: {kind}_poles must be negative, got {poles}")
         fastest = max(abs(q) for q in poles)
-        if fastest > MAX_POLE:
-            raise ParameterError(f"{what}: pole {-fastest:g} is faster than the fastest "
-                                 f"accepted, |p| <= {MAX_POLE:g} 1/s")
-        gains = gains_from_poles(poles)
-        if not all(np.isfinite(gains)):  # the bound keeps them finite: belt and braces
-            raise ParameterError(f"{what}: the designed gains are not finite ({gains})")
-        return gains
+        if fastest >= MAX_POLE:
+            raise ParameterError(f"{what}: pole {-fastest:g} is too fast: the poles must lie "
+                                 f"within |p| < {MAX_POLE:g} 1/s")
+        # Then the gains' own verdict, which the native FMUs repeat: just inside the
+        # bound, rounding in the coefficients can refuse what the poles allow.
+        return _checked(gains_from_poles(poles), what)
     if lqr_text:
         what = f"{model}: {kind}_lqr"
         weights = parse_numbers(lqr_text, order + 1, what)
@@ -198,16 +256,16 @@ def chain_gains(params: Mapping[str, Any], names: Sequence[str], kind: str, mode
     given = [float(params[n]) for n in names]
     gains = [sign * k for k in given]
     listing = ", ".join(f"{n} = {k:g}" for n, k in zip(names, given))
-    poles = _poles_or_none(gains)
-    if poles is None or not np.all(poles.real < 0.0):
+    poles = _poles_or_none(gains)  # for the message: the verdict is on the coefficients
+    if poles is None or not chain_stable(gains):
         shown = "not finite" if poles is None else np.round(poles, 4).tolist()
         raise ParameterError(f"{model}: gains {listing} do not stabilize the {kind} chain "
                              f"(poles {shown}); the thesis convention "
                              f"needs k_i {'<' if sign > 0 else '>'} 0")
-    if np.max(np.abs(poles)) > MAX_POLE:
+    if not chain_poles_within(gains, MAX_POLE):
         raise ParameterError(f"{model}: gains {listing} put a pole of the {kind} chain at "
-                             f"|p| = {np.max(np.abs(poles)):.3g}, faster than the fastest "
-                             f"accepted, |p| <= {MAX_POLE:g} 1/s")
+                             f"|p| = {np.max(np.abs(poles)):.3g}, too fast: the poles must lie "
+                             f"within |p| < {MAX_POLE:g} 1/s")
     return gains
 
 
@@ -223,23 +281,22 @@ def _poles_or_none(gains: Sequence[float]) -> Poles | None:
 
 
 def _checked(gains: Sequence[float], what: str) -> list[float]:
-    """Return LQR ``gains`` if they are finite, stabilize the chain and keep
-    its poles within :data:`MAX_POLE`; else raise naming the design parameter.
+    """Return designed ``gains`` if they are finite, stabilize the chain and
+    keep its poles within :data:`MAX_POLE` (as named gains are judged);
+    else raise naming the design parameter.
 
     The optimal gains always stabilize the chain, but ``control.lqr`` for
     extreme weights returns gains that do not (``1e300, 1, 1``: poles
-    +-0.71); the round trip through :func:`chain_poles` catches that. (Given
-    poles need no round trip: they are known exactly, and a very slow one
-    such as -1e-300 would come back as 0 from the eigenvalue solver.)
+    +-0.71); the test on the coefficients catches that.
     """
     gains = [float(k) for k in gains]
     poles = _poles_or_none(gains)
     if poles is None:
         raise ParameterError(f"{what}: the designed gains are not finite ({gains})")
-    if not np.all(poles.real < 0.0) or np.max(np.abs(poles)) > MAX_POLE:
+    if not (chain_stable(gains) and chain_poles_within(gains, MAX_POLE)):
         raise ParameterError(f"{what}: the designed gains {np.round(gains, 6).tolist()} put "
                              f"the chain's poles at {np.round(poles, 4).tolist()}, not in the "
-                             f"left half plane within |p| <= {MAX_POLE:g} 1/s")
+                             f"left half plane within |p| < {MAX_POLE:g} 1/s")
     return gains
 
 

@@ -12,6 +12,7 @@ cannot be exported is one line and exit 2.
 from __future__ import annotations
 
 import fcntl
+import math
 import os
 import shutil
 import subprocess
@@ -377,3 +378,37 @@ def test_native_gains_are_refused_beyond_the_fastest_pole_as_in_python(
     for fmu in (native, fmu_dir / f"{model}.fmu"):
         assert errors(fmu, within) == [], fmu
         assert errors(fmu, fast) != [], fmu
+
+
+@pytest.mark.parametrize("poles, refused", [
+    ("-1e6, -1e6", True),                   # on the bound itself
+    ("-999900, -999900", False),            # 1e-4 within
+])
+def test_a_pole_design_at_the_bound_gets_one_verdict(poles, refused, fmu_dir, tmp_path):
+    """Poles designed exactly at -MAX_POLE are refused by the Python FMU (the poles as
+    given) and by the export, which derives the law for them; within, the Python FMU and
+    the native one (Schur-Cohn on the designed gains, on the open disk) both accept. Within
+    means by more than rounding can decide: a double pole at (1 - e) MAX_POLE is refused by
+    the test on the coefficients up to about e = 4e-6."""
+    from pathfollow.fmus.native.codegen import ExportError
+    from pathfollow.ssp.fmi_logger import simulate_fmu
+    from support import LogStatuses
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import fmi2Error
+
+    def refuses(fmu: Path, start: dict) -> bool:
+        sink = LogStatuses()
+        try:
+            simulate_fmu(str(fmu), sink, stop_time=0.02, step_size=0.01, start_values=start)
+        except FMICallException as error:
+            assert (error.function, error.status) == ("fmi2ExitInitializationMode", fmi2Error)
+        return any(s >= fmi2Error for s in sink.statuses)
+
+    design = {"transversal_poles": poles}
+    assert refuses(fmu_dir / "UnicycleTFL.fmu", design) == refused
+    if refused:
+        with pytest.raises(ExportError):
+            export_fmu("UnicycleTFL", design, tmp_path / "native.fmu", build_dir=fmu_dir)
+    else:
+        native = export_fmu("UnicycleTFL", design, tmp_path / "native.fmu", build_dir=fmu_dir)
+        assert not refuses(native, {})

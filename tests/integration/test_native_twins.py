@@ -32,7 +32,8 @@ import native_twins
 from native_twins import TwinError, same_double
 from pathfollow.controllers import policy
 from pathfollow.controllers.errors import ParameterError, PathError
-from pathfollow.controllers.gains import MAX_POLE, chain_gains, chain_poles
+from pathfollow.controllers.gains import (MAX_POLE, chain_gains, chain_poles,
+                                          chain_poles_within, chain_stable)
 from pathfollow.controllers.geometric import wrap_angle
 from pathfollow.controllers.path_law import _Point
 from pathfollow.controllers.sliding_mode import UnicycleSlidingMode
@@ -237,7 +238,7 @@ def test_damped_solve_as_damped_solve(twins):
 
 
 def _python_accepts(gains: list[float]) -> bool:
-    """What chain_gains accepts as named gains: numpy's poles Hurwitz and within MAX_POLE."""
+    """What chain_gains accepts as named gains."""
     names = [f"k{i + 1}" for i in range(len(gains))]
     try:
         chain_gains(dict(zip(names, gains)), names, "transversal", "Twin")
@@ -257,16 +258,9 @@ def _gains(poles: np.ndarray) -> list[float]:
     return [float(-c) for c in np.real(np.poly(poles))[:0:-1]]
 
 
-def test_chain_checks_accept_what_chain_gains_accepts(twins):
-    """chain_stable and chain_poles_within (exact tests on the coefficients) decide as
-    chain_gains does with numpy's eigenvalues, on random gains and on gains built from
-    poles near the imaginary axis and near |p| = MAX_POLE.
-
-    The bar: the same verdict wherever numpy's poles are farther than 1e-12 (real part,
-    relative to the fastest pole) or 1e-9 (the fastest, relative to MAX_POLE) from the
-    boundary; closer than that the eigenvalue solver's own rounding decides (poles 1e-12
-    of the fastest apart are stiff gains: random gains of very different sizes), so those
-    are counted, not compared."""
+def _chain_samples() -> list[list[float]]:
+    """Random gains of every order and scale, gains built from poles near the imaginary
+    axis and near |p| = MAX_POLE (within rounding of it too), and edge cases."""
     rng = np.random.default_rng(8)
     samples = []
     for r in (1, 2, 3, 4):
@@ -276,7 +270,7 @@ def test_chain_checks_accept_what_chain_gains_accepts(twins):
             n_pairs = int(rng.integers(0, r // 2 + 1))
             moduli = 10.0 ** rng.uniform(-2, 5.5, r - n_pairs)
             if rng.random() < 0.5:  # the fastest near MAX_POLE
-                moduli[0] = MAX_POLE * (1.0 + rng.choice([-1, 1]) * 10.0 ** rng.uniform(-7, -2))
+                moduli[0] = MAX_POLE * (1.0 + rng.choice([-1, 1]) * 10.0 ** rng.uniform(-16, -2))
             tilt = rng.choice([-1.0, 1.0], r - n_pairs) * 10.0 ** rng.uniform(-6, 0, r - n_pairs)
             poles = []
             for k, (m, s) in enumerate(zip(moduli, tilt)):
@@ -287,33 +281,57 @@ def test_chain_checks_accept_what_chain_gains_accepts(twins):
                 else:
                     poles.append(-m if s < 0.5 or rng.random() < 0.8 else m)
             samples.append(_gains(np.array(poles[:r])))
+        for e in 10.0 ** np.arange(-12.0, -1.0):  # a pole repeated r times at (1 - e) MAX_POLE
+            samples.append(_gains(np.full(r, -(1.0 - e) * MAX_POLE)))
     samples += [[0.0], [-0.0], [-MAX_POLE], [-2.0 * MAX_POLE], [math.nan, -1.0], [-math.inf],
                 [-1.0, 0.0], [0.0, -1.0], [-1.0, -2.0, -0.5], [-6.0, -11.0, -6.0],
                 [-1.0, -1.0, -1.0, -1.0]]
+    return samples
+
+
+def test_chain_checks_are_chain_gains_verdict_bit_for_bit(twins):
+    """chain_stable and chain_poles_within (tests on the coefficients) give the verdicts of
+    their Python twins, and so of chain_gains, on every sample: near the boundaries too,
+    where rounding decides, since it rounds the same operations."""
     verdicts = {True: 0, False: 0}
-    undecided = 0
-    for gains in samples:
-        if all(map(math.isfinite, gains)):
-            with np.errstate(all="ignore"):
-                poles = chain_poles(gains)
-            fastest = float(np.max(np.abs(poles)))
-            if np.all(np.isfinite(poles)) and (
-                    abs(float(np.max(poles.real))) <= 1e-12 * fastest
-                    or abs(fastest - MAX_POLE) <= 1e-9 * MAX_POLE):
-                undecided += 1
-                continue
+    for gains in _chain_samples():
+        assert twins.base.chain_stable(gains) == chain_stable(gains), gains
+        assert (twins.base.chain_poles_within(gains, MAX_POLE)
+                == chain_poles_within(gains, MAX_POLE)), gains
         accepted = _c_accepts(twins, gains)
         assert accepted == _python_accepts(gains), gains
         verdicts[accepted] += 1
-    assert min(verdicts.values()) > 500 and undecided < 0.05 * len(samples), (verdicts,
-                                                                              undecided)
-    # On the imaginary axis exactly (integer coefficients, no rounding): not Hurwitz, as
-    # chain_gains's poles.real < 0 means, though numpy's poles land either side of it.
+    assert min(verdicts.values()) > 500, verdicts
+    # On the imaginary axis exactly (integer coefficients, no rounding): not Hurwitz.
     # s^2 + 1, (s + 1)(s^2 + 1), (s + 1)(s^2 + 4), (s^2 + 1)(s^2 + s + 1),
     # (s^2 + 1)(s^2 + s + 2)
     for gains in ([-1.0, 0.0], [-1.0, -1.0, -1.0], [-4.0, -4.0, -1.0],
                   [-1.0, -1.0, -2.0, -1.0], [-2.0, -1.0, -3.0, -1.0]):
         assert not twins.base.chain_stable(gains), gains
+
+
+def test_chain_checks_agree_with_the_poles_away_from_the_boundaries():
+    """The coefficient tests mean what numpy's poles say, wherever those are farther than
+    1e-12 (real part, relative to the fastest pole) or 1e-3 (the fastest, relative to
+    MAX_POLE) from a boundary; closer, rounding decides (the eigenvalue solver's, or the
+    Schur-Cohn test's for a repeated pole: see controllers/gains.py MAX_POLE)."""
+    compared = 0
+    for gains in _chain_samples():
+        if not all(map(math.isfinite, gains)):
+            continue
+        with np.errstate(all="ignore"):
+            poles = chain_poles(gains)
+        if not np.all(np.isfinite(poles)):
+            continue
+        fastest = float(np.max(np.abs(poles)))
+        if (abs(float(np.max(poles.real))) <= 1e-12 * fastest
+                or abs(fastest - MAX_POLE) <= 1e-3 * MAX_POLE):
+            continue
+        assert chain_stable(gains) == bool(np.all(poles.real < 0.0)), gains
+        if chain_stable(gains):
+            assert chain_poles_within(gains, MAX_POLE) == (fastest < MAX_POLE), gains
+        compared += 1
+    assert compared > 1500, compared
 
 
 def test_alarm_and_episodes_sequences(twins):

@@ -50,7 +50,7 @@ static int dtfl_check_chain(const Values *v, const int *vrs, int n, const char *
                                  i ? ", " : "", VARIABLES[vrs[i]].name, k[i]);
     if (all_finite(k, n) && chain_stable(k, n))
         return failure(error, "%s: gains %s put a pole of the %s chain faster than the fastest "
-                       "accepted, |p| <= %g 1/s", MODEL_NAME, listing, kind, MAX_POLE);
+                       "accepted, |p| < %g 1/s", MODEL_NAME, listing, kind, MAX_POLE);
     return failure(error, "%s: gains %s do not stabilize the %s chain; the thesis convention "
                    "needs k_i < 0", MODEL_NAME, listing, kind);
 }

@@ -181,9 +181,8 @@ static MAYBE_UNUSED void limits_apply(CommandLimits *lim, const double *y, doubl
     *omega = limited;
 }
 
-/* Whether the chain z^(r) = k . z is stable (Routh-Hurwitz of s^r - k_r s^(r-1) - ... - k_1),
- * exactly where chain_gains asks numpy for the poles. Python twin: controllers/gains.py
- * chain_gains */
+/* Whether the chain z^(r) = k . z is stable (Routh-Hurwitz of s^r - k_r s^(r-1) - ... - k_1).
+ * Python twin: controllers/gains.py chain_stable */
 static MAYBE_UNUSED int chain_stable(const double *k, int r)
 {
     double a0 = -k[0], a1 = r > 1 ? -k[1] : 0.0, a2 = r > 2 ? -k[2] : 0.0,
@@ -205,8 +204,8 @@ static MAYBE_UNUSED int chain_stable(const double *k, int r)
 
 /* Whether every root of s^r - k_r s^(r-1) - ... - k_1 lies within |s| < bound (the
  * Schur-Cohn test of the polynomial scaled to the unit disk, s = bound z): the chain's
- * fastest pole, as chain_gains bounds it by MAX_POLE (which accepts |p| = MAX_POLE itself,
- * where this strict test refuses it). Python twin: controllers/gains.py chain_gains */
+ * fastest pole, as chain_gains bounds it by MAX_POLE. Python twin: controllers/gains.py
+ * chain_poles_within */
 static MAYBE_UNUSED int chain_poles_within(const double *k, int r, double bound)
 {
     double c[5], next[5], scale = 1.0;

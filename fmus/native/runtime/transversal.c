@@ -24,7 +24,7 @@ static int family_check(const Values *v, Message *error)
                        "convention needs k_i %s 0", MODEL_NAME, GAIN_SIGN > 0 ? "<" : ">");
     if (!chain_poles_within(k, RELATIVE_DEGREE, MAX_POLE))
         return failure(error, "%s: gains put a pole of the transversal chain faster than the "
-                       "fastest accepted, |p| <= %g 1/s", MODEL_NAME, MAX_POLE);
+                       "fastest accepted, |p| < %g 1/s", MODEL_NAME, MAX_POLE);
     return 0;
 }
 
