@@ -128,7 +128,10 @@ class GeometricPathLaw(ControlLaw):
         Raises
         ------
         PathError
-            For a non-finite point, or a path that cannot be evaluated there.
+            For a non-finite point, a path that cannot be evaluated there, or
+            a point at the centre of curvature of its closest point (``1 -
+            kappa d <= 0``), where the closest point is not unique and its
+            rate, which the laws' feedforward divides by, is unbounded.
         """
         projection = self.path.project(point, self._guesses.get(key))
         l = self._guesses[key] = projection.l
@@ -138,8 +141,14 @@ class GeometricPathLaw(ControlLaw):
         offset = (point[0] - sx) * normal[0] + (point[1] - sy) * normal[1]
         curvature = (dx * ddy - ddx * dy) / speed ** 3
         heading = math.atan2(direction * dy, direction * dx)
-        return PathFrame(l, self.path.arc_length(l), sx, sy, heading, direction * offset,
-                         direction * curvature, self.path.tube_margin(l, point))
+        eta1 = self.path.arc_length(l)
+        tube = self.path.tube_margin(l, point)
+        if not tube > 0.0:
+            raise PathError(f"point ({point[0]:.6g}, {point[1]:.6g}) is at the centre of "
+                            f"curvature of its closest path point (l = {l:.6g}, 1 - kappa d = "
+                            f"{tube:.3g}): the closest point is not unique there")
+        return PathFrame(l, eta1, sx, sy, heading, direction * offset, direction * curvature,
+                         tube)
 
     def point_ahead(self, frame: PathFrame, distance: float, direction: int) -> tuple[float, float]:
         """The path point ``distance`` metres of arc length ahead of ``frame``'s closest point.

@@ -84,7 +84,13 @@ static MAYBE_UNUSED int geo_frame(WarmStart *warm, double px, double py, int dir
     f->curvature = direction * curvature;
     if (path_arc_length(f->l, &f->eta1, error) != 0)
         return -1;
-    return path_tube_margin(f->l, px, py, &f->tube, error);
+    if (path_tube_margin(f->l, px, py, &f->tube, error) != 0)
+        return -1;
+    if (!(f->tube > 0.0))
+        return failure(error, "point (%.6g, %.6g) is at the centre of curvature of its "
+                       "closest path point (l = %.6g, 1 - kappa d = %.3g): the closest point is "
+                       "not unique there", px, py, f->l, f->tube);
+    return 0;
 }
 
 /* GeometricPathLaw.point_ahead: the path point distance metres of arc length ahead.
