@@ -255,8 +255,11 @@ def _cmd_export(args: argparse.Namespace) -> int:
         raise UsageError(f"export --output {str(output)!r}: without --container the export is "
                          "an SSP archive, not an FMU; name it .ssp (or add --container)")
     if args.step_size is not None and not args.container:
-        raise UsageError("export --step-size: only the container (--container) has an internal "
+        raise UsageError("export --step-size: only the container (--container) offers a default "
                          "step; an .ssp is stepped by whatever runs it")
+    if args.master is not None and not args.container:
+        raise UsageError("export --master: only the container (--container) runs a master's "
+                         "loop; an .ssp is stepped by whatever runs it")
     overrides = _overrides(args, [args.target])
     try:
         if not args.container:
@@ -265,7 +268,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
         else:
             from .container import export_container
             step = 0.01 if args.step_size is None else args.step_size
-            report = export_container(args.target, output, step_size=step, overrides=overrides,
+            report = export_container(args.target, output, mode=args.master or "gauss-seidel",
+                                      step_size=step, overrides=overrides,
                                       build_dir=args.build_dir, what="--step-size")
     except ExportError as error:
         raise UsageError(str(error)) from None
@@ -512,9 +516,12 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--container", action="store_true",
                         help="write the closed loop as one container FMU (.fmu) instead of "
                              "an .ssp, for tools that cannot read SSP")
+    export.add_argument("--master", choices=("gauss-seidel", "jacobi"), default=None,
+                        help="with --container: the stepping order it runs, as pathfollow run "
+                             "--master (default gauss-seidel)")
     export.add_argument("--step-size", type=float, default=None, metavar="H",
-                        help="with --container: its internal step, dividing the system's "
-                             "DefaultExperiment (default 0.01 s)")
+                        help="with --container: the DefaultExperiment step it offers importers "
+                             "(default 0.01 s); it steps by whatever step its importer takes")
     export.add_argument("--output", type=Path, required=True,
                         help="the .ssp (or, with --container, the .fmu) to write")
     build_dir_option(export)

@@ -192,8 +192,11 @@ def export_system(target: str, output: Path | str,
                            for (c, variable), value in rederive.items() if c == name})
             values = {key: value for key, value in values.items() if key in types}
             started = time.perf_counter()
-            path = export_fmu(model, values, stage / "resources" / f"{stem}.fmu",
-                              build_dir=build_dir)
+            try:
+                path = export_fmu(model, values, stage / "resources" / f"{stem}.fmu",
+                                  build_dir=build_dir)
+            except ExportError as error:  # which component it is, for a system of several
+                raise ExportError(f"component '{name}': {error}") from None
             report.seconds[name] = time.perf_counter() - started
             native = read_model_description(str(path), validate=False)
             starts = {v.name: v.start for v in native.modelVariables
