@@ -11,8 +11,6 @@ cannot be exported is one line and exit 2.
 """
 from __future__ import annotations
 
-import fcntl
-import os
 import shutil
 import subprocess
 import zipfile
@@ -42,34 +40,6 @@ MODES = ("gauss-seidel", "jacobi")
 
 LOOP = "car_tfl_sine"
 """The scenario the C host runs (a plant with four states, a law with three chain states)."""
-
-
-@pytest.fixture(scope="module")
-def exported(tmp_path_factory, fmu_dir, testrun_uid) -> dict[str, Path]:
-    """Scenario -> its native SSP, exported once per test run, on demand.
-
-    A scenario's tests run on several xdist workers; they share one folder
-    (beside the workers' own), where the first to ask exports the scenario
-    under a lock that the others wait on. (An export does not depend on
-    which build of the Python FMUs it reads: test_export_fidelity.)
-    """
-    base = tmp_path_factory.getbasetemp()
-    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
-    folder = shared / f"native-exports-{testrun_uid}"
-    folder.mkdir(exist_ok=True)
-
-    class Exported(dict):
-        def __missing__(self, name: str) -> Path:
-            path = folder / f"{name}.ssp"
-            with open(folder / f"{name}.lock", "w") as lock:
-                fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
-                if not path.exists():
-                    partial = folder / f"{name}.part.ssp"
-                    export_system(name, partial, build_dir=fmu_dir)
-                    os.replace(partial, path)
-            self[name] = path
-            return path
-    return Exported()
 
 
 def _run(target: str, fmu_dir: Path, mode: str):
