@@ -9,8 +9,9 @@
 * The archives are byte-reproducible: two exports of one scenario into
   different folders (and from different builds of the Python FMUs) are the
   same bytes, for the native ``.ssp``, ``pathfollow pack`` and the container.
-* An output name of the wrong kind, or a step size the container cannot run
-  with, is refused in one line, exit 2, before any native FMU is built.
+* An output name of the wrong kind, a step size the container cannot offer
+  or a container option without ``--container`` is refused in one line,
+  exit 2, before any native FMU is built.
 """
 from __future__ import annotations
 
@@ -285,8 +286,7 @@ REFUSED = {
     "step size inf": (["--container", "--step-size", "inf"], "x.fmu", "--step-size"),
     "step size zero": (["--container", "--step-size", "0"], "x.fmu", "--step-size"),
     "step size negative": (["--container", "--step-size=-0.01"], "x.fmu", "--step-size"),
-    # 20 s / 0.03 s is not a whole number of steps: the container could not reach 20 s
-    "step size not dividing": (["--container", "--step-size", "0.03"], "x.fmu", "--step-size"),
+    "master without --container": (["--master", "jacobi"], "x.ssp", "--master"),
     # more steps over the 20 s than our master runs
     "step size too small": (["--container", "--step-size", "1e-9"], "x.fmu", "--step-size"),
 }
@@ -304,9 +304,17 @@ def test_refused_in_one_line_before_any_build(case, fmu_dir, tmp_path, capsys, m
     assert built == [] and list(tmp_path.iterdir()) == []
 
 
-def test_a_step_size_dividing_the_experiment_is_the_containers(fmu_dir, tmp_path, capsys):
+def test_the_step_size_is_the_containers_default_experiment(fmu_dir, tmp_path, capsys):
+    """Any step is offered, dividing the experiment or not: the container steps by whatever
+    its importer asks, and fmpy shortens the last step to the stop time (20 s / 0.03 s)."""
+    from fmpy import simulate_fmu
+
     loop = tmp_path / "loop.fmu"
-    status, err = export(capsys, "unicycle_tfl_circle", "--container", "--step-size", "0.02",
+    status, err = export(capsys, "unicycle_tfl_circle", "--container", "--step-size", "0.03",
                          "--output", str(loop), fmu_dir=fmu_dir)
     assert status == 0, err
-    assert read_model_description(str(loop)).defaultExperiment.stepSize == "0.02"
+    md = read_model_description(str(loop))
+    assert md.defaultExperiment.stepSize == "0.03"
+    times = simulate_fmu(str(loop), output_interval=0.03)["time"]
+    assert times[-1] == float(md.defaultExperiment.stopTime)
+    assert np.allclose(np.diff(times)[:-1], 0.03, rtol=0, atol=1e-12)
