@@ -4,6 +4,7 @@ Usage::
 
     python benchmarks/bench_container.py [--scenarios car_dtfl_sine unicycle_tfl_circle]
                                          [--step-size 0.01] [--repeat 5] [--runs 200]
+                                         [--quick] [--build-dir DIR]
 
 For each scenario (``pathfollow export``, then
 :func:`pathfollow.container.build_container`, Gauss-Seidel):
@@ -76,7 +77,13 @@ def main(argv: list[str] | None = None) -> int:
                         metavar=("T1", "T2"))
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--runs", type=int, default=200)
+    parser.add_argument("--quick", action="store_true",
+                        help="a smoke run: stop times 2 and 4 s, one repeat, 5 sweep runs")
+    parser.add_argument("--build-dir", type=Path, default=None,
+                        help="where the Python FMUs (the export's templates) are built")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.stops, args.repeat, args.runs = (2.0, 4.0), 1, 5
     h = args.step_size
     stops = tuple(args.stops)
     with tempfile.TemporaryDirectory(prefix="bench-container-") as tmp:
@@ -88,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{'(c) fmpy, container':>20s} {'b/a':>6s} {'c/a':>6s}")
         sweeps = []
         for scenario in args.scenarios:
-            ssp = export_system(scenario, folder / f"{scenario}.ssp").output
+            ssp = export_system(scenario, folder / f"{scenario}.ssp",
+                                build_dir=args.build_dir).output
             fmu = build_container(ssp, folder / f"{scenario}.fmu")
             components = []
             with zipfile.ZipFile(ssp) as archive:

@@ -32,6 +32,7 @@ TIMEOUT = 300  # s, for all of them together
 ENV = {**os.environ, "PYTHONFAULTHANDLER": "1"}  # a crash prints every thread's stack
 
 RUNS = {
+    "bench_container": ["--quick", "--build-dir", "{fmus}"],
     "bench_dtfl": ["--quick", "--build-dir", "{fmus}"],
     "bench_hold": ["--quick", "--build-dir", "{fmus}"],
     "bench_expression_budget": ["--quick"],
@@ -89,6 +90,14 @@ def test_bench_native(runs):
                         out, re.M)
         assert row, scenario
         assert all(float(v) > 0 for v in row.groups())
+
+
+def test_bench_container(runs):
+    out = finished(runs, "bench_container")
+    for scenario in ("car_dtfl_sine", "unicycle_tfl_circle"):
+        # the quick run's differences of two short runs on a loaded machine: any sign
+        assert re.search(rf"^{scenario} +[\d.-]+ us +[\d.-]+ us +[\d.-]+ us", out, re.M), scenario
+        assert re.search(rf"^{scenario} .* ([\d.]+) runs/s per core", out, re.M), scenario
 
 
 def test_bench_sweep(runs):
