@@ -11,7 +11,6 @@ cannot be exported is one line and exit 2.
 """
 from __future__ import annotations
 
-import math
 import shutil
 import subprocess
 import zipfile
