@@ -100,10 +100,14 @@ def _run(target_name: str, args: argparse.Namespace, csv_path: Path | None,
         laws = preflight(target, overrides)
         path = getattr(laws.get("controller"), "path", None)
         speed_ref = controller_speed_ref(target, overrides, laws=laws)
+        # The CSV is written with the signals still deferred: one arriving
+        # during the write waits for its end, so every row computed is kept
+        # (raised mid-write, it would remove the unfinished file).
         with interrupts.deferred():
             result = simulate(target.system, target.fmus, options, echo=_echo)
+            if csv_path is not None:
+                write_csv(result, csv_path)
         if csv_path is not None:
-            write_csv(result, csv_path)
             # With --output - the CSV is standard output: the note goes to stderr.
             print(f"wrote {csv_path} ({len(result.rows)} rows)",
                   file=sys.stderr if str(csv_path) == "-" else sys.stdout)

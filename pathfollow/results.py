@@ -58,17 +58,36 @@ def write_csv(result: SimulationResult, path: str | os.PathLike) -> FilePath:
     return path
 
 
+_BLOCK_ROWS = 1024
+"""Rows formatted and written at once: one ``%`` operation and one write per block."""
+
+
 def _write_rows(result: SimulationResult, handle) -> None:
-    integers = [k for k, name in enumerate(result.columns)
-                if result.types.get(name, "Real") in _INTEGER_TYPES]
-    texts = list(result.strings.values())
+    """Write the header with :mod:`csv`, the rows in blocks of the text it would write.
+
+    The ``csv`` writer (``QUOTE_NONNUMERIC``, the excel dialect) writes a
+    float as ``str`` (its shortest round-trip ``repr``), an int as digits,
+    a str in double quotes with each quote doubled, and ends each row with
+    ``\\r\\n``. A ``%`` format of ``%r``, ``%d`` and ``"%s"`` fields writes
+    the same bytes for a whole block of rows at once, at about half the
+    cost of the writer's call per row.
+    """
+    integers = {k for k, name in enumerate(result.columns)
+                if result.types.get(name, "Real") in _INTEGER_TYPES}
     csv.writer(handle).writerow([*result.columns, *result.strings])
-    # Numbers unquoted (floats as repr), every str quoted.
-    writer = csv.writer(handle, quoting=csv.QUOTE_NONNUMERIC)
-    for k, row in enumerate(result.rows.tolist()):
-        for j in integers:
-            row[j] = int(row[j])
-        writer.writerow([*row, *(values[k] for values in texts)])
+    fields = ["%d" if k in integers else "%r" for k in range(len(result.columns))]
+    line = ",".join(fields + ['"%s"'] * len(result.strings)) + "\r\n"
+    quoted = [[value.replace('"', '""') for value in values]
+              for values in result.strings.values()]
+    rows = result.rows
+    for start in range(0, len(rows), _BLOCK_ROWS):
+        block = rows[start:start + _BLOCK_ROWS]
+        if quoted:
+            text = "".join([line % (*row, *(values[start + k] for values in quoted))
+                            for k, row in enumerate(block.tolist())])
+        else:
+            text = (line * len(block)) % tuple(block.ravel().tolist())
+        handle.write(text)
 
 
 def _read_fields(path: str | os.PathLike) -> tuple[list[str], list[list[float | str]]]:

@@ -52,7 +52,7 @@ from __future__ import annotations
 import math
 import shutil
 import tempfile
-from ctypes import byref
+from ctypes import byref, c_double, c_size_t, c_void_p, sizeof
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Literal, Mapping, Sequence
@@ -309,6 +309,8 @@ class Instance:
                                   f"instance{detail}", component=self.name,
                                   time=start_time) from None
         self.instantiated = True
+        # The per-step calls pass ready C values (the functions are untyped, see bind).
+        self.handle = c_void_p(self.slave.component)
         self.slave.setupExperiment(startTime=start_time)
 
     def set_values(self, values: Mapping[str, Any]) -> None:
@@ -347,14 +349,19 @@ class Instance:
             loop then costs one C call per set, step and get and kind,
             without fmpy's per-call wrapper or any allocation.
         """
-        dll = self.slave.dll  # functions typed by fmpy when it loaded them
-        self.c_step = dll.fmi2DoStep
+        # dll[name] is a fresh function pointer without argtypes: called with
+        # arguments that are already C values (c_void_p, arrays, c_size_t,
+        # c_double), ctypes converts nothing, half the cost of fmpy's typed
+        # functions per call.
+        dll = self.slave.dll
+        self.c_step = dll["fmi2DoStep"]
+        self.step_from, self.step_size = c_double(), c_double()
         channels = {}
         for kind in _C_TYPE:
             out_names, in_names = list(outputs.get(kind, ())), list(inputs.get(kind, ()))
             if out_names or in_names:
                 channels[kind] = _Channel(
-                    kind, getattr(dll, f"fmi2Get{kind}"), getattr(dll, f"fmi2Set{kind}"),
+                    kind, dll[f"fmi2Get{kind}"], dll[f"fmi2Set{kind}"],
                     out_names, [self.variables[n].valueReference for n in out_names],
                     [self.variables[n].valueReference for n in in_names])
         self.readers = [c for c in channels.values() if c.n_out]
@@ -393,17 +400,21 @@ class _Channel:
     copy of the text taken right after the call, as FMI 2.0 keeps the
     FMU's string buffers valid only until its next call); ``inputs`` is
     filled from ``sources`` (one ``(channel, slot)`` per connected input)
-    and passed to ``set``.
+    and passed to ``set`` (``set_from``: see :meth:`connect`). ``view``
+    and ``in_view`` are memoryviews of the numeric buffers: indexing them
+    costs a fraction of indexing a ctypes array.
     """
 
     def __init__(self, kind: str, get: Callable, set_: Callable, out_names: Sequence[str],
                  out_vrs: Sequence[int], in_vrs: Sequence[int]) -> None:
         ctype = _C_TYPE[kind]
         self.kind = kind
+        self.ctype = ctype
         self.get, self.set = get, set_
         self.get_name, self.set_name = f"fmi2Get{kind}", f"fmi2Set{kind}"
         self.out_names = list(out_names)
         self.n_out, self.n_in = len(out_vrs), len(in_vrs)
+        self.count_out, self.count_in = c_size_t(self.n_out), c_size_t(self.n_in)
         self.out_vr = (fmi2ValueReference * self.n_out)(*out_vrs)
         self.out = (ctype * self.n_out)()
         self.in_vr = (fmi2ValueReference * self.n_in)(*in_vrs)
@@ -412,6 +423,33 @@ class _Channel:
         self.values: Any = [b""] * self.n_out if kind == "String" else self.out
         self.real = kind == "Real"
         self.text = kind == "String"
+        self.view = None if self.text else _memoryview(self.out)
+        self.in_view = None if self.text else _memoryview(self.inputs)
+        self.set_from: Any = self.inputs
+        self.copies: list[tuple[int, memoryview, int]] = []
+
+    def connect(self) -> None:
+        """Plan how ``inputs`` are filled, once ``sources`` is complete.
+
+        Numeric inputs that are a run of one source's outputs, in order
+        (a plant's state read by its controller), are passed to ``set``
+        straight from the source's buffer, where its ``get`` wrote them:
+        no copy. Others are copied value by value before each ``set``.
+        """
+        self.set_from, self.copies = self.inputs, []
+        if self.text or not self.sources:
+            return
+        source, first = self.sources[0]
+        if all(s is source and slot == first + j for j, (s, slot) in enumerate(self.sources)):
+            self.set_from = (self.ctype * self.n_in).from_buffer(source.out,
+                                                                 first * sizeof(self.ctype))
+            return
+        self.copies = [(j, s.view, slot) for j, (s, slot) in enumerate(self.sources)]
+
+
+def _memoryview(array: Any) -> memoryview:
+    """A flat memoryview of a ctypes array of numbers, in its own item format."""
+    return memoryview(array).cast("B").cast(array._type_._type_)
 
 
 @dataclass(frozen=True)
@@ -620,6 +658,9 @@ class Simulation:
         for link in self._links:  # in the order of inputs[]: each channel's inputs in turn
             channels[link.target][link.kind].sources.append(
                 (channels[link.source][link.kind], link.source_slot))
+        for by_kind in channels:
+            for channel in by_kind.values():
+                channel.connect()
         # Per instance: the instances it reads from.
         self._feeds = [{link.source for link in self._links if link.target == i}
                        for i in range(len(self.instances))]
@@ -627,26 +668,30 @@ class Simulation:
     def _write(self, i: int, t: float, what: str) -> None:
         inst = self.instances[i]
         for channel in inst.writers:
-            buffer = channel.inputs
-            for j, (source, slot) in enumerate(channel.sources):
-                buffer[j] = source.values[slot]
-            status = channel.set(inst.slave.component, channel.in_vr, channel.n_in, buffer)
+            if channel.text:
+                buffer = channel.inputs
+                for j, (source, slot) in enumerate(channel.sources):
+                    buffer[j] = source.values[slot]
+            else:
+                view = channel.in_view
+                for j, source_view, slot in channel.copies:
+                    view[j] = source_view[slot]
+            status = channel.set(inst.handle, channel.in_vr, channel.count_in, channel.set_from)
             if status > 1:
                 raise self._failure(inst, channel.set_name, status, t, what)
 
     def _read(self, i: int, t: float, what: str) -> None:
         inst = self.instances[i]
         for channel in inst.readers:
-            out = channel.out
-            status = channel.get(inst.slave.component, channel.out_vr, channel.n_out, out)
+            status = channel.get(inst.handle, channel.out_vr, channel.count_out, channel.out)
             if status > 1:
                 raise self._failure(inst, channel.get_name, status, t, what)
             if channel.real:
                 # A sum is finite exactly when every term is, or overflowed.
-                if not math.isfinite(sum(out)):
+                if not math.isfinite(sum(channel.view)):
                     self._check_finite(inst, channel, t, what)
             elif channel.text:
-                channel.values = [b or b"" for b in out]
+                channel.values = [b or b"" for b in channel.out]
 
     def _check_finite(self, inst: Instance, channel: _Channel, t: float, what: str) -> None:
         for name, value in zip(channel.out_names, channel.out):
@@ -658,7 +703,9 @@ class Simulation:
     def _step(self, i: int, t: float, h: float) -> None:
         inst = self.instances[i]
         errors = inst.errors
-        status = inst.c_step(inst.slave.component, t, h, 1)
+        step_from, step_size = inst.step_from, inst.step_size
+        step_from.value, step_size.value = t, h
+        status = inst.c_step(inst.handle, step_from, step_size, 1)
         if status > 1:
             # A discarded step that logged an error failed, whatever the FMU
             # then says: pythonfmu 0.7 reports fmi2Terminated after every
@@ -744,10 +791,16 @@ class Simulation:
                         else:
                             columns.append(name)
             self._bind()
-            # Per channel: its columns in the result table (a slice when
-            # contiguous, as for FMUs with Real outputs only) and a NumPy
-            # view of its output buffer to copy them from.
+            # Per channel: its columns in the result table and how to copy
+            # them there. Real outputs in consecutive columns (every FMU
+            # whose outputs are all Real) are copied as one memoryview slice
+            # of the row; others, and Integer and Boolean outputs (stored as
+            # floats), through NumPy.
             position = {name: k for k, name in enumerate(columns)}
+            width = len(columns)
+            table = np.empty((steps + 1, width))
+            flat = memoryview(table).cast("B").cast("d")
+            runs: list[tuple[int, int, memoryview]] = []
             numeric: list[tuple[Any, np.ndarray, bool]] = []
             strings: list[tuple[list[list[bytes]], _Channel]] = []
             for inst in self.instances:
@@ -759,15 +812,20 @@ class Simulation:
                     cols = [position[n] for n in names]
                     where: Any = cols
                     if cols == list(range(cols[0], cols[0] + len(cols))):
+                        if channel.real:
+                            runs.append((cols[0], cols[0] + len(cols), channel.view))
+                            continue
                         where = slice(cols[0], cols[0] + len(cols))
                     numeric.append((where, np.ctypeslib.as_array(channel.out),
                                     channel.kind == "Boolean"))
-            table = np.empty((steps + 1, len(columns)))
 
             def record(k: int, t: float) -> None:
-                table[k, 0] = t
-                for where, view, boolean in numeric:
-                    table[k, where] = view != 0 if boolean else view
+                row = k * width
+                flat[row] = t
+                for first, end, view in runs:
+                    flat[row + first:row + end] = view
+                for where, array, boolean in numeric:
+                    table[k, where] = array != 0 if boolean else array
                 for lists, channel in strings:
                     for values, value in zip(lists, channel.values):
                         values.append(value)
@@ -806,8 +864,9 @@ class Simulation:
             self._end_run()
         decoded = {name: [b.decode("utf-8", "replace") for b in values[:rows]]
                    for name, values in text.items()}
-        return SimulationResult(columns, table[:rows].copy(), error, self.log, types, decoded,
-                                termination)
+        # The whole table when every step was taken: no copy of it.
+        kept = table if rows == len(table) else table[:rows].copy()
+        return SimulationResult(columns, kept, error, self.log, types, decoded, termination)
 
     def _end_run(self) -> None:
         """What follows a run, however it ended: :meth:`close` for a one-off run."""

@@ -259,3 +259,45 @@ def test_an_interrupt_keeps_every_row_and_ends_with_the_signals_status(place, fm
     assert 1 <= len(rows) < 40001                              # the rows so far, kept
     assert rows[:, 0] == pytest.approx(0.01 * np.arange(len(rows)))
     assert list(work.iterdir()) == [work / "r.csv"]             # no temporary file left
+
+
+
+def test_a_signal_during_the_csv_write_waits_for_its_last_row(place, fmu_dir):
+    """The CSV goes to a FIFO that is read only once its first bytes came: the write
+    (some 380 kB, past the pipe's 64 kB) then cannot end before the SIGTERM sent at that
+    moment, and must go on to the last row before the command ends with 143."""
+    work, scratch = place
+    fifo = work / "r.csv"
+    os.mkfifo(fifo)
+    reader = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)  # a reader: the FIFO is not refused
+    command = [sys.executable, "-m", "pathfollow.cli", "run", LINE, "--output", "r.csv",
+               "--stop-time", "20", "--build-dir", str(fmu_dir)]  # 2001 rows
+    process = subprocess.Popen(command, cwd=work, env=dict(os.environ, TMPDIR=str(scratch)),
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    received = []
+    try:
+        deadline = time.monotonic() + 120
+        while not received and time.monotonic() < deadline and process.poll() is None:
+            try:
+                chunk = os.read(reader, 1 << 16)  # b"": no writer yet
+            except BlockingIOError:
+                chunk = b""
+            if chunk:
+                received.append(chunk)
+            else:
+                time.sleep(0.02)
+        assert received, "no CSV bytes came"
+        process.send_signal(signal.SIGTERM)
+        os.set_blocking(reader, True)
+        while chunk := os.read(reader, 1 << 16):  # to the writer's close
+            received.append(chunk)
+    finally:
+        os.close(reader)
+        out, err = process.communicate(timeout=120)
+    assert process.returncode == 128 + signal.SIGTERM, (out, err)
+    lines = [l for l in err.splitlines() if not l.startswith("[warning]")]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    (work / "copy.csv").write_bytes(b"".join(received))
+    columns, rows = read_csv(work / "copy.csv")
+    assert len(rows) == 2001 and len(b"".join(received)) > 4 * (1 << 16)
+    assert rows[:, 0] == pytest.approx(0.01 * np.arange(2001))

@@ -1,6 +1,7 @@
 """The master without FMUs: time grid, stepping order, loops, value conversion."""
 from __future__ import annotations
 
+import ctypes
 import math
 import pickle
 from pathlib import Path
@@ -141,25 +142,20 @@ def test_feedthrough_cycle_is_an_algebraic_loop():
 
 # -- the stepping order, with in-process fake components ---------------------------
 
-class _FakeChannel:
-    """The Real channel of a fake component: plain lists for the C arrays."""
+class _FakeChannel(master._Channel):
+    """A channel of a fake component: the master's own buffers, its calls routed to the owner."""
 
     def __init__(self, owner, names, n_in, kind="Real"):
-        self.owner, self.kind = owner, kind
-        self.real, self.text = kind == "Real", kind == "String"
-        self.get_name, self.set_name = f"fmi2Get{kind}", f"fmi2Set{kind}"
-        self.out_names = list(names)
-        self.n_out, self.n_in = len(names), n_in
-        self.out_vr, self.out = list(range(self.n_out)), [0.0] * self.n_out
-        self.in_vr, self.inputs = list(range(n_in)), [0.0] * n_in
-        self.values = self.out
-        self.sources = []
+        super().__init__(kind, lambda *args: owner.c_get(*args),
+                         lambda *args: owner.c_set(*args), names, range(len(names)),
+                         range(n_in))
+        self.owner = owner
 
-    def set(self, component, vrs, n, buffer):
-        return self.owner.c_set(component, vrs, n, buffer)
 
-    def get(self, component, vrs, n, out):
-        return self.owner.c_get(component, vrs, n, out)
+def _connect(*channels):
+    """Plan the input copies once the sources are set, as the master's bind does."""
+    for channel in channels:
+        channel.connect()
 
 
 class _Fake:
@@ -174,6 +170,7 @@ class _Fake:
         self.name, self.calls, self.state = name, calls, list(state)
         self.rate, self.law, self.feedthrough = rate, law, feedthrough
         self.slave = SimpleNamespace(component=name)
+        self.handle, self.step_from, self.step_size = name, ctypes.c_double(), ctypes.c_double()
         self.channel = _FakeChannel(self, [f"out{j}" for j in range(n_out)], n_in)
         self.readers = [self.channel] if n_out else []
         self.writers = [self.channel] if n_in else []
@@ -188,11 +185,12 @@ class _Fake:
 
     def c_set(self, component, vrs, n, buffer):
         self.calls.append((self.name, "set"))
-        self.received.append(list(buffer[:n]))
+        self.received.append(list(buffer[:n.value]))  # n: a C size_t
         return 0
 
     def c_step(self, component, t, h, no_set_prior):
         self.calls.append((self.name, "step"))
+        t, h = t.value, h.value  # the master passes C doubles
         if self.fail_at is not None and t >= self.fail_at:
             self.last_error = "the law cannot be evaluated"
             return 3
@@ -220,6 +218,7 @@ def _loop(mode, system_order=("plant", "controller")):
     other = {"plant": "controller", "controller": "plant"}
     for n in system_order:
         by_name[n].channel.sources = [(by_name[other[n]].channel, 0)]
+    _connect(plant.channel, controller.channel)
     sim._order = dependency_order(list(system_order), [i.feedthrough for i in sim.instances],
                                   [(index[other[n]], index[n]) for n in system_order])
     plant.out[:] = [1.0]        # as after initialization: x(t0) = 1, u(t0) = -1
@@ -306,9 +305,10 @@ def test_finite_outputs_whose_sum_overflows_run_on():
     controller.channel = _FakeChannel(controller, ["a", "b"], 1)
     controller.readers = controller.writers = [controller.channel]
     controller.channel.sources = [(plant.channel, 0)]
+    _connect(controller.channel)
     controller.law = lambda y, z: [1e308, 1e308]
     sim._read(1, 0.1, "doStep")  # 2e308 overflows; both values are finite
-    assert controller.out == [1e308, 1e308]
+    assert list(controller.out) == [1e308, 1e308]
 
 
 class _Typed:
@@ -317,6 +317,7 @@ class _Typed:
     def __init__(self, name, calls, outputs, inputs, feedthrough=False):
         self.name, self.calls, self.feedthrough = name, calls, feedthrough
         self.slave = SimpleNamespace(component=name)
+        self.handle, self.step_from, self.step_size = name, ctypes.c_double(), ctypes.c_double()
         self.last_error = None
         self.errors = 0
         self.outputs = dict(outputs)          # name -> (kind, value)
@@ -335,7 +336,7 @@ class _Typed:
     def _setter(self, channel):
         def set_(component, vrs, n, buffer):
             self.calls.append((self.name, channel.set_name))
-            self.set_values.setdefault(channel.kind, []).append(list(buffer[:n]))
+            self.set_values.setdefault(channel.kind, []).append(list(buffer[:n.value]))
             return 0
         return set_
 
@@ -360,6 +361,7 @@ def test_every_kind_is_read_and_written_with_its_own_call():
                   [("Real", "u"), ("Integer", "i"), ("Boolean", "b"), ("String", "s")], True)
     for kind, slot in (("Real", 0), ("Integer", 0), ("Boolean", 0), ("String", 0)):
         gain.channels[kind].sources = [(counter.channels[kind], slot)]
+    _connect(*gain.channels.values())
     sim = Simulation(_system(), {}, RunOptions())
     sim.instances, sim._order = [counter, gain], [0, 1]
     sim._advance(0.0, 0.1)
@@ -381,6 +383,7 @@ def test_a_failing_set_names_the_function_of_its_kind():
     counter = _Typed("counter", calls, {"count": ("Integer", 3)}, [])
     gain = _Typed("gain", calls, {}, [("Integer", "i")], True)
     gain.channels["Integer"].sources = [(counter.channels["Integer"], 0)]
+    _connect(gain.channels["Integer"])
     gain.channels["Integer"].set = lambda *args: 3
     gain.last_error = "'i' is out of range"
     sim = Simulation(_system(), {}, RunOptions())
