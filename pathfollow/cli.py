@@ -204,7 +204,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             seed=args.seed, overrides=_overrides(args, [args.target]), stop_time=args.stop_time,
             step_size=args.step_size, mode=args.master, settle_time=args.settle_time,
             keep_series=args.keep_series, timeout=args.timeout, metric=args.metric,
-            build_dir=args.build_dir)
+            build_dir=args.build_dir, native=args.native)
         report = run_sweep(args.target, settings, args.output, workers=args.workers,
                            scheduler=args.scheduler, progress=not args.no_progress,
                            on_start=lambda todo, done: print(
@@ -493,6 +493,10 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--metric", default="settling_time",
                        help="the metric the map over two parameters shows "
                             "(default settling_time)")
+    sweep.add_argument("--native", action="store_true",
+                       help="export the target's native (C) FMUs once, into DIR/native.ssp, "
+                            "and sweep them (with the --set values; a parameter fixed at "
+                            "export, such as a path expression, cannot be varied)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     sweep.add_argument("--output", type=Path, required=True, metavar="DIR",
                        help="the sweep's folder (new, empty, or this sweep's to resume)")

@@ -7,7 +7,7 @@ import importlib
 import math
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path as FilePath
 from typing import TYPE_CHECKING, Any, Callable, Mapping, get_args
 
@@ -19,6 +19,7 @@ from .engine import (CONNECT_TIMEOUT, DaskBackend, LocalBackend, Outcome, defaul
                      execute)
 from .lifetime import check_temporary_directory
 from ..plots import write_plots
+from ..ssp.output_files import open_output
 from .output import (FORMAT, PLOTS, locked_folder, prepare_folder, read_rows, series_path,
                      write_row, write_table)
 from .specs import MASTER, Dimension, Plan, SpecError, format_value, make_plan
@@ -98,6 +99,10 @@ class SweepSettings:
         :data:`~pathfollow.sweep.worker.METRIC_COLUMNS`).
     build_dir : path or None
         Where our FMUs are built on demand (None: the default).
+    native : bool
+        Export the target's native FMUs (``pathfollow export``, with the
+        ``--set`` values) once and sweep them: each run then steps C code.
+        A parameter fixed at export cannot be varied and is refused.
     """
 
     dimensions: tuple[Dimension, ...]
@@ -113,6 +118,11 @@ class SweepSettings:
     timeout: float | None = None
     metric: str = "settling_time"
     build_dir: FilePath | None = None
+    native: bool = False
+
+
+NATIVE = "native.ssp"
+"""The sweep folder's copy of the system a native sweep runs (:attr:`SweepSettings.native`)."""
 
 
 @dataclass
@@ -342,6 +352,55 @@ def prepare(target_name: str, settings: SweepSettings) -> _Prepared:
     return _Prepared(plan, Job.of(payload, run_settings), manifest, types)
 
 
+def _export_native(target_name: str, settings: SweepSettings, stage: FilePath
+                   ) -> tuple[FilePath, SweepSettings]:
+    """Export the native FMUs of ``target_name`` into ``stage``; the settings to sweep them.
+
+    Each ``--vary`` name is checked first: a parameter that the native FMU
+    holds as a constant (a String, a law's design choice: the C code is
+    derived for its value) cannot vary. The ``--set`` values are exported
+    with the FMUs; those fixed at export are then constants, no longer set
+    by each run.
+
+    Raises
+    ------
+    SpecError
+        One line: a varied name fixed at export, or the export's refusal.
+    """
+    from fmpy import read_model_description
+
+    from ..export import ExportError, export_system
+    from ..fmus import registry
+    from ..fmus.native.export import fixed_at_export, parameter_types
+    from ..scenarios import open_target
+
+    try:
+        with open_target(target_name, *([settings.build_dir] if settings.build_dir else [])) \
+                as target:
+            models = {c.name: read_model_description(str(target.fmus[c.name]),
+                                                     validate=False).modelName
+                      for c in target.system.components}
+    except _BAD_INPUT as error:
+        raise SpecError(one_line(str(error))) from None
+    for d in settings.dimensions:
+        model = models.get(d.component)
+        if model is None or model not in registry.model_names():
+            continue  # not a component, or not ours: refused below in their own words
+        types = parameter_types(model, settings.build_dir)
+        if d.variable in types and fixed_at_export(d.variable, types[d.variable]):
+            raise SpecError(f"--vary {d.name}={d.spec}: --native fixes this {types[d.variable]} "
+                            f"parameter of {model} at export (its C code is derived for one "
+                            "value), so it cannot vary; sweep without --native")
+    archive = stage / NATIVE
+    try:
+        report = export_system(target_name, archive, settings.overrides, settings.build_dir)
+    except (ExportError, *_BAD_INPUT) as error:
+        raise SpecError(f"--native: {one_line(str(error))}") from None
+    fixed = {(component, name) for component, names in report.fixed.items() for name in names}
+    overrides = {key: value for key, value in settings.overrides.items() if key not in fixed}
+    return archive, replace(settings, overrides=overrides)
+
+
 def _target_identity(name: str) -> str:
     path = FilePath(name)
     if path.suffix.lower() in (".ssd", ".ssp"):
@@ -407,7 +466,16 @@ def run_sweep(target: str, settings: SweepSettings, output_dir: FilePath | str, 
     folder = FilePath(output_dir)
     if scheduler is None:
         check_temporary_directory()  # before anything is written
-    prepared = prepare(target, settings)
+    native: bytes | None = None
+    if settings.native:
+        with tempfile.TemporaryDirectory(prefix="pathfollow-sweep-native-") as tmp:
+            archive, settings = _export_native(target, settings, FilePath(tmp))
+            prepared = prepare(str(archive), settings)
+            native = archive.read_bytes()
+        # The export is byte-reproducible: the same command resumes the same sweep.
+        prepared.manifest["target"] = f"{_target_identity(target)} (native)"
+    else:
+        prepared = prepare(target, settings)
     plan = prepared.plan
     numeric = {d.name: d.numeric for d in plan.dimensions}
     backend = None
@@ -421,6 +489,9 @@ def run_sweep(target: str, settings: SweepSettings, output_dir: FilePath | str, 
             # One sweep at a time in a folder, from the check to the table's last write.
             held.enter_context(locked_folder(folder))
             prepare_folder(folder, prepared.manifest)
+            if native is not None:
+                with open_output(folder / NATIVE, binary=True) as handle:
+                    handle.write(native)
             rows = read_rows(folder, plan.points, plan.names)
             report = SweepReport(folder, plan, rows, len(rows))
             todo = [_task(plan, prepared.types, i) for i in range(len(plan)) if i not in rows]

@@ -18,6 +18,7 @@ import socket
 import subprocess
 import sys
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -288,6 +289,45 @@ def test_a_sampled_sweep_of_an_exported_native_ssp(fmu_dir, tmp_path, capsys):
     assert [r["status"] for r in rows] == ["ok"] * 4 and {r["seed"] for r in rows} == {"7"}
     assert sorted(float(r["plant.y0"]) // 0.25 for r in rows) == [2.0, 3.0, 4.0, 5.0]  # LHS
     assert all(float(r["path_error_rms"]) > 0 for r in rows)
+
+
+
+def test_a_native_sweep_runs_the_export_it_keeps_and_resumes(fmu_dir, tmp_path, capsys):
+    """--native: the runs are those of the exported .ssp the folder keeps (the kept series
+    are its CSVs byte for byte), and the same command again finds every run done."""
+    folder = tmp_path / "s"
+    args = [SCENARIO, "--native", "--vary", "plant.y0=0.5,1.5", "--set", "controller.k1=-2",
+            *SHORT, "--keep-series", "--workers", "1", "--no-progress", "--output", str(folder)]
+    status, out, err = sweep(*args, fmu_dir=fmu_dir, capsys=capsys)
+    assert status == 0, err
+    rows = rows_of(folder)
+    assert [(r["status"], float(r["plant.y0"])) for r in rows] == [("ok", 0.5), ("ok", 1.5)]
+    assert all(float(r["path_error_rms"]) > 0 for r in rows)
+    exported = folder / "native.ssp"
+    with open_target(str(exported), fmu_dir) as target:
+        for component in ("plant", "controller"):
+            with zipfile.ZipFile(target.fmus[component]) as fmu:
+                assert "sources/model.c" in fmu.namelist()  # a native FMU, C inside
+    for index, y0 in enumerate(("0.5", "1.5")):
+        single = tmp_path / f"single{index}.csv"
+        assert main(["run", str(exported), "--set", f"plant.y0={y0}", *SHORT, "--output",
+                     str(single), "--build-dir", str(fmu_dir)]) == 0
+        assert (folder / "runs" / f"run-{index:06d}.csv").read_bytes() == single.read_bytes()
+    capsys.readouterr()
+    kept = snapshot(folder)
+    status, out, err = sweep(*args, fmu_dir=fmu_dir, capsys=capsys)
+    assert status == 0, err
+    after = snapshot(folder)  # the same export again: resumed, nothing run anew
+    assert all(after[name] == kept[name] for name in kept if name.startswith(("rows/", "runs/")))
+
+
+def test_a_native_sweep_refuses_to_vary_what_the_export_fixes(fmu_dir, tmp_path, capsys):
+    status, out, err = sweep(SCENARIO, "--native", "--vary", "controller.path_x=cos(l),sin(l)",
+                             *SHORT, "--output", str(tmp_path / "s"), fmu_dir=fmu_dir,
+                             capsys=capsys)
+    assert status == 2
+    assert len(err.splitlines()) == 1 and "controller.path_x" in err and "--native" in err
+    assert not (tmp_path / "s").exists()
 
 
 # -- a worker's start-up: not the run's, bounded all the same -----------------------------
