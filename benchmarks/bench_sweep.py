@@ -31,7 +31,11 @@ every run converges and every run differs) is timed:
    (/proc/stat: well above the worker count means other processes competed).
 5. **Dask**: the same sweep on a ``LocalCluster(n_workers=2, processes=True)``
    on loopback through ``--scheduler`` (cluster start-up timed apart).
-6. With ``--native``, the same sweep of the scenario exported as native FMUs.
+6. With ``--native``, the same sweep with ``pathfollow sweep --native`` (the
+   scenario exported once as native FMUs, each run stepping C code in our
+   master).
+7. Runs per second per core: the steady rate over the number of workers
+   (one worker process per core), for each kind of FMUs.
 
 The machines are shared 2-core VMs: timings move by 10-30 % between runs
 (the load average is printed before and after). This is a script, not a
@@ -98,17 +102,17 @@ def reference(scenario: str, stop: float, build_dir: Path | None, work: Path,
 
 
 def sweep(target: str, runs: int, stop: float, build_dir: Path | None, work: Path,
-          label: str, repeat: int = 1, **where) -> dict[str, float]:
+          label: str, repeat: int = 1, native: bool = False, **where) -> dict[str, float]:
     """The sweep ``repeat`` times, each into a fresh folder; the one of the best steady rate."""
-    found = [_sweep(target, runs, stop, build_dir, work, f"{label}-{k}", **where)
+    found = [_sweep(target, runs, stop, build_dir, work, f"{label}-{k}", native, **where)
              for k in range(repeat)]
     return max(found, key=lambda r: r["steady"])
 
 
 def _sweep(target: str, runs: int, stop: float, build_dir: Path | None, work: Path,
-           label: str, **where) -> dict[str, float]:
+           label: str, native: bool = False, **where) -> dict[str, float]:
     settings = SweepSettings(parse_vary([f"plant.y0=lin:0.5:1.5:{runs}"]), stop_time=stop,
-                             build_dir=build_dir)
+                             build_dir=build_dir, native=native)
     started, cpu = time.perf_counter(), _cpu()
     report = run_sweep(target, settings, work / label, progress=False, **where)
     total = time.perf_counter() - started
@@ -170,16 +174,12 @@ def main() -> int:
           f"{ref['metrics']:.3f} |")
 
     results: dict[str, dict[str, float]] = {}
-    targets = [("python", args.scenario)]
-    if args.native:
-        from pathfollow.export import export_system
-        native = work / "native.ssp"
-        export_system(args.scenario, native, {}, *([args.build_dir] if args.build_dir else []))
-        targets.append(("native", str(native)))
-    for kind, target in targets:
+    targets = [("python", False)] + ([("native", True)] if args.native else [])
+    for kind, native in targets:
         for n in (1, 2):
-            results[f"{kind} {n}"] = sweep(target, args.runs, args.stop_time, args.build_dir,
-                                           work, f"{kind}-{n}", args.repeat, workers=n)
+            results[f"{kind} {n}"] = sweep(args.scenario, args.runs, args.stop_time,
+                                           args.build_dir, work, f"{kind}-{n}", args.repeat,
+                                           native, workers=n)
     cluster_start = None
     if not args.no_dask:
         from distributed import LocalCluster
@@ -223,6 +223,12 @@ def main() -> int:
         d = results["python dask 2"]
         print(f"DASK LocalCluster 2 workers: steady {d['steady']:.2f} runs/s "
               f"({d['steady'] / results['python 2']['steady']:.2f}x the local 2 workers)")
+    print("\n4. Runs per second per core (steady rate over the worker processes, one per "
+          "core)")
+    print("| FMUs | stepped by | 1 worker | 2 workers |\n| --- | --- | --- | --- |")
+    for kind, _ in targets:
+        print(f"| {kind} | our master | {results[f'{kind} 1']['steady']:.2f} | "
+              f"{results[f'{kind} 2']['steady'] / 2:.2f} |")
     print(f"\nload average after: {_load()}")
     import shutil
     shutil.rmtree(work, ignore_errors=True)
