@@ -100,10 +100,14 @@ def _run(target_name: str, args: argparse.Namespace, csv_path: Path | None,
         laws = preflight(target, overrides)
         path = getattr(laws.get("controller"), "path", None)
         speed_ref = controller_speed_ref(target, overrides, laws=laws)
+        # The CSV is written with the signals still deferred: one arriving
+        # during the write waits for its end, so every row computed is kept
+        # (raised mid-write, it would remove the unfinished file).
         with interrupts.deferred():
             result = simulate(target.system, target.fmus, options, echo=_echo)
+            if csv_path is not None:
+                write_csv(result, csv_path)
         if csv_path is not None:
-            write_csv(result, csv_path)
             # With --output - the CSV is standard output: the note goes to stderr.
             print(f"wrote {csv_path} ({len(result.rows)} rows)",
                   file=sys.stderr if str(csv_path) == "-" else sys.stdout)
@@ -200,7 +204,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             seed=args.seed, overrides=_overrides(args, [args.target]), stop_time=args.stop_time,
             step_size=args.step_size, mode=args.master, settle_time=args.settle_time,
             keep_series=args.keep_series, timeout=args.timeout, metric=args.metric,
-            build_dir=args.build_dir)
+            build_dir=args.build_dir, native=args.native)
         report = run_sweep(args.target, settings, args.output, workers=args.workers,
                            scheduler=args.scheduler, progress=not args.no_progress,
                            on_start=lambda todo, done: print(
@@ -493,6 +497,10 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--metric", default="settling_time",
                        help="the metric the map over two parameters shows "
                             "(default settling_time)")
+    sweep.add_argument("--native", action="store_true",
+                       help="export the target's native (C) FMUs once, into DIR/native.ssp, "
+                            "and sweep them (with the --set values; a parameter fixed at "
+                            "export, such as a path expression, cannot be varied)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     sweep.add_argument("--output", type=Path, required=True, metavar="DIR",
                        help="the sweep's folder (new, empty, or this sweep's to resume)")
