@@ -55,7 +55,7 @@ import tempfile
 from ctypes import byref, c_double, c_size_t, c_void_p, sizeof
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Literal, Mapping, Sequence
+from typing import Any, Callable, Literal, Mapping, Sequence, cast
 
 import numpy as np
 from fmpy import read_model_description
@@ -310,7 +310,8 @@ class Instance:
                                   time=start_time) from None
         self.instantiated = True
         # The per-step calls pass ready C values (the functions are untyped, see bind).
-        self.handle = c_void_p(self.slave.component)
+        # (fmpy types the handle as c_void_p; ctypes returns it as an int.)
+        self.handle = c_void_p(cast(int, self.slave.component))
         self.slave.setupExperiment(startTime=start_time)
 
     def set_values(self, values: Mapping[str, Any]) -> None:
@@ -423,8 +424,9 @@ class _Channel:
         self.values: Any = [b""] * self.n_out if kind == "String" else self.out
         self.real = kind == "Real"
         self.text = kind == "String"
-        self.view = None if self.text else _memoryview(self.out)
-        self.in_view = None if self.text else _memoryview(self.inputs)
+        # memoryviews of the numeric buffers (None for Strings, which are never viewed)
+        self.view: Any = None if self.text else _memoryview(self.out)
+        self.in_view: Any = None if self.text else _memoryview(self.inputs)
         self.set_from: Any = self.inputs
         self.copies: list[tuple[int, memoryview, int]] = []
 
@@ -799,7 +801,7 @@ class Simulation:
             position = {name: k for k, name in enumerate(columns)}
             width = len(columns)
             table = np.empty((steps + 1, width))
-            flat = memoryview(table).cast("B").cast("d")
+            flat = table.data.cast("B").cast("d")
             runs: list[tuple[int, int, memoryview]] = []
             numeric: list[tuple[Any, np.ndarray, bool]] = []
             strings: list[tuple[list[list[bytes]], _Channel]] = []
