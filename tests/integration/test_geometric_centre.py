@@ -49,8 +49,10 @@ def _log(fmu_file, state: dict[str, float], folder) -> list[tuple[int, str]]:
         fmu.slave.fmi2FreeInstance(fmu.slave.component)
 
 
-@pytest.mark.parametrize("model", ["UnicycleSlidingMode", "CarPurePursuit", "CarStanley"])
-@pytest.mark.parametrize("shift", [0.0, 0.25])
+@pytest.mark.parametrize("model, shift", [
+    ("UnicycleSlidingMode", 0.0), ("CarPurePursuit", 0.0), ("CarStanley", 0.0),
+    ("UnicycleSlidingMode", 0.25),  # next to it: evaluated (the frame is the laws' one)
+])
 def test_the_centre_is_refused_alike(native, fmu_dir, tmp_path, model, shift):
     state = _centred(model, shift)
     python = _log(fmu_dir / f"{model}.fmu", state, tmp_path)
